@@ -1,0 +1,25 @@
+# qdlib workflow: gate voltages that make a quantum-dot array simulate a chosen Hubbard model.
+# Run `make run` (default config) or
+#   snakemake --cores 2 --configfile config/test.yaml
+from pathlib import Path
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+# The default config is read only when no --configfile is given: Snakemake merges config
+# files key by key, which would otherwise add the default designs to every other config.
+if not config:
+    configfile: Path(workflow.basedir) / "config" / "config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/design.smk"
+include: "workflow/rules/poisson.smk"
+
+
+rule all:
+    input:
+        expand("results/{design}/unit_potentials.nc", design=DESIGNS),
+    default_target: True

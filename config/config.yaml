@@ -1,0 +1,42 @@
+# Default run of the qdlib workflow (`make run`). Every key is validated against
+# config/schema.yaml; keys left out take the schema's defaults. Units are in the key names.
+
+seed: 0                       # base seed of every random step (sampling, SVM, BO)
+
+material:                     # the 2DEG carriers
+  effective_mass: 0.06        # m*/m_e (paper: 0.06)
+  eps_r: 16.0                 # relative permittivity for carrier-carrier Coulomb (paper: 16)
+  carrier: electron           # electron (q = -e) or hole (q = +e); V = q phi
+
+heterostructure:              # layers from the top face of the Poisson box down
+  layers:
+    - {name: vacuum, thickness_nm: 30.0, eps_r: 1.0}    # above the device
+    - {name: gates, thickness_nm: 10.0, eps_r: 10.0}    # metal gates embedded in eps 10
+    - {name: spacer, thickness_nm: 30.0, eps_r: 10.0}   # between gates and 2DEG
+    - {name: well, thickness_nm: 130.0, eps_r: 16.0}    # quantum well / substrate
+  gate_layer: gates           # the layer the gates fill
+  two_deg_depth_nm: 70.0      # 2DEG plane: the spacer/well interface (on a grid node)
+  dz_nm: 2.0                  # vertical spacing; every layer gets whole cells
+
+grid:                         # lateral Poisson grid, shared by all designs
+  spacing_nm: 5.0             # node spacing h (gate edges may fall anywhere in a cell)
+  size_nm: [600.0, 400.0]     # box (Lx, Ly); whole multiples of spacing_nm
+  centre_nm: [0.0, 0.0]       # box centre
+
+poisson:
+  rtol: 1.0e-8                # relative residual every gate's solve must reach
+  max_iter: 200               # CG iteration cap; reaching it stops the run with an error
+  workers: 2                  # gates solved in parallel processes
+
+designs:                      # each name becomes results/{name}/
+  model:                      # the paper's model gates: 2 plunger discs, 3 barrier bars
+    kind: model
+    n_dots: 2
+    pitch_nm: 105.0           # nominal pitch a_nom (10 nm gaps plunger-barrier)
+    plunger_diameter_nm: 70.0
+    barrier_width_nm: 15.0    # along x
+    barrier_length_nm: 120.0  # along y
+  experimental:               # lithography-style image drawn for qdlib (not the paper's micrograph)
+    kind: image
+    image: config/designs/experimental.png
+    legend: config/designs/experimental.yaml

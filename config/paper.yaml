@@ -1,0 +1,34 @@
+# The paper's sizes: the 150 x 150 x 127 node Poisson grid (4 nm laterally, 1 nm vertically;
+# 30 nm vacuum, 10 nm gates, 30 nm spacer, 56 nm substrate) for both designs.
+# Run with: snakemake --cores 2 --configfile config/paper.yaml
+seed: 0
+
+heterostructure:
+  layers:
+    - {name: vacuum, thickness_nm: 30.0, eps_r: 1.0}
+    - {name: gates, thickness_nm: 10.0, eps_r: 10.0}
+    - {name: spacer, thickness_nm: 30.0, eps_r: 10.0}
+    - {name: well, thickness_nm: 56.0, eps_r: 16.0}
+  gate_layer: gates
+  two_deg_depth_nm: 70.0
+  dz_nm: 1.0
+
+grid:
+  spacing_nm: 4.0
+  size_nm: [596.0, 596.0]
+
+poisson:
+  workers: 2
+
+designs:
+  model:
+    kind: model
+    n_dots: 2
+    pitch_nm: 105.0
+    plunger_diameter_nm: 70.0
+    barrier_width_nm: 15.0
+    barrier_length_nm: 120.0
+  experimental:
+    kind: image
+    image: config/designs/experimental.png
+    legend: config/designs/experimental.yaml

@@ -1,0 +1,243 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: qdlib workflow configuration
+description: >
+  Every run of the workflow is driven by a config file validated against this schema.
+  Keys left out take the defaults given here (the paper's values where the paper gives one).
+type: object
+additionalProperties: false
+default: {}
+
+$defs:
+  vector2:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+
+  lateral_grid:
+    type: object
+    additionalProperties: false
+    description: Lateral (x, y) node grid of the Poisson box, centred on centre_nm.
+    properties:
+      spacing_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0
+        description: Node spacing h in x and y (nm). Gate edges need not fall on nodes.
+      size_nm:
+        $ref: "#/$defs/vector2"
+        default: [600.0, 400.0]
+        description: Box size (Lx, Ly) in nm; each must be a whole multiple of spacing_nm.
+      centre_nm:
+        $ref: "#/$defs/vector2"
+        default: [0.0, 0.0]
+        description: Position (x, y) of the box centre in nm.
+
+  model_design:
+    type: object
+    additionalProperties: false
+    required: [kind]
+    properties:
+      kind: {const: model}
+      n_dots:
+        type: integer
+        minimum: 1
+        default: 2
+        description: Number of dots N (N plungers, N + 1 barriers).
+      pitch_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 105.0
+        description: Nominal dot pitch a_nom (nm); plungers at x = (j - (N-1)/2) a_nom.
+      plunger_diameter_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 70.0
+        description: Plunger disc diameter d_p (nm).
+      barrier_width_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 15.0
+        description: Barrier bar width w along x (nm).
+      barrier_length_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 120.0
+        description: Barrier bar length L along y (nm).
+      grid:
+        $ref: "#/$defs/lateral_grid"
+        description: Replaces the top-level grid for this design.
+
+  shape_gate:
+    type: object
+    additionalProperties: false
+    required: [name, role, shape]
+    properties:
+      name: {type: string, pattern: "^[A-Za-z][A-Za-z0-9_]*$", description: Gate name.}
+      role: {enum: [plunger, barrier, accumulation, screening]}
+      shape: {enum: [rectangle, disc, polygon]}
+      x_nm: {$ref: "#/$defs/vector2", description: "rectangle: [x0, x1] (nm)"}
+      y_nm: {$ref: "#/$defs/vector2", description: "rectangle: [y0, y1] (nm)"}
+      centre_nm: {$ref: "#/$defs/vector2", description: "disc: centre (x, y) (nm)"}
+      diameter_nm: {type: number, exclusiveMinimum: 0, description: "disc: diameter (nm)"}
+      vertices_nm:
+        type: array
+        minItems: 3
+        items: {$ref: "#/$defs/vector2"}
+        description: "polygon: vertices [[x, y], ...] (nm)"
+    allOf:
+      - if: {properties: {shape: {const: rectangle}}}
+        then: {required: [x_nm, y_nm]}
+      - if: {properties: {shape: {const: disc}}}
+        then: {required: [centre_nm, diameter_nm]}
+      - if: {properties: {shape: {const: polygon}}}
+        then: {required: [vertices_nm]}
+
+  shapes_design:
+    type: object
+    additionalProperties: false
+    required: [kind, gates]
+    properties:
+      kind: {const: shapes}
+      gates:
+        type: array
+        minItems: 1
+        items: {$ref: "#/$defs/shape_gate"}
+        description: Gates in canonical order.
+      dot_centres_nm:
+        type: array
+        items: {$ref: "#/$defs/vector2"}
+        description: Dot centres (x, y) in nm; default the plunger centroids.
+      grid:
+        $ref: "#/$defs/lateral_grid"
+        description: Replaces the top-level grid for this design.
+
+  image_design:
+    type: object
+    additionalProperties: false
+    required: [kind, image, legend]
+    properties:
+      kind: {const: image}
+      image:
+        type: string
+        description: >
+          Path of the PNG gate image. Relative paths are looked up in the working directory,
+          then in the qdlib project folder (where the shipped designs live).
+      legend:
+        type: string
+        description: Path of the YAML legend of the image (same lookup as image).
+      grid:
+        $ref: "#/$defs/lateral_grid"
+        description: Replaces the top-level grid for this design.
+
+  design:
+    type: object
+    required: [kind]
+    properties:
+      kind:
+        enum: [model, shapes, image]
+        description: model (parametric chain), shapes (listed in nm) or image (PNG + legend).
+    allOf:
+      - if: {properties: {kind: {const: model}}}
+        then: {$ref: "#/$defs/model_design"}
+      - if: {properties: {kind: {const: shapes}}}
+        then: {$ref: "#/$defs/shapes_design"}
+      - if: {properties: {kind: {const: image}}}
+        then: {$ref: "#/$defs/image_design"}
+
+properties:
+  seed:
+    type: integer
+    minimum: 0
+    default: 0
+    description: Base seed of every random step of the workflow.
+
+  material:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      effective_mass:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.06
+        description: Effective mass m*/m_e of the carriers (paper 0.06).
+      eps_r:
+        type: number
+        exclusiveMinimum: 0
+        default: 16.0
+        description: Relative permittivity for the carrier-carrier interaction (paper 16).
+      carrier:
+        enum: [electron, hole]
+        default: electron
+        description: Carrier charge -e (electron) or +e (hole); V = q phi.
+
+  heterostructure:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      layers:
+        type: array
+        minItems: 1
+        description: Layers from the top face of the box down (the paper's stack by default).
+        default:
+          - {name: vacuum, thickness_nm: 30.0, eps_r: 1.0}
+          - {name: gates, thickness_nm: 10.0, eps_r: 10.0}
+          - {name: spacer, thickness_nm: 30.0, eps_r: 10.0}
+          - {name: well, thickness_nm: 130.0, eps_r: 16.0}
+        items:
+          type: object
+          additionalProperties: false
+          required: [name, thickness_nm, eps_r]
+          properties:
+            name: {type: string, description: Layer name (unique).}
+            thickness_nm: {type: number, minimum: 0, description: Thickness (nm).}
+            eps_r: {type: number, exclusiveMinimum: 0, description: Relative permittivity.}
+      gate_layer:
+        type: string
+        default: gates
+        description: Name of the layer the metal gates fill (thickness 0 = a plane of gates).
+      two_deg_depth_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 70.0
+        description: Depth of the 2DEG below the top face (nm); must fall on a grid node.
+      dz_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 2.0
+        description: Target vertical spacing (nm); each layer gets a whole number of cells.
+
+  grid:
+    $ref: "#/$defs/lateral_grid"
+    default: {}
+
+  poisson:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      rtol:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1.0e-3
+        default: 1.0e-8
+        description: Relative residual ||b - A x|| / ||b|| every solve must reach.
+      max_iter:
+        type: integer
+        minimum: 1
+        default: 200
+        description: Iteration cap of the AMG-preconditioned CG; reaching it is an error.
+      workers:
+        type: integer
+        minimum: 1
+        default: 2
+        description: Processes solving gates in parallel (the operator is shared, not copied).
+
+  designs:
+    type: object
+    default: {}
+    description: Gate designs to process, by name (the name is the results/ folder).
+    propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_-]*$"}
+    additionalProperties: {$ref: "#/$defs/design"}

@@ -1,0 +1,32 @@
+# Tiny run for the workflow test (tests/workflow): coarse grids, same pipeline.
+seed: 1
+
+heterostructure:
+  layers:
+    - {name: vacuum, thickness_nm: 30.0, eps_r: 1.0}
+    - {name: gates, thickness_nm: 10.0, eps_r: 10.0}
+    - {name: spacer, thickness_nm: 30.0, eps_r: 10.0}
+    - {name: well, thickness_nm: 60.0, eps_r: 16.0}
+  gate_layer: gates
+  two_deg_depth_nm: 70.0
+  dz_nm: 5.0
+
+grid:
+  spacing_nm: 10.0
+  size_nm: [400.0, 300.0]
+
+poisson:
+  workers: 2
+
+designs:
+  model:
+    kind: model
+    n_dots: 2
+    pitch_nm: 105.0
+    plunger_diameter_nm: 70.0
+    barrier_width_nm: 15.0
+    barrier_length_nm: 120.0
+  experimental:
+    kind: image
+    image: config/designs/experimental.png
+    legend: config/designs/experimental.yaml

@@ -1,0 +1,519 @@
+"""Gate designs: named gate footprints rasterised onto the lateral grid, and dot centres.
+
+Three kinds of design give the same :class:`GateDesign`:
+
+- ``model``: the parametric linear chain of N dots (N plunger discs, N + 1 barrier bars),
+  gates named ``B0 P0 B1 P1 ... P{N-1} B{N}``;
+- ``shapes``: rectangles, discs and polygons listed in nm;
+- ``image``: a lithography image plus a legend, either colour-coded (one colour a gate) or
+  greyscale, thresholded into connected components named by seed points.
+
+Rasterisation. A gate is stored as its *coverage* ``c`` in [0, 1] at every node: the fraction
+of the node's dual cell ``[x - h/2, x + h/2] x [y - h/2, y + h/2]`` (clipped to the box) that
+the gate covers. Coverage keeps the sub-cell position of every edge, which the Poisson solver
+uses (see :mod:`qdlib.poisson`); a plain inside/outside mask of the nodes would move edges by
+up to ``h/2``, an O(h) error of 5-25 % on paper-like grids. Rectangles and pixel images are
+integrated exactly; discs and polygons by ``n_sub x n_sub`` supersampling of each cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from matplotlib.path import Path as PolygonPath
+from scipy import ndimage
+
+ROLES = ("plunger", "barrier", "accumulation", "screening")
+
+
+@dataclass(frozen=True)
+class LateralGrid:
+    """Uniform lateral grid of nodes, spacing ``spacing_nm`` in x and y.
+
+    Attributes
+    ----------
+    x_nm, y_nm
+        Node coordinates (nm), increasing, uniformly spaced.
+    """
+
+    x_nm: np.ndarray
+    y_nm: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name, axis in (("x", self.x_nm), ("y", self.y_nm)):
+            if axis.ndim != 1 or axis.size < 3:
+                raise ValueError(f"lateral grid axis {name} needs at least 3 nodes")
+            steps = np.diff(axis)
+            if not np.allclose(steps, steps[0], rtol=1e-9, atol=0) or steps[0] <= 0:
+                raise ValueError(f"lateral grid axis {name} must be uniform and increasing")
+        if not np.isclose(self.x_nm[1] - self.x_nm[0], self.y_nm[1] - self.y_nm[0], rtol=1e-9):
+            raise ValueError("lateral grid must have the same spacing in x and y")
+
+    @property
+    def spacing_nm(self) -> float:
+        return float(self.x_nm[1] - self.x_nm[0])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(ny, nx)``."""
+        return (self.y_nm.size, self.x_nm.size)
+
+    @classmethod
+    def from_size(
+        cls, spacing_nm: float, size_nm: Sequence[float], centre_nm: Sequence[float] = (0.0, 0.0)
+    ) -> LateralGrid:
+        """Grid of ``size_nm = (Lx, Ly)``, centred; ``L / spacing`` must be whole."""
+        axes = []
+        for name, length, centre in zip("xy", size_nm, centre_nm, strict=True):
+            n_cells = length / spacing_nm
+            if not np.isclose(n_cells, round(n_cells), rtol=0, atol=1e-9) or n_cells < 2:
+                raise ValueError(
+                    f"grid size along {name} ({length} nm) must be a whole number (>= 2) of "
+                    f"spacing_nm = {spacing_nm} nm"
+                )
+            n = round(n_cells)
+            axes.append(centre - length / 2 + spacing_nm * np.arange(n + 1))
+        return cls(x_nm=axes[0], y_nm=axes[1])
+
+    def dual_intervals(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper edges of each node's dual cell along ``axis``, clipped to the box."""
+        nodes = self.x_nm if axis == "x" else self.y_nm
+        h = self.spacing_nm
+        return (np.maximum(nodes - h / 2, nodes[0]), np.minimum(nodes + h / 2, nodes[-1]))
+
+
+@dataclass(frozen=True)
+class GateDesign:
+    """Named gates on a lateral grid.
+
+    Attributes
+    ----------
+    names
+        Gate names, in the design's canonical order.
+    roles
+        One of :data:`ROLES` per gate.
+    coverage
+        ``(n_gates, ny, nx)`` fraction of each node's dual cell covered by each gate.
+    dot_centres_nm
+        ``(n_dots, 2)`` nominal (x, y) dot centres, ordered along x.
+    grid
+        The lateral grid.
+    """
+
+    names: tuple[str, ...]
+    roles: tuple[str, ...]
+    coverage: np.ndarray
+    dot_centres_nm: np.ndarray
+    grid: LateralGrid
+
+    def __post_init__(self) -> None:
+        if len(set(self.names)) != len(self.names):
+            raise ValueError(f"gate names must be unique, got {list(self.names)}")
+        if len(self.roles) != len(self.names):
+            raise ValueError("one role per gate is required")
+        for name, role in zip(self.names, self.roles, strict=True):
+            if role not in ROLES:
+                raise ValueError(f"gate {name!r}: role {role!r} is not one of {ROLES}")
+        if self.coverage.shape != (len(self.names), *self.grid.shape):
+            raise ValueError("coverage must have shape (n_gates, ny, nx)")
+        for name, cov in zip(self.names, self.coverage, strict=True):
+            if cov.max() < 0.5:
+                raise ValueError(
+                    f"gate {name!r} covers no grid node by half or more (it is missing from the "
+                    f"grid or narrower than spacing_nm = {self.grid.spacing_nm} nm): refine "
+                    "the grid or move the gate inside it"
+                )
+        overlap = np.sum(self.coverage, axis=0)
+        if overlap.max() > 1 + 1e-9:
+            j, i = np.unravel_index(np.argmax(overlap), overlap.shape)
+            both = [n for n, c in zip(self.names, self.coverage[:, j, i], strict=True) if c > 0]
+            raise ValueError(
+                f"gates {both} overlap near (x, y) = ({self.grid.x_nm[i]:.1f}, "
+                f"{self.grid.y_nm[j]:.1f}) nm: gates must be separate conductors"
+            )
+
+    def index(self, name: str) -> int:
+        """Position of gate ``name``; a clear error for an unknown name."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no gate named {name!r}; gates are {list(self.names)}") from None
+
+
+# --------------------------------------------------------------------------- coverage
+
+
+def _interval_overlap(lo: np.ndarray, hi: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Overlap lengths of intervals ``[lo_i, hi_i]`` with ``[a_j, b_j]``: shape ``(i, j)``."""
+    return np.clip(
+        np.minimum(hi[:, None], b[None, :]) - np.maximum(lo[:, None], a[None, :]), 0.0, None
+    )
+
+
+def coverage_rectangle(
+    grid: LateralGrid, x_nm: Sequence[float], y_nm: Sequence[float]
+) -> np.ndarray:
+    """Exact coverage of the axis-aligned rectangle ``x_nm[0] < x < x_nm[1]``, same for y."""
+    (x0, x1), (y0, y1) = sorted(x_nm), sorted(y_nm)
+    fx = _axis_fraction(grid, "x", np.array([x0]), np.array([x1]))[:, 0]
+    fy = _axis_fraction(grid, "y", np.array([y0]), np.array([y1]))[:, 0]
+    return fy[:, None] * fx[None, :]
+
+
+def _axis_fraction(grid: LateralGrid, axis: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    lo, hi = grid.dual_intervals(axis)
+    return _interval_overlap(lo, hi, a, b) / (hi - lo)[:, None]
+
+
+def coverage_region(
+    grid: LateralGrid, inside: Callable[[np.ndarray, np.ndarray], np.ndarray], *, n_sub: int = 8
+) -> np.ndarray:
+    """Coverage of the region ``inside(x, y)`` by ``n_sub x n_sub`` midpoint supersampling."""
+    frac = (np.arange(n_sub) + 0.5) / n_sub
+    sub = []
+    for axis in "xy":
+        lo, hi = grid.dual_intervals(axis)
+        sub.append(lo[:, None] + (hi - lo)[:, None] * frac[None, :])
+    xs, ys = sub  # (nx, n_sub), (ny, n_sub)
+    X = np.broadcast_to(xs[None, None, :, :], (ys.shape[0], n_sub, *xs.shape))
+    Y = np.broadcast_to(ys[:, :, None, None], X.shape)
+    return inside(X, Y).mean(axis=(1, 3))
+
+
+def coverage_disc(
+    grid: LateralGrid, centre_nm: Sequence[float], diameter_nm: float, *, n_sub: int = 8
+) -> np.ndarray:
+    """Coverage of a disc (supersampled)."""
+    cx, cy = centre_nm
+    r2 = (diameter_nm / 2) ** 2
+    return coverage_region(grid, lambda x, y: (x - cx) ** 2 + (y - cy) ** 2 < r2, n_sub=n_sub)
+
+
+def coverage_polygon(
+    grid: LateralGrid, vertices_nm: Sequence[Sequence[float]], *, n_sub: int = 8
+) -> np.ndarray:
+    """Coverage of a simple polygon with vertices ``(x, y)`` in nm (supersampled)."""
+    verts = np.asarray(vertices_nm, dtype=float)
+    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
+        raise ValueError("a polygon needs at least 3 vertices given as [x, y] pairs")
+    path = PolygonPath(verts)
+
+    def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        pts = np.column_stack([x.ravel(), y.ravel()])
+        return path.contains_points(pts).reshape(x.shape)
+
+    return coverage_region(grid, inside, n_sub=n_sub)
+
+
+def coverage_pixels(
+    grid: LateralGrid, mask: np.ndarray, *, pixel_nm: float, centre_nm: Sequence[float] = (0.0, 0.0)
+) -> np.ndarray:
+    """Exact coverage of a pixel mask (row 0 at the top, i.e. at the largest y).
+
+    The image is ``cols x pixel_nm`` wide and ``rows x pixel_nm`` tall, centred on
+    ``centre_nm``; each grid cell's coverage is the area-weighted mean of the pixels it
+    overlaps, ``C = W_y M W_x^T``.
+    """
+    rows, cols = mask.shape
+    x_left = centre_nm[0] - cols * pixel_nm / 2
+    y_top = centre_nm[1] + rows * pixel_nm / 2
+    col_edges = x_left + pixel_nm * np.arange(cols + 1)
+    row_edges = y_top - pixel_nm * np.arange(rows + 1)
+    Wx = _axis_fraction(grid, "x", col_edges[:-1], col_edges[1:])
+    Wy = _axis_fraction(grid, "y", row_edges[1:], row_edges[:-1])
+    return Wy @ mask.astype(float) @ Wx.T
+
+
+# --------------------------------------------------------------------------- model design
+
+
+def model_gate_names(n_dots: int) -> tuple[str, ...]:
+    """``("B0", "P0", "B1", ..., "P{N-1}", "B{N}")``."""
+    names: list[str] = []
+    for k in range(n_dots):
+        names += [f"B{k}", f"P{k}"]
+    return (*names, f"B{n_dots}")
+
+
+def model_design(
+    grid: LateralGrid,
+    *,
+    n_dots: int = 2,
+    pitch_nm: float = 105.0,
+    plunger_diameter_nm: float = 70.0,
+    barrier_width_nm: float = 15.0,
+    barrier_length_nm: float = 120.0,
+    n_sub: int = 8,
+) -> GateDesign:
+    """Parametric linear chain: plunger discs at ``x_j = (j - (N-1)/2) a`` on ``y = 0`` and
+    barrier bars (``barrier_width_nm`` along x, ``barrier_length_nm`` along y) midway between
+    and outside them, at ``x = (k - N/2) a``."""
+    if n_dots < 1:
+        raise ValueError(f"n_dots must be >= 1, got {n_dots}")
+    gap = pitch_nm / 2 - plunger_diameter_nm / 2 - barrier_width_nm / 2
+    if gap <= 0:
+        raise ValueError(
+            f"pitch_nm = {pitch_nm} leaves no gap between a plunger of diameter "
+            f"{plunger_diameter_nm} nm and a barrier of width {barrier_width_nm} nm"
+        )
+    dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
+    bars_x = (np.arange(n_dots + 1) - n_dots / 2) * pitch_nm
+    half_w, half_l = barrier_width_nm / 2, barrier_length_nm / 2
+    cov, roles = [], []
+    for k in range(n_dots + 1):
+        cov.append(
+            coverage_rectangle(grid, (bars_x[k] - half_w, bars_x[k] + half_w), (-half_l, half_l))
+        )
+        roles.append("barrier")
+        if k < n_dots:
+            cov.append(coverage_disc(grid, (dots_x[k], 0.0), plunger_diameter_nm, n_sub=n_sub))
+            roles.append("plunger")
+    centres = np.column_stack([dots_x, np.zeros(n_dots)])
+    return GateDesign(
+        names=model_gate_names(n_dots),
+        roles=tuple(roles),
+        coverage=np.asarray(cov),
+        dot_centres_nm=centres,
+        grid=grid,
+    )
+
+
+# --------------------------------------------------------------------------- shapes design
+
+
+def shapes_design(
+    grid: LateralGrid,
+    gates: Sequence[dict[str, Any]],
+    *,
+    dot_centres_nm: Sequence[Sequence[float]] | None = None,
+    n_sub: int = 8,
+) -> GateDesign:
+    """Gates listed as shapes (nm).
+
+    Each entry has ``name``, ``role`` and ``shape``: ``rectangle`` with ``x_nm: [x0, x1]``
+    and ``y_nm: [y0, y1]``; ``disc`` with ``centre_nm`` and ``diameter_nm``; or ``polygon``
+    with ``vertices_nm: [[x, y], ...]``. Dot centres default to the plunger centroids.
+    """
+    if not gates:
+        raise ValueError("a shapes design needs at least one gate")
+    cov = []
+    for gate in gates:
+        shape = gate.get("shape")
+        if shape == "rectangle":
+            cov.append(coverage_rectangle(grid, gate["x_nm"], gate["y_nm"]))
+        elif shape == "disc":
+            cov.append(coverage_disc(grid, gate["centre_nm"], gate["diameter_nm"], n_sub=n_sub))
+        elif shape == "polygon":
+            cov.append(coverage_polygon(grid, gate["vertices_nm"], n_sub=n_sub))
+        else:
+            raise ValueError(
+                f"gate {gate.get('name')!r}: shape {shape!r} is not rectangle, disc or polygon"
+            )
+    coverage = np.asarray(cov)
+    names = tuple(str(g["name"]) for g in gates)
+    roles = tuple(str(g["role"]) for g in gates)
+    centres = _dot_centres(grid, coverage, roles, dot_centres_nm)
+    return GateDesign(
+        names=names, roles=roles, coverage=coverage, dot_centres_nm=centres, grid=grid
+    )
+
+
+def _dot_centres(
+    grid: LateralGrid,
+    coverage: np.ndarray,
+    roles: Sequence[str],
+    given: Sequence[Sequence[float]] | None,
+) -> np.ndarray:
+    if given is not None:
+        centres = np.asarray(given, dtype=float).reshape(-1, 2)
+    else:
+        X, Y = np.meshgrid(grid.x_nm, grid.y_nm)
+        centres = np.array(
+            [
+                [np.sum(c * X) / np.sum(c), np.sum(c * Y) / np.sum(c)]
+                for c, role in zip(coverage, roles, strict=True)
+                if role == "plunger"
+            ]
+        ).reshape(-1, 2)
+    return centres[np.argsort(centres[:, 0], kind="stable")]
+
+
+# --------------------------------------------------------------------------- image design
+
+
+def _parse_colour(value: Any, where: str) -> np.ndarray:
+    if isinstance(value, str) and value.startswith("#") and len(value) == 7:
+        try:
+            return np.array([int(value[i : i + 2], 16) for i in (1, 3, 5)])
+        except ValueError:
+            pass
+    elif isinstance(value, list | tuple) and len(value) == 3:
+        rgb = np.asarray(value)
+        if np.all((rgb >= 0) & (rgb <= 255)) and np.all(rgb == np.round(rgb)):
+            return rgb.astype(int)
+    raise ValueError(f"{where}: colour {value!r} is not '#rrggbb' or [r, g, b] with 0..255")
+
+
+def image_gate_masks(image: np.ndarray, legend: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Split a gate image into one boolean pixel mask per legend gate.
+
+    ``legend["mode"]`` is ``"colour"`` (each gate has ``colour``; every pixel must be the
+    ``background`` colour or a gate colour, within ``colour_tolerance``) or ``"threshold"``
+    (pixels with grey level >= ``threshold`` are metal; each gate names a ``seed_px``
+    ``[row, col]`` inside its connected component, and every component must be named).
+
+    Raises
+    ------
+    ValueError
+        Unknown colours, gates with no pixels, touching gates, unnamed metal.
+    """
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError("gate image must be an RGB array of shape (rows, cols, 3)")
+    gates = legend.get("gates") or {}
+    if not gates:
+        raise ValueError("image legend lists no gates")
+    mode = legend.get("mode", "colour")
+    if mode == "colour":
+        masks = _colour_masks(image, legend, gates)
+    elif mode == "threshold":
+        masks = _threshold_masks(image, legend, gates)
+    else:
+        raise ValueError(f"image legend mode {mode!r} is not 'colour' or 'threshold'")
+    for name, mask in masks.items():
+        if not mask.any():
+            raise ValueError(f"gate {name!r} of the legend has no pixels in the image")
+    _check_not_touching(masks)
+    return masks
+
+
+def _colour_masks(image: np.ndarray, legend: dict, gates: dict) -> dict[str, np.ndarray]:
+    tol = int(legend.get("colour_tolerance", 0))
+    img = image.astype(int)
+
+    def near(rgb: np.ndarray) -> np.ndarray:
+        return np.max(np.abs(img - rgb[None, None, :]), axis=2) <= tol
+
+    claimed = near(_parse_colour(legend.get("background", "#000000"), "legend background"))
+    masks = {}
+    for name, spec in gates.items():
+        mask = near(_parse_colour(spec.get("colour"), f"legend gate {name!r}"))
+        if (mask & claimed).any():
+            raise ValueError(
+                f"legend gate {name!r}: its colour is within colour_tolerance = {tol} of the "
+                "background or of another gate's colour"
+            )
+        claimed |= mask
+        masks[name] = mask
+    if not claimed.all():
+        rows, cols = np.nonzero(~claimed)
+        colours, counts = np.unique(image[rows, cols], axis=0, return_counts=True)
+        worst = np.argsort(counts)[::-1][:5]
+        listed = ", ".join(
+            f"#{r:02x}{g:02x}{b:02x} ({n} px)"
+            for (r, g, b), n in zip(colours[worst], counts[worst], strict=True)
+        )
+        raise ValueError(
+            f"gate image has {rows.size} pixels of colours not in the legend, first at "
+            f"row {rows[0]}, col {cols[0]}: {listed}. Add them to the legend, repaint them "
+            "as background, or raise colour_tolerance"
+        )
+    return masks
+
+
+def _threshold_masks(image: np.ndarray, legend: dict, gates: dict) -> dict[str, np.ndarray]:
+    grey = image.astype(float) @ np.array([0.299, 0.587, 0.114])
+    metal = grey >= float(legend.get("threshold", 128))
+    labels, n_components = ndimage.label(metal)
+    masks, owner = {}, {}
+    for name, spec in gates.items():
+        seed = spec.get("seed_px")
+        if not (isinstance(seed, list | tuple) and len(seed) == 2):
+            raise ValueError(f"legend gate {name!r} needs seed_px: [row, col]")
+        r, c = (int(v) for v in seed)
+        if not (0 <= r < metal.shape[0] and 0 <= c < metal.shape[1]):
+            raise ValueError(
+                f"legend gate {name!r}: seed_px {seed} lies outside the image "
+                f"of {metal.shape[0]} x {metal.shape[1]} pixels"
+            )
+        label = labels[r, c]
+        if label == 0:
+            raise ValueError(f"legend gate {name!r}: seed_px {seed} is on background, not metal")
+        if label in owner:
+            raise ValueError(
+                f"gates {owner[label]!r} and {name!r} are one connected metal region: they "
+                "touch in the image (separate them, or give one seed)"
+            )
+        owner[label] = name
+        masks[name] = labels == label
+    unnamed = sorted(set(range(1, n_components + 1)) - set(owner))
+    if unnamed:
+        r, c = np.argwhere(labels == unnamed[0])[0]
+        raise ValueError(
+            f"{len(unnamed)} metal region(s) of the image have no seed in the legend, the "
+            f"first containing pixel row {r}, col {c}: add a gate for it or erase it"
+        )
+    return masks
+
+
+def _check_not_touching(masks: dict[str, np.ndarray]) -> None:
+    names = list(masks)
+    grown = {n: ndimage.binary_dilation(m) for n, m in masks.items()}
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            if (grown[a] & masks[b]).any():
+                r, c = np.argwhere(grown[a] & masks[b])[0]
+                raise ValueError(
+                    f"gates {a!r} and {b!r} touch in the image near pixel row {r}, col {c}: "
+                    "gates must be separated by at least one background pixel"
+                )
+
+
+def image_design(grid: LateralGrid, image: np.ndarray, legend: dict[str, Any]) -> GateDesign:
+    """Gate design from a lithography image (RGB array) and its legend.
+
+    The legend gives ``pixel_size_nm``, the image ``centre_nm`` (default ``[0, 0]``), the
+    mode and the gates with their ``role``; optional ``dot_centres_nm`` (else the plunger
+    centroids). The image must cover the whole grid.
+    """
+    pixel_nm = float(legend.get("pixel_size_nm", 0))
+    if not pixel_nm > 0:
+        raise ValueError("image legend needs pixel_size_nm > 0")
+    centre = [float(v) for v in legend.get("centre_nm", (0.0, 0.0))]
+    rows, cols = image.shape[:2]
+    half_w, half_h = cols * pixel_nm / 2, rows * pixel_nm / 2
+    img_x = (centre[0] - half_w, centre[0] + half_w)
+    img_y = (centre[1] - half_h, centre[1] + half_h)
+    grid_x = (grid.x_nm[0], grid.x_nm[-1])
+    grid_y = (grid.y_nm[0], grid.y_nm[-1])
+    tol = 1e-9 * max(half_w, half_h)
+    if (
+        grid_x[0] < img_x[0] - tol
+        or grid_x[1] > img_x[1] + tol
+        or grid_y[0] < img_y[0] - tol
+        or grid_y[1] > img_y[1] + tol
+    ):
+        raise ValueError(
+            f"gate image ({cols} x {rows} px at {pixel_nm} nm) covers x in "
+            f"[{img_x[0]:.1f}, {img_x[1]:.1f}] and y in [{img_y[0]:.1f}, {img_y[1]:.1f}] nm, "
+            f"but the grid spans x in [{grid_x[0]:.1f}, {grid_x[1]:.1f}] and y in "
+            f"[{grid_y[0]:.1f}, {grid_y[1]:.1f}] nm: enlarge the image, change "
+            "pixel_size_nm, or shrink grid.size_nm"
+        )
+    masks = image_gate_masks(image, legend)
+    names = tuple(masks)
+    roles = []
+    for name in names:
+        role = legend["gates"][name].get("role")
+        if role not in ROLES:
+            raise ValueError(f"legend gate {name!r}: role {role!r} is not one of {ROLES}")
+        roles.append(role)
+    coverage = np.asarray(
+        [coverage_pixels(grid, masks[n], pixel_nm=pixel_nm, centre_nm=centre) for n in names]
+    )
+    centres = _dot_centres(grid, coverage, roles, legend.get("dot_centres_nm"))
+    return GateDesign(
+        names=names, roles=tuple(roles), coverage=coverage, dot_centres_nm=centres, grid=grid
+    )

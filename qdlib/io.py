@@ -1,0 +1,141 @@
+"""All file I/O of qdlib: NetCDF datasets, YAML files and gate-layout images.
+
+Physics modules never touch files; rule scripts and the CLI call these functions.
+
+NetCDF contract: every data variable and coordinate carries ``units`` and ``long_name``
+attributes (checked on save), provenance is a JSON string attribute, and writes are atomic
+(a temporary file in the same folder, then ``os.replace``), so an interrupted job never
+leaves a half-written cache behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+import yaml
+
+from qdlib import __version__
+
+ENGINE = "netcdf4"
+REQUIRED_ATTRS = ("units", "long_name")
+
+
+class DatasetContractError(ValueError):
+    """A dataset lacks the attributes every qdlib NetCDF file must carry."""
+
+
+def missing_attributes(ds: xr.Dataset) -> list[str]:
+    """Names of variables or coordinates of ``ds`` lacking ``units`` or ``long_name``."""
+    bad = []
+    for name, var in {**ds.coords, **ds.data_vars}.items():
+        if any(key not in var.attrs for key in REQUIRED_ATTRS):
+            bad.append(str(name))
+    return sorted(bad)
+
+
+def provenance(**items: Any) -> str:
+    """JSON provenance string: the qdlib version plus the given items (config slices, seeds)."""
+    return json.dumps({"qdlib_version": __version__, **items}, sort_keys=True, default=_jsonable)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"cannot store {type(obj).__name__} in provenance")
+
+
+def save(ds: xr.Dataset, path: str | os.PathLike, *, provenance_json: str | None = None) -> Path:
+    """Write ``ds`` to NetCDF atomically.
+
+    Parameters
+    ----------
+    ds
+        Dataset whose every variable and coordinate has ``units`` and ``long_name``.
+    path
+        Destination; parent folders are created.
+    provenance_json
+        Stored as the global attribute ``provenance`` (see :func:`provenance`). When omitted
+        the dataset's own ``provenance`` attribute, if any, is kept.
+
+    Raises
+    ------
+    DatasetContractError
+        If a variable or coordinate lacks ``units`` or ``long_name``.
+    """
+    bad = missing_attributes(ds)
+    if bad:
+        raise DatasetContractError(
+            f"cannot save {path}: variables/coordinates without 'units' and 'long_name': {bad}"
+        )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = ds.copy()
+    if provenance_json is not None:
+        out.attrs["provenance"] = provenance_json
+    out.attrs.setdefault("qdlib_version", __version__)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        out.to_netcdf(tmp, engine=ENGINE)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load(path: str | os.PathLike) -> xr.Dataset:
+    """Read a NetCDF file written by :func:`save` fully into memory (the file is closed)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such dataset: {path}")
+    return xr.load_dataset(path, engine=ENGINE)
+
+
+def read_yaml(path: str | os.PathLike) -> Any:
+    """Parse a YAML file, with the file named in any error."""
+    path = Path(path)
+    try:
+        with path.open() as fh:
+            return yaml.safe_load(fh)
+    except OSError as err:
+        raise FileNotFoundError(f"cannot read YAML file {path}: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path} is not valid YAML: {err}") from err
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """Read a gate-layout image as an ``(rows, cols, 3)`` uint8 RGB array.
+
+    Greyscale and palette images are converted to RGB; an alpha channel is dropped after
+    checking that the image is fully opaque (transparent pixels have no defined colour).
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    try:
+        with Image.open(path) as img:
+            img.load()
+            if img.mode in ("RGBA", "LA", "PA") or "transparency" in img.info:
+                rgba = np.asarray(img.convert("RGBA"))
+                if (rgba[..., 3] < 255).any():
+                    raise ValueError(
+                        f"gate image {path} has transparent pixels; flatten it onto the "
+                        "background colour first"
+                    )
+            rgb = np.asarray(img.convert("RGB"))
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"gate image not found: {path}") from err
+    except (UnidentifiedImageError, OSError) as err:
+        raise ValueError(f"cannot read gate image {path}: not a readable image ({err})") from err
+    return np.ascontiguousarray(rgb, dtype=np.uint8)

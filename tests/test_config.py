@@ -1,0 +1,54 @@
+"""Config validation: shipped configs are valid; bad ones name the key."""
+
+import copy
+import re
+
+import pytest
+
+from qdlib.config import PROJECT_ROOT, ConfigError, load, resolve_path, validate
+
+
+@pytest.mark.parametrize("name", ["config.yaml", "test.yaml", "paper.yaml"])
+def test_shipped_configs_are_valid(name):
+    cfg = load(PROJECT_ROOT / "config" / name)
+    assert {"model", "experimental"} <= set(cfg["designs"])
+
+
+def test_defaults_are_filled_and_not_shared():
+    a, b = validate({}), validate({})
+    assert a["material"] == {"effective_mass": 0.06, "eps_r": 16.0, "carrier": "electron"}
+    assert a["heterostructure"]["two_deg_depth_nm"] == 70.0
+    a["heterostructure"]["layers"][0]["eps_r"] = 99.0
+    assert b["heterostructure"]["layers"][0]["eps_r"] == 1.0
+    model = validate({"designs": {"m": {"kind": "model"}}})["designs"]["m"]
+    assert model["pitch_nm"] == 105.0 and "grid" not in model
+
+
+@pytest.mark.parametrize(
+    ("config", "key"),
+    [
+        ({"grid": {"spacing_nm": "5"}}, "grid.spacing_nm"),
+        ({"grid": {"spacing_nm": -5}}, "grid.spacing_nm"),
+        ({"designs": {"m": {"kind": "model", "pitch_nm": 0}}}, "designs.m.pitch_nm"),
+        ({"designs": {"m": {"kind": "model", "pich_nm": 100}}}, "designs.m"),
+        ({"designs": {"m": {"kind": "sketch"}}}, "designs.m.kind"),
+        ({"designs": {"e": {"kind": "image", "image": "a.png"}}}, "designs.e"),
+        ({"material": {"carrier": "positron"}}, "material.carrier"),
+        ({"poison": {}}, "<top level>"),
+        (
+            {"heterostructure": {"layers": [{"name": "a", "thickness_nm": 1}]}},
+            "heterostructure.layers.0",
+        ),
+    ],
+)
+def test_bad_configs_name_the_key(config, key):
+    with pytest.raises(ConfigError, match=re.escape(f"config error at '{key}'")):
+        validate(copy.deepcopy(config))
+
+
+def test_resolve_path_prefers_workdir_then_project(tmp_path):
+    assert resolve_path("config/designs/experimental.png", workdir=tmp_path).is_file()
+    (tmp_path / "mine.png").write_bytes(b"x")
+    assert resolve_path("mine.png", workdir=tmp_path) == (tmp_path / "mine.png").resolve()
+    with pytest.raises(FileNotFoundError, match=r"'nope\.png'"):
+        resolve_path("nope.png", workdir=tmp_path)

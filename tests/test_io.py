@@ -1,0 +1,61 @@
+"""NetCDF contract: atomic writes, units and long_name everywhere, provenance."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from qdlib import io
+
+
+def _ds() -> xr.Dataset:
+    return xr.Dataset(
+        {"V": (("x",), np.arange(3.0), {"units": "meV", "long_name": "potential"})},
+        coords={"x": ("x", [0.0, 5.0, 10.0], {"units": "nm", "long_name": "position"})},
+    )
+
+
+def test_round_trip_with_provenance(tmp_path):
+    path = io.save(_ds(), tmp_path / "sub" / "a.nc", provenance_json=io.provenance(seed=3))
+    back = io.load(path)
+    xr.testing.assert_identical(back["V"], _ds()["V"])
+    meta = json.loads(back.attrs["provenance"])
+    assert meta["seed"] == 3 and "qdlib_version" in meta
+    assert list(path.parent.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_missing_attributes_are_refused(tmp_path):
+    ds = _ds()
+    ds["W"] = ("x", np.ones(3))
+    with pytest.raises(io.DatasetContractError, match=r"\['W'\]"):
+        io.save(ds, tmp_path / "a.nc")
+    assert not any(tmp_path.iterdir())
+
+
+def test_failed_write_keeps_the_previous_file(tmp_path, monkeypatch):
+    path = io.save(_ds(), tmp_path / "a.nc")
+    before = path.read_bytes()
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt  # an interrupted job
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", boom)
+    with pytest.raises(KeyboardInterrupt):
+        io.save(_ds() * 2, path)
+    assert path.read_bytes() == before
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_load_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such dataset"):
+        io.load(tmp_path / "nope.nc")
+
+
+def test_read_yaml_errors(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("a: [1, 2\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        io.read_yaml(bad)
+    with pytest.raises(FileNotFoundError):
+        io.read_yaml(tmp_path / "missing.yaml")

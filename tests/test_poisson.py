@@ -1,0 +1,209 @@
+"""Poisson solver against analytic references, conservation of structure and its own baseline."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from qdlib.gates import LateralGrid, model_design, shapes_design
+from qdlib.heterostructure import Heterostructure, Layer
+from qdlib.poisson import PoissonConvergenceError, PoissonProblem, unit_potentials
+from qdlib.potential import potential_energy_meV
+
+# ---------------------------------------------------------------- Davies-Larkin-Sukhorukov
+
+DEPTH = 50.0  # nm, depth d of the 2DEG below the pinned surface
+
+
+def _g(u, v, d):
+    return np.arctan2(u * v, d * np.sqrt(u**2 + v**2 + d**2)) / (2 * np.pi)
+
+
+def dls_rectangle(x, y, d, left=-30.0, right=30.0, bottom=-30.0, top=30.0):
+    """Potential per volt at depth d below a rectangular gate in a pinned surface (JAP 77, 4504)."""
+    return (
+        _g(x - left, y - bottom, d)
+        + _g(x - left, top - y, d)
+        + _g(right - x, y - bottom, d)
+        + _g(right - x, top - y, d)
+    )
+
+
+def test_dls_reference_values():
+    # The reference function itself, against the values quoted in DESIGN.md section 4.
+    assert_allclose(dls_rectangle(0.0, 0.0, DEPTH), 0.1705497446, rtol=1e-9)
+    assert_allclose(dls_rectangle(30.0, 0.0, DEPTH), 0.1293408555, rtol=1e-9)
+    assert_allclose(dls_rectangle(60.0, 0.0, DEPTH), 0.0632121204, rtol=1e-9)
+
+
+def _dls_solve(h: float) -> tuple[np.ndarray, np.ndarray]:
+    """One quadrant (the Neumann walls at x = 0 and y = 0 are the mirror planes) of a
+    60 x 60 nm gate in a pinned, homogeneous surface; side walls 4 d, depth 5 d."""
+    side = 200.0
+    axis = np.arange(0.0, side + h / 2, h)
+    grid = LateralGrid(axis, axis.copy())
+    design = shapes_design(
+        grid,
+        [dict(name="G", role="plunger", shape="rectangle", x_nm=[-30.0, 30.0], y_nm=[-30.0, 30.0])],
+        dot_centres_nm=[[0.0, 0.0]],
+    )
+    stack = Heterostructure(
+        (Layer("surface", 0.0, 1.0), Layer("bulk", 250.0, 1.0)), "surface", DEPTH
+    ).grid(h)
+    phi = PoissonProblem(design, stack).solve(np.array([1.0])).phi[stack.k_2deg]
+    probe = [int(np.argmin(np.abs(axis - v))) for v in (0.0, 30.0, 60.0)]
+    return phi[0, probe], dls_rectangle(axis[probe], 0.0, DEPTH)
+
+
+def test_dls_accuracy_and_second_order_convergence():
+    coarse, _ = _dls_solve(10.0)
+    mid, _ = _dls_solve(5.0)
+    fine, exact = _dls_solve(2.5)
+    peak = exact[0]
+    # Within 1 % of peak on the finest grid (the finite box costs ~0.5 %).
+    assert np.max(np.abs(fine - exact)) < 0.01 * peak
+    # O(h^2): successive differences shrink by ~4 (the box error cancels in them).
+    ratio = (coarse - mid) / (mid - fine)
+    assert np.all(ratio > 3.0) and np.all(ratio < 5.5), ratio
+
+
+# ---------------------------------------------------------------- gates inside the volume
+
+
+def _buried_gate_phi(h: float) -> np.ndarray:
+    """Potential at the 2DEG below a thick gate whose edges fall at arbitrary sub-cell
+    positions (33.3 and 21.7 nm are on no grid), in the paper's kind of stack."""
+    axis = np.arange(0.0, 160.0 + h / 2, h)
+    grid = LateralGrid(axis, axis.copy())
+    design = shapes_design(
+        grid,
+        [dict(name="G", role="plunger", shape="rectangle", x_nm=[-33.3, 33.3], y_nm=[-21.7, 21.7])],
+        dot_centres_nm=[[0.0, 0.0]],
+    )
+    stack = Heterostructure(
+        (
+            Layer("vac", 16, 1.0),
+            Layer("gates", 8, 10.0),
+            Layer("spacer", 32, 10.0),
+            Layer("well", 64, 16.0),
+        ),
+        "gates",
+        56.0,
+    ).grid(h / 2)
+    phi = PoissonProblem(design, stack).solve(np.array([1.0])).phi[stack.k_2deg]
+    return phi[0, [int(np.argmin(np.abs(axis - v))) for v in (0.0, 32.0, 48.0, 80.0)]]
+
+
+def test_buried_gate_edges_converge_at_second_order():
+    # With a plain node mask the edges snap by up to h/2 and the differences change sign
+    # (O(h)); the cut-link treatment converges monotonically at about second order.
+    v8, v4, v2 = (_buried_gate_phi(h) for h in (8.0, 4.0, 2.0))
+    ratio = (v8 - v4) / (v4 - v2)
+    assert np.all(ratio > 3.0), ratio
+
+
+# ---------------------------------------------------------------- model design fixtures
+
+
+@pytest.fixture(scope="module")
+def model_problem() -> PoissonProblem:
+    grid = LateralGrid.from_size(10.0, (400.0, 300.0))
+    design = model_design(grid)
+    stack = Heterostructure(
+        (
+            Layer("vacuum", 30, 1.0),
+            Layer("gates", 10, 10.0),
+            Layer("spacer", 30, 10.0),
+            Layer("well", 60, 16.0),
+        ),
+        "gates",
+        70.0,
+    ).grid(5.0)
+    return PoissonProblem(design, stack)
+
+
+@pytest.fixture(scope="module")
+def model_unit(model_problem):
+    return unit_potentials(model_problem, rtol=1e-10)
+
+
+def test_superposition_equals_direct_solve(model_problem, model_unit):
+    Z = np.array([-1.3, 0.7, 0.25, 1.1, -2.0])
+    direct = model_problem.solve(Z, rtol=1e-10).phi[model_problem.stack.k_2deg]
+    superposed = np.tensordot(Z, model_unit.phi.values, axes=1) + model_unit.phi0.values
+    assert_allclose(superposed, direct, atol=1e-8 * np.abs(direct).max())
+
+
+def test_potential_energy_is_affine_in_voltages(model_unit):
+    Z1 = np.array([0.3, 1.2, -0.4, 0.9, -1.0])
+    Z2 = np.array([-0.8, 0.1, 0.6, -0.2, 0.5])
+    V = lambda Z: potential_energy_meV(model_unit, Z).values  # noqa: E731
+    assert_allclose(V(Z1 + Z2), V(Z1) + V(Z2) - V(np.zeros(5)), atol=1e-9)
+
+
+def test_unit_potentials_are_bounded_by_the_maximum_principle(model_unit):
+    # A harmonic function with boundary values in [0, 1] stays in [0, 1]; the sum over gates
+    # is the field of all gates at 1 V, at most 1 everywhere.
+    phi = model_unit.phi.values
+    assert phi.min() > -1e-10 and phi.max() < 1.0
+    assert np.all(phi.sum(axis=0) < 1.0)
+
+
+def test_mirror_symmetric_design_gives_mirrored_potentials(model_unit):
+    phi = model_unit.phi
+    flip = lambda a: a.values[:, ::-1]  # noqa: E731 -- x -> -x on a grid symmetric about 0
+    assert_allclose(flip(phi.sel(gate="B2")), phi.sel(gate="B0").values, atol=1e-9)
+    assert_allclose(flip(phi.sel(gate="P1")), phi.sel(gate="P0").values, atol=1e-9)
+    assert_allclose(flip(phi.sel(gate="B1")), phi.sel(gate="B1").values, atol=1e-9)
+    # and y -> -y for every gate
+    assert_allclose(phi.values[:, ::-1, :], phi.values, atol=1e-9)
+
+
+def test_own_plunger_dominates_its_dot(model_unit):
+    phi = model_unit.phi
+    at_dot = phi.sel(x=-50.0, y=0.0, method="nearest")
+    assert at_dot.sel(gate="P0") > 3 * at_dot.sel(gate="P1")
+    assert at_dot.sel(gate="P0") > at_dot.sel(gate="B1")
+
+
+def test_parallel_workers_give_identical_fields(model_problem, model_unit):
+    parallel = unit_potentials(model_problem, rtol=1e-10, workers=2)
+    assert_allclose(parallel.phi.values, model_unit.phi.values, rtol=0, atol=0)
+
+
+def test_sor_agrees_with_amg(model_problem):
+    Z = np.array([0.0, 1.0, 0.5, 0.0, 0.0])
+    amg = model_problem.solve(Z, rtol=1e-9)
+    sor = model_problem.solve(Z, method="sor", rtol=1e-9)
+    assert sor.n_iter > 5 * amg.n_iter
+    # Both at relative residual 1e-9; the fields agree to a few times that, relative to 1 V.
+    assert_allclose(sor.phi, amg.phi, atol=1e-6)
+
+
+def test_non_convergence_raises_with_the_residual(model_problem):
+    with pytest.raises(PoissonConvergenceError, match="did not converge: relative residual"):
+        model_problem.solve(np.eye(5)[1], rtol=1e-12, max_iter=1)
+    with pytest.raises(PoissonConvergenceError):
+        model_problem.solve(np.eye(5)[1], method="sor", rtol=1e-10, max_iter=3, omega=1.5)
+
+
+def test_convergence_error_survives_pickling():
+    err = PoissonConvergenceError("amg", 1e-3, 1e-8, 7)
+    back = pickle.loads(pickle.dumps(err))
+    assert str(back) == str(err) and back.residual == 1e-3 and back.n_iter == 7
+
+
+def test_wrong_number_of_voltages_raises(model_problem):
+    with pytest.raises(ValueError, match="expected 5 voltages"):
+        model_problem.solve(np.ones(3))
+
+
+def test_unit_potential_dataset_contract(model_unit):
+    assert model_unit.phi.dims == ("gate", "y", "x")
+    assert list(model_unit.gate.values) == ["B0", "P0", "B1", "P1", "B2"]
+    for name in [*model_unit.coords, *model_unit.data_vars]:
+        assert {"units", "long_name"} <= set(model_unit[name].attrs), name
+    assert np.all(model_unit.residual.values <= 1e-10)

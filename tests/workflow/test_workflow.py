@@ -1,0 +1,67 @@
+"""End to end: the Snakemake workflow on config/test.yaml, in a subprocess, in a temp folder."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from qdlib import io
+from qdlib.config import PROJECT_ROOT
+
+pytestmark = pytest.mark.workflow
+
+
+def snakemake(workdir: Path, configfile: Path, *targets: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(PROJECT_ROOT / "Snakefile"),
+           "--directory", str(workdir), "--configfile", str(configfile), "--cores", "2",
+           *targets]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    work = tmp_path_factory.mktemp("workflow")
+    run = snakemake(work, PROJECT_ROOT / "config" / "test.yaml")
+    assert run.returncode == 0, run.stderr[-5000:]
+    return work
+
+
+@pytest.mark.parametrize("design", ["model", "experimental"])
+def test_design_and_unit_potentials(workdir, design):
+    ds = io.load(workdir / "results" / design / "design.nc")
+    unit = io.load(workdir / "results" / design / "unit_potentials.nc")
+    assert unit["phi"].dims == ("gate", "y", "x")
+    assert list(unit["gate"].values) == list(ds["gate"].values)
+    for d in (ds, unit):
+        for name in [*d.coords, *d.data_vars]:
+            assert d[name].attrs.get("units") is not None, name
+            assert d[name].attrs.get("long_name"), name
+        assert "qdlib_version" in d.attrs["provenance"]
+    assert unit["phi"].attrs["units"] == "V/V" and unit["x"].attrs["units"] == "nm"
+    assert np.all(unit["residual"].values <= 1e-8)
+    # Each plunger is the strongest gate at its own dot centre.
+    for j, (x, y) in enumerate(ds["dot_centre_nm"].values):
+        at_dot = unit["phi"].sel(x=x, y=y, method="nearest")
+        assert str(at_dot.idxmax("gate").values) == f"P{j}"
+
+
+def test_rerun_does_nothing(workdir):
+    run = snakemake(workdir, PROJECT_ROOT / "config" / "test.yaml", "--dry-run")
+    assert run.returncode == 0
+    assert "Nothing to be done" in run.stdout + run.stderr
+
+
+def test_bad_config_fails_before_any_job_naming_the_key(tmp_path):
+    cfg = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
+    cfg["designs"]["model"]["pitch_nm"] = "wide"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    run = snakemake(tmp_path, bad)
+    assert run.returncode != 0
+    assert "config error at 'designs.model.pitch_nm'" in run.stderr + run.stdout
+    assert not (tmp_path / "results").exists()

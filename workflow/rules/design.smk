@@ -1,0 +1,21 @@
+rule design:
+    """Gate masks, layer stack and grid of one design."""
+    input:
+        unpack(design_files),
+    output:
+        "results/{design}/design.nc",
+    log:
+        "logs/{design}/design.log",
+    benchmark:
+        "benchmarks/out/{design}/design.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        spec=lambda wc: config["designs"][wc.design],
+        grid=config["grid"],
+        heterostructure=config["heterostructure"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/design.py"

@@ -1,0 +1,31 @@
+"""Rule `design`: gate masks, stack and grid -> results/{design}/design.nc."""
+
+from qdlib import io, runlog
+from qdlib.design import build_design, design_dataset
+from qdlib.heterostructure import Heterostructure
+
+sm = snakemake  # noqa: F821 -- injected by Snakemake
+log = runlog.setup(sm.log[0])
+spec = sm.params.spec
+image = legend = None
+if spec["kind"] == "image":
+    image = io.read_image(sm.input.image)
+    legend = io.read_yaml(sm.input.legend)
+design = build_design(spec, sm.params.grid, image=image, legend=legend)
+stack = Heterostructure.from_config(sm.params.heterostructure)
+stack_grid = stack.grid(float(sm.params.heterostructure["dz_nm"]))
+log.info(
+    "design %s: gates %s, dots at %s nm, grid %s x %s nodes",
+    sm.wildcards.design,
+    list(design.names),
+    design.dot_centres_nm.tolist(),
+    design.grid.shape,
+    stack_grid.nz,
+)
+io.save(
+    design_dataset(design, stack, stack_grid),
+    sm.output[0],
+    provenance_json=io.provenance(
+        design=spec, grid=sm.params.grid, heterostructure=sm.params.heterostructure
+    ),
+)

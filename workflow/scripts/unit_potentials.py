@@ -1,0 +1,36 @@
+"""Rule `unit_potentials`: design.nc -> results/{design}/unit_potentials.nc."""
+
+import time
+
+from qdlib import io, runlog
+from qdlib.design import from_dataset
+from qdlib.poisson import PoissonProblem, unit_potentials
+
+sm = snakemake  # noqa: F821 -- injected by Snakemake
+log = runlog.setup(sm.log[0])
+cfg = sm.params.poisson
+design_ds = io.load(sm.input[0])
+design, stack_grid = from_dataset(design_ds)
+start = time.perf_counter()
+problem = PoissonProblem(design, stack_grid)
+log.info(
+    "operator: %d free nodes, %d non-zeros (%.1f s)",
+    problem.A.shape[0],
+    problem.A.nnz,
+    time.perf_counter() - start,
+)
+ds = unit_potentials(
+    problem,
+    rtol=float(cfg["rtol"]),
+    max_iter=int(cfg["max_iter"]),
+    workers=min(int(cfg["workers"]), sm.threads),
+    progress=True,
+)
+for gate, n, r in zip(ds.gate.values, ds.n_iter.values, ds.residual.values, strict=True):
+    log.info("gate %s: %d CG iterations, relative residual %.2e", gate, n, r)
+log.info("all unit potentials in %.1f s", time.perf_counter() - start)
+io.save(
+    ds,
+    sm.output[0],
+    provenance_json=io.provenance(poisson=cfg, design=design_ds.attrs.get("provenance", "")),
+)
