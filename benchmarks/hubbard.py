@@ -1,0 +1,91 @@
+"""Time one ``hubbard_parameters`` call on a paper-like two-dot potential.
+
+The default model design (h = 5 nm lateral, dz = 2 nm, box 600 x 400 nm; ~15 s of Poisson
+first) at P0 = P1 = 1.2 V, B0 = B2 = -2 V, B1 = +0.72 V (t ~ -0.86 meV), cut to the
+69 x 49 node window of ``docs/design.md`` section 3. Every method x Coulomb combination is
+timed on one BLAS thread (as in the parallel study and shard rules), after a warm-up call that
+builds the cached grid operators. Target: lcho + vegas under 0.5 s at 1 % precision of U.
+
+Run: ``.venv/bin/python benchmarks/hubbard.py [--repeat N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from qdlib.gates import LateralGrid, model_design
+from qdlib.heterostructure import Heterostructure, Layer
+from qdlib.hubbard import hubbard_parameters, potential_at_pitch
+from qdlib.material import Material
+from qdlib.poisson import PoissonProblem, unit_potentials
+
+VOLTAGES = {"B0": -2.0, "P0": 1.2, "B1": 0.72, "P1": 1.2, "B2": -2.0}
+TARGET_S = 0.5
+
+
+def seconds_per_call(call: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Median and minimum wall time of ``call`` over ``repeat`` calls, after one warm-up."""
+    call()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), float(np.min(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=20, help="timed calls per case")
+    args = parser.parse_args()
+
+    material = Material()
+    start = time.perf_counter()
+    grid = LateralGrid.from_size(5.0, (600.0, 400.0))
+    design = model_design(grid, pitch_nm=105.0)
+    stack = Heterostructure(
+        (Layer("vacuum", 30, 1), Layer("gates", 10, 10), Layer("spacer", 30, 10),
+         Layer("well", 130, 16)),
+        "gates", 70.0,
+    ).grid(2.0)
+    unit = unit_potentials(PoissonProblem(design, stack))
+    print(f"unit potentials: {time.perf_counter() - start:.1f} s")
+
+    with threadpool_limits(limits=1):
+        window = potential_at_pitch(
+            unit, VOLTAGES, centres_nm=design.dot_centres_nm, material=material
+        )
+        med, _ = seconds_per_call(
+            lambda: potential_at_pitch(unit, VOLTAGES, centres_nm=design.dot_centres_nm,
+                                       material=material, pitch_nm=111.3),
+            args.repeat,
+        )
+        print(f"window {window.potential.shape}; potential_at_pitch (translated): "
+              f"{1e3 * med:.1f} ms")
+        print(f"{'method':>6} {'coulomb':>8} {'median':>9} {'min':>9} {'t (meV)':>10} "
+              f"{'U (meV)':>8} {'sdev/U':>8}")
+        for method in ("lcho", "grid"):
+            for coulomb in ("vegas", "fourier"):
+                def call(method: str = method, coulomb: str = coulomb):
+                    return hubbard_parameters(
+                        window.potential, centres_nm=window.centres_nm, material=material,
+                        method=method, coulomb=coulomb,
+                    )
+
+                hub = call()
+                med, fastest = seconds_per_call(call, args.repeat)
+                flag = ""
+                if (method, coulomb) == ("lcho", "vegas"):
+                    flag = "  (target met)" if med < TARGET_S else "  (TARGET MISSED)"
+                print(f"{method:>6} {coulomb:>8} {1e3 * med:7.1f}ms {1e3 * fastest:7.1f}ms "
+                      f"{hub.t_meV[0, 1]:10.5f} {hub.U_meV[0]:8.4f} "
+                      f"{hub.U_sdev_meV[0] / hub.U_meV[0]:8.1e}{flag}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,739 @@
+"""Hubbard parameters of a gated dot array: e, t, U, J, lever arms, and their tables.
+
+Paper section III (``docs/design.md`` section 7). For a potential energy map ``V`` (meV) on
+the 2DEG plane and one centre guess per dot, :func:`hubbard_parameters`
+
+1. fits a 2D oscillator to each well (:func:`qdlib.lcho.fit_oscillators`);
+2. builds Wannier-like dot orbitals ``w_i`` from the ``N`` lowest states, of the LCHO basis
+   (``method="lcho"``, the paper's) or of the full grid Hamiltonian (``method="grid"``, the
+   reference), and takes ``h = W^T H W``: ``e_i = h_ii``, ``t_ij = h_ij``
+   (:func:`qdlib.lcho.dot_hamiltonian`);
+3. integrates the on-site Coulomb energy ``U_i = <w_i w_i| 2/|r - r'| |w_i w_i>`` with the
+   lowest state ``xi(z) = sqrt(2/W) sin(pi z/W)`` of a well of width ``W``, by vegas
+   (``coulomb="vegas"``, the paper's) or the deterministic Fourier quadrature
+   (``coulomb="fourier"``) of :mod:`qdlib.coulomb`;
+4. forms the superexchange ``J_ij = 2 t_ij^2 / U_i + 2 t_ij^2 / U_j``.
+
+Pitch enters through :func:`potential_at_pitch` (superposition of the unit potentials, then
+:func:`qdlib.translation.translate_pitch`, then a window around the dots). The tables
+:func:`table_vs_pitch` and :func:`table_vs_barrier` (paper Fig. 3) and the validation
+:func:`translation_vs_exact` return :class:`xarray.Dataset` objects whose variables and
+coordinates all carry ``units`` and ``long_name``.
+
+Assumption: the carrier's ``z`` extent. The heterostructure's quantum well (130 nm in the
+default stack) is not what confines the carrier along ``z``: the 2DEG's own triangular
+confinement at the interface is, over ~5-15 nm. No ``z`` Schrodinger problem is solved here;
+the caller passes that extent as ``well_width_nm`` (default 10 nm), the width of the
+infinite square well standing in for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike
+
+from qdlib.coulomb import coulomb_fourier, coulomb_vegas
+from qdlib.gates import model_gate_names
+from qdlib.lcho import DotHamiltonian, Oscillator, dot_hamiltonian, fit_oscillators
+from qdlib.material import Material
+from qdlib.potential import potential_energy_meV, voltage_vector
+from qdlib.schrodinger import crop_window, grid_spacing_nm
+from qdlib.translation import TranslatedPotential, translate_pitch
+
+__all__ = [
+    "DEFAULT_MARGIN_NM",
+    "DEFAULT_NEVAL",
+    "DEFAULT_WELL_WIDTH_NM",
+    "HubbardParameters",
+    "WellError",
+    "hubbard_parameters",
+    "lever_arms",
+    "potential_at_pitch",
+    "table_vs_barrier",
+    "table_vs_pitch",
+    "translation_vs_exact",
+]
+
+Method = Literal["lcho", "grid"]
+CoulombMethod = Literal["vegas", "fourier"]
+Voltages = Mapping[str, float] | Sequence[float]
+
+DEFAULT_WELL_WIDTH_NM = 10.0
+"""Assumed ``z`` extent of the carrier (nm): see the module docstring."""
+
+DEFAULT_NEVAL = 2000
+"""vegas evaluations an iteration (10 adapting + 10 averaged iterations).
+
+Measured on the model design's dot orbitals (h = 5 nm, W = 10 nm): relative sdev of U about
+0.3 % (1000: 0.5 %, 5000: 0.17 %) in ~20 ms a dot on one core.
+"""
+
+DEFAULT_MARGIN_NM = 120.0
+"""Window around the dot centres (nm), as in ``docs/design.md`` section 3."""
+
+_METHODS = ("lcho", "grid")
+_COULOMB = ("vegas", "fourier")
+_TRANSLATION = "translation of the nominal potential (qdlib.translation)"
+
+
+class WellError(ValueError):
+    """The potential does not hold one separate well a dot.
+
+    Raised for a missing or merged well, or a dot whose ground orbital is absent from the
+    ``N`` lowest states. The tables record such points as NaN instead of stopping.
+    """
+
+
+@dataclass(frozen=True, eq=False)
+class HubbardParameters:
+    """Hubbard parameters of ``N`` dots (site order = order of the given centres).
+
+    Attributes
+    ----------
+    e_meV
+        ``(N,)`` on-site energies ``e_i = <w_i|H|w_i>`` (meV).
+    t_meV
+        ``(N, N)`` hoppings ``t_ij = <w_i|H|w_j>`` (meV), symmetric, zero diagonal. Negative
+        for the bonding-below-antibonding order of a symmetric double well.
+    U_meV, U_sdev_meV
+        ``(N,)`` on-site Coulomb energies and their Monte Carlo standard deviations (meV);
+        the deviation is 0 for ``coulomb="fourier"``.
+    J_meV
+        ``(N, N)`` superexchange ``2 t_ij^2 / U_i + 2 t_ij^2 / U_j = 4 t_ij^2 / U_ij`` with
+        ``U_ij`` the harmonic mean of ``U_i`` and ``U_j`` (meV), zero diagonal. This is the
+        second-order result for the singlet-triplet splitting at zero detuning
+        ``e_i = e_j``, the point where exchange is usually quoted; detuning is not folded in.
+    energies_meV
+        ``(N,)`` the ``N`` lowest single-particle levels; ``eigvalsh(diag(e) + t)`` equals them.
+    orbitals
+        ``(N, ny, nx)`` orthonormal dot orbitals ``w_i`` (nm^-1), ``h^2 sum w_i w_j =
+        delta_ij``, on the nodes ``x_nm``, ``y_nm``.
+    x_nm, y_nm
+        Node coordinates of the window (nm).
+    oscillators
+        The oscillators fitted to the wells (centres, ``hbar w``).
+    projection_weight
+        ``(N,)`` weight of each dot's ``(0, 0)`` oscillator orbital inside the span of the
+        ``N`` lowest states (1 = fully inside).
+    method, coulomb
+        How ``e, t`` and ``U`` were computed.
+    well_width_nm
+        Width of the ``z`` well used for ``U`` (nm).
+    """
+
+    e_meV: np.ndarray
+    t_meV: np.ndarray
+    U_meV: np.ndarray
+    U_sdev_meV: np.ndarray
+    J_meV: np.ndarray
+    energies_meV: np.ndarray
+    orbitals: np.ndarray
+    x_nm: np.ndarray
+    y_nm: np.ndarray
+    oscillators: tuple[Oscillator, ...]
+    projection_weight: np.ndarray
+    method: str
+    coulomb: str
+    well_width_nm: float
+
+    @property
+    def centres_nm(self) -> np.ndarray:
+        """``(N, 2)`` fitted well centres ``(x, y)`` (nm)."""
+        return np.array([[o.x_nm, o.y_nm] for o in self.oscillators])
+
+
+def hubbard_parameters(
+    potential: xr.DataArray,
+    *,
+    centres_nm: ArrayLike,
+    material: Material,
+    method: Method = "lcho",
+    n_shell: int = 4,
+    coulomb: CoulombMethod = "vegas",
+    well_width_nm: float = DEFAULT_WELL_WIDTH_NM,
+    neval: int = DEFAULT_NEVAL,
+    seed: int = 0,
+) -> HubbardParameters:
+    """``e``, ``t``, ``U`` and ``J`` of the dots of ``potential``.
+
+    Parameters
+    ----------
+    potential
+        Carrier potential energy ``V`` (meV), dims ``("y", "x")``, uniform square grid in nm.
+        The whole array is the Schrodinger window (``psi = 0`` outside); crop it around the
+        dots first (:func:`qdlib.schrodinger.crop_window`, or use :func:`potential_at_pitch`).
+    centres_nm
+        ``(N, 2)`` guesses ``(x, y)`` of the dot centres (nm); each must lie in the basin
+        of its own well, within 50 nm of its minimum.
+    material
+        Effective mass and permittivity (units ``a_B*``, ``Ry*``; Coulomb ``2/r`` in Ry*).
+    method
+        ``"lcho"``: eigenvectors from the oscillator basis with shells ``n + m <= n_shell``
+        (the paper's method); ``"grid"``: from the 5-point grid Hamiltonian (reference).
+    n_shell
+        LCHO basis size, >= 0 (ignored by ``"grid"``).
+    coulomb
+        ``"vegas"``: the paper's 6D Monte Carlo integral; ``"fourier"``: deterministic.
+    well_width_nm
+        ``z`` extent ``W`` of the carrier (nm), >= 0 (0: strictly 2D). An assumption; see the
+        module docstring.
+    neval
+        vegas evaluations an iteration, >= 1000 (see :data:`DEFAULT_NEVAL`).
+    seed
+        Seed of vegas. One generator serves the dots in turn, so a call is reproducible, and
+        the same seed across calls (a table, a study) gives common random numbers: ``U``
+        varies smoothly with the potential instead of by independent noise.
+
+    Returns
+    -------
+    HubbardParameters
+
+    Raises
+    ------
+    WellError
+        No well near a centre, two centres in one well, a well at the window edge, or a dot
+        whose ground orbital is missing from the ``N`` lowest states.
+    ValueError
+        Malformed potential (NaN, wrong dims, non-uniform grid) or centres, or a bad option.
+    """
+    if coulomb not in _COULOMB:
+        raise ValueError(f"coulomb must be one of {_COULOMB}, got {coulomb!r}")
+    if not (np.isfinite(well_width_nm) and well_width_nm >= 0):
+        raise ValueError(f"well_width_nm must be finite and >= 0, got {well_width_nm!r}")
+    if coulomb == "vegas" and not int(neval) >= 1000:
+        raise ValueError(f"neval must be >= 1000, got {neval!r}")
+    oscillators, dots = _dot_hamiltonian(
+        potential, centres_nm, material=material, method=method, n_shell=n_shell
+    )
+    h = grid_spacing_nm(potential)
+    n = len(oscillators)
+    U, U_sdev = np.empty(n), np.zeros(n)
+    rng = np.random.default_rng(seed)
+    for i, w in enumerate(dots.orbitals):
+        if coulomb == "vegas":
+            res = coulomb_vegas(w, h, well_width_nm, material, neval=int(neval), seed=rng)
+            U[i], U_sdev[i] = res.mean_meV, res.sdev_meV
+        else:
+            U[i] = coulomb_fourier(w, h, well_width_nm, material)
+    t = dots.t_meV
+    J = 2 * t**2 * (1 / U[:, None] + 1 / U[None, :])
+    np.fill_diagonal(J, 0.0)
+    return HubbardParameters(
+        e_meV=_frozen(dots.e_meV),
+        t_meV=_frozen(t),
+        U_meV=_frozen(U),
+        U_sdev_meV=_frozen(U_sdev),
+        J_meV=_frozen(J),
+        energies_meV=_frozen(dots.energies_meV),
+        orbitals=_frozen(dots.orbitals),
+        x_nm=_frozen(dots.x_nm),
+        y_nm=_frozen(dots.y_nm),
+        oscillators=oscillators,
+        projection_weight=_frozen(dots.projection_weight),
+        method=method,
+        coulomb=coulomb,
+        well_width_nm=float(well_width_nm),
+    )
+
+
+def potential_at_pitch(
+    unit: xr.Dataset,
+    voltages: Voltages,
+    *,
+    centres_nm: ArrayLike,
+    material: Material,
+    pitch_nm: float | Sequence[float] | None = None,
+    margin_nm: float = DEFAULT_MARGIN_NM,
+    min_pitch_fraction: float = 0.5,
+) -> TranslatedPotential:
+    """Potential energy for ``voltages`` at pitch ``pitch_nm``, cropped around the dots.
+
+    ``V = q (phi_0 + sum_g Z_g phi_g)`` (:func:`qdlib.potential.potential_energy_meV`) on the
+    full plane, translated to the pitch (:func:`qdlib.translation.translate_pitch`; the
+    nominal geometry for ``pitch_nm=None``), then cut to the window reaching ``margin_nm``
+    beyond the new centres (:func:`qdlib.schrodinger.crop_window`).
+
+    Parameters
+    ----------
+    unit
+        Unit potentials: ``phi`` (gate, y, x) V/V and ``phi0`` (y, x) V at the 2DEG.
+    voltages
+        Gate voltages (V): a mapping naming every gate, or one value per gate in ``unit``
+        order.
+    centres_nm
+        ``(N, 2)`` nominal dot centres ``(x, y)`` (nm), increasing in ``x``.
+    material
+        Fixes the carrier sign.
+    pitch_nm
+        One pitch for every bond or one a bond (nm); ``None`` keeps the nominal geometry.
+    margin_nm
+        Window margin beyond the outermost centres (nm), >= 0.
+    min_pitch_fraction
+        See :func:`qdlib.translation.translate_pitch`.
+
+    Returns
+    -------
+    TranslatedPotential
+        The windowed ``V`` (meV) and the dot centres at that pitch.
+    """
+    V = potential_energy_meV(unit, voltages, material=material)
+    if pitch_nm is None:
+        moved = TranslatedPotential(V, np.asarray(centres_nm, dtype=float))
+    else:
+        moved = translate_pitch(V, centres_nm, pitch_nm, min_pitch_fraction=min_pitch_fraction)
+    window = crop_window(moved.potential, moved.centres_nm, margin_nm)
+    return TranslatedPotential(window, moved.centres_nm)
+
+
+def lever_arms(
+    unit: xr.Dataset,
+    voltages: Voltages,
+    *,
+    centres_nm: ArrayLike,
+    material: Material,
+    gates: Sequence[str] | None = None,
+    pitch_nm: float | Sequence[float] | None = None,
+    method: Method = "lcho",
+    n_shell: int = 4,
+    margin_nm: float = DEFAULT_MARGIN_NM,
+) -> xr.DataArray:
+    """Lever arms ``d e_i / d Z_g`` (meV/V) of every dot ``i`` and gate ``g``, first order.
+
+    ``H(Z) = T + q (phi_0 + sum_g Z_g phi_g)`` is affine in the voltages, so first-order
+    perturbation theory in the dot orbitals gives
+
+    .. math::
+
+        \\frac{\\partial e_i}{\\partial Z_g} \\approx \\langle w_i | q \\phi_g | w_i \\rangle
+        = q\\, h^2 \\sum_{\\mathrm{nodes}} w_i^2 \\phi_g ,
+
+    one weighted sum a gate, no further solve. It neglects the rotation of the orbitals
+    within the span of the ``N`` lowest states, ``2 t_ij <d w_i / dZ_g | w_j>`` (of the order
+    of ``t`` times the change of the dots' mixing angle a volt; zero for an isolated dot),
+    and the drift of the fitted ``(0, 0)`` orbitals that define ``w_i``. Measured against
+    central differences of ``e_i`` (``tests/test_hubbard.py``): within 3e-4 of the largest
+    arm with ``t`` comparable to the detuning. Translation is linear, so at a pitch the
+    translated ``phi_g`` are used.
+
+    Parameters
+    ----------
+    unit, voltages, centres_nm, material, pitch_nm, margin_nm
+        As in :func:`potential_at_pitch`.
+    gates
+        Gates to report, in this order; all gates of ``unit`` by default.
+    method, n_shell
+        As in :func:`hubbard_parameters`.
+
+    Returns
+    -------
+    xarray.DataArray
+        dims ``("dot", "gate")`` in meV/V. Negative for an electron under its plunger: a more
+        positive plunger lowers the level (the conventional lever arm is
+        ``alpha = -(d e / d Z) / e``, in eV/V).
+    """
+    names = [str(g) for g in unit["gate"].values]
+    chosen = names if gates is None else [str(g) for g in gates]
+    unknown = sorted(set(chosen) - set(names))
+    if unknown:
+        raise KeyError(f"no gate named {unknown}; gates are {names}")
+    moved = potential_at_pitch(
+        unit, voltages, centres_nm=centres_nm, material=material, pitch_nm=pitch_nm,
+        margin_nm=margin_nm,
+    )
+    _, dots = _dot_hamiltonian(
+        moved.potential, moved.centres_nm, material=material, method=method, n_shell=n_shell
+    )
+    h = grid_spacing_nm(moved.potential)
+    window = {"x": moved.potential.coords["x"].values, "y": moved.potential.coords["y"].values}
+    density = dots.orbitals**2 * h * h
+    arms = np.empty((density.shape[0], len(chosen)))
+    for k, g in enumerate(chosen):
+        phi = unit["phi"].sel(gate=g).transpose("y", "x")
+        phi = xr.DataArray(phi.values, dims=("y", "x"), coords={"y": phi.y, "x": phi.x})
+        if pitch_nm is not None:
+            phi = translate_pitch(phi, centres_nm, pitch_nm).potential
+        qphi = material.charge_sign * 1e3 * phi.sel(window).values  # meV per V
+        arms[:, k] = np.tensordot(density, qphi, axes=2)
+    return xr.DataArray(
+        arms,
+        dims=("dot", "gate"),
+        coords={
+            "dot": ("dot", np.arange(arms.shape[0]), _attrs("1", "dot index along the chain")),
+            "gate": ("gate", chosen, _attrs("1", "gate name")),
+        },
+        name="lever_arm",
+        attrs=_attrs("meV/V", "first-order lever arm d e_i / d Z_g of the dot level"),
+    )
+
+
+def table_vs_pitch(
+    unit: xr.Dataset,
+    voltages: Voltages,
+    pitches_nm: ArrayLike,
+    *,
+    centres_nm: ArrayLike,
+    material: Material,
+    method: Method = "lcho",
+    n_shell: int = 4,
+    coulomb: CoulombMethod = "vegas",
+    well_width_nm: float = DEFAULT_WELL_WIDTH_NM,
+    neval: int = DEFAULT_NEVAL,
+    seed: int = 0,
+    margin_nm: float = DEFAULT_MARGIN_NM,
+) -> xr.Dataset:
+    """Hubbard parameters against the pitch ``a`` (paper Fig. 3a, b), at fixed voltages.
+
+    Every bond gets the same pitch ``a`` (translation of the nominal potential). A pitch
+    where the wells are missing or merged (:class:`WellError`) gives NaN and
+    ``valid = False``, its reason in the ``failures`` attribute.
+
+    Parameters
+    ----------
+    unit, voltages, centres_nm, material, margin_nm
+        As in :func:`potential_at_pitch`.
+    pitches_nm
+        ``(n_pitch,)`` pitches (nm), each > 0.
+    method, n_shell, coulomb, well_width_nm, neval, seed
+        As in :func:`hubbard_parameters` (the same seed at every pitch).
+
+    Returns
+    -------
+    xarray.Dataset
+        dims ``pitch``, ``dot``, ``bond`` (bond ``k`` joins dots ``k`` and ``k + 1``),
+        ``level``; variables ``t``, ``J``, ``U_over_t`` (``U_k k+1 / |t|`` with the harmonic
+        mean ``U`` of the bond, so ``J = 4 |t| / (U/t)``), ``U``, ``U_sdev``, ``e``,
+        ``x_dot``, ``energy``, ``valid``.
+    """
+    pitches = _positive_1d(pitches_nm, "pitches_nm")
+    n = np.asarray(centres_nm, dtype=float).shape[0]
+    t, J = (np.full((pitches.size, n - 1), np.nan) for _ in range(2))
+    U, U_sdev, e, x_dot, energy = (np.full((pitches.size, n), np.nan) for _ in range(5))
+    valid = np.zeros(pitches.size, dtype=bool)
+    failures = []
+    for p, a in enumerate(pitches):
+        moved = potential_at_pitch(
+            unit, voltages, centres_nm=centres_nm, material=material, pitch_nm=float(a),
+            margin_nm=margin_nm,
+        )
+        try:
+            hub = hubbard_parameters(
+                moved.potential, centres_nm=moved.centres_nm, material=material,
+                method=method, n_shell=n_shell, coulomb=coulomb, well_width_nm=well_width_nm,
+                neval=neval, seed=seed,
+            )
+        except WellError as err:
+            failures.append(f"pitch {a} nm: {err}")
+            continue
+        valid[p] = True
+        t[p], J[p] = _bonds(hub.t_meV), _bonds(hub.J_meV)
+        U[p], U_sdev[p], e[p] = hub.U_meV, hub.U_sdev_meV, hub.e_meV
+        x_dot[p], energy[p] = hub.centres_nm[:, 0], hub.energies_meV
+    U_bond = 2 / (1 / U[:, :-1] + 1 / U[:, 1:])
+    ds = xr.Dataset(
+        {
+            "t": (("pitch", "bond"), t, _attrs("meV", "hopping t between dots k and k+1")),
+            "J": (("pitch", "bond"), J, _attrs("meV", "superexchange J = 4 t^2 / U")),
+            "U_over_t": (
+                ("pitch", "bond"), U_bond / np.abs(t),
+                _attrs("1", "U/|t| with U the harmonic mean of the bond's two dots"),
+            ),
+            "U": (("pitch", "dot"), U, _attrs("meV", "on-site Coulomb energy U")),
+            "U_sdev": (
+                ("pitch", "dot"), U_sdev, _attrs("meV", "Monte Carlo standard deviation of U")
+            ),
+            "e": (("pitch", "dot"), e, _attrs("meV", "on-site energy e")),
+            "x_dot": (("pitch", "dot"), x_dot, _attrs("nm", "fitted x of the well bottom")),
+            "energy": (
+                ("pitch", "level"), energy, _attrs("meV", "lowest single-particle levels")
+            ),
+            "valid": (("pitch",), valid, _attrs("1", "one separate well a dot was found")),
+        },
+        coords=_coords(pitch=pitches, dot=n, bond=n - 1, level=n),
+    )
+    ds.attrs.update(
+        _settings(method, n_shell, margin_nm)
+        | {"coulomb": coulomb, "well_width_nm": float(well_width_nm), "neval": int(neval),
+           "seed": int(seed), "failures": "; ".join(failures)}
+    )
+    return ds
+
+
+def table_vs_barrier(
+    unit: xr.Dataset,
+    base_voltages: Voltages,
+    barrier_gate: str,
+    barrier_values_V: ArrayLike,
+    pitches_nm: ArrayLike,
+    *,
+    centres_nm: ArrayLike,
+    material: Material,
+    method: Method = "lcho",
+    n_shell: int = 4,
+    margin_nm: float = DEFAULT_MARGIN_NM,
+) -> xr.Dataset:
+    """``|t|`` against one barrier voltage for several pitches (paper Fig. 3c, d).
+
+    Single-particle only (no ``U``). Points without one separate well a dot give NaN and
+    ``valid = False``.
+
+    Parameters
+    ----------
+    unit, centres_nm, material, margin_nm
+        As in :func:`potential_at_pitch`.
+    base_voltages
+        Voltages of every gate (V); ``barrier_gate``'s value is replaced by the sweep.
+    barrier_gate
+        Name of the swept gate.
+    barrier_values_V
+        ``(n_v,)`` its voltages (V).
+    pitches_nm
+        ``(n_pitch,)`` pitches (nm), each > 0, applied to every bond.
+    method, n_shell
+        As in :func:`hubbard_parameters`.
+
+    Returns
+    -------
+    xarray.Dataset
+        dims ``barrier_voltage``, ``pitch``, ``bond``, ``dot``; variables ``abs_t``, ``t``,
+        ``e``, ``valid``.
+    """
+    names = [str(g) for g in unit["gate"].values]
+    if barrier_gate not in names:
+        raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
+    base = voltage_vector(names, base_voltages)
+    values = np.asarray(barrier_values_V, dtype=float)
+    if values.ndim != 1 or values.size < 1 or not np.all(np.isfinite(values)):
+        raise ValueError(f"barrier_values_V must be a finite 1D array, got {values!r}")
+    pitches = _positive_1d(pitches_nm, "pitches_nm")
+    n = np.asarray(centres_nm, dtype=float).shape[0]
+    t = np.full((values.size, pitches.size, n - 1), np.nan)
+    e = np.full((values.size, pitches.size, n), np.nan)
+    valid = np.zeros((values.size, pitches.size), dtype=bool)
+    failures = []
+    g = names.index(barrier_gate)
+    for i, v in enumerate(values):
+        z = base.copy()
+        z[g] = v
+        for p, a in enumerate(pitches):
+            moved = potential_at_pitch(
+                unit, z, centres_nm=centres_nm, material=material, pitch_nm=float(a),
+                margin_nm=margin_nm,
+            )
+            try:
+                _, dots = _dot_hamiltonian(
+                    moved.potential, moved.centres_nm, material=material, method=method,
+                    n_shell=n_shell,
+                )
+            except WellError as err:
+                failures.append(f"{barrier_gate} = {v} V, pitch {a} nm: {err}")
+                continue
+            valid[i, p] = True
+            t[i, p], e[i, p] = _bonds(dots.t_meV), dots.e_meV
+    ds = xr.Dataset(
+        {
+            "abs_t": (
+                ("barrier_voltage", "pitch", "bond"), np.abs(t),
+                _attrs("meV", "magnitude of the hopping |t| between dots k and k+1"),
+            ),
+            "t": (
+                ("barrier_voltage", "pitch", "bond"), t,
+                _attrs("meV", "hopping t between dots k and k+1"),
+            ),
+            "e": (("barrier_voltage", "pitch", "dot"), e, _attrs("meV", "on-site energy e")),
+            "valid": (
+                ("barrier_voltage", "pitch"), valid,
+                _attrs("1", "one separate well a dot was found"),
+            ),
+        },
+        coords={
+            "barrier_voltage": (
+                "barrier_voltage", values, _attrs("V", f"voltage on barrier gate {barrier_gate}")
+            ),
+            **_coords(pitch=pitches, dot=n, bond=n - 1),
+        },
+    )
+    ds.attrs.update(
+        _settings(method, n_shell, margin_nm)
+        | {"barrier_gate": barrier_gate,
+           "base_voltages_V": base.tolist(), "gates": names, "failures": "; ".join(failures)}
+    )
+    return ds
+
+
+def translation_vs_exact(
+    unit_at_pitch: Callable[[float], xr.Dataset],
+    voltages: Voltages,
+    pitches_nm: ArrayLike,
+    *,
+    nominal_pitch_nm: float,
+    material: Material,
+    n_shell: int = 4,
+    margin_nm: float = DEFAULT_MARGIN_NM,
+) -> xr.Dataset:
+    """Validate pitch by translation against exact geometries of the model chain.
+
+    For each pitch ``a``, ``t`` of every bond from (i) the nominal potential translated to
+    ``a`` and (ii) the potential of the design re-solved at pitch ``a``, each with the
+    ``lcho`` and the ``grid`` method, at the same voltages.
+
+    Parameters
+    ----------
+    unit_at_pitch
+        ``a -> unit potentials`` of the model design at pitch ``a`` (nm), e.g. a closure
+        re-solving Poisson for ``qdlib.gates.model_design(grid, pitch_nm=a)``. Its gates must
+        be the model chain's ``B0 P0 ... B{N}``; the dots sit at
+        ``x_j = (j - (N - 1)/2) a``, ``y = 0``.
+    voltages
+        Gate voltages (V), as in :func:`potential_at_pitch`.
+    pitches_nm
+        ``(n_pitch,)`` pitches to compare (nm).
+    nominal_pitch_nm
+        Pitch ``a_nom`` whose potential is translated (nm).
+    material, n_shell, margin_nm
+        As in :func:`table_vs_pitch`.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``t`` (geometry, source, pitch, bond) with geometry ``translation`` / ``exact`` and
+        source (the ``method`` of :func:`hubbard_parameters`; a dim cannot be named
+        ``method``, which :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``;
+        ``translation_error`` = ``t_translation / t_exact - 1`` (source, pitch, bond);
+        ``lcho_error`` = ``t_lcho / t_grid - 1`` (geometry, pitch, bond).
+    """
+    pitches = _positive_1d(pitches_nm, "pitches_nm")
+    nominal = unit_at_pitch(float(nominal_pitch_nm))
+    gates = tuple(str(g) for g in nominal["gate"].values)
+    n = (len(gates) - 1) // 2
+    if n < 2 or gates != model_gate_names(n):
+        raise ValueError(f"unit_at_pitch must return a model chain of >= 2 dots, got {gates}")
+    t = np.empty((2, 2, pitches.size, n - 1))
+    for p, a in enumerate(pitches):
+        translated = potential_at_pitch(
+            nominal, voltages, centres_nm=_chain_centres(n, nominal_pitch_nm),
+            material=material, pitch_nm=float(a), margin_nm=margin_nm,
+        )
+        exact = potential_at_pitch(
+            unit_at_pitch(float(a)), voltages, centres_nm=_chain_centres(n, float(a)),
+            material=material, margin_nm=margin_nm,
+        )
+        for i, moved in enumerate((translated, exact)):
+            for m, method in enumerate(_METHODS):
+                _, dots = _dot_hamiltonian(
+                    moved.potential, moved.centres_nm, material=material, method=method,
+                    n_shell=n_shell,
+                )
+                t[i, m, p] = _bonds(dots.t_meV)
+    ds = xr.Dataset(
+        {
+            "t": (("geometry", "source", "pitch", "bond"), t,
+                  _attrs("meV", "hopping t between dots k and k+1")),
+            "translation_error": (
+                ("source", "pitch", "bond"), t[0] / t[1] - 1,
+                _attrs("1", "relative error of t by translation: t_translation / t_exact - 1"),
+            ),
+            "lcho_error": (
+                ("geometry", "pitch", "bond"), t[:, 0] / t[:, 1] - 1,
+                _attrs("1", "relative error of the LCHO t: t_lcho / t_grid - 1"),
+            ),
+        },
+        coords={
+            "geometry": ("geometry", ["translation", "exact"],
+                         _attrs("1", "pitch realised by translation or by the exact design")),
+            "source": ("source", list(_METHODS), _attrs("1", "eigenvector source (method)")),
+            **_coords(pitch=pitches, bond=n - 1),
+        },
+    )
+    ds.attrs.update(
+        _settings("lcho, grid", n_shell, margin_nm)
+        | {"pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
+           "nominal_pitch_nm": float(nominal_pitch_nm),
+           "voltages_V": voltage_vector(gates, voltages).tolist(), "gates": list(gates)}
+    )
+    return ds
+
+
+def _dot_hamiltonian(
+    potential: xr.DataArray,
+    centres_nm: ArrayLike,
+    *,
+    material: Material,
+    method: str,
+    n_shell: int,
+) -> tuple[tuple[Oscillator, ...], DotHamiltonian]:
+    """Fitted oscillators and Wannier-like ``h``; physics failures raised as WellError."""
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+    if isinstance(n_shell, bool) or int(n_shell) != n_shell or n_shell < 0:
+        raise ValueError(f"n_shell must be an integer >= 0, got {n_shell!r}")
+    grid_spacing_nm(potential)  # malformed input is a ValueError, not a WellError
+    centres = np.asarray(centres_nm, dtype=float)
+    if centres.ndim != 2 or centres.shape[1] != 2 or centres.shape[0] < 1:
+        raise ValueError(f"centres_nm must have shape (N, 2), got {centres.shape}")
+    if not np.all(np.isfinite(centres)):
+        raise ValueError(f"centres_nm must be finite, got {centres.tolist()}")
+    # With the arguments checked, what fails below is the potential's shape: no separate
+    # well a dot, or a dot missing from the N lowest states.
+    try:
+        oscillators = fit_oscillators(potential, centres, material=material)
+        dots = dot_hamiltonian(
+            potential, oscillators, material=material, source=method, n_shell=int(n_shell)
+        )
+    except ValueError as err:
+        raise WellError(str(err)) from err
+    return oscillators, dots
+
+
+def _bonds(matrix: np.ndarray) -> np.ndarray:
+    """Nearest-neighbour elements ``M_k,k+1`` of an ``(N, N)`` matrix."""
+    return np.diagonal(matrix, offset=1).copy()
+
+
+def _chain_centres(n: int, pitch_nm: float) -> np.ndarray:
+    """Dot centres of the model chain: ``x_j = (j - (N - 1)/2) a``, ``y = 0``."""
+    return np.column_stack([(np.arange(n) - (n - 1) / 2) * pitch_nm, np.zeros(n)])
+
+
+def _positive_1d(values: ArrayLike, name: str) -> np.ndarray:
+    a = np.asarray(values, dtype=float)
+    if a.ndim != 1 or a.size < 1 or not np.all(np.isfinite(a) & (a > 0)):
+        raise ValueError(f"{name} must be a 1D array of finite values > 0, got {values!r}")
+    return a
+
+
+def _attrs(units: str, long_name: str) -> dict[str, str]:
+    return {"units": units, "long_name": long_name}
+
+
+def _coords(
+    *, pitch: np.ndarray, bond: int, dot: int | None = None, level: int | None = None
+) -> dict[str, tuple]:
+    coords = {
+        "pitch": ("pitch", pitch, _attrs("nm", "dot pitch a")),
+        "bond": ("bond", np.arange(bond), _attrs("1", "bond k between dots k and k+1")),
+    }
+    if dot is not None:
+        coords["dot"] = ("dot", np.arange(dot), _attrs("1", "dot index along the chain"))
+    if level is not None:
+        coords["level"] = ("level", np.arange(level), _attrs("1", "single-particle level"))
+    return coords
+
+
+def _settings(method: str, n_shell: int, margin_nm: float) -> dict[str, object]:
+    return {
+        "pitch_realisation": _TRANSLATION,
+        "method": method,
+        "n_shell": int(n_shell),
+        "window_margin_nm": float(margin_nm),
+    }
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a

@@ -1,0 +1,304 @@
+"""Hubbard parameters e, t, U, J, lever arms and tables.
+
+Most tests use synthetic unit potentials of a model chain (Gaussian plunger bumps, barrier
+ridges along y; ``phi`` in V/V, electrons): with ``P = 0.1 V`` the wells are ~30 meV deep,
+``hbar w ~ 7.5 meV``, ``t ~ -0.13 meV`` at pitch 70 nm and ``B1 = 0``, on h = 4 nm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+from numpy.testing import assert_allclose
+
+from qdlib.gates import LateralGrid, model_design, model_gate_names
+from qdlib.heterostructure import Heterostructure, Layer
+from qdlib.hubbard import (
+    WellError,
+    hubbard_parameters,
+    lever_arms,
+    potential_at_pitch,
+    table_vs_barrier,
+    table_vs_pitch,
+    translation_vs_exact,
+)
+from qdlib.material import Material
+from qdlib.poisson import PoissonProblem, unit_potentials
+
+MAT = Material()
+H = 4.0  # nm
+PITCH = 70.0  # nm
+CENTRES = np.array([[-PITCH / 2, 0.0], [PITCH / 2, 0.0]])
+Z0 = {"B0": -0.05, "P0": 0.1, "B1": 0.0, "P1": 0.1, "B2": -0.05}
+
+
+def unit_chain(pitch: float, n_dots: int = 2) -> xr.Dataset:
+    """Synthetic unit potentials of the model chain ``B0 P0 ... B{N}`` at ``pitch``."""
+    half_x = (n_dots - 1) / 2 * pitch + 160.0
+    x = np.arange(-np.floor(half_x / H) * H, half_x + H / 2, H)
+    y = np.arange(-80.0, 80.0 + H / 2, H)
+    X, Y = np.meshgrid(x, y)
+    phi = []
+    for k in range(n_dots + 1):
+        phi.append(0.2 * np.exp(-((X - (k - n_dots / 2) * pitch) ** 2) / (2 * 12.0**2)))
+        if k < n_dots:
+            r2 = (X - (k - (n_dots - 1) / 2) * pitch) ** 2 + Y**2
+            phi.append(0.3 * np.exp(-r2 / (2 * 25.0**2)))
+    return xr.Dataset(
+        {
+            "phi": (("gate", "y", "x"), np.array(phi), {"units": "V/V"}),
+            "phi0": (("y", "x"), np.zeros(X.shape), {"units": "V"}),
+        },
+        coords={"gate": list(model_gate_names(n_dots)), "y": y, "x": x},
+    )
+
+
+@pytest.fixture(scope="module")
+def unit() -> xr.Dataset:
+    return unit_chain(PITCH)
+
+
+def window(unit: xr.Dataset, voltages: dict[str, float], pitch: float | None = None):
+    return potential_at_pitch(
+        unit, voltages, centres_nm=CENTRES, material=MAT, pitch_nm=pitch
+    )
+
+
+def assert_cf_attrs(ds: xr.Dataset) -> None:
+    for name in (*ds.data_vars, *ds.coords):
+        attrs = ds[name].attrs
+        assert attrs.get("units") and attrs.get("long_name"), name
+
+
+# --------------------------------------------------------------------------- e, t, U, J
+
+
+def test_lcho_matches_grid_on_a_symmetric_double_well(unit: xr.Dataset) -> None:
+    """t: 2 % at n_shell = 4 (measured -1.6 %), 0.2 % at n_shell = 6 (-0.07 %)."""
+    w = window(unit, Z0)
+    ref = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                             method="grid", coulomb="fourier")
+    t_ref = ref.t_meV[0, 1]
+    assert -0.3 < t_ref < -0.05
+    assert_allclose(ref.e_meV[0], ref.e_meV[1], rtol=1e-9)
+    assert_allclose(ref.t_meV, ref.t_meV.T, atol=0)
+    for n_shell, rtol in ((4, 2e-2), (6, 2e-3)):
+        hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                                 method="lcho", n_shell=n_shell, coulomb="fourier")
+        assert_allclose(hub.t_meV[0, 1], t_ref, rtol=rtol, err_msg=f"n_shell={n_shell}")
+        assert_allclose(hub.e_meV, ref.e_meV, atol=0.1 * abs(t_ref))
+        assert_allclose(hub.U_meV, ref.U_meV, rtol=2e-3)
+        assert np.all(hub.energies_meV >= ref.energies_meV - 1e-9)  # variational
+    assert ref.method == "grid" and ref.coulomb == "fourier"
+    assert ref.orbitals.shape == (2, *w.potential.shape)
+
+
+def test_vegas_U_agrees_with_the_deterministic_value(unit: xr.Dataset) -> None:
+    w = window(unit, Z0)
+    kwargs = {"centres_nm": w.centres_nm, "material": MAT}
+    exact = hubbard_parameters(w.potential, coulomb="fourier", **kwargs)
+    assert np.all(exact.U_sdev_meV == 0)
+    mc = hubbard_parameters(w.potential, coulomb="vegas", seed=3, **kwargs)
+    assert np.all(np.abs(mc.U_meV - exact.U_meV) < 3 * mc.U_sdev_meV)
+    assert np.all(mc.U_sdev_meV < 1e-2 * mc.U_meV)  # the 1 % budget, default neval
+    assert 5.0 < exact.U_meV[0] < 10.0  # ~7.3 meV for l ~ 15 nm in a 10 nm well
+    again = hubbard_parameters(w.potential, coulomb="vegas", seed=3, **kwargs)
+    assert_allclose(again.U_meV, mc.U_meV, rtol=0, atol=0)
+    # A thinner well packs the charge closer: U grows.
+    thin = hubbard_parameters(w.potential, coulomb="fourier", well_width_nm=2.0, **kwargs)
+    assert np.all(thin.U_meV > exact.U_meV)
+
+
+def test_exchange_is_4_t2_over_U(unit: xr.Dataset) -> None:
+    for voltages in (Z0, {**Z0, "P1": 0.102}):
+        w = window(unit, voltages)
+        hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                                 coulomb="fourier")
+        t, (U0, U1) = hub.t_meV[0, 1], hub.U_meV
+        assert_allclose(hub.J_meV[0, 1], 2 * t**2 / U0 + 2 * t**2 / U1, rtol=1e-12)
+        assert_allclose(hub.J_meV[0, 1], 4 * t**2 / U0, rtol=2 * abs(U1 / U0 - 1) + 1e-12)
+        assert_allclose(hub.J_meV, hub.J_meV.T, atol=0)
+        assert np.all(np.diag(hub.J_meV) == 0) and np.all(np.diag(hub.t_meV) == 0)
+
+
+@pytest.mark.parametrize("method", ["lcho", "grid"])
+def test_detuned_double_well(unit: xr.Dataset, method: str) -> None:
+    """A more positive P1 deepens the right well: e_R < e_L, by about its lever arm x dZ."""
+    w = window(unit, {**Z0, "P1": 0.103})
+    hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                             method=method, n_shell=6, coulomb="fourier")
+    e_left, e_right = hub.e_meV
+    assert 0.5 < e_left - e_right < 1.0  # ~ 260 meV/V x 3 mV
+    h = np.diag(hub.e_meV) + hub.t_meV
+    assert_allclose(np.linalg.eigvalsh(h), hub.energies_meV, atol=1e-10)
+    assert np.all(hub.projection_weight > 0.9)
+    x = hub.x_nm
+    assert np.sum(hub.orbitals[0][:, x < 0] ** 2) * H * H > 0.9  # orbital 0 is the left dot
+
+
+def test_hubbard_parameters_result_is_frozen(unit: xr.Dataset) -> None:
+    w = window(unit, Z0)
+    hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                             coulomb="fourier")
+    with pytest.raises(ValueError, match="read-only"):
+        hub.t_meV[0, 1] = 1.0
+    with pytest.raises(AttributeError):
+        hub.method = "grid"  # type: ignore[misc]
+    assert_allclose(hub.centres_nm[:, 0], [-PITCH / 2, PITCH / 2], atol=5.0)
+
+
+# ------------------------------------------------------------------------------ lever arms
+
+
+@pytest.mark.parametrize("pitch", [None, 77.3])
+def test_lever_arms_match_finite_differences(unit: xr.Dataset, pitch: float | None) -> None:
+    """First order vs central differences of e: 1e-3 of the largest arm (measured 3e-4)."""
+    voltages = {**Z0, "B1": -0.02, "P1": 0.1003}  # t ~ detuning: the orbitals rotate most
+    arms = lever_arms(unit, voltages, centres_nm=CENTRES, material=MAT, pitch_nm=pitch)
+    assert arms.dims == ("dot", "gate") and arms.attrs["units"] == "meV/V"
+    gates = list(arms.gate.values)
+    fd = np.empty(arms.shape)
+    step = 1e-4  # V
+    for k, g in enumerate(gates):
+        e = []
+        for sign in (1, -1):
+            w = window(unit, {**voltages, g: voltages[g] + sign * step}, pitch)
+            e.append(hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                                        coulomb="fourier").e_meV)
+        fd[:, k] = (e[0] - e[1]) / (2 * step)
+    assert_allclose(arms.values, fd, rtol=0, atol=1e-3 * np.abs(fd).max())
+    # Each dot's own plunger dominates, and lowers its level.
+    assert gates[int(np.argmin(arms.values[0]))] == "P0"
+    assert gates[int(np.argmin(arms.values[1]))] == "P1"
+    subset = lever_arms(unit, voltages, centres_nm=CENTRES, material=MAT, pitch_nm=pitch,
+                        gates=["P1", "B1"])
+    assert_allclose(subset.values, arms.sel(gate=["P1", "B1"]).values, rtol=1e-12)
+
+
+# ------------------------------------------------------------------------------- bad input
+
+
+def test_bad_input_raises(unit: xr.Dataset) -> None:
+    w = window(unit, Z0)
+    V, c = w.potential, w.centres_nm
+    kwargs = {"material": MAT, "coulomb": "fourier"}
+    with pytest.raises(ValueError, match="NaN") as info:
+        hubbard_parameters(V.where(V.x < 60), centres_nm=c, **kwargs)
+    assert not isinstance(info.value, WellError)
+    with pytest.raises(WellError, match="no local minimum"):
+        hubbard_parameters(V, centres_nm=[[-35.0, 0.0], [35.0, 75.0]], **kwargs)
+    merged = window(unit, {**Z0, "B1": 0.1})  # an attractive middle barrier: one well
+    with pytest.raises(WellError, match=r"merged|no local minimum"):
+        hubbard_parameters(merged.potential, centres_nm=c, **kwargs)
+    for bad, match in (
+        ({"method": "exact"}, "method"),
+        ({"coulomb": "fft"}, "coulomb"),
+        ({"n_shell": -1}, "n_shell"),
+        ({"n_shell": 2.5}, "n_shell"),
+        ({"well_width_nm": -1.0}, "well_width_nm"),
+        ({"coulomb": "vegas", "neval": 10}, "neval"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            hubbard_parameters(V, centres_nm=c, **{**kwargs, **bad})
+    with pytest.raises(ValueError, match="shape"):
+        hubbard_parameters(V, centres_nm=[0.0, 1.0], **kwargs)
+    with pytest.raises(KeyError, match="no gate"):
+        lever_arms(unit, Z0, centres_nm=CENTRES, material=MAT, gates=["P7"])
+    with pytest.raises(KeyError, match="no voltage"):
+        lever_arms(unit, {"P0": 0.1}, centres_nm=CENTRES, material=MAT)
+
+
+# ---------------------------------------------------------------------------------- tables
+
+
+def test_table_vs_pitch_contract(unit: xr.Dataset, tmp_path) -> None:
+    pitches = [60.0, 70.0, 84.5]
+    ds = table_vs_pitch(unit, Z0, pitches, centres_nm=CENTRES, material=MAT)
+    assert dict(ds.sizes) == {"pitch": 3, "bond": 1, "dot": 2, "level": 2}
+    assert ds.t.dims == ("pitch", "bond") and ds.U.dims == ("pitch", "dot")
+    assert_cf_attrs(ds)
+    assert ds.pitch.attrs["units"] == "nm" and ds.t.attrs["units"] == "meV"
+    assert bool(ds.valid.all()) and ds.attrs["failures"] == ""
+    t = ds.t.isel(bond=0).values
+    assert np.all(np.diff(np.abs(t)) < 0)
+    U_bond = 2 / (1 / ds.U.isel(dot=0) + 1 / ds.U.isel(dot=1))
+    assert_allclose(ds.J.isel(bond=0), 4 * t**2 / U_bond, rtol=1e-12)
+    assert_allclose(ds.U_over_t.isel(bond=0), U_bond / np.abs(t), rtol=1e-12)
+    assert np.all(np.diff(ds.U_over_t.isel(bond=0).values) > 0)  # paper Fig. 3a
+    # The nominal pitch is the nominal potential: same t as a direct call.
+    w = window(unit, Z0)
+    direct = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT)
+    assert_allclose(ds.t.sel(pitch=70.0).values, direct.t_meV[0, 1], rtol=1e-12)
+    assert_allclose(ds.U.sel(pitch=70.0).values, direct.U_meV, rtol=1e-12)
+    ds.to_netcdf(tmp_path / "table.nc")  # attributes are NetCDF-serialisable
+    with pytest.raises(ValueError, match="pitches_nm"):
+        table_vs_pitch(unit, Z0, [70.0, -1.0], centres_nm=CENTRES, material=MAT)
+
+
+def test_table_vs_barrier_contract(unit: xr.Dataset, tmp_path) -> None:
+    barrier = [-0.04, -0.02, 0.0, 0.1]  # the last merges the wells
+    ds = table_vs_barrier(unit, Z0, "B1", barrier, [64.0, 76.0], centres_nm=CENTRES,
+                          material=MAT)
+    assert dict(ds.sizes) == {"barrier_voltage": 4, "pitch": 2, "bond": 1, "dot": 2}
+    assert ds.abs_t.dims == ("barrier_voltage", "pitch", "bond")
+    assert_cf_attrs(ds)
+    assert ds.barrier_voltage.attrs["units"] == "V" and ds.abs_t.attrs["units"] == "meV"
+    assert not ds.valid.isel(barrier_voltage=-1).any()
+    assert ds.valid.isel(barrier_voltage=[0, 1, 2]).all()
+    assert np.isnan(ds.abs_t.isel(barrier_voltage=-1)).all()
+    assert "B1 = 0.1 V" in ds.attrs["failures"]
+    abs_t = ds.abs_t.isel(barrier_voltage=[0, 1, 2], bond=0).values
+    assert np.all(np.diff(abs_t, axis=0) > 0)  # a lower barrier voltage, a higher barrier
+    assert np.all(np.diff(abs_t, axis=1) < 0)  # a wider pitch
+    ds.to_netcdf(tmp_path / "barrier.nc")
+    with pytest.raises(KeyError, match="no gate"):
+        table_vs_barrier(unit, Z0, "B9", barrier, [70.0], centres_nm=CENTRES, material=MAT)
+
+
+def test_translation_vs_exact_contract() -> None:
+    ds = translation_vs_exact(unit_chain, Z0, [62.0, 70.0, 80.0], nominal_pitch_nm=70.0,
+                              material=MAT, n_shell=6)
+    assert ds.t.dims == ("geometry", "source", "pitch", "bond")
+    assert list(ds.geometry.values) == ["translation", "exact"]
+    assert list(ds.source.values) == ["lcho", "grid"]
+    assert_cf_attrs(ds)
+    assert np.all(ds.translation_error.sel(pitch=70.0).values == 0)  # a = a_nom is exact
+    assert np.all(np.abs(ds.lcho_error) < 0.05)  # n_shell = 4 would be 15 % off at 80 nm
+    assert np.all(ds.t < 0) and np.all(np.diff(np.abs(ds.t.values), axis=2) < 0)
+    with pytest.raises(ValueError, match="model chain"):
+        translation_vs_exact(lambda a: unit_chain(a).isel(gate=[0, 1, 2]), Z0, [70.0],
+                             nominal_pitch_nm=70.0, material=MAT)
+
+
+# ---------------------------------------------------------------- a real model design
+
+
+@pytest.fixture(scope="module")
+def model_unit() -> xr.Dataset:
+    """The default model design on a coarse grid (h = 10 nm, dz = 5 nm): ~1 s of Poisson."""
+    grid = LateralGrid.from_size(10.0, (600.0, 400.0))
+    stack = Heterostructure(
+        (Layer("vacuum", 30, 1), Layer("gates", 10, 10), Layer("spacer", 30, 10),
+         Layer("well", 130, 16)),
+        "gates", 70.0,
+    ).grid(5.0)
+    return unit_potentials(PoissonProblem(model_design(grid, pitch_nm=105.0), stack))
+
+
+def test_model_design_gives_the_design_hopping(model_unit: xr.Dataset) -> None:
+    """DESIGN section 3 (h = 5 nm): t = 0.8 meV near B1 = +0.72 V, 0.1 meV near +0.55 V.
+
+    h = 10 nm is coarse (measured here -0.59 and -0.069 meV; -0.86 and -0.096 at h = 5 nm),
+    so only sign and order are checked.
+    """
+    centres = [[-52.5, 0.0], [52.5, 0.0]]
+    t = {}
+    for b1 in (0.55, 0.72):
+        voltages = {"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0}
+        w = potential_at_pitch(model_unit, voltages, centres_nm=centres, material=MAT)
+        hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT)
+        assert np.all(np.isfinite(hub.U_meV)) and np.all((hub.U_meV > 5) & (hub.U_meV < 20))
+        t[b1] = hub.t_meV[0, 1]
+    assert -2.0 < t[0.72] < -0.3
+    assert -0.3 < t[0.55] < -0.03
