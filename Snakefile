@@ -17,9 +17,11 @@ if not config:
 include: "workflow/rules/common.smk"
 include: "workflow/rules/design.smk"
 include: "workflow/rules/poisson.smk"
+include: "workflow/rules/hubbard.smk"
 
 
 rule all:
     input:
         expand("results/{design}/unit_potentials.nc", design=DESIGNS),
+        hubbard_targets(),
     default_target: True

@@ -36,7 +36,27 @@ designs:                      # each name becomes results/{name}/
     plunger_diameter_nm: 70.0
     barrier_width_nm: 15.0    # along x
     barrier_length_nm: 120.0  # along y
+    window_gates: [B0, P0, B1, P1, B2]   # the two-dot window (training set, SVM, BO)
+    tables:                   # Hubbard tables (paper Fig. 3a, c)
+      voltages_V: {B0: -2.0, P0: 1.2, B1: 0.72, P1: 1.2, B2: -2.0}
+      pitches_nm: [90, 95, 100, 105, 110, 115, 120, 125, 130]
+      barrier_gate: B1
+      barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9]
+      barrier_pitches_nm: [95, 105, 115]
+      variants:               # re-solved geometries beside the nominal one
+        - {plunger_diameter_nm: 60.0}
+        - {plunger_diameter_nm: 80.0}
+        - {barrier_width_nm: 25.0}
+      validation_pitches_nm: [95, 105, 120]   # gates re-placed: tests the translation
   experimental:               # lithography-style image drawn for qdlib (not the paper's micrograph)
     kind: image
     image: config/designs/experimental.png
     legend: config/designs/experimental.yaml
+    window_gates: [B0, P0, B1, P1, B2]
+    fixed_voltages_V: {B3: -1.0, B4: -1.0, A0: 0.5, A1: 0.5, A2: 0.5, A3: 0.5}
+    tables:                   # paper Fig. 3b, d
+      voltages_V: {B0: -2.0, P0: 1.2, B1: 0.6, P1: 1.2, B2: -2.0}
+      pitches_nm: [90, 95, 100, 104, 110, 115, 120, 125, 130]
+      barrier_gate: B1
+      barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8]
+      barrier_pitches_nm: [94, 104, 114]

@@ -38,6 +38,21 @@ $defs:
     additionalProperties: false
     required: [kind]
     properties:
+      window_gates:
+        type: array
+        items: {type: string}
+        minItems: 5
+        maxItems: 5
+        description: >
+          The two-dot window B_k P_k B_k+1 P_k+1 B_k+2 that the training set samples, the SVM
+          classifies and BO tunes, in that order (default: the first five gates).
+      fixed_voltages_V:
+        type: object
+        additionalProperties: {type: number}
+        default: {}
+        description: Voltages (V) of the gates outside the window, held fixed (missing = 0 V).
+      tables:
+        $ref: "#/$defs/tables"
       kind: {const: model}
       n_dots:
         type: integer
@@ -98,6 +113,21 @@ $defs:
     additionalProperties: false
     required: [kind, gates]
     properties:
+      window_gates:
+        type: array
+        items: {type: string}
+        minItems: 5
+        maxItems: 5
+        description: >
+          The two-dot window B_k P_k B_k+1 P_k+1 B_k+2 that the training set samples, the SVM
+          classifies and BO tunes, in that order (default: the first five gates).
+      fixed_voltages_V:
+        type: object
+        additionalProperties: {type: number}
+        default: {}
+        description: Voltages (V) of the gates outside the window, held fixed (missing = 0 V).
+      tables:
+        $ref: "#/$defs/tables"
       kind: {const: shapes}
       gates:
         type: array
@@ -117,6 +147,21 @@ $defs:
     additionalProperties: false
     required: [kind, image, legend]
     properties:
+      window_gates:
+        type: array
+        items: {type: string}
+        minItems: 5
+        maxItems: 5
+        description: >
+          The two-dot window B_k P_k B_k+1 P_k+1 B_k+2 that the training set samples, the SVM
+          classifies and BO tunes, in that order (default: the first five gates).
+      fixed_voltages_V:
+        type: object
+        additionalProperties: {type: number}
+        default: {}
+        description: Voltages (V) of the gates outside the window, held fixed (missing = 0 V).
+      tables:
+        $ref: "#/$defs/tables"
       kind: {const: image}
       image:
         type: string
@@ -129,6 +174,56 @@ $defs:
       grid:
         $ref: "#/$defs/lateral_grid"
         description: Replaces the top-level grid for this design.
+
+  tables:
+    type: object
+    additionalProperties: false
+    description: Hubbard tables of a design (paper Fig. 3); leave out to skip them.
+    required: [voltages_V, pitches_nm]
+    properties:
+      voltages_V:
+        type: object
+        additionalProperties: {type: number}
+        description: Voltages (V) of the window gates at which the tables are computed.
+      pitches_nm:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 2
+        description: Dot pitches a (nm) of the t, U, U/t table (pitch by translation).
+      barrier_gate:
+        type: string
+        default: B1
+        description: Gate swept in the |t| vs barrier-voltage table.
+      barrier_V:
+        type: array
+        items: {type: number}
+        default: []
+        description: Its voltages (V); empty skips the table.
+      barrier_pitches_nm:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        default: []
+        description: Pitches (nm) of the barrier table.
+      variants:
+        type: array
+        default: []
+        description: >
+          Model designs only: geometry variants (plunger diameter r, barrier width w) re-solved
+          with Poisson and tabulated against the pitch beside the nominal design.
+        items:
+          type: object
+          additionalProperties: false
+          minProperties: 1
+          properties:
+            plunger_diameter_nm: {type: number, exclusiveMinimum: 0}
+            barrier_width_nm: {type: number, exclusiveMinimum: 0}
+      validation_pitches_nm:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        default: []
+        description: >
+          Model designs only: pitches (nm) at which Poisson is re-solved with the gates moved,
+          to validate the translation approximation and lcho against grid.
 
   design:
     type: object
@@ -234,6 +329,43 @@ properties:
         minimum: 1
         default: 2
         description: Processes solving gates in parallel (the operator is shared, not copied).
+
+  hubbard:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Hubbard parameters (LCHO + Coulomb), used by the tables and by BO.
+    properties:
+      method:
+        enum: [lcho, grid]
+        default: lcho
+        description: Eigenvectors from the LCHO basis (paper) or the full grid (reference).
+      n_shell:
+        type: integer
+        minimum: 0
+        default: 4
+        description: Highest oscillator shell n + m of the LCHO basis on every dot.
+      coulomb:
+        enum: [vegas, fourier]
+        default: vegas
+        description: U by vegas Monte Carlo (paper) or deterministic polar Fourier quadrature.
+      neval:
+        type: integer
+        minimum: 100
+        default: 2000
+        description: vegas evaluations per iteration.
+      well_width_nm:
+        type: number
+        minimum: 0
+        default: 10.0
+        description: >
+          Width of the z confinement of the carrier (sin profile) in U; an assumption: the
+          2DEG's vertical extent, not the 130 nm substrate.
+      margin_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 120.0
+        description: Schrodinger window reaches this far beyond the outer dot centres (nm).
 
   designs:
     type: object

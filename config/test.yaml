@@ -26,7 +26,18 @@ designs:
     plunger_diameter_nm: 70.0
     barrier_width_nm: 15.0
     barrier_length_nm: 120.0
+    tables:
+      voltages_V: {B0: -2.0, P0: 1.2, B1: 0.72, P1: 1.2, B2: -2.0}
+      pitches_nm: [95, 105, 115]
+      barrier_V: [0.6, 0.7, 0.8]
+      barrier_pitches_nm: [100, 110]
+      variants: [{plunger_diameter_nm: 60.0}]
+      validation_pitches_nm: [95, 105]
   experimental:
     kind: image
     image: config/designs/experimental.png
     legend: config/designs/experimental.yaml
+    fixed_voltages_V: {B3: -1.0, B4: -1.0, A0: 0.5, A1: 0.5, A2: 0.5, A3: 0.5}
+    tables:
+      voltages_V: {B0: -2.0, P0: 1.2, B1: 0.6, P1: 1.2, B2: -2.0}
+      pitches_nm: [94, 104, 114]

@@ -151,3 +151,50 @@ def from_dataset(ds: xr.Dataset) -> tuple[GateDesign, StackGrid]:
         k_2deg=int(ds.attrs["k_2deg"]),
     )
     return design, stack_grid
+
+
+def window_spec(spec: dict[str, Any], gate_names: list[str]) -> tuple[list[str], dict[str, float]]:
+    """The two-dot window gates and the fixed voltages of the other gates of a design.
+
+    ``spec["window_gates"]`` defaults to the first five gates; gates that are neither in the
+    window nor in ``spec["fixed_voltages_V"]`` are held at 0 V.
+
+    Raises
+    ------
+    KeyError
+        For a window or fixed gate that the design does not have.
+    """
+    window = list(spec.get("window_gates") or gate_names[:5])
+    fixed_cfg = dict(spec.get("fixed_voltages_V") or {})
+    unknown = sorted((set(window) | set(fixed_cfg)) - set(gate_names))
+    if unknown:
+        raise KeyError(f"no gate named {unknown} in this design; gates are {gate_names}")
+    if len(window) != 5:
+        raise ValueError(f"the window needs 5 gates (B P B P B), got {window}")
+    fixed = {g: float(fixed_cfg.get(g, 0.0)) for g in gate_names if g not in window}
+    return window, fixed
+
+
+def derived_designs(name: str, spec: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Extra model designs a base design's tables need, by name.
+
+    ``{name}-v{k}``: the geometry variants of ``tables.variants`` (k from 1);
+    ``{name}-a{k}``: the design re-solved at ``tables.validation_pitches_nm[k]`` (k from 0),
+    except at the nominal pitch, which is the design itself.
+    """
+    tables = spec.get("tables") or {}
+    if spec["kind"] != "model":
+        if tables.get("variants") or tables.get("validation_pitches_nm"):
+            raise ValueError(
+                f"design {name!r}: tables.variants and validation_pitches_nm "
+                "need a model design (its gates are re-placed)"
+            )
+        return {}
+    base = {k: v for k, v in spec.items() if k != "tables"}
+    out = {}
+    for k, variant in enumerate(tables.get("variants") or [], start=1):
+        out[f"{name}-v{k}"] = {**base, **variant}
+    for k, pitch in enumerate(tables.get("validation_pitches_nm") or []):
+        if float(pitch) != float(spec["pitch_nm"]):
+            out[f"{name}-a{k}"] = {**base, "pitch_nm": float(pitch)}
+    return out

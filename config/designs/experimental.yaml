@@ -6,7 +6,7 @@ pixel_size_nm: 2.0      # size of one pixel (nm)
 centre_nm: [0.0, 0.0]   # position (x, y) of the image centre in the simulation frame (nm)
 background: "#000000"   # colour of bare surface
 colour_tolerance: 0     # max per-channel difference for a pixel to match a colour (0..255)
-dot_centres_nm: [[-50.0, 0.0], [50.0, 0.0]]   # nominal dot centres under the plunger pads
+dot_centres_nm: [[-52.0, 0.0], [52.0, 0.0]]   # nominal dot centres under the plunger pads
 gates:                  # name: colour and role (plunger, barrier, accumulation, screening)
   B0: {colour: "#4daf4a", role: barrier}
   P0: {colour: "#e41a1c", role: plunger}

@@ -17,9 +17,20 @@ pytestmark = pytest.mark.workflow
 
 
 def snakemake(workdir: Path, configfile: Path, *targets: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(PROJECT_ROOT / "Snakefile"),
-           "--directory", str(workdir), "--configfile", str(configfile), "--cores", "2",
-           *targets]
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(PROJECT_ROOT / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--configfile",
+        str(configfile),
+        "--cores",
+        "2",
+        *targets,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=900)
 
 
@@ -65,3 +76,21 @@ def test_bad_config_fails_before_any_job_naming_the_key(tmp_path):
     assert run.returncode != 0
     assert "config error at 'designs.model.pitch_nm'" in run.stderr + run.stdout
     assert not (tmp_path / "results").exists()
+
+
+def test_hubbard_tables(workdir):
+    pitch = io.load(workdir / "results" / "model" / "hubbard_vs_pitch.nc")
+    assert pitch["t"].dims == ("variant", "pitch", "bond")
+    assert list(pitch["variant"].values) == ["nominal", "plunger_diameter_nm=60"]
+    assert bool(pitch["valid"].all())
+    # Farther dots tunnel less, for every geometry (pitches of config/test.yaml ascend).
+    assert np.all(np.diff(np.abs(pitch["t"].values[..., 0]), axis=1) < 0)
+    assert np.all(pitch["U"].values > 0) and np.all(np.isfinite(pitch["U_over_t"].values))
+    barrier = io.load(workdir / "results" / "model" / "hubbard_vs_barrier.nc")
+    # A more positive middle barrier lowers it for electrons: |t| grows with its voltage.
+    assert np.all(np.diff(barrier["abs_t"].values[..., 0], axis=0) > 0)
+    validation = io.load(workdir / "results" / "model" / "hubbard_validation.nc")
+    assert set(validation["pitch"].values) == {95.0, 105.0}
+    # At the nominal pitch translation is the identity.
+    assert np.all(validation["translation_error"].sel(pitch=105.0).values == 0.0)
+    assert (workdir / "results" / "experimental" / "hubbard_vs_pitch.nc").is_file()

@@ -1,8 +1,9 @@
 # Shared helpers: validated config, design list, wildcard constraints.
 import qdlib
-from snakemake.exceptions import WorkflowError
 from qdlib.config import ConfigError, resolve_path
 from qdlib.config import validate as validate_config
+from qdlib.design import derived_designs
+from snakemake.exceptions import WorkflowError
 
 try:
     validate_config(config)
@@ -10,19 +11,57 @@ except ConfigError as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
 
 DESIGNS = list(config["designs"])
+# Every design with a Poisson solve: the configured ones plus the geometry variants and
+# re-spaced copies that the Hubbard tables of model designs need.
+DESIGN_SPECS = dict(config["designs"])
+for _name, _spec in config["designs"].items():
+    try:
+        DESIGN_SPECS.update(derived_designs(_name, _spec))
+    except ValueError as err:
+        raise WorkflowError(f"invalid configuration: {err}") from None
 QDLIB_VERSION = qdlib.__version__
 
 
 wildcard_constraints:
-    design="|".join(DESIGNS) if DESIGNS else "(?!)",
+    design="|".join(DESIGN_SPECS) if DESIGN_SPECS else "(?!)",
 
 
 def design_files(wildcards):
     """The image and legend of an image design, so that editing them reruns the design."""
-    spec = config["designs"][wildcards.design]
+    spec = DESIGN_SPECS[wildcards.design]
     if spec["kind"] != "image":
         return {}
     return {
         "image": str(resolve_path(spec["image"])),
         "legend": str(resolve_path(spec["legend"])),
     }
+
+
+def tables(design):
+    return config["designs"][design].get("tables") or {}
+
+
+def validation_units(wildcards):
+    """Unit potentials of a model design re-solved at each validation pitch, by pitch."""
+    spec = config["designs"][wildcards.design]
+    return {
+        f"a{k}": f"results/{wildcards.design}-a{k}/unit_potentials.nc"
+        if float(a) != float(spec["pitch_nm"])
+        else f"results/{wildcards.design}/unit_potentials.nc"
+        for k, a in enumerate(tables(wildcards.design).get("validation_pitches_nm", []))
+    }
+
+
+def hubbard_targets():
+    """Table files of every design that configures them."""
+    out = []
+    for name in DESIGNS:
+        spec = tables(name)
+        if not spec:
+            continue
+        out.append(f"results/{name}/hubbard_vs_pitch.nc")
+        if spec.get("barrier_V"):
+            out.append(f"results/{name}/hubbard_vs_barrier.nc")
+        if spec.get("validation_pitches_nm"):
+            out.append(f"results/{name}/hubbard_validation.nc")
+    return out

@@ -13,7 +13,7 @@ rule design:
         mem_mb=2000,
         runtime=10,
     params:
-        spec=lambda wc: config["designs"][wc.design],
+        spec=lambda wc: DESIGN_SPECS[wc.design],
         grid=config["grid"],
         heterostructure=config["heterostructure"],
         version=QDLIB_VERSION,

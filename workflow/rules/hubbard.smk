@@ -1,0 +1,76 @@
+rule hubbard_vs_pitch:
+    """t, U, U/t, e and J against the dot pitch (paper Fig. 3a, b), nominal + variants."""
+    input:
+        nominal="results/{design}/unit_potentials.nc",
+        design="results/{design}/design.nc",
+        variants=lambda wc: [
+            f"results/{wc.design}-v{k}/unit_potentials.nc"
+            for k in range(1, len(tables(wc.design).get("variants", [])) + 1)
+        ],
+    output:
+        "results/{design}/hubbard_vs_pitch.nc",
+    log:
+        "logs/{design}/hubbard_vs_pitch.log",
+    benchmark:
+        "benchmarks/out/{design}/hubbard_vs_pitch.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        spec=lambda wc: config["designs"][wc.design],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        seed=config["seed"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/hubbard_vs_pitch.py"
+
+
+rule hubbard_vs_barrier:
+    """|t| against one barrier voltage for several pitches (paper Fig. 3c, d)."""
+    input:
+        unit="results/{design}/unit_potentials.nc",
+        design="results/{design}/design.nc",
+    output:
+        "results/{design}/hubbard_vs_barrier.nc",
+    log:
+        "logs/{design}/hubbard_vs_barrier.log",
+    benchmark:
+        "benchmarks/out/{design}/hubbard_vs_barrier.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        spec=lambda wc: config["designs"][wc.design],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/hubbard_vs_barrier.py"
+
+
+rule hubbard_validation:
+    """Pitch by translation vs gates re-placed at the pitch; lcho vs grid (model designs)."""
+    input:
+        nominal="results/{design}/unit_potentials.nc",
+        design="results/{design}/design.nc",
+        exact=lambda wc: list(validation_units(wc).values()),
+    output:
+        "results/{design}/hubbard_validation.nc",
+    log:
+        "logs/{design}/hubbard_validation.log",
+    benchmark:
+        "benchmarks/out/{design}/hubbard_validation.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        spec=lambda wc: config["designs"][wc.design],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/hubbard_validation.py"

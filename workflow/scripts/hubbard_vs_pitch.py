@@ -1,0 +1,50 @@
+"""Rule `hubbard_vs_pitch`: unit potentials (nominal + variants) -> hubbard_vs_pitch.nc."""
+
+import xarray as xr
+
+from qdlib import io, runlog
+from qdlib.design import window_spec
+from qdlib.hubbard import table_vs_pitch
+from qdlib.material import Material
+
+sm = snakemake  # noqa: F821 -- injected by Snakemake
+log = runlog.setup(sm.log[0])
+spec, cfg = sm.params.spec, sm.params.hubbard
+tables = spec["tables"]
+material = Material.from_config(sm.params.material)
+centres = io.load(sm.input.design)["dot_centre_nm"].values
+labels = ["nominal"] + [
+    ", ".join(f"{k}={v:g}" for k, v in variant.items()) for variant in tables["variants"]
+]
+parts = []
+for label, path in zip(labels, [sm.input.nominal, *sm.input.variants], strict=True):
+    unit = io.load(path)
+    gates = [str(g) for g in unit["gate"].values]
+    _, fixed = window_spec(spec, gates)
+    voltages = {**fixed, **tables["voltages_V"]}
+    log.info("%s: t, U vs pitch at %s", label, voltages)
+    parts.append(
+        table_vs_pitch(
+            unit,
+            voltages,
+            tables["pitches_nm"],
+            centres_nm=centres,
+            material=material,
+            method=cfg["method"],
+            n_shell=cfg["n_shell"],
+            coulomb=cfg["coulomb"],
+            well_width_nm=cfg["well_width_nm"],
+            neval=cfg["neval"],
+            seed=sm.params.seed,
+            margin_nm=cfg["margin_nm"],
+        )
+    )
+ds = xr.concat(parts, dim="variant", combine_attrs="override")
+ds = ds.assign_coords(
+    variant=(
+        "variant",
+        labels,
+        {"units": "1", "long_name": "gate geometry (nominal or the changed parameter)"},
+    )
+)
+io.save(ds, sm.output[0], provenance_json=io.provenance(tables=tables, hubbard=cfg))
