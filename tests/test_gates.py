@@ -214,4 +214,4 @@ def test_shipped_experimental_design():
         5,
         4,
     )
-    assert_allclose(design.dot_centres_nm, [[-50.0, 0.0], [50.0, 0.0]])
+    assert_allclose(design.dot_centres_nm, [[-52.0, 0.0], [52.0, 0.0]])
