@@ -18,10 +18,17 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/design.smk"
 include: "workflow/rules/poisson.smk"
 include: "workflow/rules/hubbard.smk"
+include: "workflow/rules/trainset.smk"
+include: "workflow/rules/svm.smk"
 
 
 rule all:
     input:
         expand("results/{design}/unit_potentials.nc", design=DESIGNS),
+        expand(
+            "results/{design}/{file}",
+            design=DESIGNS,
+            file=["trainset.nc", "svm.joblib", "svm_metrics.json", "learning_curve.nc"],
+        ),
         hubbard_targets(),
     default_target: True

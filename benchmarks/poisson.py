@@ -4,8 +4,9 @@ The paper's grid (150 x 150 x 127 nodes: 4 nm laterally, 1 nm vertically) with t
 design (5 gates). Both solvers reach the same relative residual ||b - A x|| / ||b|| = 1e-8.
 Prints seconds per gate, the ratio, the wall time for all unit potentials and peak memory.
 
-    python benchmarks/poisson.py            # paper grid (~5 min, SOR dominates)
-    python benchmarks/poisson.py --quick    # 75 x 75 x 64 nodes, for a smoke run
+    python benchmarks/poisson.py                  # paper grid (~5 min, SOR dominates)
+    python benchmarks/poisson.py --grid default   # config/config.yaml's grid (h 5, dz 2)
+    python benchmarks/poisson.py --grid quick     # 75 x 75 x 64 nodes, for a smoke run
 """
 
 from __future__ import annotations
@@ -29,17 +30,22 @@ def peak_rss_gb() -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="half-resolution grid")
+    parser.add_argument("--grid", choices=["paper", "default", "quick"], default="paper")
     parser.add_argument("--rtol", type=float, default=1e-8)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    h, dz = (8.0, 2.0) if args.quick else (4.0, 1.0)
+    # (lateral spacing, box, vertical spacing, substrate thickness), nm
+    h, size, dz, well = {
+        "paper": (4.0, (596.0, 596.0), 1.0, 56.0),
+        "default": (5.0, (600.0, 400.0), 2.0, 130.0),
+        "quick": (8.0, (592.0, 592.0), 2.0, 56.0),
+    }[args.grid]
 
     start = time.perf_counter()
-    grid = LateralGrid.from_size(h, (596.0 if not args.quick else 592.0,) * 2)
+    grid = LateralGrid.from_size(h, size)
     design = model_design(grid)
     layers = (Layer("vacuum", 30, 1.0), Layer("gates", 10, 10.0), Layer("spacer", 30, 10.0),
-              Layer("well", 56, 16.0))
+              Layer("well", well, 16.0))
     stack = Heterostructure(layers, "gates", 70.0).grid(dz)
     problem = PoissonProblem(design, stack)
     t_assemble = time.perf_counter() - start

@@ -28,6 +28,38 @@ poisson:
   max_iter: 200               # CG iteration cap; reaching it stops the run with an error
   workers: 2                  # gates solved in parallel processes
 
+labels:                       # tight-binding suitability of a sample (paper section II)
+  n0: 6                       # number of lowest states N0
+  p0: 0.05                    # threshold on p = p1 p2 (density within R of each dot)
+  radius_nm: 50.0             # R
+  mu_meV: -150.0              # chemical potential: E_N0 <= mu
+  min_barrier_meV: 0.0        # strict label: saddle must exceed the higher minimum by this
+  strict: true                # train on the strict label (two separate wells); else paper's
+
+trainset:
+  n_samples: 50000            # uniform samples of the window voltages (paper: 5e4)
+  n_shards: 8                 # parallel jobs; the samples do not depend on this
+  bounds_V: [-2.0, 2.0]       # voltage box of every window gate (paper: [-2, 2] V)
+  window_margin_nm: 120.0     # Schrodinger window beyond the outer dot centres
+
+svm:                          # RBF SVC on standardised voltages, stratified CV
+  test_fraction: 0.2          # held-out share
+  C_grid: [10.0, 100.0, 1000.0, 10000.0]
+  gamma_grid: [0.03, 0.1, 0.3, 1.0]
+  class_weight_grid: [null, balanced]
+  cv_folds: 3
+  cv_max_samples: 10000       # CV on a stratified subsample of this size, then refit on all
+  learning_curve_sizes: [1000, 3000, 10000, 40000]
+  n_jobs: 2
+
+hubbard:                      # Hubbard parameters (tables and BO)
+  method: lcho                # lcho (paper's basis) or grid (full 2D reference)
+  n_shell: 4                  # LCHO basis: oscillator shells n + m <= n_shell on every dot
+  coulomb: vegas              # vegas (paper) or fourier (deterministic)
+  neval: 2000                 # vegas evaluations per iteration
+  well_width_nm: 10.0         # z extent of the carrier in U (assumed 2DEG width)
+  margin_nm: 120.0            # Schrodinger window beyond the outer dot centres
+
 designs:                      # each name becomes results/{name}/
   model:                      # the paper's model gates: 2 plunger discs, 3 barrier bars
     kind: model

@@ -330,6 +330,72 @@ properties:
         default: 2
         description: Processes solving gates in parallel (the operator is shared, not copied).
 
+  labels:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Tight-binding suitability criteria of a sample (paper section II).
+    properties:
+      n0: {type: integer, minimum: 1, default: 6, description: Number N0 of lowest states (paper 6).}
+      p0: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.05,
+           description: Threshold on p = p1 p2 of the density within R of the dots (paper 0.05).}
+      radius_nm: {type: number, exclusiveMinimum: 0, default: 50.0,
+                  description: Radius R around each dot centre (nm; paper 50).}
+      mu_meV: {type: number, default: -150.0,
+               description: Chemical potential; the N0-th level must lie at or below it (meV; paper -150).}
+      min_barrier_meV: {type: number, minimum: 0, default: 0.0,
+                        description: Strict label - smallest saddle above the higher well minimum (meV).}
+      strict:
+        type: boolean
+        default: true
+        description: >
+          Train on the strict label (two separate wells required) rather than the paper's
+          literal one (p and mu only). Both are stored in the training set.
+
+  trainset:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      n_samples: {type: integer, minimum: 10, default: 50000,
+                  description: Uniform voltage samples of the two-dot window (paper 5e4).}
+      n_shards: {type: integer, minimum: 1, default: 8,
+                 description: Jobs the set is split into; the samples do not depend on it.}
+      bounds_V:
+        $ref: "#/$defs/vector2"
+        default: [-2.0, 2.0]
+        description: Voltage box [low, high] of every window gate (V; paper [-2, 2]).
+      window_margin_nm: {type: number, exclusiveMinimum: 0, default: 120.0,
+                         description: Schrodinger window beyond the outer dot centres (nm).}
+
+  svm:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      test_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.2,
+                      description: Held-out stratified share of the training set.}
+      C_grid: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
+               default: [10.0, 100.0, 1000.0, 10000.0], description: SVC C values searched.}
+      gamma_grid: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
+                   default: [0.03, 0.1, 0.3, 1.0],
+                   description: RBF gamma values searched (on standardised voltages).}
+      class_weight_grid:
+        type: array
+        minItems: 1
+        items: {enum: [null, balanced]}
+        default: [null, balanced]
+        description: Class weights searched (null = none).
+      cv_folds: {type: integer, minimum: 2, default: 3, description: Stratified CV folds.}
+      cv_max_samples: {type: integer, minimum: 100, default: 10000,
+                       description: CV runs on a stratified subsample of this size, then refits.}
+      learning_curve_sizes:
+        type: array
+        items: {type: integer, minimum: 20}
+        default: [1000, 3000, 10000, 40000]
+        description: Training-set sizes of the learning curve (capped at the training split).
+      n_jobs: {type: integer, minimum: 1, default: 2, description: Parallel CV fits.}
+
   hubbard:
     type: object
     additionalProperties: false

@@ -18,6 +18,18 @@ grid:
 poisson:
   workers: 2
 
+trainset:
+  n_samples: 1500
+  n_shards: 3
+  bounds_V: [-1.0, 2.0]       # narrower than the paper's box: enough accepted samples
+
+svm:
+  C_grid: [100.0, 10000.0]
+  gamma_grid: [0.1, 0.3]
+  class_weight_grid: [balanced]
+  cv_max_samples: 1000
+  learning_curve_sizes: [600, 1200]
+
 designs:
   model:
     kind: model

@@ -94,3 +94,30 @@ def test_hubbard_tables(workdir):
     # At the nominal pitch translation is the identity.
     assert np.all(validation["translation_error"].sel(pitch=105.0).values == 0.0)
     assert (workdir / "results" / "experimental" / "hubbard_vs_pitch.nc").is_file()
+
+
+@pytest.mark.parametrize("design", ["model", "experimental"])
+def test_trainset_and_svm(workdir, design):
+    import json
+
+    from qdlib import svm
+
+    cfg = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
+    ts = io.load(workdir / "results" / design / "trainset.nc")
+    assert ts.sizes["sample"] == cfg["trainset"]["n_samples"]
+    assert list(ts["gate"].values) == ["B0", "P0", "B1", "P1", "B2"]
+    assert {"levels", "p_j", "min_V", "label_strict", "label_paper"} <= set(ts.data_vars)
+    v = ts["voltage"].values
+    assert v.min() >= cfg["trainset"]["bounds_V"][0] and v.max() <= cfg["trainset"]["bounds_V"][1]
+    # The strict label implies the paper's; the shortcut never accepts.
+    assert np.all(ts["label_paper"].values >= ts["label_strict"].values)
+    assert not np.any(ts["label_paper"].values[ts["shortcut"].values == 1])
+    metrics = json.loads((workdir / "results" / design / "svm_metrics.json").read_text())
+    (tn, fp), (fn, tp) = metrics["confusion_matrix"]
+    assert tn + fp + fn + tp == metrics["n_test"]
+    assert metrics["accuracy"] == pytest.approx((tp + tn) / metrics["n_test"])
+    model = svm.load_model(workdir / "results" / design / "svm.joblib")
+    with pytest.raises(ValueError, match="gate"):
+        model.predict(v[:3], gates=["P0", "B0", "B1", "P1", "B2"])
+    curve = io.load(workdir / "results" / design / "learning_curve.nc")
+    assert list(curve["train_size"].values) == cfg["svm"]["learning_curve_sizes"]

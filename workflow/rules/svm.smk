@@ -1,0 +1,45 @@
+rule svm:
+    """RBF SVM filter of the window voltages, chosen by stratified CV, scored on held-out data."""
+    input:
+        "results/{design}/trainset.nc",
+    output:
+        model="results/{design}/svm.joblib",
+        metrics="results/{design}/svm_metrics.json",
+    log:
+        "logs/{design}/svm.log",
+    benchmark:
+        "benchmarks/out/{design}/svm.tsv"
+    threads: config["svm"]["n_jobs"]
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    params:
+        svm=config["svm"],
+        label="strict" if config["labels"]["strict"] else "paper",
+        seed=config["seed"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/svm.py"
+
+
+rule learning_curve:
+    """SVM scores and the accepted fraction of predictions vs training-set size (Fig. 2f)."""
+    input:
+        "results/{design}/trainset.nc",
+    output:
+        "results/{design}/learning_curve.nc",
+    log:
+        "logs/{design}/learning_curve.log",
+    benchmark:
+        "benchmarks/out/{design}/learning_curve.tsv"
+    threads: config["svm"]["n_jobs"]
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    params:
+        svm=config["svm"],
+        label="strict" if config["labels"]["strict"] else "paper",
+        seed=config["seed"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/learning_curve.py"

@@ -1,0 +1,17 @@
+"""Rule `trainset`: gather the shards into results/{design}/trainset.nc."""
+
+from qdlib import io, runlog
+from qdlib.trainset import gather
+
+sm = snakemake  # noqa: F821 -- injected by Snakemake
+log = runlog.setup(sm.log[0])
+shards = [io.load(path) for path in sm.input]
+ds = gather(shards)
+log.info(
+    "%d samples; shortcut %.1f %%, accepted strict %.2f %%, paper %.2f %%",
+    ds.sizes["sample"],
+    100 * float(ds["shortcut"].mean()),
+    100 * float(ds["label_strict"].mean()),
+    100 * float(ds["label_paper"].mean()),
+)
+io.save(ds, sm.output[0], provenance_json=shards[0].attrs.get("provenance"))

@@ -1,0 +1,52 @@
+"""Rule `trainset_shard`: label samples [k n / K, (k + 1) n / K) of the seeded stream."""
+
+from qdlib import io, runlog
+from qdlib.design import window_spec
+from qdlib.material import Material
+from qdlib.trainset import compute_shard
+
+sm = snakemake  # noqa: F821 -- injected by Snakemake
+log = runlog.setup(sm.log[0])
+cfg, labels = sm.params.trainset, sm.params.labels
+unit = io.load(sm.input.unit)
+window, fixed = window_spec(sm.params.spec, [str(g) for g in unit["gate"].values])
+shard, n_shards = int(sm.wildcards.shard), int(cfg["n_shards"])
+log.info(
+    "shard %d of %d: %d samples of %s in %s V, fixed %s",
+    shard,
+    n_shards,
+    cfg["n_samples"],
+    window,
+    cfg["bounds_V"],
+    fixed,
+)
+ds = compute_shard(
+    unit,
+    n_total=int(cfg["n_samples"]),
+    bounds_V=[cfg["bounds_V"]] * len(window),
+    seed=int(sm.params.seed),
+    shard=shard,
+    n_shards=n_shards,
+    window_gates=window,
+    centres_nm=io.load(sm.input.design)["dot_centre_nm"].values,
+    window_margin_nm=float(cfg["window_margin_nm"]),
+    fixed_voltages=fixed,
+    material=Material.from_config(sm.params.material),
+    n0=int(labels["n0"]),
+    p0=float(labels["p0"]),
+    radius_nm=float(labels["radius_nm"]),
+    mu_meV=float(labels["mu_meV"]),
+    min_barrier_meV=float(labels["min_barrier_meV"]),
+    progress=True,
+)
+log.info(
+    "shortcut %.1f %%, accepted strict %.2f %%, paper %.2f %%",
+    100 * float(ds["shortcut"].mean()),
+    100 * float(ds["label_strict"].mean()),
+    100 * float(ds["label_paper"].mean()),
+)
+io.save(
+    ds,
+    sm.output[0],
+    provenance_json=io.provenance(trainset=cfg, labels=labels, seed=sm.params.seed),
+)
