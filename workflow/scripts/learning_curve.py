@@ -6,7 +6,7 @@ sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 cfg = sm.params.svm
 trainset = io.load(sm.input[0])
-n_train = int(round(trainset.sizes["sample"] * (1 - float(cfg["test_fraction"]))))
+n_train = round(trainset.sizes["sample"] * (1 - float(cfg["test_fraction"])))
 sizes = sorted({min(int(n), n_train) for n in cfg["learning_curve_sizes"]})
 ds = svm.learning_curve(
     trainset,
