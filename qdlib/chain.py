@@ -1,0 +1,532 @@
+"""Iterative Bayesian optimisation of an ``N``-dot chain, one bond at a time (paper Fig. 7, 8).
+
+The chain has gates ``B0 P0 B1 P1 ... P{N-1} B{N}`` (``2N + 1`` voltages) and ``N - 1``
+pitches ``a_j`` (bond ``j`` joins dots ``j`` and ``j + 1``). Step 0 optimises the first five
+voltages ``B0 P0 B1 P1 B2`` and ``a_0`` for ``t_0``; step ``k >= 1`` freezes everything found so
+far and optimises ``(P_{k+1}, B_{k+2}, a_k)`` for ``t_k``. ``N - 1`` steps, each a
+:func:`qdlib.bo.run_study` of dimension 6 or 3, whatever ``N``.
+
+The physics enters as two callables:
+
+``classify(window_V, pitch_nm) -> decision``
+    The two-dot SVM on one five-voltage window ``(B_j P_j B_{j+1} P_{j+1} B_{j+2})`` with the
+    pitch of bond ``j`` (a two-dot model may ignore the pitch); > 0 accepts. A trial is
+    accepted by the SVM when every window holding a free parameter is; the windows of
+    earlier bonds are fully frozen and were accepted in their own step, so in practice this is
+    the one window of the step's bond (the window ending at ``B_{k+2}``). The trial's decision
+    value is the smallest over those windows.
+``chain_evaluate(voltages_V, pitch_nm) -> ChainEvaluation``
+    Hubbard parameters of the whole chain, ``voltages_V`` ``(2N + 1,)`` and ``pitch_nm``
+    ``(N - 1,)``, called only for SVM-accepted trials, so ``t`` of every bond is recomputed
+    from the whole chain potential in every trial (a new gate also moves the earlier ``t``:
+    the paper saw ``t_0`` vary by about 25 % while step 1 targeted ``t_1``). Gates and pitches
+    not optimised yet hold their start values (``start_voltages_V``, ``start_pitch_nm``).
+
+The loss of step ``k`` is that of ``t_k`` alone (one target at a time, as in the paper), but a
+trial counts as on target, for stopping and for the pick, only when every bond ``0 ... k`` is
+within the tolerance (paper: 10 %). The pick of each step is :func:`qdlib.bo.select_trial`'s:
+the trial closest to target over all those bonds, else the lowest summed loss over them
+(flagged). Step ``k``'s study is ``{study_name}.step{k}`` in the shared storage; its frozen
+values are stored with it, so rerunning :func:`run_chain` resumes every step (finished steps
+replay their pick from the database) and refuses a study whose frozen values changed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+import xarray as xr
+from numpy.typing import ArrayLike
+
+from qdlib import bo
+from qdlib.gates import model_gate_names
+
+__all__ = [
+    "DEFAULT_CHAIN_TOLERANCE",
+    "WINDOW",
+    "ChainEvaluation",
+    "ChainEvaluator",
+    "ChainResult",
+    "ChainStep",
+    "Classifier",
+    "chain_dataset",
+    "chain_summary",
+    "classified_windows",
+    "free_gates",
+    "run_chain",
+    "window",
+]
+
+WINDOW = 5
+"""Voltages a two-dot window holds: ``B_j P_j B_{j+1} P_{j+1} B_{j+2}``."""
+
+DEFAULT_CHAIN_TOLERANCE = 0.1
+"""The paper's 10 % on every bond."""
+
+
+@dataclass(frozen=True, eq=False)
+class ChainEvaluation:
+    """Hubbard parameters of a whole chain of ``N`` dots.
+
+    Attributes
+    ----------
+    t_meV, J_meV
+        ``(N - 1,)`` hopping and superexchange per bond (meV); ``J`` may be empty.
+    U_meV, e_meV
+        ``(N,)`` on-site Coulomb and on-site energies (meV); may be empty.
+    accepted
+        ``False`` when a physical check after the SVM fails (e.g. misaligned levels, a lost
+        well): the trial is then rejected like an SVM rejection.
+    """
+
+    t_meV: np.ndarray
+    U_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
+    e_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
+    J_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
+    accepted: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("t_meV", "U_meV", "e_meV", "J_meV"):
+            a = np.atleast_1d(np.array(getattr(self, name), dtype=float))
+            if a.ndim != 1:
+                raise ValueError(f"{name} must be 1D, got shape {a.shape}")
+            a.flags.writeable = False
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "accepted", bool(self.accepted))
+
+
+Classifier = Callable[[np.ndarray, float], float]
+"""``classify(window_V (5,), pitch_nm) -> decision`` (> 0: accepted)."""
+
+ChainEvaluator = Callable[[np.ndarray, np.ndarray], ChainEvaluation]
+"""``chain_evaluate(voltages_V (2N + 1,), pitch_nm (N - 1,)) -> ChainEvaluation``."""
+
+
+@dataclass(frozen=True, eq=False)
+class ChainStep:
+    """One step of :func:`run_chain`.
+
+    Attributes
+    ----------
+    step
+        Step number ``k``, also the bond it targets.
+    free
+        Indices of the gates optimised in this step (with the pitch ``a_k``).
+    start_voltages_V, start_pitch_nm
+        The chain before the step (frozen parts and start values).
+    study
+        The step's Optuna study.
+    selection
+        The picked trial.
+    voltages_V, pitch_nm
+        The chain after the step: the start with the pick's free values in place.
+    """
+
+    step: int
+    free: tuple[int, ...]
+    start_voltages_V: np.ndarray
+    start_pitch_nm: np.ndarray
+    study: optuna.Study
+    selection: bo.Selection
+    voltages_V: np.ndarray
+    pitch_nm: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class ChainResult:
+    """Outcome of :func:`run_chain`: the steps and the settings they ran with."""
+
+    gates: tuple[str, ...]
+    t_target_meV: np.ndarray
+    tolerance: float
+    mode: str
+    sampler: str
+    seed: int
+    low_V: np.ndarray
+    high_V: np.ndarray
+    pitch_bounds_nm: np.ndarray
+    steps: tuple[ChainStep, ...]
+
+    @property
+    def n_dots(self) -> int:
+        """Number of dots ``N``."""
+        return len(self.t_target_meV) + 1
+
+    @property
+    def voltages_V(self) -> np.ndarray:
+        """Final ``(2N + 1,)`` gate voltages (V)."""
+        return self.steps[-1].voltages_V
+
+    @property
+    def pitch_nm(self) -> np.ndarray:
+        """Final ``(N - 1,)`` pitches (nm)."""
+        return self.steps[-1].pitch_nm
+
+    @property
+    def within_tolerance(self) -> bool:
+        """Whether the last pick meets every bond's target within the tolerance."""
+        return self.steps[-1].selection.within_tolerance
+
+
+def window(bond: int) -> slice:
+    """Gate indices of the two-dot window of ``bond``: ``B_j P_j B_{j+1} P_{j+1} B_{j+2}``."""
+    return slice(2 * bond, 2 * bond + WINDOW)
+
+
+def free_gates(step: int) -> tuple[int, ...]:
+    """Gate indices optimised in ``step``: ``B0 P0 B1 P1 B2``, then ``(P_{k+1}, B_{k+2})``."""
+    if int(step) != step or step < 0:
+        raise ValueError(f"step must be an integer >= 0, got {step!r}")
+    return tuple(range(WINDOW)) if step == 0 else (2 * step + 3, 2 * step + 4)
+
+
+def classified_windows(step: int) -> tuple[int, ...]:
+    """Bonds ``j <= step`` whose window holds a free gate of ``step`` or whose pitch is free."""
+    free = set(free_gates(step))
+    return tuple(
+        j for j in range(step + 1)
+        if j == step or free & set(range(window(j).start, window(j).stop))
+    )
+
+
+def run_chain(
+    classify: Classifier,
+    chain_evaluate: ChainEvaluator,
+    *,
+    n_dots: int,
+    n_trials: int,
+    t_target_meV: float | ArrayLike,
+    pitch_bounds_nm: ArrayLike,
+    voltage_bounds_V: ArrayLike = (-2.0, 2.0),
+    seed: int = 0,
+    storage: str | Path | optuna.storages.BaseStorage | None = None,
+    study_name: str = "chain",
+    mode: bo.Mode = "penalty",
+    tolerance: float = DEFAULT_CHAIN_TOLERANCE,
+    sampler: bo.SamplerName = "gp",
+    n_startup_trials: int = bo.DEFAULT_N_STARTUP_TRIALS,
+    start_voltages_V: ArrayLike | None = None,
+    start_pitch_nm: ArrayLike | None = None,
+    stop_on_target: bool = True,
+    threads: int | None = 1,
+    progress: bool = False,
+) -> ChainResult:
+    """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
+
+    Parameters
+    ----------
+    classify, chain_evaluate
+        The physics, see :data:`Classifier` and :data:`ChainEvaluator`.
+    n_dots
+        Number of dots ``N >= 2``.
+    n_trials
+        COMPLETE trials per step (paper: 1000).
+    t_target_meV
+        Target ``|t|`` (meV): one for every bond, or ``(N - 1,)``.
+    pitch_bounds_nm
+        ``(low, high)`` for every pitch, or ``(N - 1, 2)`` (nm).
+    voltage_bounds_V
+        ``(low, high)`` for every gate, or ``(2N + 1, 2)`` (V).
+    seed
+        Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
+    storage, mode, sampler, n_startup_trials, stop_on_target, threads, progress
+        As :func:`qdlib.bo.run_study`, for every step.
+    study_name
+        Prefix of the step studies ``{study_name}.step{k}``.
+    tolerance
+        Relative tolerance on every targeted ``|t|`` (default 10 %).
+    start_voltages_V, start_pitch_nm
+        The chain before step 0: the values of gates and pitches not optimised yet (default:
+        the centres of their bounds).
+
+    Returns
+    -------
+    ChainResult
+
+    Raises
+    ------
+    ValueError
+        For a bad argument, start values outside the bounds, or malformed physics output.
+    """
+    if int(n_dots) != n_dots or n_dots < 2:
+        raise ValueError(f"n_dots must be an integer >= 2, got {n_dots!r}")
+    n_dots = int(n_dots)
+    gates = model_gate_names(n_dots)
+    n_bond = n_dots - 1
+    targets = np.array(t_target_meV, dtype=float)
+    if targets.ndim == 0:
+        targets = np.full(n_bond, targets)
+    if targets.shape != (n_bond,) or not np.all(np.isfinite(targets) & (targets != 0)):
+        raise ValueError(
+            f"t_target_meV must be one finite non-zero value or {n_bond} of them, "
+            f"got {t_target_meV!r}"
+        )
+    bounds = _bounds(voltage_bounds_V, len(gates), "voltage_bounds_V")
+    pitch_bounds = _bounds(pitch_bounds_nm, n_bond, "pitch_bounds_nm")
+    if not np.all(pitch_bounds[:, 0] > 0):
+        raise ValueError(f"pitch_bounds_nm must be positive, got {pitch_bounds.tolist()}")
+    voltages = _start(start_voltages_V, bounds, [f"gate {g}" for g in gates], "V")
+    pitches = _start(start_pitch_nm, pitch_bounds, [f"a_{j}" for j in range(n_bond)], "nm")
+    steps: list[ChainStep] = []
+    for k in range(n_bond):
+        free = free_gates(k)
+        space = bo.SearchSpace(
+            tuple(gates[i] for i in free),
+            tuple(bounds[list(free), 0]),
+            tuple(bounds[list(free), 1]),
+            tuple(pitch_bounds[k]),
+        )
+        step_targets = np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan)
+        study = bo.run_study(
+            _step_evaluator(classify, chain_evaluate, voltages, pitches, step=k),
+            space=space,
+            n_trials=n_trials,
+            t_target_meV=step_targets,
+            bond=k,
+            seed=_step_seed(int(seed), k),
+            storage=storage,
+            study_name=f"{study_name}.step{k}",
+            mode=mode,
+            tolerance=tolerance,
+            sampler=sampler,
+            n_startup_trials=n_startup_trials,
+            stop_on_target=stop_on_target,
+            threads=threads,
+            metadata={"chain": {"n_dots": n_dots, "step": k, "voltages_V": voltages.tolist(),
+                                "pitch_nm": pitches.tolist()}},
+            progress=progress,
+        )
+        selection = bo.select_trial(study, tolerance=tolerance)
+        after_V, after_a = voltages.copy(), pitches.copy()
+        after_V[list(free)] = selection.voltages_V
+        after_a[k] = selection.pitch_nm
+        steps.append(ChainStep(
+            step=k, free=free, start_voltages_V=_read_only(voltages),
+            start_pitch_nm=_read_only(pitches), study=study, selection=selection,
+            voltages_V=_read_only(after_V), pitch_nm=_read_only(after_a),
+        ))
+        voltages, pitches = after_V, after_a
+    return ChainResult(
+        gates=gates, t_target_meV=_read_only(np.abs(targets)), tolerance=float(tolerance),
+        mode=mode, sampler=sampler, seed=int(seed), low_V=_read_only(bounds[:, 0]),
+        high_V=_read_only(bounds[:, 1]), pitch_bounds_nm=_read_only(pitch_bounds),
+        steps=tuple(steps),
+    )
+
+
+def chain_dataset(result: ChainResult) -> xr.Dataset:
+    """All trials of all steps (dims ``step``, ``trial``, ``gate``, ``bond``, ``dot``).
+
+    ``trial`` is the position among a step's COMPLETE trials; steps with fewer trials are
+    padded (NaN, or -1 for the integer flags and trial numbers). ``voltage`` and ``pitch``
+    hold the whole chain of every trial, frozen parts included. Every variable and coordinate
+    has ``units`` and ``long_name``.
+    """
+    tables = [bo.trial_table(s.study) for s in result.steps]
+    n_step, n_gate, n_bond = len(result.steps), len(result.gates), len(result.t_target_meV)
+    n_trial = max(len(t) for t in tables)
+    shape = (n_step, n_trial)
+    voltage = np.full((*shape, n_gate), np.nan)
+    pitch = np.full((*shape, n_bond), np.nan)
+    t, J = np.full((*shape, n_bond), np.nan), np.full((*shape, n_bond), np.nan)
+    U, e = np.full((*shape, n_bond + 1), np.nan), np.full((*shape, n_bond + 1), np.nan)
+    number = np.full(shape, -1, dtype=np.int64)
+    accepted = np.full(shape, -1, dtype=np.int8)
+    within = np.full(shape, -1, dtype=np.int8)
+    decision, loss = np.full(shape, np.nan), np.full(shape, np.nan)
+    sample_time, wall_time = np.full(shape, np.nan), np.full(shape, np.nan)
+    free = np.zeros((n_step, n_gate), dtype=np.int8)
+    selected = np.zeros(n_step, dtype=np.int64)
+    selected_within = np.zeros(n_step, dtype=np.int8)
+    for k, (step, table) in enumerate(zip(result.steps, tables, strict=True)):
+        n = len(table)
+        cols = list(step.free)
+        step_voltage = voltage[k]  # a view: one advanced index keeps the (trial, gate) order
+        step_voltage[:n] = step.start_voltages_V
+        step_voltage[:n, cols] = table.voltages_V
+        pitch[k, :n] = step.start_pitch_nm
+        pitch[k, :n, k] = table.pitch_nm
+        t[k, :n], J[k, :n], U[k, :n], e[k, :n] = table.t_meV, table.J_meV, table.U_meV, table.e_meV
+        number[k, :n] = table.number
+        accepted[k, :n] = table.accepted
+        rel = np.abs(np.abs(table.t_meV[:, : k + 1]) / result.t_target_meV[: k + 1] - 1.0)
+        with np.errstate(invalid="ignore"):
+            within[k, :n] = table.accepted & (rel.max(axis=1) <= result.tolerance)
+        decision[k, :n], loss[k, :n] = table.decision, table.loss
+        sample_time[k, :n], wall_time[k, :n] = table.sample_time_s, table.wall_time_s
+        free[k, cols] = 1
+        selected[k] = step.selection.iteration - 1
+        selected_within[k] = step.selection.within_tolerance
+    S, ST = ("step",), ("step", "trial")
+    final_t = result.steps[-1].selection.t_meV
+    data_vars: dict[str, Any] = {
+        "voltage": ((*ST, "gate"), voltage, _attrs("V", "gate voltage of the whole chain")),
+        "pitch": ((*ST, "bond"), pitch, _attrs("nm", "dot pitch a of the bond")),
+        "free": (("step", "gate"), free, _attrs("1", "gate optimised in this step (0/1)")),
+        "trial_number": (ST, number, _attrs("1", "Optuna trial number in the step's study "
+                                                 "(-1: no trial)")),
+        "accepted": (ST, accepted, _attrs("1", "accepted by the SVM and the physics "
+                                               "(0/1, -1: no trial)")),
+        "within_tolerance": (ST, within, _attrs("1", "every bond up to the step within "
+                                                     "tolerance (0/1, -1: no trial)")),
+        "decision": (ST, decision, _attrs("1", "smallest SVM decision value of the "
+                                               "classified windows")),
+        "loss": (ST, loss, _attrs("1", "BO loss of the step's bond")),
+        "t": ((*ST, "bond"), t, _attrs("meV", "hopping t of the bond")),
+        "J": ((*ST, "bond"), J, _attrs("meV", "superexchange J of the bond")),
+        "U": ((*ST, "dot"), U, _attrs("meV", "on-site Coulomb energy U")),
+        "e": ((*ST, "dot"), e, _attrs("meV", "on-site energy e")),
+        "sample_time": (ST, sample_time, _attrs("s", "time the sampler took")),
+        "wall_time": (ST, wall_time, _attrs("s", "wall time of the trial")),
+        "n_trials": (S, np.array([len(tb) for tb in tables]),
+                     _attrs("1", "COMPLETE trials of the step")),
+        "selected": (S, selected, _attrs("1", "trial position of the step's pick")),
+        "selected_within_tolerance": (S, selected_within, _attrs(
+            "1", "the pick meets every bond up to the step (0/1)")),
+        "t_target": ("bond", result.t_target_meV, _attrs("meV", "target |t| of the bond")),
+        "voltage_low": ("gate", result.low_V, _attrs("V", "lower voltage bound")),
+        "voltage_high": ("gate", result.high_V, _attrs("V", "upper voltage bound")),
+        "pitch_low": ("bond", result.pitch_bounds_nm[:, 0], _attrs("nm", "lower pitch bound")),
+        "pitch_high": ("bond", result.pitch_bounds_nm[:, 1], _attrs("nm", "upper pitch bound")),
+        "final_voltage": ("gate", result.voltages_V, _attrs("V", "final gate voltage")),
+        "final_pitch": ("bond", result.pitch_nm, _attrs("nm", "final dot pitch")),
+        "final_t": ("bond", final_t, _attrs("meV", "hopping t of the final chain")),
+    }
+    coords = {
+        "step": ("step", np.arange(n_step), _attrs("1", "step k, optimising bond k")),
+        "trial": ("trial", np.arange(n_trial), _attrs("1", "COMPLETE trial of the step, 0-based")),
+        "gate": ("gate", list(result.gates), _attrs("1", "gate name")),
+        "bond": ("bond", np.arange(n_bond), _attrs("1", "bond between dots j and j + 1")),
+        "dot": ("dot", np.arange(n_bond + 1), _attrs("1", "dot number along the chain")),
+    }
+    attrs = {
+        "mode": result.mode,
+        "sampler": result.sampler,
+        "seed": result.seed,
+        "tolerance": result.tolerance,
+        "within_tolerance": int(result.within_tolerance),
+        "study_names": ",".join(s.study.study_name for s in result.steps),
+    }
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def chain_summary(result: ChainResult) -> dict[str, Any]:
+    """JSON-able summary: the final chain, its errors, and per step the counts and the pick."""
+    final = result.steps[-1].selection
+    steps = []
+    for s in result.steps:
+        summary = bo.study_summary(s.study, tolerance=result.tolerance)
+        steps.append({
+            "step": s.step,
+            "study_name": summary["study_name"],
+            "free_gates": [result.gates[i] for i in s.free],
+            "trials_used": summary["trials_used"],
+            "trials_failed": summary["trials_failed"],
+            "trials_to_target": summary["trials_to_target"],
+            "accepted_fraction": summary["accepted_fraction"],
+            "selected_trial": summary["selected"]["trial"],
+            "within_tolerance": summary["selected"]["within_tolerance"],
+            "t_meV": summary["selected"]["t_meV"],
+            "t_rel_error": summary["selected"]["t_rel_error"],
+        })
+    return bo.jsonable({
+        "n_dots": result.n_dots,
+        "gates": list(result.gates),
+        "mode": result.mode,
+        "sampler": result.sampler,
+        "seed": result.seed,
+        "tolerance": result.tolerance,
+        "t_target_meV": result.t_target_meV,
+        "within_tolerance": result.within_tolerance,
+        "voltages_V": dict(zip(result.gates, result.voltages_V.tolist(), strict=True)),
+        "pitch_nm": result.pitch_nm,
+        "t_meV": final.t_meV,
+        "t_rel_error": final.t_rel_error,
+        "U_meV": final.U_meV,
+        "e_meV": final.e_meV,
+        "J_meV": final.J_meV,
+        "steps": steps,
+    })
+
+
+def _step_evaluator(
+    classify: Classifier,
+    chain_evaluate: ChainEvaluator,
+    voltages_V: np.ndarray,
+    pitch_nm: np.ndarray,
+    *,
+    step: int,
+) -> bo.Evaluator:
+    """``evaluate`` of step ``step``: the frozen chain with the trial's free values put in."""
+    free = list(free_gates(step))
+    windows = classified_windows(step)
+    base_V, base_a = voltages_V.copy(), pitch_nm.copy()
+    n_bond = len(base_a)
+
+    def evaluate(v_free: np.ndarray, a: float) -> bo.Evaluation:
+        V, A = base_V.copy(), base_a.copy()
+        V[free], A[step] = v_free, a
+        V.flags.writeable = A.flags.writeable = False
+        decision = min(float(classify(V[window(j)], float(A[j]))) for j in windows)
+        if not decision > 0:
+            return bo.Evaluation(False, decision)
+        ce = chain_evaluate(V, A)
+        if not isinstance(ce, ChainEvaluation):
+            raise TypeError(f"chain_evaluate must return a ChainEvaluation, got {type(ce)}")
+        if ce.t_meV.size != n_bond:
+            raise ValueError(
+                f"chain_evaluate gave {ce.t_meV.size} hoppings for a chain of {n_bond} bonds"
+            )
+        return bo.Evaluation(ce.accepted, decision, t_meV=ce.t_meV, U_meV=ce.U_meV,
+                             e_meV=ce.e_meV, J_meV=ce.J_meV)
+
+    return evaluate
+
+
+def _step_seed(seed: int, step: int) -> int:
+    if step == 0:
+        return seed
+    return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+
+
+def _bounds(bounds: ArrayLike, n: int, name: str) -> np.ndarray:
+    b = np.asarray(bounds, dtype=float)
+    if b.shape == (2,):
+        b = np.broadcast_to(b, (n, 2))
+    if b.shape != (n, 2):
+        raise ValueError(f"{name} must have shape (2,) or ({n}, 2), got {b.shape}")
+    if not (np.all(np.isfinite(b)) and np.all(b[:, 0] < b[:, 1])):
+        raise ValueError(f"{name} needs finite low < high in every row, got {b.tolist()}")
+    return b.copy()
+
+
+def _start(values: ArrayLike | None, bounds: np.ndarray, names: list[str], unit: str) -> np.ndarray:
+    if values is None:
+        return bounds.mean(axis=1)
+    v = np.array(values, dtype=float)
+    if v.shape != (len(bounds),):
+        raise ValueError(f"expected {len(bounds)} start values, got shape {v.shape}")
+    outside = [
+        f"{name} = {x!r} {unit} not in [{lo}, {hi}]"
+        for name, x, (lo, hi) in zip(names, v.tolist(), bounds.tolist(), strict=True)
+        if not (math.isfinite(x) and lo <= x <= hi)
+    ]
+    if outside:
+        raise ValueError("start values outside the bounds: " + "; ".join(outside))
+    return v
+
+
+def _attrs(units: str, long_name: str) -> dict[str, str]:
+    return {"units": units, "long_name": long_name}
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a

@@ -1,0 +1,302 @@
+"""Bayesian-optimisation machinery on a synthetic objective with a known optimum."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import optuna
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from optuna.trial import TrialState
+
+from qdlib import bo
+from qdlib.io import missing_attributes
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+T = 0.8  # target hopping (meV)
+SPACE = bo.SearchSpace.box(("B1",), voltage_bounds_V=(-2.0, 2.0), pitch_bounds_nm=(60.0, 140.0))
+
+
+def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> bo.Evaluation:
+    """log10(t/T) = B1 - (a - 100)/50: the target manifold is the line B1 = (a - 100)/50.
+
+    The "SVM" accepts B1 < 1 (decision 1 - B1), which leaves most of the line feasible.
+    """
+    (B1,) = voltages_V
+    decision = 1.0 - B1
+    if decision <= 0:
+        return bo.Evaluation(False, decision)
+    t = T * 10 ** (B1 - (pitch_nm - 100.0) / 50.0)
+    return bo.Evaluation(
+        True, decision, t_meV=t, U_meV=[2.0 + pitch_nm / 100, 2.1 + pitch_nm / 100],
+        e_meV=[0.0, B1], J_meV=4 * t**2 / 3.0,
+    )
+
+
+def study(**kwargs) -> optuna.Study:
+    args = {"space": SPACE, "n_trials": 20, "t_target_meV": T, "seed": 0} | kwargs
+    return bo.run_study(synthetic, **args)
+
+
+def params(s: optuna.Study) -> list[tuple[float, ...]]:
+    return [tuple(t.params.values()) for t in s.get_trials(states=(TrialState.COMPLETE,))]
+
+
+@pytest.fixture(scope="module", params=["penalty", "constraint"])
+def reached(request) -> optuna.Study:
+    return study(mode=request.param, n_trials=40, tolerance=0.05)
+
+
+# --- loss ------------------------------------------------------------------------------------
+
+def test_loss_fixed_points():
+    assert bo.loss(T, T) == 0.0
+    assert bo.loss(-T, T) == 0.0  # only |t| counts
+    assert bo.loss(0.0, T) == pytest.approx(math.log10(2))
+    assert bo.loss(3 * T, T) == pytest.approx(math.log10(2))
+    assert bo.PENALTY == pytest.approx(math.log10(2)) and bo.PENALTY > 0
+    np.testing.assert_allclose(bo.loss([0.0, T, 3 * T], T), [bo.PENALTY, 0.0, bo.PENALTY])
+    assert bo.relative_error(-0.9 * T, T) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="t_target_meV"):
+        bo.loss(1.0, 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    t_target=st.floats(1e-4, 1e3),
+    ratio=st.floats(0.0, 3.0),
+    sign=st.sampled_from([-1.0, 1.0]),
+)
+def test_penalty_bounds_every_physical_loss(t_target, ratio, sign):
+    f = bo.loss(sign * ratio * t_target, t_target)
+    assert 0.0 <= f <= bo.PENALTY * (1 + 1e-12)
+
+
+# --- validation ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"gates": ("B0",), "low_V": (1.0,), "high_V": (1.0,), "pitch_nm": (60, 100)}, "B0"),
+        ({"gates": ("B0", "B0"), "low_V": (0, 0), "high_V": (1, 1), "pitch_nm": (60, 100)},
+         "unique"),
+        ({"gates": ("a",), "low_V": (0,), "high_V": (1,), "pitch_nm": (60, 100)}, "'a'"),
+        ({"gates": ("B0",), "low_V": (0,), "high_V": (1,), "pitch_nm": (100, 60)}, "pitch"),
+        ({"gates": ("B0",), "low_V": (0, 1), "high_V": (1,), "pitch_nm": (60, 100)}, "bounds"),
+    ],
+)
+def test_search_space_rejects_bad_bounds(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        bo.SearchSpace(**kwargs)
+
+
+def test_search_space_check_names_the_bad_value():
+    space = bo.SearchSpace.box(("B0", "P0"), voltage_bounds_V=[(-1, 1), (0, 2)],
+                               pitch_bounds_nm=(60, 140))
+    assert space.names == ("B0", "P0", "a")
+    np.testing.assert_array_equal(space.low, [-1, 0, 60])
+    with pytest.raises(ValueError, match=r"P0 = 2\.5 V"):
+        space.check([0.0, 2.5], 100.0)
+    with pytest.raises(ValueError, match="a = 200"):
+        space.check([0.0, 1.0], 200.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"mode": "soft"}, "mode"),
+        ({"sampler": "cmaes"}, "sampler"),
+        ({"n_trials": 0}, "n_trials"),
+        ({"tolerance": 0.0}, "tolerance"),
+        ({"t_target_meV": 0.0}, "t_target_meV"),
+        ({"bond": 1}, "bond"),
+        ({"threads": 0}, "threads"),
+    ],
+)
+def test_run_study_rejects_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        study(**kwargs)
+
+
+def test_evaluation_contract():
+    with pytest.raises(ValueError, match="decision"):
+        bo.Evaluation(True, float("nan"))
+    with pytest.raises(ValueError, match="t_meV"):
+        bo.Evaluation(True, 1.0, t_meV=np.ones((2, 2)))
+
+    def two_hoppings(v, a):
+        return bo.Evaluation(True, 1.0, t_meV=[T, T])
+
+    with pytest.raises(ValueError, match="t_meV has 2 values"):
+        bo.run_study(two_hoppings, space=SPACE, n_trials=2, t_target_meV=T)
+
+
+# --- optimisation ----------------------------------------------------------------------------
+
+def test_study_reaches_tolerance_and_stops(reached):
+    summary = bo.study_summary(reached)
+    assert summary["trials_to_target"] is not None
+    assert summary["trials_used"] == summary["trials_to_target"]  # stopped at the first hit
+    sel = bo.select_trial(reached)
+    assert sel.within_tolerance
+    assert abs(abs(sel.t_meV[0]) / T - 1) <= 0.05
+    # the hit lies on the known target manifold
+    assert sel.voltages_V[0] == pytest.approx((sel.pitch_nm - 100) / 50, abs=0.05 / math.log(10))
+
+
+def test_same_seed_repeats_trials():
+    a, b = study(seed=3, stop_on_target=False), study(seed=3, stop_on_target=False)
+    assert params(a) == params(b)
+    assert [t.value for t in a.trials] == [t.value for t in b.trials]
+    assert params(study(seed=4, stop_on_target=False)) != params(a)
+
+
+def test_constraint_mode_records_the_constraint(reached):
+    mode = bo.study_summary(reached)["mode"]
+    for trial in reached.get_trials(states=(TrialState.COMPLETE,)):
+        if mode == "constraint":
+            assert trial.constraints == {bo.CONSTRAINT_KEY: -trial.user_attrs["decision"]}
+        else:
+            assert trial.constraints == {}
+        if not trial.user_attrs["accepted"]:
+            assert trial.value == bo.PENALTY
+    assert ("constraint" in bo.study_dataset(reached)) == (mode == "constraint")
+
+
+def test_torch_threads_pinned_and_restored():
+    seen = []
+
+    def spy(v, a):
+        seen.append(torch.get_num_threads())
+        return synthetic(v, a)
+
+    before = torch.get_num_threads()
+    bo.run_study(spy, space=SPACE, n_trials=3, t_target_meV=T, threads=1)
+    assert set(seen) == {1}
+    assert torch.get_num_threads() == before
+
+
+@pytest.mark.parametrize("sampler", ["tpe", "random"])
+def test_baseline_samplers_run(sampler):
+    s = study(sampler=sampler, stop_on_target=False, n_trials=15)
+    assert len(params(s)) == len(set(params(s))) == 15
+
+
+# --- resume and crashes ----------------------------------------------------------------------
+
+def test_resume_runs_only_the_missing_trials(tmp_path):
+    path = tmp_path / "sub" / "study.db"
+    first = study(storage=path, n_trials=5, stop_on_target=False)
+    head = params(first)
+    assert path.exists()
+    resumed = study(storage=f"sqlite:///{path}", n_trials=12, stop_on_target=False)
+    p = params(resumed)
+    assert len(p) == 12 and len(set(p)) == 12  # none repeated (start-up points included)
+    assert p[:5] == head
+    # the resumed continuation is deterministic for the interruption point
+    again = optuna.storages.InMemoryStorage()
+    study(storage=again, n_trials=5, stop_on_target=False)
+    assert params(study(storage=again, n_trials=12, stop_on_target=False)) == p
+    # a finished study runs nothing more
+    assert len(study(storage=path, n_trials=12, stop_on_target=False).trials) == 12
+
+
+def test_exception_in_objective_then_resume():
+    storage = optuna.storages.InMemoryStorage()
+    calls = []
+
+    def flaky(v, a):
+        calls.append(1)
+        if len(calls) == 4:
+            raise RuntimeError("solver blew up")
+        return synthetic(v, a)
+
+    with pytest.raises(RuntimeError, match="blew up"):
+        bo.run_study(flaky, space=SPACE, n_trials=12, t_target_meV=T, storage=storage,
+                     stop_on_target=False)
+    s = study(storage=storage, n_trials=12, stop_on_target=False)
+    assert len(s.get_trials(states=(TrialState.FAIL,))) == 1
+    assert len(params(s)) == len(set(params(s))) == 12
+    assert bo.study_summary(s)["trials_failed"] == 1
+
+
+def test_trial_left_running_is_failed_on_resume(tmp_path):
+    path = tmp_path / "killed.db"
+    study(storage=path, n_trials=5, stop_on_target=False)
+    killed = optuna.load_study(study_name="bo", storage=f"sqlite:///{path}")
+    killed.ask().suggest_float("B1", -2, 2)  # a process died inside this trial
+    s = study(storage=path, n_trials=10, stop_on_target=False)
+    states = [t.state for t in s.trials]
+    assert states.count(TrialState.RUNNING) == 0
+    assert states.count(TrialState.FAIL) == 1
+    assert states[5] == TrialState.FAIL
+    assert len(params(s)) == 10
+
+
+def test_resume_refuses_other_settings():
+    storage = optuna.storages.InMemoryStorage()
+    study(storage=storage, n_trials=3, stop_on_target=False)
+    with pytest.raises(ValueError, match="t_target_meV"):
+        study(storage=storage, n_trials=5, t_target_meV=0.5)
+    with pytest.raises(ValueError, match="mode"):
+        study(storage=storage, n_trials=5, mode="constraint")
+
+
+# --- selection and export --------------------------------------------------------------------
+
+def test_selection_prefers_the_U_target():
+    s = study(n_trials=40, tolerance=0.6, stop_on_target=False, sampler="random")
+    table = bo.trial_table(s)
+    U_target = 3.0
+    sel = bo.select_trial(s, U_target_meV=U_target)
+    within = table.accepted & (np.abs(np.abs(table.t_meV[:, 0]) / T - 1) <= 0.6)
+    assert within.sum() >= 2
+    U_err = np.max(np.abs(table.U_meV / U_target - 1), axis=1)
+    assert sel.within_tolerance
+    assert sel.U_rel_error == pytest.approx(U_err[within].min())
+    closest_t = bo.select_trial(s)  # without a U target: closest in t
+    assert closest_t.t_rel_error[0] == pytest.approx(
+        np.abs(np.abs(table.t_meV[within, 0]) / T - 1).min()
+    )
+
+
+def test_selection_falls_back_to_best_loss():
+    s = study(n_trials=10, tolerance=1e-9, stop_on_target=False, sampler="random")
+    sel = bo.select_trial(s)
+    assert not sel.within_tolerance
+    assert sel.loss == min(t.value for t in s.trials)
+
+
+def test_dataset_contract(reached):
+    ds = bo.study_dataset(reached)
+    n = len(params(reached))
+    assert dict(ds.sizes) == {"trial": n, "gate": 1, "bond": 1, "dot": 2}
+    assert missing_attributes(ds) == []
+    assert ds["voltage"].attrs["units"] == "V" and ds["pitch"].attrs["units"] == "nm"
+    assert ds["t"].attrs["units"] == "meV" and ds["wall_time"].attrs["units"] == "s"
+    assert list(ds["gate"].values) == ["B1"]
+    trials = reached.get_trials(states=(TrialState.COMPLETE,))
+    np.testing.assert_array_equal(ds["voltage"].values[:, 0], [t.params["B1"] for t in trials])
+    np.testing.assert_array_equal(ds["loss"].values, [t.value for t in trials])
+    assert int(ds["within_tolerance"].values[-1]) == 1
+    assert ds.attrs["selected_trial"] == bo.select_trial(reached).number
+
+
+def test_summary_fields(reached):
+    summary = bo.study_summary(reached)
+    json.dumps(summary, allow_nan=False)
+    assert {
+        "mode", "seed", "sampler", "tolerance", "t_target_meV", "trials_used",
+        "trials_to_target", "trials_failed", "accepted_fraction", "selected",
+    } <= set(summary)
+    sel = summary["selected"]
+    assert set(sel["voltages_V"]) == {"B1"}
+    assert {"pitch_nm", "t_meV", "U_meV", "t_rel_error", "U_rel_error", "within_tolerance"} <= set(
+        sel
+    )
+    assert summary["seed"] == 0 and summary["sampler"] == "gp"

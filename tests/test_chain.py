@@ -1,0 +1,183 @@
+"""Iterative chain optimisation (paper Fig. 7) on a synthetic N-dot chain."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+import optuna
+import pytest
+
+from qdlib import bo, chain
+from qdlib.io import missing_attributes
+
+optuna.logging.set_verbosity(optuna.logging.ERROR)  # GP "converged" notes on flat steps
+
+T = 0.1  # target of every bond (meV)
+PITCH = (60.0, 160.0)
+SEED = 1
+
+
+def classify(window_V: np.ndarray, pitch_nm: float) -> float:
+    """Synthetic two-dot SVM: both plungers above their neighbouring barriers, 1 V slack."""
+    B0, P0, B1, P1, B2 = window_V
+    return 1.0 + min(P0 - B0, P0 - B1, P1 - B1, P1 - B2)
+
+
+def chain_evaluate(voltages_V: np.ndarray, pitch_nm: np.ndarray) -> chain.ChainEvaluation:
+    """log10(t_j/T) = B_{j+1}/2 + 0.3 (P_j + P_{j+1}) - (a_j - 100)/40 + crosstalk.
+
+    The next-but-one plungers leak into each bond (0.02 a volt), so a later step moves the
+    earlier hoppings a little, as the paper's 25 % variation of t_0 in step 1.
+    """
+    P, B = voltages_V[1::2], voltages_V[0::2]
+    t = np.empty(len(pitch_nm))
+    for j, a in enumerate(pitch_nm):
+        x = 0.5 * B[j + 1] + 0.3 * (P[j] + P[j + 1]) - (a - 100.0) / 40.0
+        x += 0.02 * sum(P[i] for i in (j - 1, j + 2) if 0 <= i < len(P))
+        t[j] = T * 10**x
+    return chain.ChainEvaluation(t_meV=t, U_meV=np.full(len(P), 3.0), e_meV=P.copy(),
+                                 J_meV=4 * t**2 / 3.0)
+
+
+@dataclass
+class Spy:
+    windows: list[tuple[np.ndarray, float]] = field(default_factory=list)
+    chains: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+    def classify(self, window_V, pitch_nm):
+        self.windows.append((np.array(window_V), pitch_nm))
+        return classify(window_V, pitch_nm)
+
+    def chain_evaluate(self, voltages_V, pitch_nm):
+        self.chains.append((np.array(voltages_V), np.array(pitch_nm)))
+        return chain_evaluate(voltages_V, pitch_nm)
+
+
+def run(n_dots: int, spy: Spy | None = None, **kwargs) -> chain.ChainResult:
+    spy = spy or Spy()
+    args = {"n_dots": n_dots, "n_trials": 30, "t_target_meV": T, "pitch_bounds_nm": PITCH,
+            "seed": SEED} | kwargs
+    return chain.run_chain(spy.classify, spy.chain_evaluate, **args)
+
+
+@pytest.fixture(scope="module")
+def three() -> tuple[chain.ChainResult, Spy]:
+    spy = Spy()
+    return run(3, spy), spy
+
+
+def test_step_layout():
+    assert chain.free_gates(0) == (0, 1, 2, 3, 4)
+    assert chain.free_gates(1) == (5, 6)  # P2, B3
+    assert chain.free_gates(2) == (7, 8)  # P3, B4
+    assert chain.window(1) == slice(2, 7)
+    assert [chain.classified_windows(k) for k in range(4)] == [(0,), (1,), (2,), (3,)]
+    with pytest.raises(ValueError, match="step"):
+        chain.free_gates(-1)
+
+
+def test_frozen_parameters_stay_frozen(three):
+    result, _ = three
+    step0, step1 = result.steps
+    ds = chain.chain_dataset(result)
+    n1 = int(ds["n_trials"].sel(step=1))
+    V1 = ds["voltage"].sel(step=1).values[:n1]
+    A1 = ds["pitch"].sel(step=1).values[:n1]
+    np.testing.assert_array_equal(V1[:, :5], np.broadcast_to(step0.voltages_V[:5], (n1, 5)))
+    np.testing.assert_array_equal(A1[:, 0], step0.pitch_nm[0])
+    assert np.ptp(V1[:, 5:], axis=0).min() > 0  # the free gates did move
+    assert list(ds["free"].sel(step=1).values) == [0, 0, 0, 0, 0, 1, 1]
+    np.testing.assert_array_equal(step1.start_voltages_V[:5], step0.voltages_V[:5])
+
+
+def test_svm_sees_the_right_windows(three):
+    result, spy = three
+    tables = [bo.trial_table(s.study) for s in result.steps]
+    n0, n1 = len(tables[0]), len(tables[1])
+    assert len(spy.windows) == n0 + n1  # one classified window a trial
+    pick0 = result.steps[0]
+    for (w, a), v, pitch in zip(spy.windows[:n0], tables[0].voltages_V, tables[0].pitch_nm,
+                                strict=True):
+        np.testing.assert_array_equal(w, v)  # B0 P0 B1 P1 B2
+        assert a == pitch
+    for (w, a), v, pitch in zip(spy.windows[n0:], tables[1].voltages_V, tables[1].pitch_nm,
+                                strict=True):
+        np.testing.assert_array_equal(w[:3], pick0.voltages_V[2:5])  # frozen B1 P1 B2
+        np.testing.assert_array_equal(w[3:], v)  # free P2 B3
+        assert a == pitch  # a_1
+
+
+def test_every_bond_recomputed_from_the_whole_chain(three):
+    result, spy = three
+    n0 = int(bo.trial_table(result.steps[0].study).accepted.sum())
+    step1 = spy.chains[n0:]
+    assert step1 and all(V.shape == (7,) and A.shape == (2,) for V, A in step1)
+    t0 = [chain_evaluate(V, A).t_meV[0] for V, A in step1]
+    assert np.ptp(t0) > 0  # the step-1 gates move t_0 too
+    ds = chain.chain_dataset(result)
+    accepted = ds["accepted"].sel(step=1).values == 1
+    np.testing.assert_allclose(ds["t"].sel(step=1, bond=0).values[accepted], t0)
+
+
+def test_final_pick_meets_every_bond(three):
+    result, _ = three
+    assert result.within_tolerance
+    t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
+    assert np.all(np.abs(t / T - 1) <= 0.1)
+    np.testing.assert_allclose(result.steps[-1].selection.t_meV, t)
+
+
+def test_dataset_and_summary(three):
+    result, _ = three
+    ds = chain.chain_dataset(result)
+    n_trial = max(len(bo.trial_table(s.study)) for s in result.steps)
+    assert dict(ds.sizes) == {"step": 2, "trial": n_trial, "gate": 7, "bond": 2, "dot": 3}
+    assert missing_attributes(ds) == []
+    assert list(ds["gate"].values) == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
+    np.testing.assert_array_equal(ds["final_voltage"].values, result.voltages_V)
+    summary = chain.chain_summary(result)
+    json.dumps(summary, allow_nan=False)
+    assert summary["within_tolerance"] and summary["n_dots"] == 3
+    assert [s["free_gates"] for s in summary["steps"]] == [["B0", "P0", "B1", "P1", "B2"],
+                                                           ["P2", "B3"]]
+    assert set(summary["voltages_V"]) == set(result.gates)
+
+
+def test_four_dots():
+    result = run(4)
+    assert len(result.steps) == 3 and result.within_tolerance
+    t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
+    assert np.all(np.abs(t / T - 1) <= 0.1)
+    assert chain.chain_dataset(result).sizes["gate"] == 9
+
+
+def test_two_dots_is_one_study():
+    result = run(2, n_trials=15)
+    assert len(result.steps) == 1 and result.steps[0].free == (0, 1, 2, 3, 4)
+    assert chain.chain_dataset(result).sizes["bond"] == 1
+
+
+def test_resumed_chain_replays_its_picks(tmp_path):
+    path = tmp_path / "chain.db"
+    first = run(3, storage=path)
+    again = run(3, storage=path)
+    np.testing.assert_array_equal(again.voltages_V, first.voltages_V)
+    assert [len(s.study.trials) for s in again.steps] == [len(s.study.trials) for s in first.steps]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n_dots": 1}, "n_dots"),
+        ({"t_target_meV": [T, T, T]}, "t_target_meV"),
+        ({"start_voltages_V": [0, 0, 0, 0, 0, 3.0, 0]}, r"gate P2 = 3\.0 V"),
+        ({"pitch_bounds_nm": (100, 60)}, "pitch_bounds_nm"),
+        ({"voltage_bounds_V": np.zeros((3, 2))}, "voltage_bounds_V"),
+    ],
+)
+def test_rejects_bad_arguments(kwargs, match):
+    args = {"n_dots": 3} | kwargs
+    with pytest.raises(ValueError, match=match):
+        run(**args)
