@@ -20,6 +20,7 @@ include: "workflow/rules/poisson.smk"
 include: "workflow/rules/hubbard.smk"
 include: "workflow/rules/trainset.smk"
 include: "workflow/rules/svm.smk"
+include: "workflow/rules/bo.smk"
 
 
 rule all:
@@ -31,4 +32,6 @@ rule all:
             file=["trainset.nc", "svm.joblib", "svm_metrics.json", "learning_curve.nc"],
         ),
         hubbard_targets(),
+        study_targets(),
+        expand("results/{chain}/chain_bo.{ext}", chain=config["chains"], ext=["nc", "json"]),
     default_target: True

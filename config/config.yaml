@@ -92,3 +92,17 @@ designs:                      # each name becomes results/{name}/
       barrier_gate: B1
       barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8]
       barrier_pitches_nm: [94, 104, 114]
+
+bo:                           # Bayesian optimisation (Optuna GPSampler), paper section IV
+  n_trials: 200               # per study at most; a study stops once |t/t~ - 1| <= tolerance
+  tolerance: 0.01
+  pitch_bounds_nm: [90.0, 130.0]   # dot pitch a, realised by translation (paper)
+  n_startup_trials: 10        # random trials before the GP
+  storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
+  studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
+    model: {design: model, t_target_meV: 0.8, modes: [penalty, constraint], seeds: [0, 1, 2]}
+    experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty, constraint],
+                   seeds: [0, 1, 2]}
+
+chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 300}

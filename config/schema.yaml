@@ -433,6 +433,79 @@ properties:
         default: 120.0
         description: Schrodinger window reaches this far beyond the outer dot centres (nm).
 
+  bo:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Bayesian optimisation of the window voltages and the pitch (paper section IV).
+    properties:
+      n_trials: {type: integer, minimum: 1, default: 200,
+                 description: Trials per study at most (a study stops once on target).}
+      tolerance: {type: number, exclusiveMinimum: 0, default: 0.01,
+                  description: "Target reached when |t/t~ - 1| <= tolerance."}
+      pitch_bounds_nm:
+        $ref: "#/$defs/vector2"
+        default: [90.0, 130.0]
+        description: Bounds of the dot pitch a (nm).
+      n_startup_trials: {type: integer, minimum: 1, default: 10,
+                         description: Random trials before the GP takes over.}
+      storage:
+        type: [string, "null"]
+        default: null
+        description: >
+          Optuna storage URL for every study (e.g. postgresql://... for many workers); null
+          keeps one SQLite file per study at results/{design}/bo/{study}.db.
+      studies:
+        type: object
+        default: {}
+        description: Studies by name; each runs once per mode and seed.
+        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9]*$"}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [design, t_target_meV]
+          properties:
+            design: {type: string, description: Name of the design (its SVM gates the study).}
+            t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| (meV)."}
+            U_target_meV:
+              type: [number, "null"]
+              default: null
+              description: Optional U target (meV) to choose among the trials on target.
+            modes:
+              type: array
+              items: {enum: [penalty, constraint]}
+              minItems: 1
+              default: [penalty]
+              description: penalty (the paper's loss) and/or constraint (SVM as Optuna constraint).
+            seeds:
+              type: array
+              items: {type: integer, minimum: 0}
+              minItems: 1
+              default: [0]
+              description: One study per seed.
+            sampler: {enum: [gp, tpe, random], default: gp}
+
+  chains:
+    type: object
+    default: {}
+    description: Iterative BO of N-dot model chains (paper Fig. 7); the name is results/{name}/.
+    propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9]*$"}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [svm_design, n_dots, t_target_meV]
+      properties:
+        svm_design:
+          type: string
+          description: Model design whose two-dot SVM classifies every window; its geometry is reused.
+        n_dots: {type: integer, minimum: 2, description: Number of dots N.}
+        t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| of every bond (meV)."}
+        tolerance: {type: number, exclusiveMinimum: 0, default: 0.1,
+                    description: "Every bond within |t/t~ - 1| <= tolerance (paper 10 %)."}
+        n_trials: {type: integer, minimum: 1, default: 300, description: Trials per step at most.}
+        mode: {enum: [penalty, constraint], default: penalty}
+        seed: {type: integer, minimum: 0, default: 0}
+
   designs:
     type: object
     default: {}

@@ -53,3 +53,13 @@ designs:
     tables:
       voltages_V: {B0: -2.0, P0: 1.2, B1: 0.6, P1: 1.2, B2: -2.0}
       pitches_nm: [94, 104, 114]
+
+bo:
+  n_trials: 12
+  n_startup_trials: 5
+  pitch_bounds_nm: [95.0, 115.0]
+  studies:
+    tiny: {design: model, t_target_meV: 0.5, modes: [penalty, constraint], seeds: [0]}
+
+chains:
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.3, n_trials: 8}

@@ -121,3 +121,47 @@ def test_trainset_and_svm(workdir, design):
         model.predict(v[:3], gates=["P0", "B0", "B1", "P1", "B2"])
     curve = io.load(workdir / "results" / design / "learning_curve.nc")
     assert list(curve["train_size"].values) == cfg["svm"]["learning_curve_sizes"]
+
+
+def test_bo_studies_and_resume(workdir):
+    import json
+
+    cfg = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
+    n_trials = cfg["bo"]["n_trials"]
+    for mode in ("penalty", "constraint"):
+        stem = workdir / "results" / "model" / "bo" / f"tiny-{mode}-s0"
+        ds = io.load(stem.with_suffix(".nc"))
+        assert ds["voltage"].dims == ("trial", "gate")
+        assert list(ds["gate"].values) == ["B0", "P0", "B1", "P1", "B2"]
+        summary = json.loads(stem.with_suffix(".json").read_text())
+        assert summary["mode"] == mode and summary["seed"] == 0
+        assert ds.sizes["trial"] <= n_trials
+        assert stem.with_suffix(".db").is_file()  # the resumable study database
+    # Rerunning the rule resumes the study from its database: no trial is added or repeated.
+    stem = workdir / "results" / "model" / "bo" / "tiny-penalty-s0"
+    before = io.load(stem.with_suffix(".nc"))
+    run = snakemake(
+        workdir,
+        PROJECT_ROOT / "config" / "test.yaml",
+        "--forcerun",
+        "bo_study",
+        str(stem.with_suffix(".nc").relative_to(workdir)),
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    after = io.load(stem.with_suffix(".nc"))
+    assert after.sizes["trial"] == before.sizes["trial"]
+    np.testing.assert_array_equal(after["voltage"].values, before["voltage"].values)
+
+
+def test_chain(workdir):
+    import json
+
+    summary = json.loads((workdir / "results" / "chain3" / "chain_bo.json").read_text())
+    assert summary["n_dots"] == 3
+    assert summary["gates"] == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
+    assert [s["free_gates"] for s in summary["steps"]] == [
+        ["B0", "P0", "B1", "P1", "B2"],
+        ["P2", "B3"],
+    ]
+    ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
+    assert {"step", "trial", "gate"} <= set(ds.dims)

@@ -19,11 +19,34 @@ for _name, _spec in config["designs"].items():
         DESIGN_SPECS.update(derived_designs(_name, _spec))
     except ValueError as err:
         raise WorkflowError(f"invalid configuration: {err}") from None
+for _name, _chain in config["chains"].items():
+    if _name in DESIGN_SPECS:
+        raise WorkflowError(f"invalid configuration: chain {_name!r} has the name of a design")
+    _base = config["designs"].get(_chain["svm_design"])
+    if _base is None or _base["kind"] != "model":
+        raise WorkflowError(
+            f"invalid configuration at 'chains.{_name}.svm_design': "
+            f"{_chain['svm_design']!r} is not a model design of 'designs'"
+        )
+    # The N-dot chain: the SVM design's geometry with N dots.
+    DESIGN_SPECS[_name] = {
+        k: v for k, v in _base.items() if k not in ("tables", "window_gates", "fixed_voltages_V")
+    } | {"n_dots": _chain["n_dots"]}
+for _name, _study in config["bo"]["studies"].items():
+    if _study["design"] not in config["designs"]:
+        raise WorkflowError(
+            f"invalid configuration at 'bo.studies.{_name}.design': no design named "
+            f"{_study['design']!r}; designs are {DESIGNS}"
+        )
 QDLIB_VERSION = qdlib.__version__
 
 
 wildcard_constraints:
     design="|".join(DESIGN_SPECS) if DESIGN_SPECS else "(?!)",
+    study="[A-Za-z][A-Za-z0-9]*",
+    mode="penalty|constraint",
+    seed="[0-9]+",
+    shard="[0-9]+",
 
 
 def design_files(wildcards):
@@ -65,3 +88,21 @@ def hubbard_targets():
         if spec.get("validation_pitches_nm"):
             out.append(f"results/{name}/hubbard_validation.nc")
     return out
+
+
+def study_targets():
+    """Dataset and summary of every configured study, per mode and seed."""
+    out = []
+    for name, study in config["bo"]["studies"].items():
+        for mode in study["modes"]:
+            for seed in study["seeds"]:
+                stem = f"results/{study['design']}/bo/{name}-{mode}-s{seed}"
+                out += [f"{stem}.nc", f"{stem}.json"]
+    return out
+
+
+def study_config(wildcards):
+    study = config["bo"]["studies"][wildcards.study]
+    if study["design"] != wildcards.design:
+        raise WorkflowError(f"study {wildcards.study!r} belongs to design {study['design']!r}")
+    return study

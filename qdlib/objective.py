@@ -1,0 +1,188 @@
+"""The physics behind one Bayesian-optimisation trial.
+
+``X = (window voltages, pitch a)`` -> SVM verdict -> carrier potential (superposition of the
+unit potentials, then the paper's pitch by translation) -> Hubbard parameters. The objects here
+are the callables that :func:`qdlib.bo.run_study` and :func:`qdlib.chain.run_chain` drive.
+
+An ``X`` the SVM accepts but whose potential turns out to have no two separate wells (an SVM
+false positive, :class:`qdlib.hubbard.WellError`) is reported as rejected, so it scores the
+penalty instead of a meaningless ``t``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from qdlib.bo import Evaluation
+from qdlib.chain import ChainEvaluation
+from qdlib.hubbard import WellError, hubbard_parameters, potential_at_pitch
+from qdlib.material import Material
+from qdlib.svm import VoltageFilter
+
+
+@dataclass(frozen=True)
+class HubbardSettings:
+    """How ``t`` and ``U`` are computed (the ``hubbard`` config block)."""
+
+    method: str = "lcho"
+    n_shell: int = 4
+    coulomb: str = "vegas"
+    neval: int = 2000
+    well_width_nm: float = 10.0
+    margin_nm: float = 120.0
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> HubbardSettings:
+        return cls(**{k: cfg[k] for k in cls.__dataclass_fields__ if k in cfg})
+
+
+@dataclass(frozen=True, eq=False)
+class DotArray:
+    """Unit potentials of a design with its gates split into tuned and fixed ones.
+
+    Attributes
+    ----------
+    unit
+        Unit potentials (``phi`` (gate, y, x), ``phi0``).
+    tuned
+        Gates whose voltages the optimiser sets, in the order of its voltage vector.
+    fixed_V
+        Voltage of every other gate (V).
+    centres_nm
+        ``(N, 2)`` nominal dot centres.
+    bounds_V
+        ``(low, high)`` allowed for every tuned gate (the SVM's training box).
+    """
+
+    unit: xr.Dataset
+    tuned: tuple[str, ...]
+    fixed_V: Mapping[str, float]
+    centres_nm: np.ndarray
+    bounds_V: tuple[float, float]
+    material: Material = field(default_factory=Material)
+    hubbard: HubbardSettings = field(default_factory=HubbardSettings)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        gates = [str(g) for g in self.unit["gate"].values]
+        unknown = sorted((set(self.tuned) | set(self.fixed_V)) - set(gates))
+        if unknown:
+            raise KeyError(f"no gate named {unknown}; the design has {gates}")
+        missing = [g for g in gates if g not in self.tuned and g not in self.fixed_V]
+        if missing:
+            raise ValueError(f"gates {missing} are neither tuned nor fixed")
+
+    def voltages(self, tuned_V: Sequence[float]) -> dict[str, float]:
+        """All gate voltages for the tuned values; out-of-box values are an error."""
+        z = np.asarray(tuned_V, dtype=float)
+        if z.shape != (len(self.tuned),):
+            raise ValueError(
+                f"expected {len(self.tuned)} voltages for {list(self.tuned)}, got shape {z.shape}"
+            )
+        low, high = self.bounds_V
+        bad = [
+            (g, v)
+            for g, v in zip(self.tuned, z, strict=True)
+            if not low - 1e-12 <= v <= high + 1e-12
+        ]
+        if bad:
+            raise ValueError(
+                f"voltages {bad} lie outside the box [{low}, {high}] V the SVM was trained on"
+            )
+        return {**self.fixed_V, **dict(zip(self.tuned, z.tolist(), strict=True))}
+
+    def hubbard_at(self, tuned_V: Sequence[float], pitch_nm: float | Sequence[float]):
+        """Hubbard parameters at the tuned voltages and pitch(es); raises ``WellError``."""
+        translated = potential_at_pitch(
+            self.unit,
+            self.voltages(tuned_V),
+            centres_nm=self.centres_nm,
+            material=self.material,
+            pitch_nm=pitch_nm,
+            margin_nm=self.hubbard.margin_nm,
+        )
+        h = self.hubbard
+        return hubbard_parameters(
+            translated.potential,
+            centres_nm=translated.centres_nm,
+            material=self.material,
+            method=h.method,
+            n_shell=h.n_shell,
+            coulomb=h.coulomb,
+            well_width_nm=h.well_width_nm,
+            neval=h.neval,
+            seed=self.seed,
+        )
+
+
+def _decision(model: VoltageFilter, window_V: np.ndarray, gates: Sequence[str] | None) -> float:
+    return float(
+        model.decision_function(np.asarray(window_V, dtype=float)[None, :], gates=gates)[0]
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class TwoDotObjective:
+    """``evaluate(voltages_V, pitch_nm) -> Evaluation`` for a two-dot window.
+
+    The SVM sees the window voltages under the gate names it was trained on.
+    """
+
+    dots: DotArray
+    svm: VoltageFilter
+
+    def __post_init__(self) -> None:
+        if tuple(self.svm.gates_) != tuple(self.dots.tuned):
+            raise ValueError(
+                f"the SVM was trained on gates {list(self.svm.gates_)}, the study "
+                f"tunes {list(self.dots.tuned)}"
+            )
+
+    def __call__(self, voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
+        self.dots.voltages(voltages_V)  # bounds check before anything else
+        decision = _decision(self.svm, voltages_V, self.dots.tuned)
+        if decision <= 0:
+            return Evaluation(accepted=False, decision=decision)
+        try:
+            hp = self.dots.hubbard_at(voltages_V, pitch_nm)
+        except WellError:
+            return Evaluation(accepted=False, decision=decision)
+        return Evaluation(
+            accepted=True,
+            decision=decision,
+            t_meV=np.diag(hp.t_meV, 1),
+            U_meV=hp.U_meV,
+            e_meV=hp.e_meV,
+            J_meV=np.diag(hp.J_meV, 1),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ChainPhysics:
+    """The two callables of :func:`qdlib.chain.run_chain` for a model chain of N dots.
+
+    ``classify(window_V, pitch)``: the two-dot SVM on one 5-gate window ``B_k P_k B_k+1 P_k+1
+    B_k+2``, whatever its names (the roles match those it was trained on). ``evaluate(V, a)``:
+    Hubbard parameters of the whole chain with one pitch per bond.
+    """
+
+    dots: DotArray
+    svm: VoltageFilter
+
+    def classify(self, window_V: np.ndarray, pitch_nm: float) -> float:
+        return _decision(self.svm, window_V, None)
+
+    def evaluate(self, voltages_V: np.ndarray, pitch_nm: np.ndarray) -> ChainEvaluation:
+        try:
+            hp = self.dots.hubbard_at(voltages_V, list(np.atleast_1d(pitch_nm)))
+        except WellError:
+            n = len(self.dots.centres_nm)
+            return ChainEvaluation(t_meV=np.full(n - 1, np.nan), accepted=False)
+        return ChainEvaluation(
+            t_meV=np.diag(hp.t_meV, 1), U_meV=hp.U_meV, e_meV=hp.e_meV, J_meV=np.diag(hp.J_meV, 1)
+        )

@@ -1,0 +1,64 @@
+rule bo_study:
+    """One Optuna GP study of the window voltages and pitch for a target t (SVM-gated).
+
+    The study's database, results/{design}/bo/{study}-{mode}-s{seed}.db, is deliberately not
+    an output: Snakemake deletes outputs before a job runs, and the database is what lets an
+    interrupted study resume.
+    """
+    input:
+        unit="results/{design}/unit_potentials.nc",
+        design="results/{design}/design.nc",
+        svm="results/{design}/svm.joblib",
+    output:
+        dataset="results/{design}/bo/{study}-{mode}-s{seed}.nc",
+        summary="results/{design}/bo/{study}-{mode}-s{seed}.json",
+    log:
+        "logs/{design}/bo/{study}-{mode}-s{seed}.log",
+    benchmark:
+        "benchmarks/out/{design}/bo/{study}-{mode}-s{seed}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=120,
+    params:
+        spec=lambda wc: config["designs"][wc.design],
+        study=study_config,
+        bo=config["bo"],
+        hubbard=config["hubbard"],
+        bounds=config["trainset"]["bounds_V"],
+        material=config["material"],
+        database=lambda wc: f"results/{wc.design}/bo/{wc.study}-{wc.mode}-s{wc.seed}.db",
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/bo_study.py"
+
+
+rule chain:
+    """Iterative BO of an N-dot chain (paper Fig. 7), the two-dot SVM on every window."""
+    input:
+        unit="results/{chain}/unit_potentials.nc",
+        design="results/{chain}/design.nc",
+        svm=lambda wc: f"results/{config['chains'][wc.chain]['svm_design']}/svm.joblib",
+    output:
+        dataset="results/{chain}/chain_bo.nc",
+        summary="results/{chain}/chain_bo.json",
+    log:
+        "logs/{chain}/chain_bo.log",
+    benchmark:
+        "benchmarks/out/{chain}/chain_bo.tsv"
+    wildcard_constraints:
+        chain="|".join(config["chains"]) if config["chains"] else "(?!)",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=240,
+    params:
+        chain=lambda wc: config["chains"][wc.chain],
+        bo=config["bo"],
+        hubbard=config["hubbard"],
+        bounds=config["trainset"]["bounds_V"],
+        material=config["material"],
+        database=lambda wc: f"results/{wc.chain}/bo/chain.db",
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/chain_bo.py"
