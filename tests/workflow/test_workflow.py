@@ -165,3 +165,29 @@ def test_chain(workdir):
     ]
     ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)
+
+
+def test_cli_tune_resumes_a_workflow_study(workdir):
+    # The study already holds n_trials trials: `qdlib tune` resumes it and adds none.
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qdlib.cli",
+            "tune",
+            str(PROJECT_ROOT / "config" / "test.yaml"),
+            "--study",
+            "tiny",
+            "--results",
+            str(workdir / "results"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    ds = io.load(workdir / "results" / "model" / "bo" / "tiny-penalty-s0.nc")
+    assert (
+        ds.sizes["trial"]
+        == yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())["bo"]["n_trials"]
+    )

@@ -21,12 +21,14 @@ rule bo_study:
         mem_mb=2000,
         runtime=120,
     params:
-        spec=lambda wc: config["designs"][wc.design],
-        study=study_config,
-        bo=config["bo"],
-        hubbard=config["hubbard"],
-        bounds=config["trainset"]["bounds_V"],
-        material=config["material"],
+        # The slices tune_study reads: this study, bo, its design, trainset box, hubbard, material.
+        config=lambda wc: {
+            "bo": config["bo"] | {"studies": {wc.study: study_config(wc)}},
+            "designs": {wc.design: config["designs"][wc.design]},
+            "trainset": {"bounds_V": config["trainset"]["bounds_V"]},
+            "hubbard": config["hubbard"],
+            "material": config["material"],
+        },
         database=lambda wc: f"results/{wc.design}/bo/{wc.study}-{wc.mode}-s{wc.seed}.db",
         version=QDLIB_VERSION,
     script:

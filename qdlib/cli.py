@@ -1,0 +1,86 @@
+"""``qdlib`` command line: validate a config, or run one study outside Snakemake.
+
+    qdlib validate config/config.yaml
+    qdlib tune config/config.yaml --study model --mode penalty --seed 0
+
+``tune`` reads the unit potentials, design and SVM that the workflow wrote under
+``--results`` (run ``make run`` or ``snakemake results/<design>/svm.joblib`` first), shows a
+progress bar, resumes from the study's SQLite file if it exists, and prints the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from qdlib.config import ConfigError, load
+
+
+def _validate(args: argparse.Namespace) -> int:
+    load(args.config)
+    print(f"{args.config}: valid")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from qdlib import io, svm
+    from qdlib.tune import tune_study
+
+    config = load(args.config)
+    studies = config["bo"]["studies"]
+    if args.study not in studies:
+        raise SystemExit(f"no study {args.study!r} in {args.config}; studies are {list(studies)}")
+    if args.n_trials is not None:
+        config["bo"]["n_trials"] = args.n_trials
+    design = studies[args.study]["design"]
+    folder = Path(args.results) / design
+    needed = [folder / "unit_potentials.nc", folder / "design.nc", folder / "svm.joblib"]
+    missing = [str(p) for p in needed if not p.is_file()]
+    if missing:
+        raise SystemExit(
+            f"missing {missing}: run `snakemake --cores 2 {folder}/svm.joblib` (or make run) first"
+        )
+    stem = folder / "bo" / f"{args.study}-{args.mode}-s{args.seed}"
+    _, dataset, summary = tune_study(
+        io.load(needed[0]),
+        io.load(needed[1])["dot_centre_nm"].values,
+        svm.load_model(needed[2]),
+        config=config,
+        study=args.study,
+        mode=args.mode,
+        seed=args.seed,
+        storage=stem.with_suffix(".db"),
+        progress=True,
+    )
+    io.save(dataset, stem.with_suffix(".nc"))
+    io.save_json(summary, stem.with_suffix(".json"))
+    print(json.dumps(summary["selected"], indent=2, default=str))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="qdlib", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("validate", help="check a config file against config/schema.yaml")
+    p.add_argument("config")
+    p.set_defaults(func=_validate)
+    p = sub.add_parser("tune", help="run (or resume) one BO study of a config")
+    p.add_argument("config")
+    p.add_argument("--study", required=True, help="a name under bo.studies")
+    p.add_argument("--mode", choices=["penalty", "constraint"], default="penalty")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-trials", type=int, default=None, help="override bo.n_trials")
+    p.add_argument("--results", default="results", help="the workflow's results folder")
+    p.set_defaults(func=_tune)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, FileNotFoundError, ValueError, KeyError) as err:
+        print(f"qdlib: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
