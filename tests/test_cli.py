@@ -18,7 +18,7 @@ def test_validate(capsys, tmp_path):
 def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
     import pytest
 
-    with pytest.raises(SystemExit, match="svm.joblib"):
+    with pytest.raises(SystemExit, match=r"svm\.joblib"):
         main(
             [
                 "tune",
