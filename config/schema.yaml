@@ -448,7 +448,15 @@ properties:
         default: [90.0, 130.0]
         description: Bounds of the dot pitch a (nm).
       n_startup_trials: {type: integer, minimum: 1, default: 10,
-                         description: Random trials before the GP takes over.}
+                         description: Start-up trials before the GP takes over.}
+      warm_start_trials:
+        type: integer
+        minimum: 0
+        default: 10
+        description: >
+          Start-up trials taken from the training set's accepted samples (at the nominal
+          pitch) instead of uniform draws; 0 is the paper's uniform start. In a box with ~1 %
+          accepted volume uniform draws mostly score the flat penalty.
       storage:
         type: [string, "null"]
         default: null

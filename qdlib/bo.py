@@ -492,6 +492,7 @@ def run_study(
     fail_running: bool = True,
     threads: int | None = 1,
     metadata: Mapping[str, Any] | None = None,
+    initial_points: Sequence[Mapping[str, float]] | None = None,
     progress: bool = False,
 ) -> optuna.Study:
     """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
@@ -537,6 +538,11 @@ def run_study(
     metadata
         JSON-able items stored with the settings and checked on resume (e.g. the frozen
         voltages of a chain step).
+    initial_points
+        ``X`` to evaluate first (``{gate: V, "a": pitch}``), enqueued when the study is new;
+        they count towards ``n_trials`` and towards the sampler's start-up trials. A warm
+        start from known-accepted voltages, instead of uniform draws that in a box with ~1 %
+        accepted volume mostly score the flat penalty.
     progress
         Show a tqdm bar of COMPLETE trials.
 
@@ -570,6 +576,7 @@ def run_study(
         "seed": int(seed),
         "n_startup_trials": int(n_startup_trials),
         "metadata": dict(metadata or {}),
+        "initial_points": [dict(p) for p in initial_points or []],
     })
     study = optuna.create_study(
         storage=_storage(storage),
@@ -585,6 +592,9 @@ def run_study(
     )
     if fail_running:
         _fail_running(study)
+    if initial_points and not study.get_trials(deepcopy=False):
+        for point in initial_points:
+            study.enqueue_trial(dict(point))
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     hit = stop_on_target and any(_hits(t.user_attrs, tolerance) for t in complete)
     remaining = 0 if hit else int(n_trials) - len(complete)

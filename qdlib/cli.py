@@ -36,7 +36,12 @@ def _tune(args: argparse.Namespace) -> int:
         config["bo"]["n_trials"] = args.n_trials
     design = studies[args.study]["design"]
     folder = Path(args.results) / design
-    needed = [folder / "unit_potentials.nc", folder / "design.nc", folder / "svm.joblib"]
+    needed = [
+        folder / "unit_potentials.nc",
+        folder / "design.nc",
+        folder / "svm.joblib",
+        folder / "trainset.nc",
+    ]
     missing = [str(p) for p in needed if not p.is_file()]
     if missing:
         raise SystemExit(
@@ -52,6 +57,7 @@ def _tune(args: argparse.Namespace) -> int:
         mode=args.mode,
         seed=args.seed,
         storage=stem.with_suffix(".db"),
+        trainset=io.load(needed[3]),
         progress=True,
     )
     io.save(dataset, stem.with_suffix(".nc"))

@@ -300,3 +300,13 @@ def test_summary_fields(reached):
         sel
     )
     assert summary["seed"] == 0 and summary["sampler"] == "gp"
+
+
+def test_initial_points_run_first_and_only_once(tmp_path):
+    points = [{"B1": 0.5, "a": 120.0}, {"B1": -0.25, "a": 80.0}]
+    path = tmp_path / "warm.db"
+    first = study(storage=path, n_trials=4, stop_on_target=False, initial_points=points)
+    assert params(first)[:2] == [(0.5, 120.0), (-0.25, 80.0)]
+    resumed = study(storage=path, n_trials=7, stop_on_target=False, initial_points=points)
+    p = params(resumed)
+    assert len(p) == 7 and p.count((0.5, 120.0)) == 1  # not enqueued again on resume

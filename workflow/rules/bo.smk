@@ -9,6 +9,7 @@ rule bo_study:
         unit="results/{design}/unit_potentials.nc",
         design="results/{design}/design.nc",
         svm="results/{design}/svm.joblib",
+        trainset="results/{design}/trainset.nc",
     output:
         dataset="results/{design}/bo/{study}-{mode}-s{seed}.nc",
         summary="results/{design}/bo/{study}-{mode}-s{seed}.json",
@@ -26,6 +27,7 @@ rule bo_study:
             "bo": config["bo"] | {"studies": {wc.study: study_config(wc)}},
             "designs": {wc.design: config["designs"][wc.design]},
             "trainset": {"bounds_V": config["trainset"]["bounds_V"]},
+            "labels": {"strict": config["labels"]["strict"]},
             "hubbard": config["hubbard"],
             "material": config["material"],
         },

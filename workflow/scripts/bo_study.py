@@ -15,6 +15,7 @@ _, dataset, summary = tune_study(
     mode=sm.wildcards.mode,
     seed=seed,
     storage=sm.params.database,
+    trainset=io.load(sm.input.trainset),
     progress=True,
 )
 log.info("summary: %s", summary)
