@@ -27,6 +27,9 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+report: $(STAMP)
+	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/poisson.py
 

@@ -8,6 +8,9 @@ from snakemake.utils import min_version
 min_version("9.0")
 
 
+report: "workflow/report/workflow.rst"
+
+
 # The default config is read only when no --configfile is given: Snakemake merges config
 # files key by key, which would otherwise add the default designs to every other config.
 if not config:
@@ -21,6 +24,7 @@ include: "workflow/rules/hubbard.smk"
 include: "workflow/rules/trainset.smk"
 include: "workflow/rules/svm.smk"
 include: "workflow/rules/bo.smk"
+include: "workflow/rules/figures.smk"
 
 
 rule all:
@@ -34,4 +38,5 @@ rule all:
         hubbard_targets(),
         study_targets(),
         expand("results/{chain}/chain_bo.{ext}", chain=config["chains"], ext=["nc", "json"]),
+        figure_targets(),
     default_target: True

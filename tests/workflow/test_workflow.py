@@ -191,3 +191,23 @@ def test_cli_tune_resumes_a_workflow_study(workdir):
         ds.sizes["trial"]
         == yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())["bo"]["n_trials"]
     )
+
+
+@pytest.mark.parametrize(
+    "name", ["fig1", "fig2", "fig3", "fig4a", "fig5", "fig6", "fig8", "validation"]
+)
+def test_figures_are_non_trivial_pngs(workdir, name):
+    from PIL import Image
+
+    path = workdir / "results" / "figures" / f"{name}.png"
+    assert path.stat().st_size > 20_000
+    with Image.open(path) as img:
+        pixels = np.asarray(img.convert("L"), dtype=float)
+    assert pixels.shape[0] > 300 and pixels.shape[1] > 300
+    assert pixels.std() > 10  # not a blank canvas
+
+
+def test_report_builds(workdir):
+    run = snakemake(workdir, PROJECT_ROOT / "config" / "test.yaml", "--report", "report.html")
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert (workdir / "report.html").stat().st_size > 50_000

@@ -1,0 +1,1251 @@
+"""The paper's figures from the workflow's results (Figs. 1, 2, 3, 4a, 5, 6, 8, plus checks).
+
+Figs. 4 and 7 of the paper are diagrams of the method, not results, and are not drawn here.
+
+Two kinds of functions, neither reading nor writing files (:func:`save_png` aside):
+
+- *figure data*: the small computations a figure needs beyond the stored results, e.g. the
+  carrier potential along a cut for many voltage vectors, the single-particle levels of a chosen
+  potential, the SVM verdict on a voltage plane, the BO loss on a plane or along a line, and a
+  Gaussian-process refit to a study's trials. They return :class:`xarray.Dataset` /
+  :class:`xarray.DataArray` objects with units;
+- *plots* ``plot_*``: take those and the stored datasets and return a
+  :class:`matplotlib.figure.Figure`. Every axis is labelled with its unit and every title says
+  what is shown. They cope with what small runs give (no accepted trial, an empty class, a
+  missing table) by plotting what exists and saying so in the title.
+
+Figures are built on the Agg canvas directly (no pyplot state), so they are safe in workers and
+tests and never need closing.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import os
+import tempfile
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, ParamSpec
+
+import numpy as np
+import xarray as xr
+from matplotlib import colormaps, rc_context
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Rectangle
+from numpy.typing import ArrayLike
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+from qdlib.bo import PENALTY, Evaluation, loss
+from qdlib.material import Material
+from qdlib.schrodinger import solve_states
+from qdlib.svm import VoltageFilter
+
+__all__ = [
+    "GP_DESCRIPTION",
+    "classification_categories",
+    "gp_line",
+    "levels_on_cut",
+    "loss_scan",
+    "minima_row",
+    "pick_accepted_sample",
+    "plot_fig1",
+    "plot_fig2",
+    "plot_fig3",
+    "plot_fig4a",
+    "plot_fig5",
+    "plot_fig6",
+    "plot_fig8",
+    "plot_levels",
+    "plot_samplers",
+    "plot_validation",
+    "potential_cuts",
+    "reference_voltages",
+    "save_png",
+    "svm_plane",
+]
+
+GP_DESCRIPTION = (
+    "GP refit with scikit-learn (Matern-5/2 ARD + white noise, X scaled to the box), "
+    "not Optuna's own GP"
+)
+"""What :func:`gp_line` fits; the figure says it."""
+
+TARGET_COLOUR = "tab:red"
+CHOSEN_COLOUR = "tab:green"
+LEVEL_COLOUR = "tab:red"
+# SVM maps: rejected purple, accepted yellow (the paper's convention).
+REJECTED_COLOUR = "#440154"
+ACCEPTED_COLOUR = "#fde725"
+ROLE_COLOURMAPS = {
+    "plunger": "Reds",
+    "barrier": "Blues",
+    "accumulation": "Greens",
+    "screening": "Greys",
+}
+CATEGORIES = {
+    "TN": "correctly rejected",
+    "TP": "correctly accepted",
+    "FP": "wrongly accepted",
+    "FN": "wrongly rejected",
+}
+_CATEGORY_COLOURS = {"TN": "tab:purple", "TP": "tab:orange", "FP": "tab:red", "FN": "tab:blue"}
+_LEVEL_SHARE = 0.25  # a level is drawn in every well holding at least this share of its density
+# Font sizes of every figure: panels are small, so titles and ticks a notch below the defaults.
+_STYLE = {
+    "axes.titlesize": 10,
+    "axes.labelsize": 9,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "legend.fontsize": 8,
+    "figure.titlesize": 12,
+}
+_P = ParamSpec("_P")
+
+
+# ---------------------------------------------------------------------------------------------
+# Output
+# ---------------------------------------------------------------------------------------------
+
+
+def save_png(fig: Figure, path: str | os.PathLike, *, dpi: int = 150) -> Path:
+    """Write ``fig`` as PNG atomically (temporary file in the same folder, then rename).
+
+    Parent folders are created; an interrupted write never leaves a truncated PNG behind.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=dpi)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Figure data
+# ---------------------------------------------------------------------------------------------
+
+
+def reference_voltages(
+    window: Sequence[str],
+    table_V: Mapping[str, float] | None,
+    trainset: xr.Dataset,
+    *,
+    label: str = "strict",
+) -> tuple[dict[str, float], str]:
+    """A sample voltage vector of the window gates and where it comes from.
+
+    The design's table voltages when configured (the point of the Hubbard tables), else the
+    first accepted training sample, else the first training sample.
+
+    Returns
+    -------
+    voltages, origin
+        Window gate -> V, and a few words naming the source for titles.
+    """
+    if table_V:
+        return {g: float(table_V[g]) for g in window}, "tables.voltages_V"
+    accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
+    row = int(accepted[0]) if accepted.size else 0
+    origin = f"training sample {row}" + ("" if accepted.size else " (none accepted)")
+    sample = trainset["voltage"].isel(sample=row)
+    return {g: float(sample.sel(gate=g)) for g in window}, origin
+
+
+def minima_row(potential: xr.DataArray, centres_nm: ArrayLike, *, radius_nm: float = 50.0) -> float:
+    """``y`` (nm) of the grid row through the dots' potential minima.
+
+    For each dot the lowest node within ``radius_nm`` of its centre; the row nearest the mean
+    ``y`` of those minima (the dots' mean ``y`` when a disc holds no node).
+    """
+    c = np.asarray(centres_nm, dtype=float)
+    x, y = potential["x"].values, potential["y"].values
+    V = potential.transpose("y", "x").values
+    X, Y = np.meshgrid(x, y)
+    ys = []
+    for cx, cy in c:
+        disc = (X - cx) ** 2 + (Y - cy) ** 2 <= radius_nm**2
+        if disc.any():
+            flat = np.flatnonzero(disc)
+            ys.append(Y.ravel()[flat[np.argmin(V.ravel()[flat])]])
+        else:
+            ys.append(cy)
+    return float(y[np.argmin(np.abs(y - np.mean(ys)))])
+
+
+def potential_cuts(
+    unit: xr.Dataset,
+    voltages: ArrayLike,
+    gates: Sequence[str],
+    *,
+    fixed_V: Mapping[str, float],
+    y_nm: float,
+    material: Material,
+    x_range_nm: tuple[float, float] | None = None,
+) -> xr.DataArray:
+    """Carrier potential energy along ``y = y_nm`` for many voltage vectors (meV).
+
+    ``V = q (phi_0 + sum_g Z_g phi_g)`` on the grid row nearest ``y_nm``, as
+    :func:`qdlib.potential.potential_energy_meV` but for a whole ``(sample, gate)`` matrix.
+
+    Parameters
+    ----------
+    unit
+        Unit potentials ``phi`` (gate, y, x) V/V, ``phi0`` (y, x) V.
+    voltages
+        ``(n, len(gates))`` voltages (V) of ``gates``.
+    gates
+        Names of the voltage columns; every other gate of ``unit`` takes ``fixed_V`` (0 V if
+        absent).
+    fixed_V
+        Voltages of the gates outside ``gates`` (V).
+    y_nm
+        Cut position (nm).
+    material
+        Fixes the carrier sign.
+    x_range_nm
+        Keep ``x`` in this closed range (nm); default the whole row.
+
+    Returns
+    -------
+    xarray.DataArray
+        ``V`` (sample, x) in meV.
+    """
+    Z = np.atleast_2d(np.asarray(voltages, dtype=float))
+    names = [str(g) for g in unit["gate"].values]
+    if Z.shape[1] != len(gates):
+        raise ValueError(f"voltages have {Z.shape[1]} columns for {len(gates)} gates")
+    row = unit.sel(y=y_nm, method="nearest")
+    x = row["x"].values
+    keep = np.ones(x.size, bool) if x_range_nm is None else (
+        (x >= x_range_nm[0]) & (x <= x_range_nm[1]))
+    phi = row["phi"].transpose("gate", "x").values[:, keep]
+    base = row["phi0"].values[keep] + sum(
+        float(fixed_V.get(g, 0.0)) * phi[k] for k, g in enumerate(names) if g not in gates
+    )
+    cols = [names.index(g) for g in gates]
+    V = material.charge_sign * 1e3 * (base[None, :] + Z @ phi[cols])
+    return xr.DataArray(
+        V,
+        dims=("sample", "x"),
+        coords={"x": ("x", x[keep], {"units": "nm", "long_name": "position x"})},
+        attrs={"units": "meV", "long_name": f"carrier potential energy at y = {float(row.y):g} nm",
+               "y_nm": float(row.y)},
+    )
+
+
+def classification_categories(y_true: ArrayLike, y_pred: ArrayLike) -> np.ndarray:
+    """``"TN"``, ``"TP"``, ``"FP"`` or ``"FN"`` for each (true, predicted) 0/1 label pair."""
+    t, p = np.asarray(y_true).astype(bool), np.asarray(y_pred).astype(bool)
+    return np.where(t, np.where(p, "TP", "FN"), np.where(p, "FP", "TN"))
+
+
+def pick_accepted_sample(y_true: ArrayLike, y_pred: ArrayLike, decision: ArrayLike) -> int:
+    """Index of the most confidently correct accepted sample (the SVM planes pass through it).
+
+    The true positive with the largest decision value; failing that the truly accepted sample
+    with the largest one; failing that the sample with the largest decision value.
+    """
+    t, p = np.asarray(y_true).astype(bool), np.asarray(y_pred).astype(bool)
+    d = np.asarray(decision, dtype=float)
+    for mask in (t & p, t, np.ones_like(t)):
+        if mask.any():
+            rows = np.flatnonzero(mask)
+            return int(rows[np.argmax(d[rows])])
+    raise ValueError("no samples to pick from")
+
+
+def svm_plane(
+    model: VoltageFilter,
+    base_V: Mapping[str, float],
+    x_gate: str,
+    y_gate: str,
+    bounds_V: tuple[float, float],
+    *,
+    n: int = 121,
+) -> xr.DataArray:
+    """SVM decision value on the ``(x_gate, y_gate)`` voltage plane through ``base_V``.
+
+    Parameters
+    ----------
+    model
+        The fitted filter; ``base_V`` must name its gates.
+    base_V
+        Voltages (V) of the filter's gates; the two scanned ones are replaced.
+    x_gate, y_gate
+        Scanned gates.
+    bounds_V
+        Scan range of both (V).
+    n
+        Points along each axis.
+
+    Returns
+    -------
+    xarray.DataArray
+        Decision value (> 0: accepted), dims ``(y_gate, x_gate)`` with coordinates in V;
+        ``attrs["base_V"]`` holds the base point.
+    """
+    gates = list(model.gates_)
+    v = np.linspace(*bounds_V, n)
+    gx, gy = np.meshgrid(v, v)
+    X = np.tile([float(base_V[g]) for g in gates], (gx.size, 1))
+    X[:, gates.index(x_gate)] = gx.ravel()
+    X[:, gates.index(y_gate)] = gy.ravel()
+    d = model.decision_function(X, gates=gates).reshape(gx.shape)
+    return xr.DataArray(
+        d,
+        dims=(y_gate, x_gate),
+        coords={g: (g, v, {"units": "V", "long_name": f"voltage of {g}"})
+                for g in (x_gate, y_gate)},
+        attrs={"units": "1", "long_name": "SVM decision value (> 0: accepted)",
+               "base_V": {g: float(base_V[g]) for g in gates}},
+    )
+
+
+def loss_scan(
+    evaluate: Callable[[np.ndarray, float], Evaluation],
+    base_V: ArrayLike,
+    gates: Sequence[str],
+    pitch_nm: float,
+    t_target_meV: float,
+    scan: Mapping[str, ArrayLike],
+    *,
+    bond: int = 0,
+) -> xr.Dataset:
+    """BO loss and verdict on a grid of one or two scanned gates through ``base_V``.
+
+    The loss is the study's: ``|log10((|t/t~| + 1)/2)|`` (:func:`qdlib.bo.loss`) where
+    ``evaluate`` accepts, :data:`qdlib.bo.PENALTY` where it rejects.
+
+    Parameters
+    ----------
+    evaluate
+        ``evaluate(voltages_V, pitch_nm) -> Evaluation``, e.g. the study's
+        :class:`qdlib.objective.TwoDotObjective`.
+    base_V
+        Voltages (V) of ``gates``, in that order.
+    gates
+        Names of the voltage vector's entries.
+    pitch_nm
+        Dot pitch held fixed (nm).
+    t_target_meV
+        Target ``|t|`` of ``bond`` (meV).
+    scan
+        Scanned gate -> voltages (V); the dims of the result, in this order.
+    bond
+        Bond whose ``t`` enters the loss.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``loss`` (1), ``accepted`` (0/1) and ``abs_t`` (meV, NaN where rejected) over the
+        scanned gates; attrs ``base_V``, ``pitch_nm``, ``t_target_meV``.
+    """
+    base = np.asarray(base_V, dtype=float)
+    names = list(scan)
+    axes = [np.asarray(scan[g], dtype=float) for g in names]
+    shape = tuple(a.size for a in axes)
+    f, ok, t = np.full(shape, PENALTY), np.zeros(shape, np.int8), np.full(shape, np.nan)
+    for idx in np.ndindex(*shape):
+        z = base.copy()
+        for g, a, i in zip(names, axes, idx, strict=True):
+            z[list(gates).index(g)] = a[i]
+        ev = evaluate(z, pitch_nm)
+        if ev.accepted:
+            ok[idx], t[idx] = 1, abs(ev.t_meV[bond])
+            f[idx] = loss(t[idx], t_target_meV)
+    coords = {g: (g, a, {"units": "V", "long_name": f"voltage of {g}"})
+              for g, a in zip(names, axes, strict=True)}
+    return xr.Dataset(
+        {
+            "loss": (names, f, {"units": "1", "long_name": "BO loss f"}),
+            "accepted": (names, ok, {"units": "1", "long_name": "accepted (0/1)"}),
+            "abs_t": (names, t, {"units": "meV", "long_name": "|t|"}),
+        },
+        coords=coords,
+        attrs={"base_V": dict(zip(gates, base.tolist(), strict=True)),
+               "pitch_nm": float(pitch_nm), "t_target_meV": float(t_target_meV)},
+    )
+
+
+def gp_line(
+    study: xr.Dataset, gate: str, values_V: ArrayLike, *, trial: int, seed: int = 0
+) -> xr.Dataset:
+    """Posterior of a GP refitted to a study's losses, along one gate through one trial.
+
+    A scikit-learn :class:`~sklearn.gaussian_process.GaussianProcessRegressor` with a constant
+    times Matern-5/2 kernel (one length scale per input) plus white noise, on ``X = (voltages,
+    pitch)`` scaled to the study's box ``[0, 1]^d`` and standardised losses, hyperparameters by
+    maximum likelihood. Optuna's ``GPSampler`` fits the same kind of model, but its internals
+    are private, so this is a refit (:data:`GP_DESCRIPTION`), not the sampler's GP.
+
+    Parameters
+    ----------
+    study
+        A study dataset (``voltage`` (trial, gate), ``pitch``, ``loss``, bounds).
+    gate
+        The gate varied along the line.
+    values_V
+        Its voltages (V).
+    trial
+        Optuna number of the trial the line passes through.
+    seed
+        Seeds the optimiser restarts.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``gp_mean`` and ``gp_sd`` (1) over ``gate``; attrs ``kernel`` (fitted) and
+        ``n_trials``.
+    """
+    low = np.append(study["voltage_low"].values, float(study["pitch_low"]))
+    high = np.append(study["voltage_high"].values, float(study["pitch_high"]))
+    X = np.column_stack([study["voltage"].transpose("trial", "gate").values,
+                         study["pitch"].values])
+    y = study["loss"].values
+    d = X.shape[1]
+    kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+        length_scale=np.full(d, 0.3), length_scale_bounds=(1e-2, 1e2), nu=2.5
+    ) + WhiteKernel(1e-4, (1e-8, 1e0))
+    gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=3,
+                                  random_state=seed)
+    # A few dozen trials put some length scales at their bounds: harmless for a picture.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gp.fit((X - low) / (high - low), y)
+    v = np.asarray(values_V, dtype=float)
+    centre = np.append(study["voltage"].sel(trial=trial).values,
+                       float(study["pitch"].sel(trial=trial)))
+    line = np.tile(centre, (v.size, 1))
+    line[:, list(study["gate"].values).index(gate)] = v
+    mean, sd = gp.predict((line - low) / (high - low), return_std=True)
+    coord = {gate: (gate, v, {"units": "V", "long_name": f"voltage of {gate}"})}
+    return xr.Dataset(
+        {"gp_mean": (gate, mean, {"units": "1", "long_name": "GP posterior mean of the loss"}),
+         "gp_sd": (gate, sd, {"units": "1", "long_name": "GP posterior standard deviation"})},
+        coords=coord,
+        attrs={"kernel": str(gp.kernel_), "n_trials": len(y)},
+    )
+
+
+def levels_on_cut(
+    potential: xr.DataArray,
+    centres_nm: ArrayLike,
+    *,
+    material: Material,
+    n_states: int = 6,
+    radius_nm: float = 50.0,
+) -> xr.Dataset:
+    """Potential along the row through the minima and the lowest levels, split by dot.
+
+    Solves the 2D window (:func:`qdlib.schrodinger.solve_states`) and attributes each state to
+    the dots: the share of its density in each dot's strip (the plane split at the midpoints
+    between consecutive centres), so that a level can be drawn in the well(s) it lives in.
+
+    Parameters
+    ----------
+    potential
+        Windowed carrier potential energy (meV), dims ``("y", "x")`` in nm.
+    centres_nm
+        ``(N, 2)`` dot centres (nm), increasing in ``x``.
+    material
+        Effective mass (and units) of the carrier.
+    n_states
+        Number of levels.
+    radius_nm
+        Disc around each centre searched for its minimum (see :func:`minima_row`).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``V`` (x) meV along ``y = attrs["y_nm"]``; ``energy`` (level) meV; ``share`` (level,
+        dot) of each state's density; ``centre_x`` (dot) nm.
+    """
+    c = np.asarray(centres_nm, dtype=float)
+    res = solve_states(potential, material=material, n_states=n_states)
+    y_cut = minima_row(potential, c, radius_nm=radius_nm)
+    x = res.x_nm
+    edges = np.concatenate([[-np.inf], 0.5 * (c[1:, 0] + c[:-1, 0]), [np.inf]])
+    density = (res.states**2).sum(axis=1)  # (state, x): integrate over y
+    share = np.stack([density[:, (x >= lo) & (x < hi)].sum(axis=1)
+                      for lo, hi in itertools.pairwise(edges)], axis=1)
+    share /= share.sum(axis=1, keepdims=True)
+    return xr.Dataset(
+        {
+            "V": ("x", potential.transpose("y", "x").sel(y=y_cut).values,
+                  {"units": "meV", "long_name": "carrier potential energy"}),
+            "energy": ("level", res.energies_meV, {"units": "meV", "long_name": "level"}),
+            "share": (("level", "dot"), share,
+                      {"units": "1", "long_name": "share of the state's density in the dot"}),
+            "centre_x": ("dot", c[:, 0], {"units": "nm", "long_name": "dot centre x"}),
+        },
+        coords={"x": ("x", x, {"units": "nm", "long_name": "position x"}),
+                "level": ("level", np.arange(n_states), {"units": "1", "long_name": "level"}),
+                "dot": ("dot", np.arange(len(c)), {"units": "1", "long_name": "dot"})},
+        attrs={"y_nm": y_cut},
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Plot helpers
+# ---------------------------------------------------------------------------------------------
+
+
+def _styled(plot: Callable[_P, Figure]) -> Callable[_P, Figure]:
+    """Build the figure under :data:`_STYLE` (text sizes are fixed when artists are made)."""
+
+    @functools.wraps(plot)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> Figure:
+        with rc_context(_STYLE):
+            return plot(*args, **kwargs)
+
+    return wrapper
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _extent(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
+    """imshow extent of a node grid: each pixel centred on its node."""
+    hx = (x[-1] - x[0]) / max(x.size - 1, 1) / 2
+    hy = (y[-1] - y[0]) / max(y.size - 1, 1) / 2
+    return (x[0] - hx, x[-1] + hx, y[0] - hy, y[-1] + hy)
+
+
+def _empty(ax: Axes, message: str, *, blank: bool = False) -> None:
+    """Say in the panel why it has no data; ``blank`` also drops the meaningless axes."""
+    ax.text(0.5, 0.5, message, ha="center", va="center", transform=ax.transAxes,
+            fontsize=10, color="0.35", wrap=True)
+    if blank:
+        ax.set_xticks([])
+        ax.set_yticks([])
+
+
+def _gate_colours(roles: Sequence[str]) -> list[tuple[float, float, float, float]]:
+    """One colour a gate: a shade of its role's colour map, distinct within the role."""
+    out = []
+    for k, role in enumerate(roles):
+        same = [i for i, r in enumerate(roles) if r == role]
+        shade = 0.45 + 0.4 * (same.index(k) / max(len(same) - 1, 1))
+        out.append(colormaps[ROLE_COLOURMAPS.get(role, "Purples")](shade))
+    return out
+
+
+def _fmt_V(voltages: Mapping[str, float]) -> str:
+    return ", ".join(f"{g} {v:+.2f}" for g, v in voltages.items()) + " V"
+
+
+# ---------------------------------------------------------------------------------------------
+# Fig. 1: designs, stack, potential
+# ---------------------------------------------------------------------------------------------
+
+
+@_styled
+def plot_fig1(
+    designs: Mapping[str, xr.Dataset],
+    potentials: Mapping[str, xr.DataArray],
+    voltages: Mapping[str, Mapping[str, float]],
+    *,
+    radius_nm: float = 50.0,
+) -> Figure:
+    """Gate layouts, the heterostructure cross-section and the carrier potential (paper Fig. 1).
+
+    One row a design: the gate coverage coloured by gate (shades of red plungers, blue
+    barriers, green accumulation, grey screening) with names at the centroids and the dot
+    centres; the potential energy at the 2DEG with the gates outlined and the cut line (red)
+    through the minima; the potential along the cut. Right column: relative permittivity of the
+    stack along ``z`` (x-z cut through the dots, gates in grey, 2DEG in red), from the first
+    design.
+
+    Parameters
+    ----------
+    designs
+        Name -> design dataset (``coverage``, ``role``, ``dot_centre_nm``, ``eps_r`` ...).
+    potentials
+        Name -> full-plane carrier potential energy (meV), dims ``("y", "x")``.
+    voltages
+        Name -> all gate voltages (V) behind the potential, for the titles.
+    radius_nm
+        Disc searched for each dot's minimum (the cut goes through them).
+    """
+    names = list(designs)
+    fig = _figure(19, 4.6 * max(len(names), 1))
+    if not names:
+        _empty(fig.add_subplot(), "no designs configured", blank=True)
+        return fig
+    gs = fig.add_gridspec(len(names), 4, width_ratios=[1, 1.1, 1, 0.9])
+    for r, name in enumerate(names):
+        ds, V = designs[name], potentials[name]
+        centres = ds["dot_centre_nm"].values
+        _gate_layout(fig.add_subplot(gs[r, 0]), ds, name)
+        y_cut = minima_row(V, centres, radius_nm=radius_nm)
+        _potential_map(fig.add_subplot(gs[r, 1]), V, ds, y_cut, name)
+        ax = fig.add_subplot(gs[r, 2])
+        cut = V.transpose("y", "x").sel(y=y_cut)
+        ax.plot(V["x"], cut, color="k")
+        for cx, _ in centres:
+            ax.axvline(cx, color="0.5", ls=":", lw=1)
+        window = _fmt_V(dict(list(voltages[name].items())[:5]))
+        ax.set(xlabel="x (nm)", ylabel="V (meV)",
+               title=f"{name}: V along the red cut, y = {y_cut:g} nm\n({window})")
+        ax.grid(alpha=0.3)
+    _stack_section(fig.add_subplot(gs[:, 3]), designs[names[0]])
+    fig.suptitle("Fig. 1  Gate designs, heterostructure and carrier potential energy at the 2DEG")
+    return fig
+
+
+def _gate_layout(ax: Axes, ds: xr.Dataset, name: str) -> None:
+    x, y = ds["x"].values, ds["y"].values
+    cov = ds["coverage"].transpose("gate", "y", "x").values
+    roles = [str(r) for r in ds["role"].values]
+    colours = _gate_colours(roles)
+    rgb = np.ones((*cov.shape[1:], 3))
+    for c, col in zip(cov, colours, strict=True):
+        rgb = rgb * (1 - c[..., None]) + np.asarray(col[:3]) * c[..., None]
+    ax.imshow(rgb, origin="lower", extent=_extent(x, y), interpolation="nearest")
+    X, Y = np.meshgrid(x, y)
+    centres = ds["dot_centre_nm"].values
+    for g, c in zip(ds["gate"].values, cov, strict=True):
+        w = c.sum()
+        gx, gy = (c * X).sum() / w, (c * Y).sum() / w
+        # A plunger's centroid is its dot centre: put the name above the gate, off the marker.
+        if np.min(np.hypot(centres[:, 0] - gx, centres[:, 1] - gy)) < 20:
+            gy = Y[c >= 0.5].max() + 8
+        ax.text(gx, gy, str(g), ha="center", va="center", fontsize=8, fontweight="bold",
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
+    ax.plot(centres[:, 0], centres[:, 1], "x", color="k", ms=9, mew=2.5)
+    handles = [Patch(color=colours[roles.index(r)], label=r) for r in dict.fromkeys(roles)]
+    handles.append(Line2D([], [], color="k", marker="x", ls="", mew=2, label="dot centre"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=3,
+              fontsize=7)
+    ax.set(xlabel="x (nm)", ylabel="y (nm)", aspect="equal",
+           title=f"{name}: gate layout ({len(roles)} gates)")
+
+
+def _potential_map(ax: Axes, V: xr.DataArray, ds: xr.Dataset, y_cut: float, name: str) -> None:
+    V = V.transpose("y", "x")
+    x, y = V["x"].values, V["y"].values
+    im = ax.imshow(V.values, origin="lower", extent=_extent(x, y), cmap="viridis",
+                   interpolation="nearest")
+    cov = ds["coverage"].transpose("gate", "y", "x")
+    for c in cov.values:
+        ax.contour(ds["x"].values, ds["y"].values, c, levels=[0.5], colors="white",
+                   linewidths=0.6, alpha=0.7)
+    ax.axhline(y_cut, color="red", lw=1.5)
+    centres = ds["dot_centre_nm"].values
+    ax.plot(centres[:, 0], centres[:, 1], "wx", ms=7, mew=1.5)
+    fig = ax.get_figure()
+    fig.colorbar(im, ax=ax, label="carrier potential energy V (meV)", shrink=0.85)
+    ax.set(xlabel="x (nm)", ylabel="y (nm)", aspect="equal",
+           title=f"{name}: V at the 2DEG (white: gates, red: cut)")
+
+
+def _stack_section(ax: Axes, ds: xr.Dataset) -> None:
+    x, z = ds["x"].values, ds["z"].values
+    eps = np.broadcast_to(ds["eps_r"].values[:, None], (ds.sizes["z_mid"], x.size))
+    hx = (x[1] - x[0]) / 2
+    im = ax.pcolormesh(np.append(x - hx, x[-1] + hx), z, eps, cmap="cividis", shading="flat")
+    ax.get_figure().colorbar(im, ax=ax, label="relative permittivity eps_r", shrink=0.85)
+    # Gate metal on the x-z plane through the dots: the gate layer where a gate covers the node.
+    y_dots = float(np.mean(ds["dot_centre_nm"].values[:, 1]))
+    metal = ds["coverage"].sel(y=y_dots, method="nearest").sum("gate").values >= 0.5
+    top = float(ds["layer_top_nm"].sel(layer=ds.attrs["gate_layer"]))
+    thick = float(ds["layer_thickness_nm"].sel(layer=ds.attrs["gate_layer"]))
+    for xi in x[metal]:
+        ax.add_patch(Rectangle((xi - hx, top), 2 * hx, thick, color="0.6", lw=0))
+    depth = float(ds.attrs["two_deg_depth_nm"])
+    ax.axhline(depth, color="red", lw=2)
+    for name, t0, th, e in zip(ds["layer"].values, ds["layer_top_nm"].values,
+                               ds["layer_thickness_nm"].values, ds["layer_eps_r"].values,
+                               strict=True):
+        ax.text(x[-1] + hx, t0 + th / 2, f"{name} ({th:g} nm, eps_r {e:g}) ", va="center",
+                ha="right", fontsize=8, color="white" if e < 8 else "black")
+    ax.text(x[0], depth, " 2DEG", va="bottom", ha="left", fontsize=8, color="red")
+    ax.set(xlabel="x (nm)", ylabel="depth z (nm)", ylim=(z[-1], z[0]),
+           title=f"stack along z at y = {y_dots:g} nm (grey: gates)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Fig. 2: the SVM filter
+# ---------------------------------------------------------------------------------------------
+
+
+@_styled
+def plot_fig2(
+    cuts: xr.DataArray,
+    planes: Sequence[xr.DataArray],
+    learning: xr.Dataset,
+    *,
+    metrics: Mapping[str, Any] | None = None,
+    max_lines: int = 12,
+    title: str = "",
+) -> Figure:
+    """Accepted vs rejected potentials, SVM maps and the learning curve (paper Fig. 2).
+
+    Parameters
+    ----------
+    cuts
+        Potential cuts (sample, x) in meV of the SVM's held-out samples, with a ``category``
+        coordinate on ``sample`` (``TN``, ``TP``, ``FP``, ``FN``; see
+        :func:`classification_categories`).
+    planes
+        Decision-value maps from :func:`svm_plane` (accepted where > 0).
+    learning
+        ``learning_curve.nc``: scores and ``accepted_fraction`` over ``train_size``.
+    metrics
+        ``svm_metrics.json`` of the final filter, for the title.
+    max_lines
+        Cuts drawn a category (evenly picked); the grey band spans all held-out cuts.
+    title
+        Prefix of the figure title (e.g. the design name).
+    """
+    fig = _figure(20, 9)
+    gs = fig.add_gridspec(2, 4)
+    _category_cuts([fig.add_subplot(gs[0, k]) for k in range(4)], cuts, max_lines)
+    for k in range(2):
+        ax = fig.add_subplot(gs[1, k])
+        if k < len(planes):
+            _svm_map(ax, planes[k])
+        else:
+            _empty(ax, "no plane to show", blank=True)
+    _learning_curve(fig.add_subplot(gs[1, 2]), fig.add_subplot(gs[1, 3]), learning)
+    head = f"Fig. 2  {title}: SVM filter of the window voltages"
+    if metrics:
+        head += (f"  (held-out n = {metrics['n_test']}: accuracy {metrics['accuracy']:.3f}, "
+                 f"rejection success {metrics['rejection_success']:.3f}, acceptance success "
+                 f"{_fmt_score(metrics['acceptance_success'])})")
+    fig.suptitle(head)
+    return fig
+
+
+def _fmt_score(value: float | None) -> str:
+    return "n/a" if value is None or not np.isfinite(value) else f"{value:.3f}"
+
+
+def _category_cuts(axes: Sequence[Axes], cuts: xr.DataArray, max_lines: int) -> None:
+    x = cuts["x"].values
+    V = cuts.transpose("sample", "x").values
+    cat = cuts["category"].values if cuts.sizes["sample"] else np.array([], str)
+    if V.size:
+        lo, hi = np.nanpercentile(V, [2, 98], axis=0)
+        span = np.nanpercentile(V, [0.5, 99.5])
+        ylim = (span[0] - 0.05 * np.ptp(span), span[1] + 0.05 * np.ptp(span))
+    for ax, (key, label) in zip(axes, CATEGORIES.items(), strict=True):
+        rows = np.flatnonzero(cat == key)
+        if V.size:
+            ax.fill_between(x, lo, hi, color="0.85", label="2-98 % of all held-out cuts")
+        ax.set(xlabel="x along the dot axis (nm)", ylabel="V (meV)",
+               title=f"{label} ({key}): {rows.size} of {len(cat)}")
+        if rows.size == 0:
+            _empty(ax, f"no {label} sample in the held-out set")
+        else:
+            pick = rows[np.unique(np.linspace(0, rows.size - 1, max_lines).round().astype(int))]
+            for r in pick:
+                ax.plot(x, V[r], color=_CATEGORY_COLOURS[key], lw=0.9, alpha=0.8)
+            ax.plot([], [], color=_CATEGORY_COLOURS[key], label=f"{pick.size} shown")
+        if V.size:
+            ax.set_ylim(ylim)
+            ax.legend(loc="lower right", fontsize=7)
+        ax.grid(alpha=0.3)
+
+
+def _svm_map(ax: Axes, plane: xr.DataArray) -> None:
+    gy, gx = plane.dims
+    x, y = plane[gx].values, plane[gy].values
+    cmap = ListedColormap([REJECTED_COLOUR, ACCEPTED_COLOUR])
+    accepted = (plane.values > 0).astype(float)
+    ax.pcolormesh(x, y, accepted, cmap=cmap, vmin=0, vmax=1, shading="nearest")
+    if 0 < accepted.mean() < 1:
+        ax.contour(x, y, plane.values, levels=[0], colors="white", linewidths=1)
+    base = plane.attrs["base_V"]
+    ax.plot(base[gx], base[gy], "*", color=CHOSEN_COLOUR, ms=14, mec="k")
+    others = {g: v for g, v in base.items() if g not in (gx, gy)}
+    share = f"accepted ({100 * accepted.mean():.1f} % of the plane)"
+    ax.legend(handles=[Patch(color=ACCEPTED_COLOUR, label=share),
+                       Patch(color=REJECTED_COLOUR, label="rejected"),
+                       Line2D([], [], color=CHOSEN_COLOUR, marker="*", mec="k", ms=12, ls="",
+                              label="accepted sample the plane passes through")],
+              loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7)
+    ax.set(xlabel=f"{gx} (V)", ylabel=f"{gy} (V)",
+           title=f"SVM verdict on the {gx}-{gy} plane\n({_fmt_V(others)})")
+
+
+def _learning_curve(ax_frac: Axes, ax_score: Axes, lc: xr.Dataset) -> None:
+    n = lc["train_size"].values
+    ax_frac.plot(n, 100 * lc["accepted_fraction"].values, "o-", color="k",
+                 label="predicted accepted")
+    ax_frac.axhline(100 * float(lc["true_accepted_fraction"]), color=TARGET_COLOUR, ls="--",
+                    label="truly accepted (test labels)")
+    ax_frac.set(xlabel="training-set size", ylabel="accepted share of test samples (%)",
+                title="accepted fraction vs training-set size", ylim=(0, None))
+    ax_frac.legend(fontsize=8)
+    ax_frac.grid(alpha=0.3)
+    for key, label in (("accuracy", "accuracy"), ("rejection_success", "rejection success"),
+                       ("acceptance_success", "acceptance success (recall)"),
+                       ("precision", "precision"), ("balanced_accuracy", "balanced accuracy")):
+        ax_score.plot(n, lc[key].values, "o-", label=label)
+    ax_score.set(xlabel="training-set size", ylabel="score on the test split",
+                 title=f"SVM scores vs training-set size (n_test = {lc.attrs.get('n_test', '?')})",
+                 ylim=(-0.02, 1.05))
+    ax_score.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=7)
+    ax_score.grid(alpha=0.3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fig. 3: Hubbard tables
+# ---------------------------------------------------------------------------------------------
+
+
+@_styled
+def plot_fig3(
+    pitch_tables: Mapping[str, xr.Dataset], barrier_tables: Mapping[str, xr.Dataset | None]
+) -> Figure:
+    """``U/|t|`` vs pitch (geometry variants as lines) and ``|t|`` vs barrier voltage (Fig. 3).
+
+    One column a design: top ``hubbard_vs_pitch.nc``, bottom ``hubbard_vs_barrier.nc`` (a
+    note when the design has none). Points marked invalid (no two separate wells) are left out.
+    """
+    names = list(pitch_tables)
+    fig = _figure(6.5 * max(len(names), 1), 9)
+    if not names:
+        _empty(fig.add_subplot(), "no Hubbard tables configured", blank=True)
+        return fig
+    gs = fig.add_gridspec(2, len(names))
+    for k, name in enumerate(names):
+        _u_over_t(fig.add_subplot(gs[0, k]), pitch_tables[name], name)
+        ax = fig.add_subplot(gs[1, k])
+        table = barrier_tables.get(name)
+        if table is None:
+            _empty(ax, f"{name}: no |t| vs barrier table configured", blank=True)
+            ax.set(title=f"{name}: |t| vs barrier voltage")
+        else:
+            _t_vs_barrier(ax, table, name)
+    fig.suptitle("Fig. 3  Hubbard parameters vs dot pitch a and barrier voltage "
+                 f"({pitch_tables[names[0]].attrs.get('method', '?')}, pitch by translation)")
+    return fig
+
+
+def _u_over_t(ax: Axes, ds: xr.Dataset, name: str) -> None:
+    a = ds["pitch"].values
+    drawn = 0
+    for variant in ds["variant"].values:
+        for b in ds["bond"].values:
+            sel = ds.sel(variant=variant, bond=b)
+            ok = sel["valid"].values.astype(bool) & np.isfinite(sel["U_over_t"].values)
+            label = str(variant) + (f", bond {b}" if ds.sizes["bond"] > 1 else "")
+            ax.plot(a[ok], np.abs(sel["U_over_t"].values[ok]), "o-", label=label)
+            drawn += int(ok.sum())
+    if drawn:
+        ax.set_yscale("log")
+        ax.legend(fontsize=8, title="geometry")
+    else:
+        _empty(ax, "no valid point")
+    ax.set(xlabel="dot pitch a (nm)", ylabel="U / |t|", title=f"{name}: U/|t| vs pitch")
+    ax.grid(alpha=0.3, which="both")
+
+
+def _t_vs_barrier(ax: Axes, ds: xr.Dataset, name: str) -> None:
+    gate = ds.attrs.get("barrier_gate", "barrier")
+    v = ds["barrier_voltage"].values
+    drawn = 0
+    for a in ds["pitch"].values:
+        sel = ds.sel(pitch=a, bond=ds["bond"].values[0])
+        t = sel["abs_t"].values
+        ok = sel["valid"].values.astype(bool) & np.isfinite(t) & (t > 0) if "valid" in sel \
+            else np.isfinite(t) & (t > 0)
+        ax.plot(v[ok], t[ok], "o-", label=f"a = {a:g} nm")
+        drawn += int(ok.sum())
+    if drawn:
+        ax.set_yscale("log")
+        ax.legend(fontsize=8)
+    else:
+        _empty(ax, "no valid point")
+    ax.set(xlabel=f"middle barrier voltage {gate} (V)", ylabel="|t| (meV)",
+           title=f"{name}: |t| vs {gate} for several pitches")
+    ax.grid(alpha=0.3, which="both")
+
+
+# ---------------------------------------------------------------------------------------------
+# Fig. 4a: the loss
+# ---------------------------------------------------------------------------------------------
+
+
+@_styled
+def plot_fig4a(*, decades: tuple[float, float] = (-4.0, 1.0), magnify: float = 50.0) -> Figure:
+    """The BO loss ``f = |log10((|t/t~| + 1)/2)|`` vs ``g = log10(|t|/t~)`` (paper Fig. 4a).
+
+    Left: both against ``g``, ``f`` magnified as in the paper. Right: ``f`` on its own scale
+    with the penalty of rejected points: ours, ``+log10 2`` (the value of ``f`` at ``t -> 0``),
+    and the paper's printed ``log10(1/2)``, which lies below every accepted loss.
+    """
+    g = np.linspace(*decades, 501)
+    f = loss(10.0**g, 1.0)
+    f_tex = r"$f = |\log_{10}((|t/\tilde{t}| + 1)/2)|$"
+    g_tex = r"$g = \log_{10}(|t|/\tilde{t})$"
+    x_tex = r"$\log_{10}(|t|/\tilde{t})$"
+    fig = _figure(13, 4.8)
+    ax, ax2 = fig.subplots(1, 2)
+    ax.plot(g, g, color="tab:blue", label=g_tex)
+    ax.plot(g, magnify * f, color="k", ls="--", label=f"{magnify:g} x f")
+    ax.set(xlabel=x_tex, ylabel=f"g, and f magnified {magnify:g} times",
+           title="g varies fast where t << t~, f slowly")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    ax2.plot(g, f, color="k", label=f"{f_tex} (accepted X)")
+    ax2.axhline(PENALTY, color=TARGET_COLOUR,
+                label=rf"penalty used: $+\log_{{10}} 2$ = {PENALTY:.3f}")
+    ax2.axhline(-PENALTY, color=TARGET_COLOUR, ls=":",
+                label=rf"paper's printed $C = \log_{{10}}(1/2)$ = {-PENALTY:.3f}")
+    ax2.axvline(0, color="0.5", lw=0.8)
+    ax2.set(xlabel=x_tex, ylabel="f", title="f on its own scale; rejected X score the penalty")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(f"Fig. 4a  BO loss {f_tex} vs {g_tex}")
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# Fig. 5: loss landscape and GP
+# ---------------------------------------------------------------------------------------------
+
+
+@_styled
+def plot_fig5(plane: xr.Dataset, line: xr.Dataset, *, title: str = "") -> Figure:
+    """The loss on a plunger-plunger plane and the GP along a barrier line (paper Fig. 5).
+
+    Parameters
+    ----------
+    plane
+        :func:`loss_scan` over two plungers (``attrs["base_V"]`` is the chosen trial).
+    line
+        :func:`loss_scan` over one barrier merged with :func:`gp_line` on the same voltages.
+    title
+        What the chosen trial is (study, trial number, whether it was accepted).
+    """
+    fig = _figure(14, 5.5)
+    ax, ax2 = fig.subplots(1, 2)
+    gy, gx = plane["loss"].dims
+    x, y = plane[gx].values, plane[gy].values
+    # pcolormesh, not imshow: the scan may be non-uniform (it includes the chosen trial).
+    ok = plane["accepted"].values == 1
+    ax.pcolormesh(x, y, np.ma.masked_where(ok, np.ones(ok.shape)),
+                  cmap=ListedColormap([ACCEPTED_COLOUR]), shading="nearest")
+    im = ax.pcolormesh(x, y, np.ma.masked_where(~ok, plane["loss"].values), cmap="Blues_r",
+                       vmin=0, vmax=PENALTY, shading="nearest")
+    fig.colorbar(im, ax=ax, label="loss f (accepted points)")
+    base = plane.attrs["base_V"]
+    ax.plot(base[gx], base[gy], "*", color=CHOSEN_COLOUR, ms=14, mec="k")
+    n_ok = int(ok.sum())
+    ax.legend(handles=[Patch(color=ACCEPTED_COLOUR, label="rejected (penalty)"),
+                       Line2D([], [], color=CHOSEN_COLOUR, marker="*", mec="k", ms=12, ls="",
+                              label="chosen trial")],
+              loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
+    others = {g: v for g, v in base.items() if g not in (gx, gy)}
+    ax.set(xlabel=f"{gx} (V)", ylabel=f"{gy} (V)",
+           title=f"loss on the {gx}-{gy} plane: {n_ok} of {ok.size} accepted\n"
+                 f"({_fmt_V(others)}, a = {plane.attrs['pitch_nm']:.1f} nm)")
+    (g,) = line["loss"].dims
+    v = line[g].values
+    sd = line["gp_sd"].values
+    ax2.fill_between(v, line["gp_mean"] - 2 * sd, line["gp_mean"] + 2 * sd, color="tab:blue",
+                     alpha=0.25, label="GP mean +- 2 sd")
+    ax2.plot(v, line["gp_mean"], color="tab:red", label="GP posterior mean")
+    ax2.plot(v, line["loss"], "k.-", label="true loss f")
+    ax2.axvline(line.attrs["base_V"][g], color=CHOSEN_COLOUR, ls="--", label="chosen trial")
+    ax2.axhline(PENALTY, color="0.5", ls=":", lw=1, label="penalty")
+    top = max(PENALTY, np.nanmax(line["loss"]), np.nanmax(line["gp_mean"] + 2 * sd))
+    ax2.set_ylim(min(0.0, np.nanmin(line["gp_mean"] - 2 * sd)) - 0.02, top + 0.03)
+    ax2.set(xlabel=f"{g} (V)", ylabel="loss f",
+            title=f"true loss and GP posterior along {g}, fitted to "
+                  f"{line.attrs.get('n_trials', '?')} trials\n"
+                  + GP_DESCRIPTION.replace(", X scaled", ",\nX scaled"))
+    ax2.title.set_fontsize(10)
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(f"Fig. 5  BO loss landscape around the chosen trial\n{title}")
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# Fig. 6 and 8: studies, chains and chosen potentials
+# ---------------------------------------------------------------------------------------------
+
+
+def plot_levels(ax: Axes, levels: xr.Dataset, *, title: str) -> None:
+    """Potential along the cut (black) with each level (red) in the well(s) it occupies.
+
+    A level is drawn where the potential lies below it, in every dot's strip holding at least
+    a quarter of the state's density, around that strip's lowest point.
+    """
+    x, V = levels["x"].values, levels["V"].values
+    ax.plot(x, V, color="k", lw=1.5, label="V along the cut")
+    c = levels["centre_x"].values
+    for cx in c:
+        ax.axvline(cx, color="0.5", ls=":", lw=1)
+    edges = np.concatenate([[-np.inf], 0.5 * (c[1:] + c[:-1]), [np.inf]])
+    for E, share in zip(levels["energy"].values, levels["share"].values, strict=True):
+        for j in np.flatnonzero(share >= _LEVEL_SHARE):
+            strip = np.flatnonzero((x >= edges[j]) & (x < edges[j + 1]))
+            low = strip[np.argmin(V[strip])]
+            inside = V <= E
+            lo = hi = low
+            while lo > strip[0] and inside[lo - 1]:
+                lo -= 1
+            while hi < strip[-1] and inside[hi + 1]:
+                hi += 1
+            ax.plot([x[lo], x[hi]] if hi > lo else [x[low] - 5, x[low] + 5], [E, E],
+                    color=LEVEL_COLOUR, lw=1.2)
+    ax.plot([], [], color=LEVEL_COLOUR, label=f"lowest {levels.sizes['level']} levels")
+    # Zoom on the wells: the levels and some of the barriers, not the far window edges.
+    E = levels["energy"].values
+    span = max(E.max() - V.min(), 1.0)
+    top = min(V.max(), E.max() + max(2 * span, 0.3 * (V.max() - V.min())))
+    ax.set_ylim(V.min() - 0.1 * span, top + 0.05 * span)
+    ax.set(xlabel="x (nm)", ylabel="energy (meV)", title=title)
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+
+
+@_styled
+def plot_fig6(
+    studies: Mapping[str, xr.Dataset], chosen: Mapping[str, xr.Dataset | None]
+) -> Figure:
+    """``|t|`` vs iteration of each design's study and the chosen potential (paper Fig. 6).
+
+    Parameters
+    ----------
+    studies
+        Design name -> study dataset (``bo/{study}-{mode}-s{seed}.nc``).
+    chosen
+        Design name -> :func:`levels_on_cut` of the chosen trial's potential (``None``: not
+        computable; said in the panel).
+    """
+    names = list(studies)
+    fig = _figure(max(7 * len(names), 10), 9.5)
+    if not names:
+        _empty(fig.add_subplot(), "no BO study configured", blank=True)
+        return fig
+    gs = fig.add_gridspec(2, len(names))
+    for k, name in enumerate(names):
+        ds = studies[name]
+        _t_vs_iteration(fig.add_subplot(gs[0, k]), ds, bond=0, name=name)
+        ax = fig.add_subplot(gs[1, k])
+        sel = _selected(ds)
+        what = ("no trial" if sel is None else
+                f"trial {int(ds['trial'][sel])}, a = {float(ds['pitch'][sel]):.1f} nm"
+                + ("" if ds["accepted"][sel] else " (rejected: lowest-loss trial)"))
+        levels = chosen.get(name)
+        if levels is None:
+            _empty(ax, "chosen potential not available", blank=True)
+            ax.set(title=f"{name}: chosen potential ({what})")
+        else:
+            where = f"y = {levels.attrs['y_nm']:g} nm"
+            plot_levels(ax, levels, title=f"{name}: chosen potential at {where}\n{what}")
+    fig.suptitle("Fig. 6  BO: |t| of the accepted trials vs iteration,\n"
+                 "and the chosen potential with its single-particle levels")
+    return fig
+
+
+def _selected(ds: xr.Dataset) -> int | None:
+    """Position of the study's selected trial (None for an empty study)."""
+    if ds.sizes["trial"] == 0 or "selected_trial" not in ds.attrs:
+        return None
+    return int(np.flatnonzero(ds["trial"].values == int(ds.attrs["selected_trial"]))[0])
+
+
+def _t_vs_iteration(ax: Axes, ds: xr.Dataset, *, bond: int, name: str) -> None:
+    it = ds["iteration"].values
+    ok = ds["accepted"].values == 1
+    t = np.abs(ds["t"].isel(bond=bond).values)
+    target = float(ds["t_target"].isel(bond=bond))
+    good = ok & np.isfinite(t) & (t > 0)
+    ax.plot(it[good], t[good], "o", color="k", ms=4, label="accepted trial")
+    ax.axhline(target, color=TARGET_COLOUR, label=f"target t~ = {target:g} meV")
+    sel = _selected(ds)
+    if sel is not None and good[sel]:
+        ax.plot(it[sel], t[sel], "o", color=CHOSEN_COLOUR, ms=10, mec="k", label="chosen")
+    ax.set_yscale("log")
+    ax.set(xlabel="iteration", ylabel="|t| (meV)", xlim=(0, max(len(it), 1) + 1))
+    status = f"{int(ok.sum())} of {len(it)} trials accepted"
+    if not good.any():
+        status += ": no accepted trial to show"
+        ax.set_ylim(target / 100, target * 10)
+    ax.set_title(f"{name}: {ds.attrs.get('study_name', '')} ({ds.attrs.get('mode', '')}, "
+                 f"{ds.attrs.get('sampler', '')})\n{status}")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3, which="both")
+
+
+@_styled
+def plot_fig8(chain: xr.Dataset, final: xr.Dataset | None, *, title: str = "") -> Figure:
+    """The iterative chain (paper Fig. 8): ``|t_k|`` vs iteration per step, final potential.
+
+    Step ``k`` optimises bond ``k`` (black); the bonds fixed earlier are shown in blue.
+
+    Parameters
+    ----------
+    chain
+        ``chain_bo.nc``.
+    final
+        :func:`levels_on_cut` of the final chain potential (``None``: not computable).
+    title
+        Figure title prefix (e.g. the chain name).
+    """
+    n_step = chain.sizes["step"]
+    fig = _figure(6 * (n_step + 1), 5.2)
+    axes = fig.subplots(1, n_step + 1)
+    gates = [str(g) for g in chain["gate"].values]
+    for k in range(n_step):
+        ax = axes[k]
+        step = chain.isel(step=k)
+        n = int(step["n_trials"])
+        it = np.arange(1, n + 1)
+        ok = step["accepted"].values[:n] == 1
+        drawn = 0
+        for b in range(k + 1):
+            t = np.abs(step["t"].isel(bond=b).values[:n])
+            good = ok & np.isfinite(t) & (t > 0)
+            ax.plot(it[good], t[good], "o", ms=4, color="k" if b == k else "tab:blue",
+                    label=f"|t_{b}|" + (" (optimised)" if b == k else " (earlier bond)"))
+            drawn += int(good.sum())
+        target = float(chain["t_target"].isel(bond=k))
+        ax.axhline(target, color=TARGET_COLOUR, label=f"target {target:g} meV")
+        pick = int(step["selected"])
+        t_pick = abs(float(step["t"].isel(bond=k, trial=pick)))
+        if ok[pick] and np.isfinite(t_pick) and t_pick > 0:
+            ax.plot(pick + 1, t_pick, "o", color=CHOSEN_COLOUR, ms=10, mec="k", label="chosen")
+        free = [g for g, f in zip(gates, step["free"].values, strict=True) if f]
+        status = f"{int(ok.sum())} of {n} accepted" + ("" if drawn else ": nothing to show")
+        if not drawn:
+            ax.set_ylim(target / 100, target * 10)
+        ax.set_yscale("log")
+        ax.set(xlabel="iteration", ylabel="|t| (meV)", xlim=(0, n + 1),
+               title=f"step {k}: free {', '.join(free)} (rest frozen)\n{status}")
+        ax.legend(fontsize=8, loc="lower right")
+        ax.grid(alpha=0.3, which="both")
+    ax = axes[-1]
+    ft = np.abs(chain["final_t"].values)
+    reached = "within tolerance" if chain.attrs.get("within_tolerance") else "NOT within tolerance"
+    if np.isfinite(ft).any():
+        t_text = ", ".join("n/a" if not np.isfinite(v) else f"{v:.3g}" for v in ft)
+        what = f"|t| = {t_text} meV ({reached})"
+    else:
+        what = "no |t|: no accepted chain trial"
+    if final is None:
+        _empty(ax, "final potential not available", blank=True)
+        ax.set(title=f"final chain potential\n{what}")
+    else:
+        plot_levels(ax, final, title=f"final chain potential, y = {final.attrs['y_nm']:g} nm\n"
+                                     f"{what}")
+    fig.suptitle(f"Fig. 8  {title}: iterative BO of a {chain.sizes['dot']}-dot chain")
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# Checks: translation and LCHO validation, samplers
+# ---------------------------------------------------------------------------------------------
+
+
+@_styled
+def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
+    """Pitch by translation vs re-solved geometry, and LCHO vs grid eigenvectors.
+
+    One row a design (``hubbard_validation.nc``): ``|t|`` vs pitch for every geometry and
+    source; the relative errors ``translation_error`` (translated / exact - 1) and
+    ``lcho_error`` (lcho / grid - 1) in percent.
+    """
+    names = list(validations)
+    fig = _figure(13, 4.8 * max(len(names), 1))
+    if not names:
+        _empty(fig.add_subplot(), "no validation table (model designs with "
+                                  "tables.validation_pitches_nm)", blank=True)
+        return fig
+    axes = np.atleast_2d(fig.subplots(len(names), 2))
+    for (ax, ax2), name in zip(axes, names, strict=True):
+        ds = validations[name]
+        a = ds["pitch"].values
+        b = ds["bond"].values[0]
+        for geometry, ls in zip(ds["geometry"].values, ("-", "--"), strict=False):
+            for source, marker in zip(ds["source"].values, ("o", "s"), strict=False):
+                t = np.abs(ds["t"].sel(geometry=geometry, source=source, bond=b).values)
+                ax.plot(a, t, ls=ls, marker=marker, label=f"{geometry}, {source}")
+        nominal = ds.attrs.get("nominal_pitch_nm")
+        for axis in (ax, ax2):
+            if nominal is not None:
+                axis.axvline(float(nominal), color="0.5", ls=":", lw=1)
+        ax.set_yscale("log")
+        ax.set(xlabel="dot pitch a (nm)", ylabel="|t| (meV)",
+               title=f"{name}: |t| by translation vs re-solved gates (dotted: nominal a)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+        for source in ds["source"].values:
+            ax2.plot(a, 100 * ds["translation_error"].sel(source=source, bond=b), "o-",
+                     label=f"translation error ({source})")
+        for geometry in ds["geometry"].values:
+            ax2.plot(a, 100 * ds["lcho_error"].sel(geometry=geometry, bond=b), "s--",
+                     label=f"LCHO vs grid ({geometry})")
+        ax2.axhline(0, color="k", lw=0.8)
+        ax2.set(xlabel="dot pitch a (nm)", ylabel="relative error of t (%)",
+                title=f"{name}: translated/exact - 1 and lcho/grid - 1")
+        ax2.legend(fontsize=8)
+        ax2.grid(alpha=0.3)
+    fig.suptitle("Validation of the pitch-by-translation approximation and of the LCHO basis")
+    return fig
+
+
+@_styled
+def plot_samplers(rows: Sequence[Mapping[str, Any]], *, tolerance: float) -> Figure:
+    """Trials to reach the target per sampler configuration (GP / TPE / random, mode).
+
+    Parameters
+    ----------
+    rows
+        One a study: ``config`` (label, e.g. ``"gp-penalty"``), ``trials_to_target`` (None if
+        never reached) and ``trials_used``.
+    tolerance
+        The relative tolerance on ``|t|`` that counts as reaching the target.
+    """
+    fig = _figure(8, 5)
+    ax = fig.add_subplot()
+    configs = list(dict.fromkeys(str(r["config"]) for r in rows))
+    if not configs:
+        _empty(ax, "no study to compare", blank=True)
+    ticks = []
+    for k, config in enumerate(configs):
+        mine = [r for r in rows if str(r["config"]) == config]
+        hit = [int(r["trials_to_target"]) for r in mine if r["trials_to_target"] is not None]
+        miss = [int(r["trials_used"]) for r in mine if r["trials_to_target"] is None]
+        # Spread the seeds sideways so that equal counts stay visible.
+        jitter = np.linspace(-0.15, 0.15, len(mine)) if len(mine) > 1 else np.zeros(1)
+        ax.plot(k + jitter[: len(hit)], hit, "o", color="tab:green", ms=7)
+        ax.plot(k + jitter[len(hit):], miss, "^", color="tab:red", mfc="none", ms=8)
+        if hit:
+            ax.plot([k - 0.25, k + 0.25], [np.median(hit)] * 2, color="k", lw=2)
+        ticks.append(f"{config}\n{len(hit)}/{len(mine)} reached")
+    ax.legend(handles=[Line2D([], [], color="tab:green", marker="o", ls="", label="reached"),
+                       Line2D([], [], color="tab:red", marker="^", mfc="none", ls="",
+                              label="not reached (trials spent)"),
+                       Line2D([], [], color="k", lw=2, label="median of reached")],
+              loc="lower right")
+    ax.set_xticks(range(len(configs)), ticks)
+    ax.set_xlim(-0.6, max(len(configs), 1) - 0.4)
+    top = max([int(r["trials_used"]) for r in rows], default=1)
+    ax.set(xlabel="study: sampler-mode", ylabel="trials to target", ylim=(0, 1.1 * top),
+           title=f"trials until | |t|/t~ - 1 | <= {tolerance:g}, one point a study (seed)")
+    ax.grid(alpha=0.3, axis="y")
+    return fig

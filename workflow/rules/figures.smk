@@ -1,0 +1,387 @@
+# The paper's figures (issue 6): results/figures/*.png, each in `snakemake --report`.
+# Which designs, studies and chains a figure shows is derived from the config, so a config
+# without an experimental design, without studies or without chains still runs: a figure
+# with nothing to show is simply not a target (see figure_targets()).
+
+FIGURE_CATEGORY = "Figures"
+
+
+def figure_study(design):
+    """(study, mode, seed) a figure shows for a design: its first study, penalty mode if the
+    study runs it, first seed; None when the design has no study."""
+    for name, study in config["bo"]["studies"].items():
+        if study["design"] == design:
+            mode = "penalty" if "penalty" in study["modes"] else study["modes"][0]
+            return name, mode, study["seeds"][0]
+    return None
+
+
+def figure_study_file(design):
+    """The dataset of the study figure_study(design)."""
+    name, mode, seed = figure_study(design)
+    return f"results/{design}/bo/{name}-{mode}-s{seed}.nc"
+
+
+def figure_svm_design():
+    """The design of Fig. 2: the first model design (the paper's), else the first design."""
+    models = [d for d in DESIGNS if config["designs"][d]["kind"] == "model"]
+    return (models or DESIGNS)[0]
+
+
+def figure_bo_designs():
+    """Designs with a study, model designs first (Fig. 5 uses the first, Fig. 6 all)."""
+    with_study = [d for d in DESIGNS if figure_study(d) is not None]
+    return sorted(with_study, key=lambda d: config["designs"][d]["kind"] != "model")
+
+
+def figure_table_designs(key):
+    """Designs whose tables configure ``key`` (``pitches_nm``, ``barrier_V``...)."""
+    return [d for d in DESIGNS if tables(d).get(key)]
+
+
+def figure_sampler_configs():
+    """Distinct sampler-mode pairs of the configured studies."""
+    return {
+        (study["sampler"], mode)
+        for study in config["bo"]["studies"].values()
+        for mode in study["modes"]
+    }
+
+
+def figure_study_summaries():
+    """Summary JSON of every configured study, mode and seed."""
+    return [
+        f"results/{study['design']}/bo/{name}-{mode}-s{seed}.json"
+        for name, study in config["bo"]["studies"].items()
+        for mode in study["modes"]
+        for seed in study["seeds"]
+    ]
+
+
+def fig2_inputs(wildcards):
+    design = figure_svm_design()
+    files = {
+        "design": "design.nc",
+        "unit": "unit_potentials.nc",
+        "trainset": "trainset.nc",
+        "svm": "svm.joblib",
+        "metrics": "svm_metrics.json",
+        "learning": "learning_curve.nc",
+    }
+    return {key: f"results/{design}/{name}" for key, name in files.items()}
+
+
+def fig5_inputs(wildcards):
+    design = figure_bo_designs()[0]
+    return {
+        "study": figure_study_file(design),
+        "unit": f"results/{design}/unit_potentials.nc",
+        "design": f"results/{design}/design.nc",
+        "svm": f"results/{design}/svm.joblib",
+    }
+
+
+def figure_chain():
+    """Name of the chain of Fig. 8: the first configured."""
+    return next(iter(config["chains"]))
+
+
+def figure_targets():
+    """The figures this config can make, for `rule all`."""
+    out = []
+    if DESIGNS:
+        out += ["results/figures/fig1.png", "results/figures/fig2.png"]
+    if figure_table_designs("pitches_nm"):
+        out.append("results/figures/fig3.png")
+    out.append("results/figures/fig4a.png")
+    if figure_bo_designs():
+        out += ["results/figures/fig5.png", "results/figures/fig6.png"]
+    if config["chains"]:
+        out.append("results/figures/fig8.png")
+    if figure_table_designs("validation_pitches_nm"):
+        out.append("results/figures/validation.png")
+    if len(figure_sampler_configs()) > 1:
+        out.append("results/figures/samplers.png")
+    return out
+
+
+rule fig1:
+    """Gate layouts, stack cross-section, carrier potential and cuts (paper Fig. 1)."""
+    input:
+        design=expand("results/{design}/design.nc", design=DESIGNS),
+        unit=expand("results/{design}/unit_potentials.nc", design=DESIGNS),
+        trainset=expand("results/{design}/trainset.nc", design=DESIGNS),
+    output:
+        report(
+            "results/figures/fig1.png", caption="../report/fig1.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig1.log",
+    benchmark:
+        "benchmarks/out/figures/fig1.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        names=DESIGNS,
+        specs=[config["designs"][d] for d in DESIGNS],
+        material=config["material"],
+        label="strict" if config["labels"]["strict"] else "paper",
+        radius_nm=config["labels"]["radius_nm"],
+        caption={
+            "designs": ", ".join(DESIGNS),
+            "layers": "; ".join(
+                f"{la['name']} {la['thickness_nm']:g} nm (eps_r {la['eps_r']:g})"
+                for la in config["heterostructure"]["layers"]
+            ),
+            "two_deg_depth_nm": config["heterostructure"]["two_deg_depth_nm"],
+            "grid": config["grid"],
+        },
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_1.py"
+
+
+rule fig2:
+    """Accepted vs rejected potentials, SVM voltage maps and learning curve (paper Fig. 2)."""
+    input:
+        unpack(fig2_inputs),
+    output:
+        report(
+            "results/figures/fig2.png", caption="../report/fig2.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig2.log",
+    benchmark:
+        "benchmarks/out/figures/fig2.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        name=lambda wc: figure_svm_design(),
+        spec=lambda wc: config["designs"][figure_svm_design()],
+        svm=config["svm"],
+        trainset=config["trainset"],
+        label="strict" if config["labels"]["strict"] else "paper",
+        labels=config["labels"],
+        material=config["material"],
+        seed=config["seed"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_2.py"
+
+
+rule fig3:
+    """U/|t| vs pitch and |t| vs barrier voltage (paper Fig. 3)."""
+    input:
+        pitch=expand(
+            "results/{design}/hubbard_vs_pitch.nc", design=figure_table_designs("pitches_nm")
+        ),
+        barrier=expand(
+            "results/{design}/hubbard_vs_barrier.nc", design=figure_table_designs("barrier_V")
+        ),
+    output:
+        report(
+            "results/figures/fig3.png", caption="../report/fig3.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig3.log",
+    benchmark:
+        "benchmarks/out/figures/fig3.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        pitch_designs=figure_table_designs("pitches_nm"),
+        barrier_designs=figure_table_designs("barrier_V"),
+        caption={
+            "tables": {d: tables(d) for d in figure_table_designs("pitches_nm")},
+            "hubbard": config["hubbard"],
+        },
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_3.py"
+
+
+rule fig4a:
+    """The BO loss against the plain log ratio (paper Fig. 4a)."""
+    output:
+        report(
+            "results/figures/fig4a.png", caption="../report/fig4a.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig4a.log",
+    benchmark:
+        "benchmarks/out/figures/fig4a.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_4a.py"
+
+
+rule fig5:
+    """BO loss on a plunger-plunger plane and a GP refit along a barrier line (paper Fig. 5)."""
+    input:
+        unpack(fig5_inputs),
+    output:
+        report(
+            "results/figures/fig5.png", caption="../report/fig5.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig5.log",
+    benchmark:
+        "benchmarks/out/figures/fig5.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=60,
+    params:
+        name=lambda wc: figure_bo_designs()[0],
+        spec=lambda wc: config["designs"][figure_bo_designs()[0]],
+        study=lambda wc: figure_study(figure_bo_designs()[0]),
+        t_target=lambda wc: config["bo"]["studies"][figure_study(figure_bo_designs()[0])[0]][
+            "t_target_meV"
+        ],
+        bounds=config["trainset"]["bounds_V"],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        seed=config["seed"],
+        # Loss evaluations: resolution^2 on the plane plus line_points on the line, each an
+        # SVM call and, where accepted, one Hubbard solve (~0.05 s on the test grid).
+        resolution=25,
+        line_points=41,
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_5.py"
+
+
+rule fig6:
+    """|t| vs iteration and the chosen potential with its levels, per design (paper Fig. 6)."""
+    input:
+        study=[figure_study_file(d) for d in figure_bo_designs()],
+        unit=expand("results/{design}/unit_potentials.nc", design=figure_bo_designs()),
+        design=expand("results/{design}/design.nc", design=figure_bo_designs()),
+    output:
+        report(
+            "results/figures/fig6.png", caption="../report/fig6.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig6.log",
+    benchmark:
+        "benchmarks/out/figures/fig6.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        names=figure_bo_designs(),
+        specs=[config["designs"][d] for d in figure_bo_designs()],
+        studies=[figure_study(d) for d in figure_bo_designs()],
+        t_targets=[
+            config["bo"]["studies"][figure_study(d)[0]]["t_target_meV"]
+            for d in figure_bo_designs()
+        ],
+        bo=config["bo"],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        n_states=6,
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_6.py"
+
+
+rule fig8:
+    """The iterative N-dot chain: |t_k| vs iteration per step and the final potential (Fig. 8)."""
+    input:
+        chain=lambda wc: f"results/{figure_chain()}/chain_bo.nc",
+        unit=lambda wc: f"results/{figure_chain()}/unit_potentials.nc",
+        design=lambda wc: f"results/{figure_chain()}/design.nc",
+    output:
+        report(
+            "results/figures/fig8.png", caption="../report/fig8.rst", category=FIGURE_CATEGORY
+        ),
+    log:
+        "logs/figures/fig8.log",
+    benchmark:
+        "benchmarks/out/figures/fig8.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        name=lambda wc: figure_chain(),
+        chain=lambda wc: config["chains"][figure_chain()],
+        bo=config["bo"],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_8.py"
+
+
+rule fig_validation:
+    """Translation vs re-solved geometry and LCHO vs grid eigenvectors (hubbard_validation)."""
+    input:
+        expand(
+            "results/{design}/hubbard_validation.nc",
+            design=figure_table_designs("validation_pitches_nm"),
+        ),
+    output:
+        report(
+            "results/figures/validation.png",
+            caption="../report/validation.rst",
+            category=FIGURE_CATEGORY,
+        ),
+    log:
+        "logs/figures/validation.log",
+    benchmark:
+        "benchmarks/out/figures/validation.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        names=figure_table_designs("validation_pitches_nm"),
+        caption={
+            "pitches": {
+                d: tables(d)["validation_pitches_nm"]
+                for d in figure_table_designs("validation_pitches_nm")
+            },
+            "hubbard": config["hubbard"],
+        },
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_validation.py"
+
+
+rule fig_samplers:
+    """Trials to target of every configured study, by sampler and mode."""
+    input:
+        figure_study_summaries(),
+    output:
+        report(
+            "results/figures/samplers.png",
+            caption="../report/samplers.rst",
+            category=FIGURE_CATEGORY,
+        ),
+    log:
+        "logs/figures/samplers.log",
+    benchmark:
+        "benchmarks/out/figures/samplers.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        tolerance=config["bo"]["tolerance"],
+        n_trials=config["bo"]["n_trials"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_samplers.py"
