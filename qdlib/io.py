@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +30,29 @@ REQUIRED_ATTRS = ("units", "long_name")
 
 class DatasetContractError(ValueError):
     """A dataset lacks the attributes every qdlib NetCDF file must carry."""
+
+
+@contextmanager
+def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    Parent folders are created. The file gets the permissions a plain ``open`` would give
+    (``0o666`` less the umask; ``mkstemp`` alone makes it private). On any error, including
+    an interrupt, the temporary file is removed and an existing ``path`` is left untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def missing_attributes(ds: xr.Dataset) -> list[str]:
@@ -78,19 +103,12 @@ def save(ds: xr.Dataset, path: str | os.PathLike, *, provenance_json: str | None
             f"cannot save {path}: variables/coordinates without 'units' and 'long_name': {bad}"
         )
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     out = ds.copy()
     if provenance_json is not None:
         out.attrs["provenance"] = provenance_json
     out.attrs.setdefault("qdlib_version", __version__)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_write(path) as tmp:
         out.to_netcdf(tmp, engine=ENGINE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -116,18 +134,10 @@ def _nan_to_none(obj: Any) -> Any:
 
 def save_json(obj: Any, path: str | os.PathLike) -> Path:
     """Write ``obj`` as indented JSON atomically; NaN and inf become ``null`` (valid JSON)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(_nan_to_none(obj), indent=2, sort_keys=True, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    with atomic_write(path) as tmp:
+        tmp.write_text(text + "\n")
+    return Path(path)
 
 
 def read_yaml(path: str | os.PathLike) -> Any:

@@ -23,7 +23,6 @@ from __future__ import annotations
 import functools
 import itertools
 import os
-import tempfile
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -44,6 +43,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
 from qdlib.bo import PENALTY, Evaluation, loss
+from qdlib.io import atomic_write
 from qdlib.material import Material
 from qdlib.schrodinger import solve_states
 from qdlib.svm import VoltageFilter
@@ -120,17 +120,9 @@ def save_png(fig: Figure, path: str | os.PathLike, *, dpi: int = 150) -> Path:
 
     Parent folders are created; an interrupted write never leaves a truncated PNG behind.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_write(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -25,7 +25,6 @@ File I/O is confined to :func:`save_model` and :func:`load_model`.
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -41,6 +40,8 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 from sklearn.utils.validation import check_is_fitted
+
+from qdlib.io import atomic_write
 
 __all__ = [
     "VoltageFilter",
@@ -437,17 +438,9 @@ def save_model(model: VoltageFilter, path: str | os.PathLike) -> Path:
     if not isinstance(model, VoltageFilter):
         raise TypeError(f"expected a VoltageFilter, got {type(model).__name__}")
     check_is_fitted(model, "pipeline_")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_write(path) as tmp:
         joblib.dump(model, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 def load_model(path: str | os.PathLike) -> VoltageFilter:

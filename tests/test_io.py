@@ -59,3 +59,16 @@ def test_read_yaml_errors(tmp_path):
         io.read_yaml(bad)
     with pytest.raises(FileNotFoundError):
         io.read_yaml(tmp_path / "missing.yaml")
+
+
+def test_written_files_are_not_private(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        path = io.save(_ds(), tmp_path / "a.nc")
+        json_path = io.save_json({"x": float("nan")}, tmp_path / "a.json")
+    finally:
+        os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o644
+    assert json_path.read_text().strip() == '{\n  "x": null\n}'
