@@ -97,7 +97,9 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
   n_trials: 200               # per study at most; a study stops once |t/t~ - 1| <= tolerance
   tolerance: 0.01
   pitch_bounds_nm: [90.0, 130.0]   # dot pitch a, realised by translation (paper)
-  n_startup_trials: 10        # random trials before the GP
+  n_startup_trials: 10        # start-up trials before the GP
+  warm_start_trials: 10       # ...taken from accepted training samples (0: uniform, paper)
+  penalty_slope: 0.5          # rejected X: log10(2) (1 + s tanh(-decision)); 0: paper's constant
   storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
   studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
     model: {design: model, t_target_meV: 0.8, modes: [penalty, constraint], seeds: [0, 1, 2]}

@@ -32,3 +32,14 @@ designs:
     kind: image
     image: config/designs/experimental.png
     legend: config/designs/experimental.yaml
+
+bo:                           # the paper's BO: constant penalty, uniform start, 1900 trials
+  n_trials: 1900
+  penalty_slope: 0.0
+  warm_start_trials: 0
+  studies:
+    model: {design: model, t_target_meV: 0.8, modes: [penalty], seeds: [0]}
+    experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty], seeds: [0]}
+
+chains:
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 1000}

@@ -449,6 +449,14 @@ properties:
         description: Bounds of the dot pitch a (nm).
       n_startup_trials: {type: integer, minimum: 1, default: 10,
                          description: Start-up trials before the GP takes over.}
+      penalty_slope:
+        type: number
+        minimum: 0
+        default: 0.5
+        description: >
+          Rejected X score log10(2) (1 + s tanh(max(-decision, 0))): above every physical
+          loss, rising away from the SVM boundary so the GP sees where feasibility lies.
+          0 is the paper's constant penalty.
       warm_start_trials:
         type: integer
         minimum: 0

@@ -247,10 +247,12 @@ class SearchSpace:
 
     def suggest(self, trial: optuna.Trial) -> tuple[np.ndarray, float]:
         """Ask ``trial`` for ``X``: ``(voltages_V, pitch_nm)``."""
-        voltages = np.array([
-            trial.suggest_float(g, lo, hi)
-            for g, lo, hi in zip(self.gates, self.low_V, self.high_V, strict=True)
-        ])
+        voltages = np.array(
+            [
+                trial.suggest_float(g, lo, hi)
+                for g, lo, hi in zip(self.gates, self.low_V, self.high_V, strict=True)
+            ]
+        )
         return voltages, trial.suggest_float(PITCH, *self.pitch_nm)
 
     def check(self, voltages_V: ArrayLike, pitch_nm: float) -> tuple[np.ndarray, float]:
@@ -414,6 +416,7 @@ def trial_objective(
     t_target_meV: float | ArrayLike,
     bond: int = 0,
     mode: Mode = "penalty",
+    penalty_slope: float = 0.0,
 ) -> Callable[[optuna.Trial], float]:
     """The Optuna objective: suggest ``X``, evaluate it, record it, return its loss.
 
@@ -430,9 +433,15 @@ def trial_objective(
         The bond whose ``t`` enters the loss; its target must be finite.
     mode
         ``"penalty"`` or ``"constraint"`` (module docstring).
+    penalty_slope
+        Rejected ``X`` score ``PENALTY (1 + s tanh(max(-decision, 0)))``: still above every
+        physical loss, but rising away from the SVM boundary, so the surrogate sees which way
+        feasibility lies instead of a flat plateau. ``0`` is the paper's constant.
     """
     targets = _targets(t_target_meV, bond)
     _check_mode(mode)
+    if not penalty_slope >= 0:
+        raise ValueError(f"penalty_slope must be >= 0, got {penalty_slope!r}")
 
     def objective(trial: optuna.Trial) -> float:
         start = time.perf_counter()
@@ -447,7 +456,7 @@ def trial_objective(
             value = float(loss(ev.t_meV[bond], targets[bond]))
             rel = _rel_errors(ev.t_meV, targets)
         else:
-            value = PENALTY
+            value = PENALTY * (1.0 + penalty_slope * math.tanh(max(-ev.decision, 0.0)))
             rel = np.full(len(targets), np.nan)
         if mode == "constraint":
             trial.set_constraint(CONSTRAINT_KEY, -ev.decision)
@@ -493,6 +502,7 @@ def run_study(
     threads: int | None = 1,
     metadata: Mapping[str, Any] | None = None,
     initial_points: Sequence[Mapping[str, float]] | None = None,
+    penalty_slope: float = 0.0,
     progress: bool = False,
 ) -> optuna.Study:
     """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
@@ -543,6 +553,8 @@ def run_study(
         they count towards ``n_trials`` and towards the sampler's start-up trials. A warm
         start from known-accepted voltages, instead of uniform draws that in a box with ~1 %
         accepted volume mostly score the flat penalty.
+    penalty_slope
+        See :func:`trial_objective` (0: the paper's constant penalty).
     progress
         Show a tqdm bar of COMPLETE trials.
 
@@ -567,17 +579,20 @@ def run_study(
     targets = _targets(t_target_meV, bond)
     _check_mode(mode)
     U_targets = _U_targets(U_target_meV)
-    settings = jsonable({
-        "space": space.as_dict(),
-        "t_target_meV": targets,
-        "bond": int(bond),
-        "mode": mode,
-        "sampler": sampler,
-        "seed": int(seed),
-        "n_startup_trials": int(n_startup_trials),
-        "metadata": dict(metadata or {}),
-        "initial_points": [dict(p) for p in initial_points or []],
-    })
+    settings = jsonable(
+        {
+            "space": space.as_dict(),
+            "t_target_meV": targets,
+            "bond": int(bond),
+            "mode": mode,
+            "sampler": sampler,
+            "seed": int(seed),
+            "n_startup_trials": int(n_startup_trials),
+            "metadata": dict(metadata or {}),
+            "initial_points": [dict(p) for p in initial_points or []],
+            "penalty_slope": float(penalty_slope),
+        }
+    )
     study = optuna.create_study(
         storage=_storage(storage),
         study_name=study_name,
@@ -605,8 +620,14 @@ def run_study(
         seed=_run_seed(int(seed), len(study.get_trials(deepcopy=False))),
         n_startup_trials=int(n_startup_trials),
     )
-    objective = trial_objective(evaluate, space=space, t_target_meV=targets, bond=bond,
-                                mode=mode)
+    objective = trial_objective(
+        evaluate,
+        space=space,
+        t_target_meV=targets,
+        bond=bond,
+        mode=mode,
+        penalty_slope=penalty_slope,
+    )
     callbacks: list[Callable[[optuna.Study, FrozenTrial], None]] = []
     if stop_on_target:
         callbacks.append(_stop_on_target(tolerance))
@@ -729,13 +750,19 @@ def study_dataset(
     data_vars: dict[str, Any] = {
         "voltage": (("trial", "gate"), table.voltages_V, _attrs("V", "gate voltage")),
         "pitch": (T, table.pitch_nm, _attrs("nm", "dot pitch a")),
-        "accepted": (T, table.accepted.astype(np.int8),
-                     _attrs("1", "accepted by the SVM and the physics (0/1)")),
+        "accepted": (
+            T,
+            table.accepted.astype(np.int8),
+            _attrs("1", "accepted by the SVM and the physics (0/1)"),
+        ),
         "decision": (T, table.decision, _attrs("1", "SVM decision value (> 0: SVM accepts)")),
         "t": (TB, table.t_meV, _attrs("meV", "hopping t of the bond")),
         "t_rel_error": (TB, rel, _attrs("1", "| |t|/|t_target| - 1 | (NaN: no target)")),
-        "within_tolerance": (T, within.astype(np.int8),
-                             _attrs("1", "accepted, every targeted bond within tolerance (0/1)")),
+        "within_tolerance": (
+            T,
+            within.astype(np.int8),
+            _attrs("1", "accepted, every targeted bond within tolerance (0/1)"),
+        ),
         "U": (TD, table.U_meV, _attrs("meV", "on-site Coulomb energy U")),
         "e": (TD, table.e_meV, _attrs("meV", "on-site energy e")),
         "J": (TB, table.J_meV, _attrs("meV", "superexchange J of the bond")),
@@ -751,12 +778,17 @@ def study_dataset(
     }
     if settings["mode"] == "constraint":
         data_vars["constraint"] = (
-            T, table.constraint, _attrs("1", "Optuna constraint -decision (<= 0: feasible)")
+            T,
+            table.constraint,
+            _attrs("1", "Optuna constraint -decision (<= 0: feasible)"),
         )
     coords = {
         "trial": ("trial", table.number, _attrs("1", "Optuna trial number")),
-        "iteration": ("trial", np.arange(1, n + 1),
-                      _attrs("1", "COMPLETE trials up to and including this one")),
+        "iteration": (
+            "trial",
+            np.arange(1, n + 1),
+            _attrs("1", "COMPLETE trials up to and including this one"),
+        ),
         "gate": ("gate", list(space["gates"]), _attrs("1", "optimised gate name")),
         "bond": ("bond", np.arange(len(targets)), _attrs("1", "bond between dots j and j + 1")),
         "dot": ("dot", np.arange(len(targets) + 1), _attrs("1", "dot number along the chain")),
@@ -774,8 +806,9 @@ def study_dataset(
         attrs["U_target_meV"] = U_targets
     if n:
         i, sel_within = _select(table, targets, tol, U_targets)
-        attrs.update(selected_trial=int(table.number[i]),
-                     selected_within_tolerance=int(sel_within[i]))
+        attrs.update(
+            selected_trial=int(table.number[i]), selected_within_tolerance=int(sel_within[i])
+        )
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 
@@ -837,9 +870,7 @@ def _select(
     within = _within(table, targets, tol)
     if within.any():
         rows = np.flatnonzero(within)
-        key = _U_errors(table.U_meV, U_targets) if U_targets is not None else _worst(
-            table, targets
-        )
+        key = _U_errors(table.U_meV, U_targets) if U_targets is not None else _worst(table, targets)
         # A within-tolerance row without U (NaN) ranks last, but still beats any other row.
         return int(rows[np.argmin(np.nan_to_num(key[rows], nan=np.inf))]), within
     targeted = ~np.isnan(targets)
@@ -887,7 +918,8 @@ def _fail_running(study: optuna.Study) -> None:
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         _log.warning(
             "study %r: trial %d was left RUNNING (crashed run); marking it FAIL",
-            study.study_name, trial.number,
+            study.study_name,
+            trial.number,
         )
         study.tell(trial.number, state=TrialState.FAIL)
 
@@ -1008,9 +1040,7 @@ def _U_errors(U_meV: np.ndarray, U_targets: np.ndarray | None) -> np.ndarray:
     if U_targets is None:
         return np.full(len(U_meV), np.nan)
     if U_targets.size not in (1, U_meV.shape[1]):
-        raise ValueError(
-            f"U_target_meV has {U_targets.size} values for {U_meV.shape[1]} dots"
-        )
+        raise ValueError(f"U_target_meV has {U_targets.size} values for {U_meV.shape[1]} dots")
     with np.errstate(invalid="ignore"):
         return np.max(np.abs(U_meV / U_targets - 1.0), axis=1)
 
@@ -1020,8 +1050,12 @@ def _rel_errors(t_meV: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 
 def _check_shapes(ev: Evaluation, n_bond: int) -> None:
-    sizes = {"t_meV": (n_bond,), "J_meV": (0, n_bond), "U_meV": (0, n_bond + 1),
-             "e_meV": (0, n_bond + 1)}
+    sizes = {
+        "t_meV": (n_bond,),
+        "J_meV": (0, n_bond),
+        "U_meV": (0, n_bond + 1),
+        "e_meV": (0, n_bond + 1),
+    }
     for name, allowed in sizes.items():
         if getattr(ev, name).size not in allowed:
             raise ValueError(

@@ -123,6 +123,7 @@ def tune_study(
             n_startup_trials=int(cfg["n_startup_trials"]),
             stop_on_target=U_target is None,
             initial_points=initial,
+            penalty_slope=float(cfg["penalty_slope"]),
             progress=progress,
         )
     tol = float(cfg["tolerance"])

@@ -33,8 +33,12 @@ def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> bo.Evaluation:
         return bo.Evaluation(False, decision)
     t = T * 10 ** (B1 - (pitch_nm - 100.0) / 50.0)
     return bo.Evaluation(
-        True, decision, t_meV=t, U_meV=[2.0 + pitch_nm / 100, 2.1 + pitch_nm / 100],
-        e_meV=[0.0, B1], J_meV=4 * t**2 / 3.0,
+        True,
+        decision,
+        t_meV=t,
+        U_meV=[2.0 + pitch_nm / 100, 2.1 + pitch_nm / 100],
+        e_meV=[0.0, B1],
+        J_meV=4 * t**2 / 3.0,
     )
 
 
@@ -53,6 +57,7 @@ def reached(request) -> optuna.Study:
 
 
 # --- loss ------------------------------------------------------------------------------------
+
 
 def test_loss_fixed_points():
     assert bo.loss(T, T) == 0.0
@@ -79,12 +84,15 @@ def test_penalty_bounds_every_physical_loss(t_target, ratio, sign):
 
 # --- validation ------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
         ({"gates": ("B0",), "low_V": (1.0,), "high_V": (1.0,), "pitch_nm": (60, 100)}, "B0"),
-        ({"gates": ("B0", "B0"), "low_V": (0, 0), "high_V": (1, 1), "pitch_nm": (60, 100)},
-         "unique"),
+        (
+            {"gates": ("B0", "B0"), "low_V": (0, 0), "high_V": (1, 1), "pitch_nm": (60, 100)},
+            "unique",
+        ),
         ({"gates": ("a",), "low_V": (0,), "high_V": (1,), "pitch_nm": (60, 100)}, "'a'"),
         ({"gates": ("B0",), "low_V": (0,), "high_V": (1,), "pitch_nm": (100, 60)}, "pitch"),
         ({"gates": ("B0",), "low_V": (0, 1), "high_V": (1,), "pitch_nm": (60, 100)}, "bounds"),
@@ -96,8 +104,9 @@ def test_search_space_rejects_bad_bounds(kwargs, match):
 
 
 def test_search_space_check_names_the_bad_value():
-    space = bo.SearchSpace.box(("B0", "P0"), voltage_bounds_V=[(-1, 1), (0, 2)],
-                               pitch_bounds_nm=(60, 140))
+    space = bo.SearchSpace.box(
+        ("B0", "P0"), voltage_bounds_V=[(-1, 1), (0, 2)], pitch_bounds_nm=(60, 140)
+    )
     assert space.names == ("B0", "P0", "a")
     np.testing.assert_array_equal(space.low, [-1, 0, 60])
     with pytest.raises(ValueError, match=r"P0 = 2\.5 V"):
@@ -137,6 +146,7 @@ def test_evaluation_contract():
 
 
 # --- optimisation ----------------------------------------------------------------------------
+
 
 def test_study_reaches_tolerance_and_stops(reached):
     summary = bo.study_summary(reached)
@@ -189,6 +199,7 @@ def test_baseline_samplers_run(sampler):
 
 # --- resume and crashes ----------------------------------------------------------------------
 
+
 def test_resume_runs_only_the_missing_trials(tmp_path):
     path = tmp_path / "sub" / "study.db"
     first = study(storage=path, n_trials=5, stop_on_target=False)
@@ -217,8 +228,9 @@ def test_exception_in_objective_then_resume():
         return synthetic(v, a)
 
     with pytest.raises(RuntimeError, match="blew up"):
-        bo.run_study(flaky, space=SPACE, n_trials=12, t_target_meV=T, storage=storage,
-                     stop_on_target=False)
+        bo.run_study(
+            flaky, space=SPACE, n_trials=12, t_target_meV=T, storage=storage, stop_on_target=False
+        )
     s = study(storage=storage, n_trials=12, stop_on_target=False)
     assert len(s.get_trials(states=(TrialState.FAIL,))) == 1
     assert len(params(s)) == len(set(params(s))) == 12
@@ -248,6 +260,7 @@ def test_resume_refuses_other_settings():
 
 
 # --- selection and export --------------------------------------------------------------------
+
 
 def test_selection_prefers_the_U_target():
     s = study(n_trials=40, tolerance=0.6, stop_on_target=False, sampler="random")
@@ -291,8 +304,16 @@ def test_summary_fields(reached):
     summary = bo.study_summary(reached)
     json.dumps(summary, allow_nan=False)
     assert {
-        "mode", "seed", "sampler", "tolerance", "t_target_meV", "trials_used",
-        "trials_to_target", "trials_failed", "accepted_fraction", "selected",
+        "mode",
+        "seed",
+        "sampler",
+        "tolerance",
+        "t_target_meV",
+        "trials_used",
+        "trials_to_target",
+        "trials_failed",
+        "accepted_fraction",
+        "selected",
     } <= set(summary)
     sel = summary["selected"]
     assert set(sel["voltages_V"]) == {"B1"}
@@ -310,3 +331,29 @@ def test_initial_points_run_first_and_only_once(tmp_path):
     resumed = study(storage=path, n_trials=7, stop_on_target=False, initial_points=points)
     p = params(resumed)
     assert len(p) == 7 and p.count((0.5, 120.0)) == 1  # not enqueued again on resume
+
+
+def test_penalty_slope_rises_away_from_the_svm_boundary():
+    def rejected(decision):
+        def evaluate(voltages_V, pitch_nm):
+            return bo.Evaluation(False, decision)
+
+        return evaluate
+
+    values = []
+    for decision in (-0.1, -1.0, -5.0):
+        s = bo.run_study(
+            rejected(decision),
+            space=SPACE,
+            n_trials=1,
+            t_target_meV=T,
+            penalty_slope=0.5,
+            stop_on_target=False,
+        )
+        values.append(s.trials[0].value)
+    assert values[0] > bo.PENALTY  # above every physical loss
+    assert values[0] < values[1] < values[2] <= 1.5 * bo.PENALTY
+    flat = bo.run_study(rejected(-5.0), space=SPACE, n_trials=1, t_target_meV=T)
+    assert flat.trials[0].value == bo.PENALTY  # slope 0: the (corrected) constant
+    with pytest.raises(ValueError, match="penalty_slope"):
+        bo.run_study(rejected(-1.0), space=SPACE, n_trials=1, t_target_meV=T, penalty_slope=-1)
