@@ -91,6 +91,9 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from optuna.trial import FrozenTrial, TrialState
 
+from qdlib._util import attrs as _attrs
+from qdlib._util import read_only as _read_only
+
 __all__ = [
     "CONSTRAINT_KEY",
     "DEFAULT_N_STARTUP_TRIALS",
@@ -1093,13 +1096,3 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, float) and math.isnan(obj):
         return None
     return obj
-
-
-def _attrs(units: str, long_name: str) -> dict[str, str]:
-    return {"units": units, "long_name": long_name}
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a

@@ -45,6 +45,8 @@ import xarray as xr
 from numpy.typing import ArrayLike
 
 from qdlib import bo
+from qdlib._util import attrs as _attrs
+from qdlib._util import read_only as _read_only
 from qdlib.gates import model_gate_names
 
 __all__ = [
@@ -190,7 +192,8 @@ def classified_windows(step: int) -> tuple[int, ...]:
     """Bonds ``j <= step`` whose window holds a free gate of ``step`` or whose pitch is free."""
     free = set(free_gates(step))
     return tuple(
-        j for j in range(step + 1)
+        j
+        for j in range(step + 1)
         if j == step or free & set(range(window(j).start, window(j).stop))
     )
 
@@ -298,24 +301,43 @@ def run_chain(
             n_startup_trials=n_startup_trials,
             stop_on_target=stop_on_target,
             threads=threads,
-            metadata={"chain": {"n_dots": n_dots, "step": k, "voltages_V": voltages.tolist(),
-                                "pitch_nm": pitches.tolist()}},
+            metadata={
+                "chain": {
+                    "n_dots": n_dots,
+                    "step": k,
+                    "voltages_V": voltages.tolist(),
+                    "pitch_nm": pitches.tolist(),
+                }
+            },
             progress=progress,
         )
         selection = bo.select_trial(study, tolerance=tolerance)
         after_V, after_a = voltages.copy(), pitches.copy()
         after_V[list(free)] = selection.voltages_V
         after_a[k] = selection.pitch_nm
-        steps.append(ChainStep(
-            step=k, free=free, start_voltages_V=_read_only(voltages),
-            start_pitch_nm=_read_only(pitches), study=study, selection=selection,
-            voltages_V=_read_only(after_V), pitch_nm=_read_only(after_a),
-        ))
+        steps.append(
+            ChainStep(
+                step=k,
+                free=free,
+                start_voltages_V=_read_only(voltages),
+                start_pitch_nm=_read_only(pitches),
+                study=study,
+                selection=selection,
+                voltages_V=_read_only(after_V),
+                pitch_nm=_read_only(after_a),
+            )
+        )
         voltages, pitches = after_V, after_a
     return ChainResult(
-        gates=gates, t_target_meV=_read_only(np.abs(targets)), tolerance=float(tolerance),
-        mode=mode, sampler=sampler, seed=int(seed), low_V=_read_only(bounds[:, 0]),
-        high_V=_read_only(bounds[:, 1]), pitch_bounds_nm=_read_only(pitch_bounds),
+        gates=gates,
+        t_target_meV=_read_only(np.abs(targets)),
+        tolerance=float(tolerance),
+        mode=mode,
+        sampler=sampler,
+        seed=int(seed),
+        low_V=_read_only(bounds[:, 0]),
+        high_V=_read_only(bounds[:, 1]),
+        pitch_bounds_nm=_read_only(pitch_bounds),
         steps=tuple(steps),
     )
 
@@ -369,14 +391,26 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         "voltage": ((*ST, "gate"), voltage, _attrs("V", "gate voltage of the whole chain")),
         "pitch": ((*ST, "bond"), pitch, _attrs("nm", "dot pitch a of the bond")),
         "free": (("step", "gate"), free, _attrs("1", "gate optimised in this step (0/1)")),
-        "trial_number": (ST, number, _attrs("1", "Optuna trial number in the step's study "
-                                                 "(-1: no trial)")),
-        "accepted": (ST, accepted, _attrs("1", "accepted by the SVM and the physics "
-                                               "(0/1, -1: no trial)")),
-        "within_tolerance": (ST, within, _attrs("1", "every bond up to the step within "
-                                                     "tolerance (0/1, -1: no trial)")),
-        "decision": (ST, decision, _attrs("1", "smallest SVM decision value of the "
-                                               "classified windows")),
+        "trial_number": (
+            ST,
+            number,
+            _attrs("1", "Optuna trial number in the step's study (-1: no trial)"),
+        ),
+        "accepted": (
+            ST,
+            accepted,
+            _attrs("1", "accepted by the SVM and the physics (0/1, -1: no trial)"),
+        ),
+        "within_tolerance": (
+            ST,
+            within,
+            _attrs("1", "every bond up to the step within tolerance (0/1, -1: no trial)"),
+        ),
+        "decision": (
+            ST,
+            decision,
+            _attrs("1", "smallest SVM decision value of the classified windows"),
+        ),
         "loss": (ST, loss, _attrs("1", "BO loss of the step's bond")),
         "t": ((*ST, "bond"), t, _attrs("meV", "hopping t of the bond")),
         "J": ((*ST, "bond"), J, _attrs("meV", "superexchange J of the bond")),
@@ -384,11 +418,17 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         "e": ((*ST, "dot"), e, _attrs("meV", "on-site energy e")),
         "sample_time": (ST, sample_time, _attrs("s", "time the sampler took")),
         "wall_time": (ST, wall_time, _attrs("s", "wall time of the trial")),
-        "n_trials": (S, np.array([len(tb) for tb in tables]),
-                     _attrs("1", "COMPLETE trials of the step")),
+        "n_trials": (
+            S,
+            np.array([len(tb) for tb in tables]),
+            _attrs("1", "COMPLETE trials of the step"),
+        ),
         "selected": (S, selected, _attrs("1", "trial position of the step's pick")),
-        "selected_within_tolerance": (S, selected_within, _attrs(
-            "1", "the pick meets every bond up to the step (0/1)")),
+        "selected_within_tolerance": (
+            S,
+            selected_within,
+            _attrs("1", "the pick meets every bond up to the step (0/1)"),
+        ),
         "t_target": ("bond", result.t_target_meV, _attrs("meV", "target |t| of the bond")),
         "voltage_low": ("gate", result.low_V, _attrs("V", "lower voltage bound")),
         "voltage_high": ("gate", result.high_V, _attrs("V", "upper voltage bound")),
@@ -422,37 +462,41 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
     steps = []
     for s in result.steps:
         summary = bo.study_summary(s.study, tolerance=result.tolerance)
-        steps.append({
-            "step": s.step,
-            "study_name": summary["study_name"],
-            "free_gates": [result.gates[i] for i in s.free],
-            "trials_used": summary["trials_used"],
-            "trials_failed": summary["trials_failed"],
-            "trials_to_target": summary["trials_to_target"],
-            "accepted_fraction": summary["accepted_fraction"],
-            "selected_trial": summary["selected"]["trial"],
-            "within_tolerance": summary["selected"]["within_tolerance"],
-            "t_meV": summary["selected"]["t_meV"],
-            "t_rel_error": summary["selected"]["t_rel_error"],
-        })
-    return bo.jsonable({
-        "n_dots": result.n_dots,
-        "gates": list(result.gates),
-        "mode": result.mode,
-        "sampler": result.sampler,
-        "seed": result.seed,
-        "tolerance": result.tolerance,
-        "t_target_meV": result.t_target_meV,
-        "within_tolerance": result.within_tolerance,
-        "voltages_V": dict(zip(result.gates, result.voltages_V.tolist(), strict=True)),
-        "pitch_nm": result.pitch_nm,
-        "t_meV": final.t_meV,
-        "t_rel_error": final.t_rel_error,
-        "U_meV": final.U_meV,
-        "e_meV": final.e_meV,
-        "J_meV": final.J_meV,
-        "steps": steps,
-    })
+        steps.append(
+            {
+                "step": s.step,
+                "study_name": summary["study_name"],
+                "free_gates": [result.gates[i] for i in s.free],
+                "trials_used": summary["trials_used"],
+                "trials_failed": summary["trials_failed"],
+                "trials_to_target": summary["trials_to_target"],
+                "accepted_fraction": summary["accepted_fraction"],
+                "selected_trial": summary["selected"]["trial"],
+                "within_tolerance": summary["selected"]["within_tolerance"],
+                "t_meV": summary["selected"]["t_meV"],
+                "t_rel_error": summary["selected"]["t_rel_error"],
+            }
+        )
+    return bo.jsonable(
+        {
+            "n_dots": result.n_dots,
+            "gates": list(result.gates),
+            "mode": result.mode,
+            "sampler": result.sampler,
+            "seed": result.seed,
+            "tolerance": result.tolerance,
+            "t_target_meV": result.t_target_meV,
+            "within_tolerance": result.within_tolerance,
+            "voltages_V": dict(zip(result.gates, result.voltages_V.tolist(), strict=True)),
+            "pitch_nm": result.pitch_nm,
+            "t_meV": final.t_meV,
+            "t_rel_error": final.t_rel_error,
+            "U_meV": final.U_meV,
+            "e_meV": final.e_meV,
+            "J_meV": final.J_meV,
+            "steps": steps,
+        }
+    )
 
 
 def _step_evaluator(
@@ -483,8 +527,9 @@ def _step_evaluator(
             raise ValueError(
                 f"chain_evaluate gave {ce.t_meV.size} hoppings for a chain of {n_bond} bonds"
             )
-        return bo.Evaluation(ce.accepted, decision, t_meV=ce.t_meV, U_meV=ce.U_meV,
-                             e_meV=ce.e_meV, J_meV=ce.J_meV)
+        return bo.Evaluation(
+            ce.accepted, decision, t_meV=ce.t_meV, U_meV=ce.U_meV, e_meV=ce.e_meV, J_meV=ce.J_meV
+        )
 
     return evaluate
 
@@ -520,13 +565,3 @@ def _start(values: ArrayLike | None, bounds: np.ndarray, names: list[str], unit:
     if outside:
         raise ValueError("start values outside the bounds: " + "; ".join(outside))
     return v
-
-
-def _attrs(units: str, long_name: str) -> dict[str, str]:
-    return {"units": units, "long_name": long_name}
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a

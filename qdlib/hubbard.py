@@ -37,6 +37,8 @@ import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 
+from qdlib._util import attrs as _attrs
+from qdlib._util import read_only as _frozen
 from qdlib.coulomb import coulomb_fourier, coulomb_vegas
 from qdlib.gates import model_gate_names
 from qdlib.lcho import DotHamiltonian, Oscillator, dot_hamiltonian, fit_oscillators
@@ -342,7 +344,11 @@ def lever_arms(
     if unknown:
         raise KeyError(f"no gate named {unknown}; gates are {names}")
     moved = potential_at_pitch(
-        unit, voltages, centres_nm=centres_nm, material=material, pitch_nm=pitch_nm,
+        unit,
+        voltages,
+        centres_nm=centres_nm,
+        material=material,
+        pitch_nm=pitch_nm,
         margin_nm=margin_nm,
     )
     _, dots = _dot_hamiltonian(
@@ -417,14 +423,24 @@ def table_vs_pitch(
     failures = []
     for p, a in enumerate(pitches):
         moved = potential_at_pitch(
-            unit, voltages, centres_nm=centres_nm, material=material, pitch_nm=float(a),
+            unit,
+            voltages,
+            centres_nm=centres_nm,
+            material=material,
+            pitch_nm=float(a),
             margin_nm=margin_nm,
         )
         try:
             hub = hubbard_parameters(
-                moved.potential, centres_nm=moved.centres_nm, material=material,
-                method=method, n_shell=n_shell, coulomb=coulomb, well_width_nm=well_width_nm,
-                neval=neval, seed=seed,
+                moved.potential,
+                centres_nm=moved.centres_nm,
+                material=material,
+                method=method,
+                n_shell=n_shell,
+                coulomb=coulomb,
+                well_width_nm=well_width_nm,
+                neval=neval,
+                seed=seed,
             )
         except WellError as err:
             failures.append(f"pitch {a} nm: {err}")
@@ -439,26 +455,32 @@ def table_vs_pitch(
             "t": (("pitch", "bond"), t, _attrs("meV", "hopping t between dots k and k+1")),
             "J": (("pitch", "bond"), J, _attrs("meV", "superexchange J = 4 t^2 / U")),
             "U_over_t": (
-                ("pitch", "bond"), U_bond / np.abs(t),
+                ("pitch", "bond"),
+                U_bond / np.abs(t),
                 _attrs("1", "U/|t| with U the harmonic mean of the bond's two dots"),
             ),
             "U": (("pitch", "dot"), U, _attrs("meV", "on-site Coulomb energy U")),
             "U_sdev": (
-                ("pitch", "dot"), U_sdev, _attrs("meV", "Monte Carlo standard deviation of U")
+                ("pitch", "dot"),
+                U_sdev,
+                _attrs("meV", "Monte Carlo standard deviation of U"),
             ),
             "e": (("pitch", "dot"), e, _attrs("meV", "on-site energy e")),
             "x_dot": (("pitch", "dot"), x_dot, _attrs("nm", "fitted x of the well bottom")),
-            "energy": (
-                ("pitch", "level"), energy, _attrs("meV", "lowest single-particle levels")
-            ),
+            "energy": (("pitch", "level"), energy, _attrs("meV", "lowest single-particle levels")),
             "valid": (("pitch",), valid, _attrs("1", "one separate well a dot was found")),
         },
         coords=_coords(pitch=pitches, dot=n, bond=n - 1, level=n),
     )
     ds.attrs.update(
         _settings(method, n_shell, margin_nm)
-        | {"coulomb": coulomb, "well_width_nm": float(well_width_nm), "neval": int(neval),
-           "seed": int(seed), "failures": "; ".join(failures)}
+        | {
+            "coulomb": coulomb,
+            "well_width_nm": float(well_width_nm),
+            "neval": int(neval),
+            "seed": int(seed),
+            "failures": "; ".join(failures),
+        }
     )
     return ds
 
@@ -521,12 +543,19 @@ def table_vs_barrier(
         z[g] = v
         for p, a in enumerate(pitches):
             moved = potential_at_pitch(
-                unit, z, centres_nm=centres_nm, material=material, pitch_nm=float(a),
+                unit,
+                z,
+                centres_nm=centres_nm,
+                material=material,
+                pitch_nm=float(a),
                 margin_nm=margin_nm,
             )
             try:
                 _, dots = _dot_hamiltonian(
-                    moved.potential, moved.centres_nm, material=material, method=method,
+                    moved.potential,
+                    moved.centres_nm,
+                    material=material,
+                    method=method,
                     n_shell=n_shell,
                 )
             except WellError as err:
@@ -537,30 +566,39 @@ def table_vs_barrier(
     ds = xr.Dataset(
         {
             "abs_t": (
-                ("barrier_voltage", "pitch", "bond"), np.abs(t),
+                ("barrier_voltage", "pitch", "bond"),
+                np.abs(t),
                 _attrs("meV", "magnitude of the hopping |t| between dots k and k+1"),
             ),
             "t": (
-                ("barrier_voltage", "pitch", "bond"), t,
+                ("barrier_voltage", "pitch", "bond"),
+                t,
                 _attrs("meV", "hopping t between dots k and k+1"),
             ),
             "e": (("barrier_voltage", "pitch", "dot"), e, _attrs("meV", "on-site energy e")),
             "valid": (
-                ("barrier_voltage", "pitch"), valid,
+                ("barrier_voltage", "pitch"),
+                valid,
                 _attrs("1", "one separate well a dot was found"),
             ),
         },
         coords={
             "barrier_voltage": (
-                "barrier_voltage", values, _attrs("V", f"voltage on barrier gate {barrier_gate}")
+                "barrier_voltage",
+                values,
+                _attrs("V", f"voltage on barrier gate {barrier_gate}"),
             ),
             **_coords(pitch=pitches, dot=n, bond=n - 1),
         },
     )
     ds.attrs.update(
         _settings(method, n_shell, margin_nm)
-        | {"barrier_gate": barrier_gate,
-           "base_voltages_V": base.tolist(), "gates": names, "failures": "; ".join(failures)}
+        | {
+            "barrier_gate": barrier_gate,
+            "base_voltages_V": base.tolist(),
+            "gates": names,
+            "failures": "; ".join(failures),
+        }
     )
     return ds
 
@@ -615,45 +653,66 @@ def translation_vs_exact(
     t = np.empty((2, 2, pitches.size, n - 1))
     for p, a in enumerate(pitches):
         translated = potential_at_pitch(
-            nominal, voltages, centres_nm=_chain_centres(n, nominal_pitch_nm),
-            material=material, pitch_nm=float(a), margin_nm=margin_nm,
+            nominal,
+            voltages,
+            centres_nm=_chain_centres(n, nominal_pitch_nm),
+            material=material,
+            pitch_nm=float(a),
+            margin_nm=margin_nm,
         )
         exact = potential_at_pitch(
-            unit_at_pitch(float(a)), voltages, centres_nm=_chain_centres(n, float(a)),
-            material=material, margin_nm=margin_nm,
+            unit_at_pitch(float(a)),
+            voltages,
+            centres_nm=_chain_centres(n, float(a)),
+            material=material,
+            margin_nm=margin_nm,
         )
         for i, moved in enumerate((translated, exact)):
             for m, method in enumerate(_METHODS):
                 _, dots = _dot_hamiltonian(
-                    moved.potential, moved.centres_nm, material=material, method=method,
+                    moved.potential,
+                    moved.centres_nm,
+                    material=material,
+                    method=method,
                     n_shell=n_shell,
                 )
                 t[i, m, p] = _bonds(dots.t_meV)
     ds = xr.Dataset(
         {
-            "t": (("geometry", "source", "pitch", "bond"), t,
-                  _attrs("meV", "hopping t between dots k and k+1")),
+            "t": (
+                ("geometry", "source", "pitch", "bond"),
+                t,
+                _attrs("meV", "hopping t between dots k and k+1"),
+            ),
             "translation_error": (
-                ("source", "pitch", "bond"), t[0] / t[1] - 1,
+                ("source", "pitch", "bond"),
+                t[0] / t[1] - 1,
                 _attrs("1", "relative error of t by translation: t_translation / t_exact - 1"),
             ),
             "lcho_error": (
-                ("geometry", "pitch", "bond"), t[:, 0] / t[:, 1] - 1,
+                ("geometry", "pitch", "bond"),
+                t[:, 0] / t[:, 1] - 1,
                 _attrs("1", "relative error of the LCHO t: t_lcho / t_grid - 1"),
             ),
         },
         coords={
-            "geometry": ("geometry", ["translation", "exact"],
-                         _attrs("1", "pitch realised by translation or by the exact design")),
+            "geometry": (
+                "geometry",
+                ["translation", "exact"],
+                _attrs("1", "pitch realised by translation or by the exact design"),
+            ),
             "source": ("source", list(_METHODS), _attrs("1", "eigenvector source (method)")),
             **_coords(pitch=pitches, bond=n - 1),
         },
     )
     ds.attrs.update(
         _settings("lcho, grid", n_shell, margin_nm)
-        | {"pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
-           "nominal_pitch_nm": float(nominal_pitch_nm),
-           "voltages_V": voltage_vector(gates, voltages).tolist(), "gates": list(gates)}
+        | {
+            "pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
+            "nominal_pitch_nm": float(nominal_pitch_nm),
+            "voltages_V": voltage_vector(gates, voltages).tolist(),
+            "gates": list(gates),
+        }
     )
     return ds
 
@@ -706,10 +765,6 @@ def _positive_1d(values: ArrayLike, name: str) -> np.ndarray:
     return a
 
 
-def _attrs(units: str, long_name: str) -> dict[str, str]:
-    return {"units": units, "long_name": long_name}
-
-
 def _coords(
     *, pitch: np.ndarray, bond: int, dot: int | None = None, level: int | None = None
 ) -> dict[str, tuple]:
@@ -731,9 +786,3 @@ def _settings(method: str, n_shell: int, margin_nm: float) -> dict[str, object]:
         "n_shell": int(n_shell),
         "window_margin_nm": float(margin_nm),
     }
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a

@@ -34,6 +34,7 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from scipy import ndimage
 
+from qdlib._util import read_only as _read_only
 from qdlib.material import Material
 from qdlib.schrodinger import EIGSH_TOL, grid_spacing_nm, solve_states
 
@@ -358,9 +359,3 @@ def _minimax_level(V: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> flo
         else:
             lo = mid + 1
     return float(levels[lo])
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a

@@ -28,6 +28,8 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from tqdm import tqdm
 
+from qdlib._util import attrs as _attrs
+from qdlib._util import read_only as _read_only
 from qdlib.labels import label_potential
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV
@@ -236,11 +238,14 @@ def potential_window(
     planes = planes.sel(x=cropped["x"], y=cropped["y"])
     # phi0 = 0 makes potential_energy_meV return exactly q phi_g per volt on gate g.
     linear = planes.assign(phi0=xr.zeros_like(planes["phi0"]))
-    per_volt = np.stack([
-        potential_energy_meV(linear, {other: float(other == g) for other in all_gates},
-                             material=material).values
-        for g in window
-    ])
+    per_volt = np.stack(
+        [
+            potential_energy_meV(
+                linear, {other: float(other == g) for other in all_gates}, material=material
+            ).values
+            for g in window
+        ]
+    )
     offset = potential_energy_meV(planes, fixed_vector, material=material).values
     return PotentialWindow(
         gates=tuple(window),
@@ -301,8 +306,12 @@ def evaluate_samples(
         the fixed voltages (JSON) are attributes.
     """
     window = potential_window(
-        unit, window_gates=window_gates, centres_nm=centres_nm,
-        window_margin_nm=window_margin_nm, fixed_voltages=fixed_voltages, material=material,
+        unit,
+        window_gates=window_gates,
+        centres_nm=centres_nm,
+        window_margin_nm=window_margin_nm,
+        fixed_voltages=fixed_voltages,
+        material=material,
     )
     Z = np.asarray(voltages, dtype=float)
     if Z.ndim != 2 or Z.shape[1] != len(window.gates):
@@ -332,15 +341,30 @@ def evaluate_samples(
     well_pos = np.empty((n, n_dots, 2))
     saddle = np.empty((n, n_dots - 1))
     flags = {name: np.empty(n, dtype=np.int8) for name in _FLAGS}
-    for i in tqdm(range(n), desc="trainset: labels", unit="sample", file=sys.stderr,
-                  mininterval=2.0, disable=not progress):
+    for i in tqdm(
+        range(n),
+        desc="trainset: labels",
+        unit="sample",
+        file=sys.stderr,
+        mininterval=2.0,
+        disable=not progress,
+    ):
         r = label_potential(
-            window.potential(Z[i]), centres, material=material, n0=n0, p0=p0,
-            radius_nm=radius_nm, mu_meV=mu_meV, min_barrier_meV=min_barrier_meV, tol=tol,
+            window.potential(Z[i]),
+            centres,
+            material=material,
+            n0=n0,
+            p0=p0,
+            radius_nm=radius_nm,
+            mu_meV=mu_meV,
+            min_barrier_meV=min_barrier_meV,
+            tol=tol,
         )
         levels[i], p_j[i], min_V[i] = r.levels_meV, r.p_j, r.min_V_meV
         well_min[i], well_pos[i], saddle[i] = (
-            r.wells.minimum_meV, r.wells.position_nm, r.wells.saddle_meV
+            r.wells.minimum_meV,
+            r.wells.position_nm,
+            r.wells.saddle_meV,
         )
         for name in _FLAGS:
             flags[name][i] = getattr(r, name)
@@ -349,24 +373,48 @@ def evaluate_samples(
     data_vars = {
         "voltage": (("sample", "gate"), Z, _attrs("V", "gate voltage")),
         "min_V": (S, min_V, _attrs("meV", "minimum of the potential energy on the window")),
-        "levels": (("sample", "level"), levels, _attrs(
-            "meV", "lowest single-particle levels (NaN: settled by the min V shortcut)")),
-        "p_j": (D, p_j, _attrs(
-            "1", "fraction of the n0-state density within radius_nm of the dot centre")),
-        "well_minimum": (D, well_min, _attrs(
-            "meV", "lowest local minimum of V within radius_nm of the dot (NaN: no well)")),
+        "levels": (
+            ("sample", "level"),
+            levels,
+            _attrs("meV", "lowest single-particle levels (NaN: settled by the min V shortcut)"),
+        ),
+        "p_j": (
+            D,
+            p_j,
+            _attrs("1", "fraction of the n0-state density within radius_nm of the dot centre"),
+        ),
+        "well_minimum": (
+            D,
+            well_min,
+            _attrs("meV", "lowest local minimum of V within radius_nm of the dot (NaN: no well)"),
+        ),
         "well_x": (D, well_pos[..., 0], _attrs("nm", "x of the well minimum")),
         "well_y": (D, well_pos[..., 1], _attrs("nm", "y of the well minimum")),
-        "saddle": (("sample", "pair"), saddle, _attrs(
-            "meV", "lowest pass (minimax V) between the wells of dots j and j + 1")),
-        "shortcut": (S, flags["shortcut"], _attrs(
-            "1", "label settled by min V >= mu without an eigensolve (0/1)")),
-        "wells_separate": (S, flags["wells_separate"], _attrs(
-            "1", "every dot has its own well, barriers above min_barrier_meV (0/1)")),
-        "label_strict": (S, flags["label_strict"], _attrs(
-            "1", "accepted: paper criteria and separate wells (0/1)")),
-        "label_paper": (S, flags["label_paper"], _attrs(
-            "1", "accepted: paper criteria p > p0 and E_n0 <= mu (0/1)")),
+        "saddle": (
+            ("sample", "pair"),
+            saddle,
+            _attrs("meV", "lowest pass (minimax V) between the wells of dots j and j + 1"),
+        ),
+        "shortcut": (
+            S,
+            flags["shortcut"],
+            _attrs("1", "label settled by min V >= mu without an eigensolve (0/1)"),
+        ),
+        "wells_separate": (
+            S,
+            flags["wells_separate"],
+            _attrs("1", "every dot has its own well, barriers above min_barrier_meV (0/1)"),
+        ),
+        "label_strict": (
+            S,
+            flags["label_strict"],
+            _attrs("1", "accepted: paper criteria and separate wells (0/1)"),
+        ),
+        "label_paper": (
+            S,
+            flags["label_paper"],
+            _attrs("1", "accepted: paper criteria p > p0 and E_n0 <= mu (0/1)"),
+        ),
     }
     coords = {
         "sample": ("sample", index.astype(np.int64), _attrs("1", "global sample index")),
@@ -379,15 +427,20 @@ def evaluate_samples(
     }
     margin = np.broadcast_to(np.asarray(window_margin_nm, dtype=float), (2,))
     attrs = {
-        "n0": int(n0), "p0": float(p0), "radius_nm": float(radius_nm),
-        "mu_meV": float(mu_meV), "min_barrier_meV": float(min_barrier_meV),
+        "n0": int(n0),
+        "p0": float(p0),
+        "radius_nm": float(radius_nm),
+        "mu_meV": float(mu_meV),
+        "min_barrier_meV": float(min_barrier_meV),
         "eigsh_tol": float(tol),
-        "window_margin_x_nm": float(margin[0]), "window_margin_y_nm": float(margin[1]),
+        "window_margin_x_nm": float(margin[0]),
+        "window_margin_y_nm": float(margin[1]),
         "window_x_nm": [float(window.x_nm[0]), float(window.x_nm[-1])],
         "window_y_nm": [float(window.y_nm[0]), float(window.y_nm[-1])],
         "spacing_nm": window.spacing_nm,
         "fixed_voltages_V": json.dumps(window.fixed_voltages_V, sort_keys=True),
-        "effective_mass": material.effective_mass, "eps_r": material.eps_r,
+        "effective_mass": material.effective_mass,
+        "eps_r": material.eps_r,
         "carrier": material.carrier,
     }
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
@@ -435,8 +488,12 @@ def compute_shard(
     Z = sample_voltages(n_total, bounds, seed=seed, shard=shard, n_shards=n_shards)
     rows = shard_rows(n_total, shard, n_shards)
     ds = evaluate_samples(
-        unit, Z, window_gates=window_gates, centres_nm=centres_nm,
-        sample_index=np.arange(rows.start, rows.stop), **evaluate_kwargs,
+        unit,
+        Z,
+        window_gates=window_gates,
+        centres_nm=centres_nm,
+        sample_index=np.arange(rows.start, rows.stop),
+        **evaluate_kwargs,
     )
     ds["voltage_low"] = ("gate", bounds[:, 0], _attrs("V", "lower end of the sampled box"))
     ds["voltage_high"] = ("gate", bounds[:, 1], _attrs("V", "upper end of the sampled box"))
@@ -466,7 +523,8 @@ def gather(shards: Sequence[xr.Dataset]) -> xr.Dataset:
             )
         if not _attrs_equal(ds.attrs, first.attrs):
             diff = sorted(
-                key for key in set(ds.attrs) | set(first.attrs)
+                key
+                for key in set(ds.attrs) | set(first.attrs)
                 if not _attrs_equal({key: ds.attrs.get(key)}, {key: first.attrs.get(key)})
             )
             raise ValueError(f"shard {k} differs from shard 0 in attributes {diff}")
@@ -483,8 +541,15 @@ def gather(shards: Sequence[xr.Dataset]) -> xr.Dataset:
                 f"shards hold {index.size} of the n_total = {n_total} samples: a shard is "
                 "missing or foreign"
             )
-    out = xr.concat(shards, dim="sample", data_vars="minimal", coords="minimal",
-                    compat="equals", join="exact", combine_attrs="override")
+    out = xr.concat(
+        shards,
+        dim="sample",
+        data_vars="minimal",
+        coords="minimal",
+        compat="equals",
+        join="exact",
+        combine_attrs="override",
+    )
     return out.sortby("sample")
 
 
@@ -497,18 +562,8 @@ def _bounds(bounds_V: ArrayLike) -> np.ndarray:
     return b
 
 
-def _attrs(units: str, long_name: str) -> dict[str, str]:
-    return {"units": units, "long_name": long_name}
-
-
 def _attrs_equal(a: Mapping, b: Mapping) -> bool:
     if set(a) != set(b):
         return False
     # NetCDF round trips turn lists into arrays and Python scalars into NumPy ones.
     return all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.flags.writeable = False
-    return a
