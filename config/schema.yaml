@@ -323,12 +323,12 @@ properties:
         type: integer
         minimum: 1
         default: 200
-        description: Iteration cap of the AMG-preconditioned CG; reaching it is an error.
+        description: Iteration cap of the multigrid-preconditioned CG; reaching it is an error.
       workers:
         type: integer
         minimum: 1
         default: 2
-        description: Processes solving gates in parallel (the operator is shared, not copied).
+        description: Threads of the batched multigrid solve of all gates (results do not depend on it).
 
   labels:
     type: object

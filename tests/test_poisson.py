@@ -172,11 +172,15 @@ def test_own_plunger_dominates_its_dot(model_unit):
 def test_parallel_workers_give_identical_fields(model_problem, model_unit):
     parallel = unit_potentials(model_problem, rtol=1e-10, workers=2)
     assert_allclose(parallel.phi.values, model_unit.phi.values, rtol=0, atol=0)
+    # The forked-process path of the gate-by-gate methods, against the batched default.
+    amg = unit_potentials(model_problem, rtol=1e-10, workers=2, method="amg")
+    assert amg.n_iter.attrs["long_name"] == "iterations (amg: CG iterations)"
+    assert_allclose(amg.phi.values, model_unit.phi.values, rtol=0, atol=1e-8)
 
 
 def test_sor_agrees_with_amg(model_problem):
     Z = np.array([0.0, 1.0, 0.5, 0.0, 0.0])
-    amg = model_problem.solve(Z, rtol=1e-9)
+    amg = model_problem.solve(Z, method="amg", rtol=1e-9)
     sor = model_problem.solve(Z, method="sor", rtol=1e-9)
     assert sor.n_iter > 5 * amg.n_iter
     # Both at relative residual 1e-9; the fields agree to a few times that, relative to 1 V.
@@ -185,7 +189,7 @@ def test_sor_agrees_with_amg(model_problem):
 
 def test_non_convergence_raises_with_the_residual(model_problem):
     with pytest.raises(PoissonConvergenceError, match="did not converge: relative residual"):
-        model_problem.solve(np.eye(5)[1], rtol=1e-12, max_iter=1)
+        model_problem.solve(np.eye(5)[1], method="amg", rtol=1e-12, max_iter=1)
     with pytest.raises(PoissonConvergenceError):
         model_problem.solve(np.eye(5)[1], method="sor", rtol=1e-10, max_iter=3, omega=1.5)
 
@@ -207,3 +211,109 @@ def test_unit_potential_dataset_contract(model_unit):
     for name in [*model_unit.coords, *model_unit.data_vars]:
         assert {"units", "long_name"} <= set(model_unit[name].attrs), name
     assert np.all(model_unit.residual.values <= 1e-10)
+
+
+# ---------------------------------------------------------------- geometric multigrid
+
+
+def test_gmg_agrees_with_amg(model_problem):
+    Z = np.array([0.3, 1.0, -0.5, 0.2, 0.0])
+    amg = model_problem.solve(Z, method="amg", rtol=1e-10)
+    gmg = model_problem.solve(Z, method="gmg", rtol=1e-10)
+    assert gmg.method == "gmg" and gmg.residual <= 1e-10
+    assert gmg.n_iter < amg.n_iter + 3
+    # Both at relative residual 1e-10: the fields agree far below the discretisation error.
+    assert_allclose(gmg.phi, amg.phi, rtol=0, atol=1e-8)
+
+
+def test_batched_solve_equals_single_solves(model_problem):
+    V = np.array([[1.0, 0, 0, 0, 0], [0, 0.5, 0, -1.0, 0], [0.2, 0.4, 0.6, 0.8, 1.0]])
+    batch = model_problem.solve_many(V, rtol=1e-10)
+    assert len(batch) == 3
+    for v, res in zip(V, batch, strict=True):
+        single = model_problem.solve(v, rtol=1e-10)
+        assert res.residual <= 1e-10
+        # Each column runs its own CG: identical to the lone solve up to round-off.
+        assert_allclose(res.phi, single.phi, rtol=0, atol=1e-12)
+        assert res.n_iter == single.n_iter
+    # Batches of 2 give the same fields.
+    again = model_problem.solve_many(V, rtol=1e-10, batch=2)
+    assert_allclose(
+        np.array([r.phi for r in again]), np.array([r.phi for r in batch]), rtol=0, atol=1e-12
+    )
+
+
+def test_batched_solve_handles_a_zero_right_hand_side(model_problem):
+    res = model_problem.solve_many(np.array([[0.0] * 5, [0, 1.0, 0, 0, 0]]), rtol=1e-9)
+    assert res[0].n_iter == 0 and res[0].residual == 0 and np.all(res[0].phi == 0)
+    assert res[1].residual <= 1e-9
+
+
+def test_threads_give_bit_identical_fields(model_problem):
+    one = model_problem.solve_many(np.eye(5), rtol=1e-9, threads=1)
+    two = model_problem.solve_many(np.eye(5), rtol=1e-9, threads=2)
+    for a, b in zip(one, two, strict=True):
+        assert np.array_equal(a.phi, b.phi) and a.n_iter == b.n_iter
+
+
+def test_gmg_non_convergence_raises(model_problem):
+    with pytest.raises(PoissonConvergenceError, match="'gmg' did not converge") as err:
+        model_problem.solve(np.eye(5)[1], method="gmg", rtol=1e-12, max_iter=1)
+    assert err.value.n_iter == 1 and err.value.residual > 1e-12
+    with pytest.raises(PoissonConvergenceError):
+        model_problem.solve_many(np.eye(5), rtol=1e-12, max_iter=2)
+
+
+def test_solve_many_checks_the_voltage_shape(model_problem):
+    with pytest.raises(ValueError, match=r"shape \(n_rhs, 5\)"):
+        model_problem.solve_many(np.ones(5))
+
+
+def test_vcycle_is_a_symmetric_positive_definite_preconditioner(model_problem):
+    M = model_problem.gmg.free_preconditioner()
+    rng = np.random.default_rng(3)
+    U = rng.standard_normal((M.shape[0], 4))
+    G = U.T @ (M @ U)
+    assert_allclose(G, G.T, rtol=1e-12, atol=1e-12 * np.abs(G).max())
+    assert np.linalg.eigvalsh((G + G.T) / 2).min() > 0
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 8, 9])
+def test_lateral_interpolation_is_exact_for_linear_functions(n):
+    from qdlib.poisson import _coarse_nodes, _interp_1d
+
+    at = _coarse_nodes(n)
+    assert at[0] == 0 and at[-1] == n - 1  # both Neumann side nodes are coarse nodes
+    P = _interp_1d(n)
+    x = np.arange(n, dtype=float)
+    assert_allclose(P @ (3.0 + 0.5 * x[at]), 3.0 + 0.5 * x, atol=1e-14)
+
+
+def test_gmg_on_even_node_counts_and_several_levels():
+    # 40 x 28 nodes (even: last coarse interval is one cell), max_coarse small enough for
+    # four levels; the field must agree with AMG's.
+    grid = LateralGrid.from_size(10.0, (390.0, 270.0))
+    stack = Heterostructure(
+        (Layer("vacuum", 20, 1.0), Layer("gates", 10, 10.0), Layer("well", 60, 16.0)),
+        "gates",
+        50.0,
+    ).grid(5.0)
+    problem = PoissonProblem(model_design(grid), stack)
+    assert grid.shape == (28, 40)
+    from qdlib.poisson import _Multigrid
+
+    problem._gmg = _Multigrid(problem, max_coarse=500)
+    assert len(problem.gmg.levels) >= 4
+    Z = np.array([1.0, 0.5, 0.0, -0.5, 1.0])
+    gmg = problem.solve(Z, rtol=1e-10)
+    amg = problem.solve(Z, method="amg", rtol=1e-10)
+    assert gmg.n_iter <= 12
+    assert_allclose(gmg.phi, amg.phi, rtol=0, atol=1e-8)
+    problem._gmg = _Multigrid(problem, coarse="galerkin", max_coarse=500)
+    assert_allclose(problem.solve(Z, rtol=1e-10).phi, amg.phi, rtol=0, atol=1e-8)
+    # One level: the "cycle" is the sparse LU itself, CG stops after one step.
+    problem._gmg = _Multigrid(problem, max_coarse=10**6)
+    assert len(problem.gmg.levels) == 1
+    one = problem.solve(Z, rtol=1e-10)
+    assert one.n_iter == 1
+    assert_allclose(one.phi, amg.phi, rtol=0, atol=1e-8)

@@ -1,5 +1,5 @@
 rule unit_potentials:
-    """One unit-voltage potential per gate at the 2DEG (3D Poisson, AMG-preconditioned CG)."""
+    """One unit-voltage potential per gate at the 2DEG (3D Poisson, line-multigrid batched CG)."""
     input:
         "results/{design}/design.nc",
     output:
