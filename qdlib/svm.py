@@ -547,3 +547,15 @@ def _fit_summary(model: VoltageFilter) -> dict[str, Any]:
 
 def _ratio(numerator: int, denominator: int) -> float:
     return numerator / denominator if denominator else float("nan")
+
+
+def filter_params(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """:class:`VoltageFilter` search settings and the test split from the ``svm`` config block."""
+    return {
+        "test_fraction": float(cfg["test_fraction"]),
+        "C_grid": list(cfg["C_grid"]),
+        "gamma_grid": list(cfg["gamma_grid"]),
+        "class_weight_grid": list(cfg["class_weight_grid"]),
+        "cv_folds": int(cfg["cv_folds"]),
+        "cv_max_samples": int(cfg["cv_max_samples"]),
+    }

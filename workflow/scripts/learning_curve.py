@@ -12,13 +12,8 @@ ds = svm.learning_curve(
     trainset,
     sizes,
     label=sm.params.label,
-    test_fraction=float(cfg["test_fraction"]),
     seed=int(sm.params.seed),
     n_jobs=sm.threads,
-    C_grid=cfg["C_grid"],
-    gamma_grid=cfg["gamma_grid"],
-    class_weight_grid=cfg["class_weight_grid"],
-    cv_folds=int(cfg["cv_folds"]),
-    cv_max_samples=int(cfg["cv_max_samples"]),
+    **svm.filter_params(cfg),
 )
 io.save(ds, sm.output[0], provenance_json=io.provenance(svm=cfg, label=sm.params.label))

@@ -8,14 +8,9 @@ cfg = sm.params.svm
 model, metrics = svm.train_and_evaluate(
     io.load(sm.input[0]),
     label=sm.params.label,
-    test_fraction=float(cfg["test_fraction"]),
     seed=int(sm.params.seed),
     n_jobs=sm.threads,
-    C_grid=cfg["C_grid"],
-    gamma_grid=cfg["gamma_grid"],
-    class_weight_grid=cfg["class_weight_grid"],
-    cv_folds=int(cfg["cv_folds"]),
-    cv_max_samples=int(cfg["cv_max_samples"]),
+    **svm.filter_params(cfg),
 )
 log.info(
     "held-out: accuracy %.4f, rejection %.4f, acceptance %.4f, precision %.4f",
