@@ -140,8 +140,9 @@ class PoissonProblem:
         self.free = np.flatnonzero(~flat_d)
         self.fixed = np.flatnonzero(flat_d)
         Lr = L.tocsr()
-        self.A = Lr[self.free][:, self.free].tocsr()
-        self.A_fd = Lr[self.free][:, self.fixed].tocsr()
+        rows = Lr[self.free]  # one row slice of the 2.8 M-node operator, used twice
+        self.A = rows[:, self.free].tocsr()
+        self.A_fd = rows[:, self.fixed].tocsr()
 
         # Dirichlet values of each gate at unit voltage: 1 on its interior nodes, its
         # coverage on a face plane that holds gates.
