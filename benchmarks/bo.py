@@ -17,14 +17,22 @@ spanning nine decades over the accepted box (median 5e-3 meV), so that, as in th
 ``t << t~`` in most of the space; target ``t~ = 0.8 meV``. A uniform draw hits 1 % with
 probability 1.2e-4.
 
-Hook for the real objective: ``--objective package.module:factory``; ``factory()`` returns a
-:class:`Problem` (or any object with ``evaluate``, ``space`` and ``t_target_meV``), e.g. one that
-wraps the SVM, the unit potentials and :func:`qdlib.hubbard.hubbard_parameters` into a
-:data:`qdlib.bo.Evaluator`. The factory is called once in every worker process.
+Real physics: ``--config config/config.yaml --study model`` runs the configured study
+through :func:`qdlib.tune.tune_study` (SVM, superposition, translation, LCHO + vegas, and
+the config's warm start and penalty slope) on the workflow's outputs under ``--results``
+(``make run`` first), with the sampler and mode of each benchmark configuration and
+``--max-trials`` as ``bo.n_trials``. ``--set bo.warm_start_fraction=1`` (dotted key, YAML
+value, repeatable) changes the config for an ablation. Studies live in memory: nothing under
+``results/`` is touched.
+
+Hook for any other objective: ``--objective package.module:factory``; ``factory()`` returns a
+:class:`Problem` (or any object with ``evaluate``, ``space`` and ``t_target_meV``). The factory
+is called once in every worker process.
 
 Run: ``.venv/bin/python benchmarks/bo.py [--seeds 5] [--max-trials 100] [--workers 2]
 [--configs gp-penalty,gp-constraint,tpe-penalty,random] [--tolerance 0.01]
-[--objective module:factory]``. The default run takes a few minutes on 2 cores.
+[--objective module:factory | --config FILE --study NAME [--set key=value]...]``. The default
+(synthetic) run takes a few minutes on 2 cores; the real model study about 1-2 min a study.
 """
 
 from __future__ import annotations
@@ -46,8 +54,10 @@ from dataclasses import dataclass  # noqa: E402
 
 import numpy as np  # noqa: E402
 import optuna  # noqa: E402
+import yaml  # noqa: E402
 
-from qdlib import bo  # noqa: E402
+from qdlib import bo, io  # noqa: E402
+from qdlib import config as qconfig  # noqa: E402
 
 CONFIGS: dict[str, tuple[str, str]] = {
     "gp-penalty": ("gp", "penalty"),
@@ -98,26 +108,77 @@ def load_problem(spec: str | None) -> Problem:
     return getattr(importlib.import_module(module), name)()
 
 
-def run_one(spec: str | None, config: str, seed: int, max_trials: int,
+@dataclass(frozen=True)
+class RealStudy:
+    """A configured study on the workflow's outputs (``--config``, ``--study``, ``--set``)."""
+
+    config_path: str
+    study: str
+    results: str
+    overrides: tuple[str, ...] = ()
+
+    def config(self, sampler: str, max_trials: int, tolerance: float) -> dict:
+        cfg = io.read_yaml(self.config_path) or {}
+        for item in self.overrides:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise ValueError(f"--set takes key=value, got {item!r}")
+            *parents, leaf = key.split(".")
+            node = cfg
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = yaml.safe_load(value)
+        cfg = qconfig.validate(cfg)
+        cfg["bo"]["n_trials"] = max_trials
+        cfg["bo"]["tolerance"] = tolerance
+        cfg["bo"]["storage"] = None
+        cfg["bo"]["studies"][self.study]["sampler"] = sampler
+        return cfg
+
+
+def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: int,
+             tolerance: float) -> optuna.Study:
+    """One configured study through :func:`qdlib.tune.tune_study`, stored in memory."""
+    from qdlib.tune import load_study_inputs, tune_study
+
+    cfg = real.config(sampler, max_trials, tolerance)
+    inputs = load_study_inputs(cfg, real.study, real.results)
+    study, _, _ = tune_study(
+        inputs.unit, inputs.centres_nm, inputs.model, config=cfg, study=real.study,
+        mode=mode, seed=seed, storage=optuna.storages.InMemoryStorage(),
+        trainset=inputs.trainset,
+    )
+    return study
+
+
+def run_one(spec: str | RealStudy | None, config: str, seed: int, max_trials: int,
             tolerance: float) -> dict:
     """One study; returns its trials-to-target (None if not reached) and sampler times."""
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    problem = load_problem(spec)
     sampler, mode = CONFIGS[config]
     start = time.perf_counter()
-    study = bo.run_study(
-        problem.evaluate, space=problem.space, n_trials=max_trials,
-        t_target_meV=problem.t_target_meV, seed=seed, mode=mode, sampler=sampler,
-        tolerance=tolerance, study_name=f"{config}-{seed}",
-    )
-    summary = bo.study_summary(study)
+    if isinstance(spec, RealStudy):
+        study = run_real(spec, sampler, mode, seed, max_trials, tolerance)
+    else:
+        problem = load_problem(spec)
+        study = bo.run_study(
+            problem.evaluate, space=problem.space, n_trials=max_trials,
+            t_target_meV=problem.t_target_meV, seed=seed, mode=mode, sampler=sampler,
+            tolerance=tolerance, study_name=f"{config}-{seed}",
+        )
+    summary = bo.study_summary(study, tolerance=tolerance)
+    table = bo.trial_table(study)
+    accepted = table.accepted.astype(bool)
+    target = np.atleast_1d(summary["t_target_meV"])[0]
+    errors = np.abs(np.abs(table.t_meV[accepted, 0]) / target - 1)
     return {
         "config": config,
         "seed": seed,
         "trials_to_target": summary["trials_to_target"],
         "accepted_fraction": summary["accepted_fraction"],
-        "sample_time_s": bo.trial_table(study).sample_time_s,
+        "best_error": float(np.nanmin(errors)) if errors.size else None,
+        "sample_time_s": table.sample_time_s,
         "wall_s": time.perf_counter() - start,
     }
 
@@ -131,7 +192,7 @@ def time_bins(max_trials: int) -> list[tuple[int, int]]:
 def report(results: list[dict], configs: list[str], max_trials: int, tolerance: float) -> None:
     print(f"\ntrials to | |t|/t~ - 1 | <= {tolerance:g} (max {max_trials} trials a study)")
     print(f"{'config':15s} {'reached':>8s} {'median':>8s} {'min-max':>11s} {'accepted':>9s}"
-          f" {'wall s':>7s}   trials of each seed")
+          f" {'best err':>9s} {'wall s':>7s}   trials of each seed")
     for config in configs:
         rows = sorted((r for r in results if r["config"] == config), key=lambda r: r["seed"])
         n = [r["trials_to_target"] for r in rows]
@@ -143,9 +204,12 @@ def report(results: list[dict], configs: list[str], max_trials: int, tolerance: 
         med, spread = shown(np.median(censored)), f"{shown(censored.min())}-{shown(censored.max())}"
         acc = np.mean([r["accepted_fraction"] for r in rows])
         wall = np.mean([r["wall_s"] for r in rows])
+        best = np.median([np.inf if r["best_error"] is None else r["best_error"] for r in rows])
         seeds = " ".join("-" if k is None else str(k) for k in n)
+        errs = " ".join("-" if r["best_error"] is None else f"{r['best_error']:.3f}" for r in rows)
         print(f"{config:15s} {sum(k is not None for k in n):>4d}/{len(n):<3d} {med:>8s}"
-              f" {spread:>11s} {acc:>9.2f} {wall:>7.1f}   {seeds}")
+              f" {spread:>11s} {acc:>9.2f} {best:>9.3f} {wall:>7.1f}   {seeds}   "
+              f"(best |t/t~ - 1|: {errs})")
     bins = time_bins(max_trials)
     print("\nsampler time per trial (s), median over the seeds' trials in each range")
     print(f"{'config':15s} " + " ".join(f"{f'{a}-{b}':>10s}" for a, b in bins))
@@ -167,12 +231,24 @@ def main() -> None:
     parser.add_argument("--configs", default=DEFAULT_CONFIGS,
                         help=f"comma-separated, of {', '.join(CONFIGS)}")
     parser.add_argument("--objective", default=None, help="module:factory (default synthetic)")
+    parser.add_argument("--config", default=None, help="real physics: a config file")
+    parser.add_argument("--study", default=None, help="real physics: a name under bo.studies")
+    parser.add_argument("--results", default="results", help="the workflow's results folder")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key (dotted), e.g. bo.warm_start_trials=0")
     args = parser.parse_args()
+    if (args.config is None) != (args.study is None) or (args.config and args.objective):
+        parser.error("give --config with --study (real physics), or --objective, or neither")
     configs = args.configs.split(",")
     unknown = sorted(set(configs) - set(CONFIGS))
     if unknown:
         parser.error(f"unknown configs {unknown}; choose from {list(CONFIGS)}")
-    jobs = [(args.objective, c, s, args.max_trials, args.tolerance)
+    spec = (RealStudy(args.config, args.study, args.results, tuple(args.set))
+            if args.config else args.objective)
+    if isinstance(spec, RealStudy):
+        spec.config("gp", args.max_trials, args.tolerance)  # a bad config fails before any job
+        print(f"real physics: study {args.study!r} of {args.config}, overrides {args.set}")
+    jobs = [(spec, c, s, args.max_trials, args.tolerance)
             for c in configs for s in range(args.seeds)]
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:

@@ -99,7 +99,8 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
   pitch_bounds_nm: [90.0, 130.0]   # dot pitch a, realised by translation (paper)
   n_startup_trials: 10        # start-up trials before the GP
   warm_start_trials: 10       # ...taken from accepted training samples (0: uniform, paper)
-  penalty_slope: 0.5          # rejected X: log10(2) (1 + s tanh(-decision)); 0: paper's constant
+  warm_start_fraction: 0.1    # ...among the 10 % with the lowest tunnel barrier (1: any)
+  penalty_slope: 0.5          # rejected X: log10(2) (1 + s ln(1 - decision)); 0: paper's constant
   storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
   studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
     model: {design: model, t_target_meV: 0.8, modes: [penalty, constraint], seeds: [0, 1, 2]}

@@ -454,7 +454,7 @@ properties:
         minimum: 0
         default: 0.5
         description: >
-          Rejected X score log10(2) (1 + s tanh(max(-decision, 0))): above every physical
+          Rejected X score log10(2) (1 + s ln(1 + max(-decision, 0))): above every physical
           loss, rising away from the SVM boundary so the GP sees where feasibility lies.
           0 is the paper's constant penalty.
       warm_start_trials:
@@ -465,6 +465,15 @@ properties:
           Start-up trials taken from the training set's accepted samples (at the nominal
           pitch) instead of uniform draws; 0 is the paper's uniform start. In a box with ~1 %
           accepted volume uniform draws mostly score the flat penalty.
+      warm_start_fraction:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.1
+        description: >
+          Warm-start samples are drawn from this fraction of the accepted ones with the lowest
+          tunnel barrier (saddle above the deeper well); 1 draws from all of them. Most
+          accepted samples are isolated dots with |t| < 1e-10 meV, on the loss's flat plateau.
       storage:
         type: [string, "null"]
         default: null
@@ -521,6 +530,13 @@ properties:
         n_trials: {type: integer, minimum: 1, default: 300, description: Trials per step at most.}
         mode: {enum: [penalty, constraint], default: penalty}
         seed: {type: integer, minimum: 0, default: 0}
+        uniform_pick:
+          type: boolean
+          default: true
+          description: >
+            Every step but the last runs all its trials and keeps, of those on target, the one
+            whose new outer barrier is closest to the inner one (it becomes the next bond's
+            barrier); false is the paper's first hit.
 
   designs:
     type: object

@@ -25,39 +25,25 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from qdlib import io, svm
-    from qdlib.tune import tune_study
+    from qdlib import io
+    from qdlib.tune import load_study_inputs, tune_study
 
     config = load(args.config)
-    studies = config["bo"]["studies"]
-    if args.study not in studies:
-        raise SystemExit(f"no study {args.study!r} in {args.config}; studies are {list(studies)}")
     if args.n_trials is not None:
         config["bo"]["n_trials"] = args.n_trials
-    design = studies[args.study]["design"]
-    folder = Path(args.results) / design
-    needed = [
-        folder / "unit_potentials.nc",
-        folder / "design.nc",
-        folder / "svm.joblib",
-        folder / "trainset.nc",
-    ]
-    missing = [str(p) for p in needed if not p.is_file()]
-    if missing:
-        raise SystemExit(
-            f"missing {missing}: run `snakemake --cores 2 {folder}/svm.joblib` (or make run) first"
-        )
-    stem = folder / "bo" / f"{args.study}-{args.mode}-s{args.seed}"
+    inputs = load_study_inputs(config, args.study, args.results)
+    design = config["bo"]["studies"][args.study]["design"]
+    stem = Path(args.results) / design / "bo" / f"{args.study}-{args.mode}-s{args.seed}"
     _, dataset, summary = tune_study(
-        io.load(needed[0]),
-        io.load(needed[1])["dot_centre_nm"].values,
-        svm.load_model(needed[2]),
+        inputs.unit,
+        inputs.centres_nm,
+        inputs.model,
         config=config,
         study=args.study,
         mode=args.mode,
         seed=args.seed,
         storage=stem.with_suffix(".db"),
-        trainset=io.load(needed[3]),
+        trainset=inputs.trainset,
         progress=True,
     )
     io.save(dataset, stem.with_suffix(".nc"))

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -12,33 +14,121 @@ import xarray as xr
 from threadpoolctl import threadpool_limits
 
 from qdlib import bo
+from qdlib.chain import StepStart
 from qdlib.design import window_spec
 from qdlib.material import Material
 from qdlib.objective import DotArray, HubbardSettings, TwoDotObjective
 from qdlib.svm import VoltageFilter
 
 
+def tunnel_barrier_meV(trainset: xr.Dataset) -> np.ndarray:
+    """Highest barrier a carrier in the deeper well of a pair must cross, per sample (meV).
+
+    ``max_j (saddle_j - min(Vmin_j, Vmin_{j+1}))`` over the window's dot pairs: the pass
+    height seen from the lower of the two well minima, so it grows with the barrier and with
+    the detuning. In WKB ``log|t|`` falls like ``-sqrt(barrier)``; on the model design's
+    accepted samples the two correlate at -0.92. NaN (a missing well) is ``+inf``.
+    """
+    wells = trainset["well_minimum"].values
+    pair_floor = np.minimum(wells[:, :-1], wells[:, 1:])
+    barrier = np.max(trainset["saddle"].values - pair_floor, axis=1)
+    return np.where(np.isnan(barrier), np.inf, barrier)
+
+
 def warm_start_points(
-    trainset: xr.Dataset, *, n: int, label: str, pitch_nm: float, seed: int
+    trainset: xr.Dataset,
+    *,
+    n: int,
+    label: str,
+    pitch_nm: float,
+    seed: int,
+    lowest_barrier_fraction: float = 1.0,
 ) -> list[dict[str, float]]:
     """``n`` accepted training samples (seeded choice) as start-up trials at ``pitch_nm``.
 
     The training set is labelled at the nominal geometry, so its accepted voltages are
-    accepted X at the nominal pitch: known feasible points to start the GP from.
+    accepted X at the nominal pitch: known feasible points to start the GP from. The choice
+    is among the ``lowest_barrier_fraction`` of the accepted samples with the lowest
+    :func:`tunnel_barrier_meV` (at least ``n`` of them; 1 takes any accepted sample). Why:
+    most accepted samples are isolated dots behind barriers of 100 meV and more, with ``|t|``
+    below 1e-10 meV, where the loss is flat at its ``t -> 0`` value and tells the GP nothing
+    (model design: 21 of 479 accepted samples lie within a factor 2 of 0.8 meV; 7 of the 10
+    with the lowest barrier do).
     """
     accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
-    if n == 0 or accepted.size == 0:
-        return []
-    rng = np.random.default_rng(seed)
-    rows = rng.choice(accepted, size=min(n, accepted.size), replace=False)
+    rows = _draw_low_barrier(
+        accepted, tunnel_barrier_meV(trainset)[accepted], n, lowest_barrier_fraction, seed
+    )
     gates = [str(g) for g in trainset["gate"].values]
     return [
         {
             **dict(zip(gates, trainset["voltage"].values[r].tolist(), strict=True)),
             bo.PITCH: float(pitch_nm),
         }
-        for r in np.sort(rows)
+        for r in rows
     ]
+
+
+def chain_warm_start(
+    trainset: xr.Dataset,
+    model: VoltageFilter,
+    *,
+    n: int,
+    label: str,
+    pitch_nm: float,
+    seed: int,
+    lowest_barrier_fraction: float = 1.0,
+) -> StepStart:
+    """First trials of every step of :func:`qdlib.chain.run_chain`, from a two-dot training set.
+
+    Step 0 (``B0 P0 B1 P1 B2``, ``a_0``): :func:`warm_start_points` at ``pitch_nm``. Step
+    ``k >= 1`` (``P_{k+1}``, ``B_{k+2}``, ``a_k``): first the mirror image of the bond before
+    about dot ``k``, ``(P_{k-1}, B_{k-1}, a_{k-1})``, which repeats its ``t`` when
+    ``B_{k+1} = B_k`` (what :func:`qdlib.chain.run_chain`'s ``uniform_pick`` aims at) up to
+    the gates further out; then ``n - 1`` points with the ``(P1, B2)`` of accepted training
+    samples put behind the frozen ``B_k P_k B_{k+1}``, kept where the SVM accepts that window,
+    drawn by the samples' own tunnel barrier as in step 0, at the pitch ``a_{k-1}``. Every
+    step draws with its own seed from ``(seed, k)``.
+    """
+    accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
+    voltages = trainset["voltage"].values[accepted]
+    barrier = tunnel_barrier_meV(trainset)[accepted]
+
+    def start(step: int, voltages_V: np.ndarray, chain_pitch_nm: np.ndarray):
+        step_seed = int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+        if step == 0:
+            return warm_start_points(
+                trainset, n=n, label=label, pitch_nm=pitch_nm, seed=step_seed,
+                lowest_barrier_fraction=lowest_barrier_fraction,
+            )
+        if n == 0:
+            return []
+        a = float(chain_pitch_nm[step - 1])
+        mirror = (voltages_V[2 * step - 1], voltages_V[2 * step - 2])  # P_{k-1}, B_{k-1}
+        frozen = np.broadcast_to(voltages_V[2 * step : 2 * step + 3], (len(accepted), 3))
+        windows = np.concatenate([frozen, voltages[:, 3:]], axis=1)
+        ok = np.flatnonzero(model.decision_function(windows) > 0)
+        rows = _draw_low_barrier(ok, barrier[ok], n - 1, lowest_barrier_fraction, step_seed)
+        return [
+            {f"P{step + 1}": float(p), f"B{step + 2}": float(b), bo.PITCH: a}
+            for p, b in [mirror, *(voltages[r, 3:5] for r in rows)]
+        ]
+
+    return start
+
+
+def _draw_low_barrier(
+    rows: np.ndarray, barrier: np.ndarray, n: int, fraction: float, seed: int
+) -> np.ndarray:
+    """``n`` of ``rows`` (sorted), drawn among the ``fraction`` (at least ``n``) lowest barriers."""
+    if not 0 < fraction <= 1:
+        raise ValueError(f"lowest_barrier_fraction must lie in (0, 1], got {fraction!r}")
+    if n == 0 or rows.size == 0:
+        return rows[:0]
+    keep = max(n, math.ceil(fraction * rows.size))
+    candidates = rows[np.argsort(barrier, kind="stable")[:keep]]
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(candidates, size=min(n, candidates.size), replace=False))
 
 
 def nominal_pitch_nm(spec: Mapping[str, Any], centres_nm: Any, bounds_nm: Any) -> float:
@@ -49,6 +139,42 @@ def nominal_pitch_nm(spec: Mapping[str, Any], centres_nm: Any, bounds_nm: Any) -
         else float(np.linalg.norm(np.diff(np.asarray(centres_nm)[:2], axis=0)))
     )
     return float(np.clip(pitch, *bounds_nm))
+
+
+@dataclass(frozen=True, eq=False)
+class StudyInputs:
+    """The workflow outputs one study of a design needs (``results/{design}/``)."""
+
+    unit: xr.Dataset
+    centres_nm: np.ndarray
+    model: VoltageFilter
+    trainset: xr.Dataset
+
+
+def load_study_inputs(config: Mapping[str, Any], study: str, results: str | Path) -> StudyInputs:
+    """Read the unit potentials, design, SVM and training set behind ``bo.studies[study]``.
+
+    Raises ``KeyError`` for an unknown study and ``FileNotFoundError`` naming the missing
+    files and the command that makes them.
+    """
+    from qdlib import io, svm
+
+    studies = config["bo"]["studies"]
+    if study not in studies:
+        raise KeyError(f"no study {study!r} in the config; studies are {list(studies)}")
+    folder = Path(results) / studies[study]["design"]
+    needed = [folder / f for f in ("unit_potentials.nc", "design.nc", "svm.joblib", "trainset.nc")]
+    missing = [str(p) for p in needed if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"missing {missing}: run `snakemake --cores 2 {folder}/svm.joblib` (or make run) first"
+        )
+    return StudyInputs(
+        unit=io.load(needed[0]),
+        centres_nm=io.load(needed[1])["dot_centre_nm"].values,
+        model=svm.load_model(needed[2]),
+        trainset=io.load(needed[3]),
+    )
 
 
 def tune_study(
@@ -106,6 +232,7 @@ def tune_study(
             label=label,
             seed=seed,
             pitch_nm=nominal_pitch_nm(spec, centres_nm, cfg["pitch_bounds_nm"]),
+            lowest_barrier_fraction=float(cfg["warm_start_fraction"]),
         )
     with threadpool_limits(limits=1):  # a fixed thread count keeps GP trajectories reproducible
         result = bo.run_study(

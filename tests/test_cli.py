@@ -16,18 +16,9 @@ def test_validate(capsys, tmp_path):
 
 
 def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
-    import pytest
-
-    with pytest.raises(SystemExit, match=r"svm\.joblib"):
-        main(
-            [
-                "tune",
-                str(PROJECT_ROOT / "config" / "test.yaml"),
-                "--study",
-                "tiny",
-                "--results",
-                str(tmp_path),
-            ]
-        )
-    with pytest.raises(SystemExit, match="no study 'nope'"):
-        main(["tune", str(PROJECT_ROOT / "config" / "test.yaml"), "--study", "nope"])
+    config = str(PROJECT_ROOT / "config" / "test.yaml")
+    assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "svm.joblib" in err and "snakemake --cores 2" in err
+    assert main(["tune", config, "--study", "nope", "--results", str(tmp_path)]) == 2
+    assert "no study 'nope'" in capsys.readouterr().err
