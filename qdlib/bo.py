@@ -79,6 +79,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
@@ -404,7 +405,13 @@ def make_sampler(
     (:meth:`optuna.trial.Trial.set_constraint`), so no sampler option differs between modes.
     """
     if name == "gp":
-        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=n_startup_trials)
+        # The physics is deterministic (vegas is seeded): a fitted noise term would let the GP
+        # explain the sharp dip of the loss at the target away as noise and never refine it.
+        with warnings.catch_warnings():  # deterministic_objective is "experimental" in 5.1
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return optuna.samplers.GPSampler(
+                seed=seed, n_startup_trials=n_startup_trials, deterministic_objective=True
+            )
     if name == "tpe":
         return optuna.samplers.TPESampler(seed=seed, n_startup_trials=n_startup_trials)
     if name == "random":
@@ -437,9 +444,13 @@ def trial_objective(
     mode
         ``"penalty"`` or ``"constraint"`` (module docstring).
     penalty_slope
-        Rejected ``X`` score ``PENALTY (1 + s tanh(max(-decision, 0)))``: still above every
+        Rejected ``X`` score ``PENALTY (1 + s log(1 + max(-decision, 0)))``: still above every
         physical loss, but rising away from the SVM boundary, so the surrogate sees which way
-        feasibility lies instead of a flat plateau. ``0`` is the paper's constant.
+        feasibility lies instead of a flat plateau. ``0`` is the paper's constant. The
+        logarithm, not a saturating function: an RBF SVM with large ``C`` has decision
+        values of -10 to -400 across the box, and a penalty that saturates a few units from
+        the boundary leaves the far box flat, where the GP then spends its trials on the 64
+        corners (measured; a tanh slope left GP-penalty at 0 of 10 seeds).
     """
     targets = _targets(t_target_meV, bond)
     _check_mode(mode)
@@ -455,11 +466,11 @@ def trial_objective(
         if not isinstance(ev, Evaluation):
             raise TypeError(f"evaluate must return an Evaluation, got {type(ev).__name__}")
         if ev.accepted:
-            _check_shapes(ev, len(targets))
+            _check_shapes(ev, targets)
             value = float(loss(ev.t_meV[bond], targets[bond]))
             rel = _rel_errors(ev.t_meV, targets)
         else:
-            value = PENALTY * (1.0 + penalty_slope * math.tanh(max(-ev.decision, 0.0)))
+            value = PENALTY * (1.0 + penalty_slope * math.log1p(max(-ev.decision, 0.0)))
             rel = np.full(len(targets), np.nan)
         if mode == "constraint":
             trial.set_constraint(CONSTRAINT_KEY, -ev.decision)
@@ -578,6 +589,12 @@ def run_study(
         raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
     if sampler not in SAMPLERS:
         raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
+    for point in initial_points or []:
+        if set(point) != set(space.names):
+            raise ValueError(
+                f"an initial point has keys {sorted(point)}, the space {list(space.names)}"
+            )
+        space.check([point[g] for g in space.gates], point[PITCH])
     _check_tolerance(tolerance)
     targets = _targets(t_target_meV, bond)
     _check_mode(mode)
@@ -685,12 +702,15 @@ def select_trial(
     *,
     tolerance: float | None = None,
     U_target_meV: float | ArrayLike | None = None,
+    rank: Callable[[TrialTable], np.ndarray] | None = None,
 ) -> Selection:
     """The final ``X`` of a study.
 
     Among the accepted trials with every targeted bond within ``tolerance``: the one closest
     to the ``U`` target (largest relative error over the dots) when one is given, else the one
-    closest in ``t`` (largest relative error over the targeted bonds). If no trial is within
+    closest in ``t`` (largest relative error over the targeted bonds), else, with ``rank``,
+    the one of lowest ``rank(table)`` (one score per row of :func:`trial_table`; a chain
+    step uses it to leave the next bond tunable). If no trial is within
     tolerance: the lowest total loss (the sum of the per-bond losses over the targeted bonds;
     the study loss for one bond), flagged ``within_tolerance = False``. Ties go to the earlier
     trial.
@@ -712,7 +732,7 @@ def select_trial(
     if len(table) == 0:
         raise ValueError(f"study {study.study_name!r} has no COMPLETE trial to select from")
     targets = _stored_targets(study)
-    i, within = _select(table, targets, tol, U_targets)
+    i, within = _select(table, targets, tol, U_targets, rank)
     return Selection(
         number=int(table.number[i]),
         iteration=i + 1,
@@ -867,13 +887,22 @@ def study_summary(
 
 
 def _select(
-    table: TrialTable, targets: np.ndarray, tol: float, U_targets: np.ndarray | None
+    table: TrialTable,
+    targets: np.ndarray,
+    tol: float,
+    U_targets: np.ndarray | None,
+    rank: Callable[[TrialTable], np.ndarray] | None = None,
 ) -> tuple[int, np.ndarray]:
     """Index of the selected row (see :func:`select_trial`) and the within-tolerance mask."""
     within = _within(table, targets, tol)
     if within.any():
         rows = np.flatnonzero(within)
-        key = _U_errors(table.U_meV, U_targets) if U_targets is not None else _worst(table, targets)
+        if U_targets is not None:
+            key = _U_errors(table.U_meV, U_targets)
+        elif rank is not None:
+            key = np.asarray(rank(table), dtype=float)
+        else:
+            key = _worst(table, targets)
         # A within-tolerance row without U (NaN) ranks last, but still beats any other row.
         return int(rows[np.argmin(np.nan_to_num(key[rows], nan=np.inf))]), within
     targeted = ~np.isnan(targets)
@@ -1052,7 +1081,8 @@ def _rel_errors(t_meV: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.abs(np.abs(t_meV) / targets - 1.0)
 
 
-def _check_shapes(ev: Evaluation, n_bond: int) -> None:
+def _check_shapes(ev: Evaluation, targets: np.ndarray) -> None:
+    n_bond = len(targets)
     sizes = {
         "t_meV": (n_bond,),
         "J_meV": (0, n_bond),
@@ -1065,8 +1095,11 @@ def _check_shapes(ev: Evaluation, n_bond: int) -> None:
                 f"accepted Evaluation.{name} has {getattr(ev, name).size} values, expected "
                 f"{' or '.join(map(str, allowed))} for {n_bond} bond(s)"
             )
-    if not np.all(np.isfinite(ev.t_meV)):
-        raise ValueError(f"accepted Evaluation.t_meV must be finite, got {ev.t_meV.tolist()}")
+    if not np.all(np.isfinite(ev.t_meV[~np.isnan(targets)])):  # untargeted bonds may be NaN
+        raise ValueError(
+            f"accepted Evaluation.t_meV must be finite on the targeted bonds, got "
+            f"{ev.t_meV.tolist()}"
+        )
 
 
 def _check_mode(mode: str) -> None:

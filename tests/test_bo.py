@@ -333,6 +333,16 @@ def test_initial_points_run_first_and_only_once(tmp_path):
     assert len(p) == 7 and p.count((0.5, 120.0)) == 1  # not enqueued again on resume
 
 
+@pytest.mark.parametrize(
+    "point, match",
+    [({"B1": 0.5}, "keys"), ({"B1": 0.5, "a": 120.0, "B2": 0.0}, "keys"),
+     ({"B1": 5.0, "a": 120.0}, "B1 = 5.0 V not in")],
+)
+def test_initial_points_outside_the_space_are_refused(tmp_path, point, match):
+    with pytest.raises(ValueError, match=match):
+        study(storage=tmp_path / "bad.db", n_trials=2, initial_points=[point])
+
+
 def test_penalty_slope_rises_away_from_the_svm_boundary():
     def rejected(decision):
         def evaluate(voltages_V, pitch_nm):
@@ -352,7 +362,10 @@ def test_penalty_slope_rises_away_from_the_svm_boundary():
         )
         values.append(s.trials[0].value)
     assert values[0] > bo.PENALTY  # above every physical loss
-    assert values[0] < values[1] < values[2] <= 1.5 * bo.PENALTY
+    assert values[0] < values[1] < values[2]
+    # logarithmic, not saturating: equal steps per e-fold of |decision|, so the far box slopes
+    steps = np.diff([bo.PENALTY, *values]) / np.diff(np.log1p([0.0, 0.1, 1.0, 5.0]))
+    np.testing.assert_allclose(steps, 0.5 * bo.PENALTY, rtol=1e-12)
     flat = bo.run_study(rejected(-5.0), space=SPACE, n_trials=1, t_target_meV=T)
     assert flat.trials[0].value == bo.PENALTY  # slope 0: the (corrected) constant
     with pytest.raises(ValueError, match="penalty_slope"):
