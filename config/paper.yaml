@@ -42,4 +42,5 @@ bo:                           # the paper's BO: constant penalty, uniform start,
     experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty], seeds: [0]}
 
 chains:
-  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 1000}
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 1000,
+           uniform_pick: false}

@@ -15,12 +15,16 @@ The physics enters as two callables:
     earlier bonds are fully frozen and were accepted in their own step, so in practice this is
     the one window of the step's bond (the window ending at ``B_{k+2}``). The trial's decision
     value is the smallest over those windows.
-``chain_evaluate(voltages_V, pitch_nm) -> ChainEvaluation``
-    Hubbard parameters of the whole chain, ``voltages_V`` ``(2N + 1,)`` and ``pitch_nm``
-    ``(N - 1,)``, called only for SVM-accepted trials, so ``t`` of every bond is recomputed
-    from the whole chain potential in every trial (a new gate also moves the earlier ``t``:
-    the paper saw ``t_0`` vary by about 25 % while step 1 targeted ``t_1``). Gates and pitches
-    not optimised yet hold their start values (``start_voltages_V``, ``start_pitch_nm``).
+``chain_evaluate(voltages_V, pitch_nm, n_dots) -> ChainEvaluation``
+    Hubbard parameters of the chain so far, its first ``n_dots = k + 2`` dots in step ``k``,
+    from the potential of all ``2N + 1`` gates (``voltages_V``) at the pitches ``pitch_nm``
+    ``(N - 1,)``; called only for SVM-accepted trials, so ``t`` of every bond so far is
+    recomputed in every trial (a new gate also moves the earlier ``t``: the paper saw ``t_0``
+    vary by about 25 % while step 1 targeted ``t_1``). Gates and pitches not optimised yet
+    hold their start values (``start_voltages_V``, ``start_pitch_nm``); the dots under them
+    are not part of the model yet, since at those start values they need not hold a well
+    (step 0 of a 3-dot chain with ``P2 = B3 = 0 V`` has none under ``P2``, and a whole-chain
+    solve would reject every trial). The later bonds' ``t`` are NaN in the step's trials.
 
 The loss of step ``k`` is that of ``t_k`` alone (one target at a time, as in the paper), but a
 trial counts as on target, for stopping and for the pick, only when every bond ``0 ... k`` is
@@ -57,6 +61,7 @@ __all__ = [
     "ChainResult",
     "ChainStep",
     "Classifier",
+    "StepStart",
     "chain_dataset",
     "chain_summary",
     "classified_windows",
@@ -106,8 +111,11 @@ class ChainEvaluation:
 Classifier = Callable[[np.ndarray, float], float]
 """``classify(window_V (5,), pitch_nm) -> decision`` (> 0: accepted)."""
 
-ChainEvaluator = Callable[[np.ndarray, np.ndarray], ChainEvaluation]
-"""``chain_evaluate(voltages_V (2N + 1,), pitch_nm (N - 1,)) -> ChainEvaluation``."""
+ChainEvaluator = Callable[[np.ndarray, np.ndarray, int], ChainEvaluation]
+"""``chain_evaluate(voltages_V (2N + 1,), pitch_nm (N - 1,), n_dots)`` -> the first ``n_dots``."""
+
+StepStart = Callable[[int, np.ndarray, np.ndarray], list[dict[str, float]]]
+"""``initial_points(step, voltages_V (2N + 1,), pitch_nm (N - 1,))`` -> the step's first trials."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,6 +226,9 @@ def run_chain(
     start_pitch_nm: ArrayLike | None = None,
     stop_on_target: bool = True,
     threads: int | None = 1,
+    penalty_slope: float = 0.0,
+    initial_points: StepStart | None = None,
+    uniform_pick: bool = False,
     progress: bool = False,
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
@@ -238,8 +249,21 @@ def run_chain(
         ``(low, high)`` for every gate, or ``(2N + 1, 2)`` (V).
     seed
         Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
-    storage, mode, sampler, n_startup_trials, stop_on_target, threads, progress
+    storage, mode, sampler, n_startup_trials, stop_on_target, threads, penalty_slope, progress
         As :func:`qdlib.bo.run_study`, for every step.
+    initial_points
+        ``initial_points(step, voltages_V, pitch_nm)`` -> the step's first trials, as
+        :func:`qdlib.bo.run_study` takes them (keys: the step's free gates and
+        :data:`qdlib.bo.PITCH`), given the chain as it stands before the step (earlier
+        steps' picks in place). Called once a step; ``None`` starts every step uniformly.
+    uniform_pick
+        Every step but the last runs all ``n_trials`` and picks, among its trials within
+        tolerance on every bond so far, the one whose new outer barrier ``B_{k+2}`` is
+        closest to its inner barrier ``B_{k+1}``. The outer barrier is frozen and becomes the
+        next bond's barrier: the paper's first hit is often a strongly closed one (measured:
+        ``B2 = -1.38 V`` against ``B1 = 1.16 V``, after which no ``(P2, B3, a_1)`` in the box
+        gave ``|t_1|`` above 1e-13 meV). ``False``: the paper's first hit. The last step
+        always stops at its first hit.
     study_name
         Prefix of the step studies ``{study_name}.step{k}``.
     tolerance
@@ -286,6 +310,7 @@ def run_chain(
             tuple(pitch_bounds[k]),
         )
         step_targets = np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan)
+        collect = uniform_pick and k < n_bond - 1
         study = bo.run_study(
             _step_evaluator(classify, chain_evaluate, voltages, pitches, step=k),
             space=space,
@@ -299,8 +324,12 @@ def run_chain(
             tolerance=tolerance,
             sampler=sampler,
             n_startup_trials=n_startup_trials,
-            stop_on_target=stop_on_target,
+            stop_on_target=stop_on_target and not collect,
             threads=threads,
+            penalty_slope=penalty_slope,
+            initial_points=(
+                initial_points(k, voltages.copy(), pitches.copy()) if initial_points else None
+            ),
             metadata={
                 "chain": {
                     "n_dots": n_dots,
@@ -311,7 +340,9 @@ def run_chain(
             },
             progress=progress,
         )
-        selection = bo.select_trial(study, tolerance=tolerance)
+        selection = bo.select_trial(
+            study, tolerance=tolerance, rank=_barrier_rank(space, k, voltages) if collect else None
+        )
         after_V, after_a = voltages.copy(), pitches.copy()
         after_V[list(free)] = selection.voltages_V
         after_a[k] = selection.pitch_nm
@@ -471,10 +502,10 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
                 "trials_failed": summary["trials_failed"],
                 "trials_to_target": summary["trials_to_target"],
                 "accepted_fraction": summary["accepted_fraction"],
-                "selected_trial": summary["selected"]["trial"],
-                "within_tolerance": summary["selected"]["within_tolerance"],
-                "t_meV": summary["selected"]["t_meV"],
-                "t_rel_error": summary["selected"]["t_rel_error"],
+                "selected_trial": s.selection.number,
+                "within_tolerance": s.selection.within_tolerance,
+                "t_meV": s.selection.t_meV,
+                "t_rel_error": s.selection.t_rel_error,
             }
         )
     return bo.jsonable(
@@ -512,6 +543,7 @@ def _step_evaluator(
     windows = classified_windows(step)
     base_V, base_a = voltages_V.copy(), pitch_nm.copy()
     n_bond = len(base_a)
+    active = step + 1  # bonds in the model so far
 
     def evaluate(v_free: np.ndarray, a: float) -> bo.Evaluation:
         V, A = base_V.copy(), base_a.copy()
@@ -520,18 +552,49 @@ def _step_evaluator(
         decision = min(float(classify(V[window(j)], float(A[j]))) for j in windows)
         if not decision > 0:
             return bo.Evaluation(False, decision)
-        ce = chain_evaluate(V, A)
+        ce = chain_evaluate(V, A, active + 1)
         if not isinstance(ce, ChainEvaluation):
             raise TypeError(f"chain_evaluate must return a ChainEvaluation, got {type(ce)}")
-        if ce.t_meV.size != n_bond:
+        if ce.t_meV.size != active:
             raise ValueError(
-                f"chain_evaluate gave {ce.t_meV.size} hoppings for a chain of {n_bond} bonds"
+                f"chain_evaluate gave {ce.t_meV.size} hoppings for the {active} bonds of "
+                f"{active + 1} dots"
             )
         return bo.Evaluation(
-            ce.accepted, decision, t_meV=ce.t_meV, U_meV=ce.U_meV, e_meV=ce.e_meV, J_meV=ce.J_meV
+            ce.accepted,
+            decision,
+            t_meV=_pad(ce.t_meV, n_bond),
+            U_meV=_pad(ce.U_meV, n_bond + 1),
+            e_meV=_pad(ce.e_meV, n_bond + 1),
+            J_meV=_pad(ce.J_meV, n_bond),
         )
 
     return evaluate
+
+
+def _barrier_rank(
+    space: bo.SearchSpace, step: int, voltages_V: np.ndarray
+) -> Callable[[bo.TrialTable], np.ndarray]:
+    """``|B_{k+2} - B_{k+1}|`` of every trial of ``step`` (V): the uniform-pick rank.
+
+    ``B_{k+1}`` is free in step 0 and frozen (``voltages_V``, the chain so far) after it.
+    """
+    outer = space.gates.index(f"B{step + 2}")
+    inner = f"B{step + 1}"
+
+    def rank(table: bo.TrialTable) -> np.ndarray:
+        if inner in space.gates:
+            b_inner = table.voltages_V[:, space.gates.index(inner)]
+        else:
+            b_inner = voltages_V[2 * (step + 1)]
+        return np.abs(table.voltages_V[:, outer] - b_inner)
+
+    return rank
+
+
+def _pad(a: np.ndarray, n: int) -> np.ndarray:
+    """``a`` NaN-padded to length ``n`` (empty stays empty: the quantity was not computed)."""
+    return a if a.size in (0, n) else np.concatenate([a, np.full(n - a.size, np.nan)])
 
 
 def _step_seed(seed: int, step: int) -> int:

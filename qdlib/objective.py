@@ -96,12 +96,22 @@ class DotArray:
             )
         return {**self.fixed_V, **dict(zip(self.tuned, z.tolist(), strict=True))}
 
-    def hubbard_at(self, tuned_V: Sequence[float], pitch_nm: float | Sequence[float]):
-        """Hubbard parameters at the tuned voltages and pitch(es); raises ``WellError``."""
+    def hubbard_at(
+        self,
+        tuned_V: Sequence[float],
+        pitch_nm: float | Sequence[float],
+        n_dots: int | None = None,
+    ):
+        """Hubbard parameters at the tuned voltages and pitch(es); raises ``WellError``.
+
+        ``n_dots`` limits the model to the first dots (every gate still sets the potential);
+        ``pitch_nm`` then holds one pitch for each of their bonds (or one for all).
+        """
+        centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
         translated = potential_at_pitch(
             self.unit,
             self.voltages(tuned_V),
-            centres_nm=self.centres_nm,
+            centres_nm=centres,
             material=self.material,
             pitch_nm=pitch_nm,
             margin_nm=self.hubbard.margin_nm,
@@ -167,8 +177,9 @@ class ChainPhysics:
     """The two callables of :func:`qdlib.chain.run_chain` for a model chain of N dots.
 
     ``classify(window_V, pitch)``: the two-dot SVM on one 5-gate window ``B_k P_k B_k+1 P_k+1
-    B_k+2``, whatever its names (the roles match those it was trained on). ``evaluate(V, a)``:
-    Hubbard parameters of the whole chain with one pitch per bond.
+    B_k+2``, whatever its names (the roles match those it was trained on). ``evaluate(V, a,
+    n_dots)``: Hubbard parameters of the first ``n_dots`` dots, in the potential of every
+    gate, with the pitches of their bonds.
     """
 
     dots: DotArray
@@ -177,12 +188,14 @@ class ChainPhysics:
     def classify(self, window_V: np.ndarray, pitch_nm: float) -> float:
         return _decision(self.svm, window_V, None)
 
-    def evaluate(self, voltages_V: np.ndarray, pitch_nm: np.ndarray) -> ChainEvaluation:
+    def evaluate(
+        self, voltages_V: np.ndarray, pitch_nm: np.ndarray, n_dots: int
+    ) -> ChainEvaluation:
+        pitches = list(np.atleast_1d(pitch_nm)[: n_dots - 1])
         try:
-            hp = self.dots.hubbard_at(voltages_V, list(np.atleast_1d(pitch_nm)))
+            hp = self.dots.hubbard_at(voltages_V, pitches, n_dots=n_dots)
         except WellError:
-            n = len(self.dots.centres_nm)
-            return ChainEvaluation(t_meV=np.full(n - 1, np.nan), accepted=False)
+            return ChainEvaluation(t_meV=np.full(n_dots - 1, np.nan), accepted=False)
         return ChainEvaluation(
             t_meV=np.diag(hp.t_meV, 1), U_meV=hp.U_meV, e_meV=hp.e_meV, J_meV=np.diag(hp.J_meV, 1)
         )

@@ -25,34 +25,37 @@ def classify(window_V: np.ndarray, pitch_nm: float) -> float:
     return 1.0 + min(P0 - B0, P0 - B1, P1 - B1, P1 - B2)
 
 
-def chain_evaluate(voltages_V: np.ndarray, pitch_nm: np.ndarray) -> chain.ChainEvaluation:
+def chain_evaluate(voltages_V: np.ndarray, pitch_nm: np.ndarray,
+                   n_dots: int | None = None) -> chain.ChainEvaluation:
     """log10(t_j/T) = B_{j+1}/2 + 0.3 (P_j + P_{j+1}) - (a_j - 100)/40 + crosstalk.
 
     The next-but-one plungers leak into each bond (0.02 a volt), so a later step moves the
-    earlier hoppings a little, as the paper's 25 % variation of t_0 in step 1.
+    earlier hoppings a little, as the paper's 25 % variation of t_0 in step 1. Bonds of the
+    first ``n_dots`` dots (default all).
     """
+    n_dots = len(pitch_nm) + 1 if n_dots is None else n_dots
     P, B = voltages_V[1::2], voltages_V[0::2]
-    t = np.empty(len(pitch_nm))
-    for j, a in enumerate(pitch_nm):
+    t = np.empty(n_dots - 1)
+    for j, a in enumerate(pitch_nm[: n_dots - 1]):
         x = 0.5 * B[j + 1] + 0.3 * (P[j] + P[j + 1]) - (a - 100.0) / 40.0
         x += 0.02 * sum(P[i] for i in (j - 1, j + 2) if 0 <= i < len(P))
         t[j] = T * 10**x
-    return chain.ChainEvaluation(t_meV=t, U_meV=np.full(len(P), 3.0), e_meV=P.copy(),
+    return chain.ChainEvaluation(t_meV=t, U_meV=np.full(n_dots, 3.0), e_meV=P[:n_dots].copy(),
                                  J_meV=4 * t**2 / 3.0)
 
 
 @dataclass
 class Spy:
     windows: list[tuple[np.ndarray, float]] = field(default_factory=list)
-    chains: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    chains: list[tuple[np.ndarray, np.ndarray, int]] = field(default_factory=list)
 
     def classify(self, window_V, pitch_nm):
         self.windows.append((np.array(window_V), pitch_nm))
         return classify(window_V, pitch_nm)
 
-    def chain_evaluate(self, voltages_V, pitch_nm):
-        self.chains.append((np.array(voltages_V), np.array(pitch_nm)))
-        return chain_evaluate(voltages_V, pitch_nm)
+    def chain_evaluate(self, voltages_V, pitch_nm, n_dots):
+        self.chains.append((np.array(voltages_V), np.array(pitch_nm), n_dots))
+        return chain_evaluate(voltages_V, pitch_nm, n_dots)
 
 
 def run(n_dots: int, spy: Spy | None = None, **kwargs) -> chain.ChainResult:
@@ -109,16 +112,20 @@ def test_svm_sees_the_right_windows(three):
         assert a == pitch  # a_1
 
 
-def test_every_bond_recomputed_from_the_whole_chain(three):
+def test_every_bond_so_far_recomputed_in_every_trial(three):
     result, spy = three
     n0 = int(bo.trial_table(result.steps[0].study).accepted.sum())
-    step1 = spy.chains[n0:]
-    assert step1 and all(V.shape == (7,) and A.shape == (2,) for V, A in step1)
-    t0 = [chain_evaluate(V, A).t_meV[0] for V, A in step1]
+    step0, step1 = spy.chains[:n0], spy.chains[n0:]
+    assert step0 and all(n == 2 for _, _, n in step0)  # step 0: the first two dots
+    assert step1 and all(V.shape == (7,) and A.shape == (2,) and n == 3 for V, A, n in step1)
+    t0 = [chain_evaluate(V, A).t_meV[0] for V, A, _ in step1]
     assert np.ptp(t0) > 0  # the step-1 gates move t_0 too
     ds = chain.chain_dataset(result)
     accepted = ds["accepted"].sel(step=1).values == 1
     np.testing.assert_allclose(ds["t"].sel(step=1, bond=0).values[accepted], t0)
+    accepted0 = ds["accepted"].sel(step=0).values == 1
+    assert np.all(np.isfinite(ds["t"].sel(step=0, bond=0).values[accepted0]))
+    assert np.all(np.isnan(ds["t"].sel(step=0, bond=1).values))  # dot 2 not in the model yet
 
 
 def test_final_pick_meets_every_bond(three):
@@ -181,3 +188,46 @@ def test_rejects_bad_arguments(kwargs, match):
     args = {"n_dots": 3} | kwargs
     with pytest.raises(ValueError, match=match):
         run(**args)
+
+
+def test_initial_points_start_each_step_from_the_chain_so_far():
+    calls = []
+
+    def start(step, voltages_V, pitch_nm):
+        calls.append((step, voltages_V.copy(), pitch_nm.copy()))
+        plunger = float(voltages_V[2 * step + 1])  # the new plunger copies P_k
+        voltages_V[:] = 99.0  # a copy: the chain must not see this
+        if step == 0:
+            return [{"B0": -1.0, "P0": 1.5, "B1": 0.2, "P1": 1.5, "B2": -1.0, bo.PITCH: 100.0}]
+        return [{f"P{step + 1}": plunger, f"B{step + 2}": -1.0,
+                 bo.PITCH: float(pitch_nm[step - 1])}]
+
+    result = run(3, n_trials=6, initial_points=start, stop_on_target=False)
+    assert [c[0] for c in calls] == [0, 1]
+    np.testing.assert_array_equal(calls[0][1], 0.0)  # centres of the voltage bounds
+    np.testing.assert_array_equal(calls[1][1], result.steps[0].voltages_V)
+    np.testing.assert_array_equal(calls[1][2], result.steps[0].pitch_nm)
+    first = [s.study.trials[0] for s in result.steps]
+    assert first[0].params == {"B0": -1.0, "P0": 1.5, "B1": 0.2, "P1": 1.5, "B2": -1.0,
+                               bo.PITCH: 100.0}
+    assert set(first[1].params) == {"P2", "B3", bo.PITCH}
+    assert first[1].params["B3"] == -1.0
+    assert first[1].params["P2"] == result.steps[0].voltages_V[3]
+    assert first[1].params[bo.PITCH] == result.steps[0].pitch_nm[0]
+
+
+def test_uniform_pick_leaves_the_next_barrier_like_the_last():
+    result = run(3, n_trials=30, uniform_pick=True)
+    step0 = result.steps[0]
+    table = bo.trial_table(step0.study)
+    assert len(table) == 30  # not stopped at the first hit
+    within = table.accepted & (np.abs(np.abs(table.t_meV[:, 0]) / T - 1) <= 0.1)
+    assert within.sum() >= 2
+    gap = np.abs(table.voltages_V[:, 4] - table.voltages_V[:, 2])  # |B2 - B1|
+    assert step0.selection.within_tolerance
+    assert gap[step0.selection.iteration - 1] == gap[within].min()
+    first_hit = run(3, n_trials=30).steps[0]
+    assert first_hit.selection.iteration <= step0.selection.iteration
+    # the last step still stops at its first hit
+    last = bo.trial_table(result.steps[1].study)
+    assert result.within_tolerance and len(last) == result.steps[1].selection.iteration

@@ -43,6 +43,7 @@ rule chain:
         unit="results/{chain}/unit_potentials.nc",
         design="results/{chain}/design.nc",
         svm=lambda wc: f"results/{config['chains'][wc.chain]['svm_design']}/svm.joblib",
+        trainset=lambda wc: f"results/{config['chains'][wc.chain]['svm_design']}/trainset.nc",
     output:
         dataset="results/{chain}/chain_bo.nc",
         summary="results/{chain}/chain_bo.json",
@@ -62,6 +63,8 @@ rule chain:
         hubbard=config["hubbard"],
         bounds=config["trainset"]["bounds_V"],
         material=config["material"],
+        svm_design=lambda wc: config["designs"][config["chains"][wc.chain]["svm_design"]],
+        label="strict" if config["labels"]["strict"] else "paper",
         database=lambda wc: f"results/{wc.chain}/bo/chain.db",
         version=QDLIB_VERSION,
     script:

@@ -5,6 +5,7 @@ from threadpoolctl import threadpool_limits
 from qdlib import chain, io, runlog, svm
 from qdlib.material import Material
 from qdlib.objective import ChainPhysics, DotArray, HubbardSettings
+from qdlib.tune import chain_warm_start, nominal_pitch_nm
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -21,6 +22,15 @@ dots = DotArray(
     seed=int(cfg["seed"]),
 )
 physics = ChainPhysics(dots=dots, svm=svm.load_model(sm.input.svm))
+start = chain_warm_start(
+    io.load(sm.input.trainset),
+    physics.svm,
+    n=int(bo_cfg["warm_start_trials"]),
+    label=sm.params.label,
+    pitch_nm=nominal_pitch_nm(sm.params.svm_design, dots.centres_nm, bo_cfg["pitch_bounds_nm"]),
+    seed=int(cfg["seed"]),
+    lowest_barrier_fraction=float(bo_cfg["warm_start_fraction"]),
+)
 log.info(
     "chain %s: %d dots, t~ = %g meV within %g, up to %d trials a step",
     sm.wildcards.chain,
@@ -44,6 +54,9 @@ with threadpool_limits(limits=1):
         mode=cfg["mode"],
         tolerance=float(cfg["tolerance"]),
         n_startup_trials=int(bo_cfg["n_startup_trials"]),
+        penalty_slope=float(bo_cfg["penalty_slope"]),
+        initial_points=start,
+        uniform_pick=bool(cfg["uniform_pick"]),
         progress=True,
     )
 summary = chain.chain_summary(result)
