@@ -50,6 +50,7 @@ __all__ = [
     "load_model",
     "save_model",
     "train_and_evaluate",
+    "train_test_rows",
 ]
 
 Label = Literal["strict", "paper"]
@@ -340,7 +341,7 @@ def train_and_evaluate(
         score and subsample size, the number of support vectors and the times in s.
     """
     X, y, gates = _xy(trainset, label)
-    train, test = _split(y, test_fraction, seed)
+    train, test = train_test_rows(y, test_fraction, seed)
     model = VoltageFilter(seed=seed, n_jobs=n_jobs, **filter_params).fit(X[train], y[train],
                                                                        gates=gates)
     metrics = evaluate(model, X[test], y[test], gates=gates)
@@ -387,7 +388,7 @@ def learning_curve(
         set's true accepted fraction as ``true_accepted_fraction``.
     """
     X, y, gates = _xy(trainset, label)
-    train, test = _split(y, test_fraction, seed)
+    train, test = train_test_rows(y, test_fraction, seed)
     sizes = [int(s) for s in sizes]
     if not sizes or sizes != sorted(set(sizes)) or sizes[0] < 1 or sizes[-1] > len(train):
         raise ValueError(f"sizes must increase within [1, {len(train)}] (the training "
@@ -506,7 +507,14 @@ def _xy(trainset: xr.Dataset, label: str) -> tuple[np.ndarray, np.ndarray, tuple
     return X, _as_labels(trainset[f"label_{label}"].values, len(X)), gates
 
 
-def _split(y: np.ndarray, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def train_test_rows(
+    y: np.ndarray, test_fraction: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted row indices ``(train, test)`` of the stratified held-out split.
+
+    The split :func:`train_and_evaluate` and :func:`learning_curve` score on, for the same
+    labels, ``test_fraction`` and ``seed``: the figures use it to show held-out samples only.
+    """
     if not 0 < test_fraction < 1:
         raise ValueError(f"test_fraction must be in (0, 1), got {test_fraction!r}")
     train, test = train_test_split(np.arange(len(y)), test_size=test_fraction, stratify=y,

@@ -16,6 +16,7 @@ from qdlib.svm import (
     load_model,
     save_model,
     train_and_evaluate,
+    train_test_rows,
 )
 
 GATES = ("B0", "P0", "B1", "P1", "B2")
@@ -182,3 +183,16 @@ def test_learning_curve_dataset():
     assert abs(float(curve["accepted_fraction"][-1] - curve["true_accepted_fraction"])) < 0.02
     with pytest.raises(ValueError, match="sizes"):
         learning_curve(as_trainset(X, y), [3000], **FAST)
+
+
+def test_train_test_rows_partition_stratified_and_seeded():
+    y = np.r_[np.zeros(90, dtype=int), np.ones(10, dtype=int)]
+    train, test = train_test_rows(y, 0.2, 3)
+    assert np.array_equal(np.sort(np.r_[train, test]), np.arange(100))  # a partition
+    assert len(test) == 20 and y[test].sum() == 2  # class shares kept
+    assert np.all(np.diff(test) > 0)
+    again = train_test_rows(y, 0.2, 3)
+    assert np.array_equal(again[1], test)
+    assert not np.array_equal(train_test_rows(y, 0.2, 4)[1], test)
+    with pytest.raises(ValueError, match="test_fraction"):
+        train_test_rows(y, 1.0, 0)

@@ -18,7 +18,7 @@ gates = list(model.gates_)
 X = trainset["voltage"].sel(gate=gates).transpose("sample", "gate").values
 y = trainset[f"label_{sm.params.label}"].values
 # The held-out split of the svm rule (same function, labels, fraction and seed).
-_, test = svm._split(y, float(sm.params.svm["test_fraction"]), int(sm.params.seed))
+_, test = svm.train_test_rows(y, float(sm.params.svm["test_fraction"]), int(sm.params.seed))
 pred = model.predict(X[test], gates=gates)
 decision = model.decision_function(X[test], gates=gates)
 centres = design["dot_centre_nm"].values
