@@ -1012,7 +1012,8 @@ def _store_settings(study: optuna.Study, settings: dict[str, Any]) -> None:
         raise ValueError(
             f"study {study.study_name!r} was made with other settings ({', '.join(diff)}): "
             f"stored {[stored.get(k) for k in diff]}, given {[settings.get(k) for k in diff]}; "
-            "use another study_name to start afresh"
+            "to start afresh delete the study (its SQLite file, e.g. "
+            "results/{design}/bo/{study}-{mode}-s{seed}.db) or use another study_name"
         )
 
 

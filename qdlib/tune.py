@@ -56,7 +56,7 @@ def warm_start_points(
     with the lowest barrier do).
     """
     accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
-    rows = _draw_low_barrier(
+    rows = _draw_lowest(
         accepted, tunnel_barrier_meV(trainset)[accepted], n, lowest_barrier_fraction, seed
     )
     gates = [str(g) for g in trainset["gate"].values]
@@ -81,7 +81,12 @@ def chain_warm_start(
 ) -> StepStart:
     """First trials of every step of :func:`qdlib.chain.run_chain`, from a two-dot training set.
 
-    Step 0 (``B0 P0 B1 P1 B2``, ``a_0``): :func:`warm_start_points` at ``pitch_nm``. Step
+    Step 0 (``B0 P0 B1 P1 B2``, ``a_0``): accepted samples at ``pitch_nm``, drawn from the
+    ``2 n`` with ``B2`` closest to ``B1`` among the ``lowest_barrier_fraction`` with the
+    lowest tunnel barrier: ``B2`` is frozen after step 0 and becomes bond 1's barrier, so a
+    start with ``B2 ~ B1`` leaves bond 1 like bond 0 (model design: of the 25 samples of the
+    lowest-barrier fifth with ``B2`` closest to ``B1``, 18 hold both wells, with ``|t|`` from
+    9e-6 to 1.8 meV). Step
     ``k >= 1`` (``P_{k+1}``, ``B_{k+2}``, ``a_k``): first the mirror image of the bond before
     about dot ``k``, ``(P_{k-1}, B_{k-1}, a_{k-1})``, which repeats its ``t`` when
     ``B_{k+1} = B_k`` (what :func:`qdlib.chain.run_chain`'s ``uniform_pick`` aims at) up to
@@ -93,22 +98,30 @@ def chain_warm_start(
     accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
     voltages = trainset["voltage"].values[accepted]
     barrier = tunnel_barrier_meV(trainset)[accepted]
+    gates = [str(g) for g in trainset["gate"].values]
 
     def start(step: int, voltages_V: np.ndarray, chain_pitch_nm: np.ndarray):
         step_seed = int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
-        if step == 0:
-            return warm_start_points(
-                trainset, n=n, label=label, pitch_nm=pitch_nm, seed=step_seed,
-                lowest_barrier_fraction=lowest_barrier_fraction,
-            )
         if n == 0:
             return []
+        if step == 0:
+            keep = max(2 * n, math.ceil(lowest_barrier_fraction * accepted.size))
+            low = np.argsort(barrier, kind="stable")[:keep]
+            gap = np.abs(voltages[low, 4] - voltages[low, 2])  # |B2 - B1|
+            rows = _draw_lowest(low, gap, n, 2 * n / max(low.size, 1), step_seed)
+            return [
+                {
+                    **dict(zip(gates, voltages[r].tolist(), strict=True)),
+                    bo.PITCH: float(pitch_nm),
+                }
+                for r in rows
+            ]
         a = float(chain_pitch_nm[step - 1])
         mirror = (voltages_V[2 * step - 1], voltages_V[2 * step - 2])  # P_{k-1}, B_{k-1}
         frozen = np.broadcast_to(voltages_V[2 * step : 2 * step + 3], (len(accepted), 3))
         windows = np.concatenate([frozen, voltages[:, 3:]], axis=1)
         ok = np.flatnonzero(model.decision_function(windows) > 0)
-        rows = _draw_low_barrier(ok, barrier[ok], n - 1, lowest_barrier_fraction, step_seed)
+        rows = _draw_lowest(ok, barrier[ok], n - 1, lowest_barrier_fraction, step_seed)
         return [
             {f"P{step + 1}": float(p), f"B{step + 2}": float(b), bo.PITCH: a}
             for p, b in [mirror, *(voltages[r, 3:5] for r in rows)]
@@ -117,16 +130,16 @@ def chain_warm_start(
     return start
 
 
-def _draw_low_barrier(
-    rows: np.ndarray, barrier: np.ndarray, n: int, fraction: float, seed: int
+def _draw_lowest(
+    rows: np.ndarray, score: np.ndarray, n: int, fraction: float, seed: int
 ) -> np.ndarray:
-    """``n`` of ``rows`` (sorted), drawn among the ``fraction`` (at least ``n``) lowest barriers."""
+    """``n`` of ``rows`` (sorted), drawn among the ``fraction`` (at least ``n``) lowest scores."""
     if not 0 < fraction <= 1:
         raise ValueError(f"lowest_barrier_fraction must lie in (0, 1], got {fraction!r}")
     if n == 0 or rows.size == 0:
         return rows[:0]
     keep = max(n, math.ceil(fraction * rows.size))
-    candidates = rows[np.argsort(barrier, kind="stable")[:keep]]
+    candidates = rows[np.argsort(score, kind="stable")[:keep]]
     rng = np.random.default_rng(seed)
     return np.sort(rng.choice(candidates, size=min(n, candidates.size), replace=False))
 

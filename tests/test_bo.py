@@ -257,6 +257,8 @@ def test_resume_refuses_other_settings():
         study(storage=storage, n_trials=5, t_target_meV=0.5)
     with pytest.raises(ValueError, match="mode"):
         study(storage=storage, n_trials=5, mode="constraint")
+    with pytest.raises(ValueError, match=r"delete the study \(its SQLite file"):
+        study(storage=storage, n_trials=5, penalty_slope=0.5)
 
 
 # --- selection and export --------------------------------------------------------------------

@@ -99,6 +99,13 @@ def test_chain_warm_start_steps():
     chain_V = np.array([-1.0, 1.0, 0.5, 1.2, -1.5, 0.0, 0.0])  # B0 P0 B1 P1 B2 P2 B3
     step0 = start(0, chain_V, np.array([105.0, 105.0]))
     assert len(step0) == 5 and all(set(p) == {*GATES, bo.PITCH} for p in step0)
+    # step 0: among the 10 lowest-barrier accepted samples with B2 closest to B1
+    accepted_rows = np.flatnonzero(ds["label_strict"].values == 1)
+    barrier = tunnel_barrier_meV(ds)[accepted_rows]
+    low = accepted_rows[np.argsort(barrier)[: int(np.ceil(0.5 * accepted_rows.size))]]
+    V = ds["voltage"].values
+    closest = low[np.argsort(np.abs(V[low, 4] - V[low, 2]))[:10]]
+    assert {tuple(p[g] for g in GATES) for p in step0} <= {tuple(V[r]) for r in closest}
     step1 = start(1, chain_V, np.array([98.0, 105.0]))
     assert len(step1) == 5
     # first the mirror image of bond 0 about dot 1: P2 = P0, B3 = B0, a_1 = a_0
