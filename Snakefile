@@ -37,6 +37,7 @@ rule all:
         ),
         hubbard_targets(),
         study_targets(),
+        ["results/bo_summary.json"] if config["bo"]["studies"] else [],
         expand("results/{chain}/chain_bo.{ext}", chain=config["chains"], ext=["nc", "json"]),
         figure_targets(),
     default_target: True

@@ -198,10 +198,11 @@ def report(results: list[dict], configs: list[str], max_trials: int, tolerance: 
         n = [r["trials_to_target"] for r in rows]
         censored = np.array([max_trials + 1 if k is None else k for k in n], dtype=float)
 
-        def shown(x: float) -> str:
-            return f">{max_trials}" if x > max_trials else f"{x:g}"
+        def shown(x: float | None) -> str:
+            return f">{max_trials}" if x is None or x > max_trials else f"{x:g}"
 
-        med, spread = shown(np.median(censored)), f"{shown(censored.min())}-{shown(censored.max())}"
+        med = shown(bo.median_trials(n))
+        spread = f"{shown(censored.min())}-{shown(censored.max())}"
         acc = np.mean([r["accepted_fraction"] for r in rows])
         wall = np.mean([r["wall_s"] for r in rows])
         best = np.median([np.inf if r["best_error"] is None else r["best_error"] for r in rows])

@@ -113,9 +113,11 @@ __all__ = [
     "jsonable",
     "loss",
     "make_sampler",
+    "median_trials",
     "relative_error",
     "run_study",
     "select_trial",
+    "studies_table",
     "study_dataset",
     "study_summary",
     "trial_objective",
@@ -884,6 +886,63 @@ def study_summary(
             "loss": sel.loss,
         }
     return jsonable(summary)
+
+
+def median_trials(trials: Sequence[int | None]) -> int | None:
+    """Trials by which half the seeds had reached the target: the lower median.
+
+    ``None`` marks a seed that never reached it (a right-censored count); the result is
+    ``None`` when fewer than half the seeds reached. The lower median avoids averaging a
+    censored count into the middle pair of an even number of seeds.
+    """
+    if not trials:
+        return None
+    ranked = sorted(trials, key=lambda k: math.inf if k is None else k)
+    middle = ranked[(len(ranked) - 1) // 2]
+    return None if middle is None else int(middle)
+
+
+def studies_table(summaries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Seeds of each study pooled: how many reached the tolerance, in how many trials.
+
+    ``summaries`` are :func:`study_summary` outputs named ``{study}-{mode}-s{seed}``; one row
+    per (study, sampler, mode): ``seeds``, ``reached``, ``median_trials`` (the lower median,
+    :func:`median_trials`), ``trials`` (per seed, None if not reached),
+    ``median_error``, ``min_error`` and ``max_error`` of the pick's worst bond ``|t/t~ - 1|``
+    (the first hit, or the lowest-loss trial when none hit), and ``tolerance``.
+    """
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for s in summaries:
+        key = (str(s["study_name"]).rsplit("-", 2)[0], str(s["sampler"]), str(s["mode"]))
+        groups.setdefault(key, []).append(s)
+    rows = []
+    for (study, sampler, mode), members in groups.items():
+        members = sorted(members, key=lambda m: int(m["seed"]))
+        trials = [m["trials_to_target"] for m in members]
+        errors = np.array(
+            [
+                max((e for e in (m["selected"] or {}).get("t_rel_error") or [] if e is not None),
+                    default=np.nan)
+                for m in members
+            ]
+        )
+        finite = errors[np.isfinite(errors)]
+        rows.append(
+            {
+                "study": study,
+                "sampler": sampler,
+                "mode": mode,
+                "seeds": [int(m["seed"]) for m in members],
+                "reached": sum(k is not None for k in trials),
+                "median_trials": median_trials(trials),
+                "trials": trials,
+                "median_error": float(np.median(finite)) if finite.size else None,
+                "min_error": float(finite.min()) if finite.size else None,
+                "max_error": float(finite.max()) if finite.size else None,
+                "tolerance": members[0]["tolerance"],
+            }
+        )
+    return rows
 
 
 def _select(

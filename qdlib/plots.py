@@ -42,7 +42,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
-from qdlib.bo import PENALTY, Evaluation, loss
+from qdlib.bo import PENALTY, Evaluation, loss, median_trials
 from qdlib.io import atomic_write
 from qdlib.material import Material
 from qdlib.schrodinger import solve_states
@@ -1212,9 +1212,9 @@ def plot_samplers(rows: Sequence[Mapping[str, Any]], *, tolerance: float) -> Fig
     tolerance
         The relative tolerance on ``|t|`` that counts as reaching the target.
     """
-    fig = _figure(8, 5)
-    ax = fig.add_subplot()
     configs = list(dict.fromkeys(str(r["config"]) for r in rows))
+    fig = _figure(max(8.0, 1.7 * len(configs)), 5)
+    ax = fig.add_subplot()
     if not configs:
         _empty(ax, "no study to compare", blank=True)
     ticks = []
@@ -1226,13 +1226,15 @@ def plot_samplers(rows: Sequence[Mapping[str, Any]], *, tolerance: float) -> Fig
         jitter = np.linspace(-0.15, 0.15, len(mine)) if len(mine) > 1 else np.zeros(1)
         ax.plot(k + jitter[: len(hit)], hit, "o", color="tab:green", ms=7)
         ax.plot(k + jitter[len(hit):], miss, "^", color="tab:red", mfc="none", ms=8)
-        if hit:
-            ax.plot([k - 0.25, k + 0.25], [np.median(hit)] * 2, color="k", lw=2)
-        ticks.append(f"{config}\n{len(hit)}/{len(mine)} reached")
+        median = median_trials([r["trials_to_target"] for r in mine])
+        if median is not None:
+            ax.plot([k - 0.25, k + 0.25], [median] * 2, color="k", lw=2)
+        ticks.append(f"{config.replace(': ', chr(10))}\n{len(hit)}/{len(mine)} reached")
     ax.legend(handles=[Line2D([], [], color="tab:green", marker="o", ls="", label="reached"),
                        Line2D([], [], color="tab:red", marker="^", mfc="none", ls="",
                               label="not reached (trials spent)"),
-                       Line2D([], [], color="k", lw=2, label="median of reached")],
+                       Line2D([], [], color="k", lw=2,
+                              label="median over seeds (when half reached)")],
               loc="lower right")
     ax.set_xticks(range(len(configs)), ticks)
     ax.set_xlim(-0.6, max(len(configs), 1) - 0.4)

@@ -372,3 +372,28 @@ def test_penalty_slope_rises_away_from_the_svm_boundary():
     assert flat.trials[0].value == bo.PENALTY  # slope 0: the (corrected) constant
     with pytest.raises(ValueError, match="penalty_slope"):
         bo.run_study(rejected(-1.0), space=SPACE, n_trials=1, t_target_meV=T, penalty_slope=-1)
+
+
+def test_studies_table_pools_seeds_with_censoring():
+    def summary(name, seed, hit, error, mode="penalty", used=200):
+        return {"study_name": f"{name}-{mode}-s{seed}", "sampler": "gp", "mode": mode,
+                "seed": seed, "trials_to_target": hit, "trials_used": hit or used,
+                "tolerance": 0.01, "selected": {"t_rel_error": [error, None]}}
+
+    rows = bo.studies_table([
+        summary("model", 2, None, 0.05), summary("model", 0, 40, 0.004),
+        summary("model", 1, 120, 0.009), summary("model", 0, None, 0.2, mode="constraint"),
+    ])
+    assert [(r["study"], r["mode"]) for r in rows] == [("model", "penalty"),
+                                                      ("model", "constraint")]
+    pen, con = rows
+    assert pen["seeds"] == [0, 1, 2] and pen["trials"] == [40, 120, None]
+    assert pen["reached"] == 2 and pen["median_trials"] == 120
+    assert pen["median_error"] == 0.009 and pen["max_error"] == 0.05
+    # one seed of one: the median seed never reached, so there is no median
+    assert con["reached"] == 0 and con["median_trials"] is None and con["min_error"] == 0.2
+    two = bo.studies_table([summary("m", 0, 50, 0.0), summary("m", 1, None, 0.3)])[0]
+    assert two["median_trials"] == 50  # half the seeds by 50; no censored count averaged in
+    assert bo.median_trials([None, 30, None]) is None
+    assert bo.median_trials([None, 30, 10, None]) == 30
+    assert bo.median_trials([]) is None

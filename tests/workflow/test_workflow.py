@@ -137,6 +137,13 @@ def test_bo_studies_and_resume(workdir):
         assert summary["mode"] == mode and summary["seed"] == 0
         assert ds.sizes["trial"] <= n_trials
         assert stem.with_suffix(".db").is_file()  # the resumable study database
+    rows = json.loads((workdir / "results" / "bo_summary.json").read_text())
+    assert [(r["study"], r["mode"]) for r in rows] == [("tiny", "penalty"), ("tiny", "constraint")]
+    for row in rows:
+        summary = json.loads(
+            (workdir / "results" / "model" / "bo" / f"tiny-{row['mode']}-s0.json").read_text()
+        )
+        assert row["trials"] == [summary["trials_to_target"]] and row["seeds"] == [0]
     # Rerunning the rule resumes the study from its database: no trial is added or repeated.
     stem = workdir / "results" / "model" / "bo" / "tiny-penalty-s0"
     before = io.load(stem.with_suffix(".nc"))

@@ -69,3 +69,21 @@ rule chain:
         version=QDLIB_VERSION,
     script:
         "../scripts/chain_bo.py"
+
+
+rule bo_table:
+    """Every configured study's seeds pooled (qdlib.bo.studies_table): the README's BO rows."""
+    input:
+        lambda wc: [path for path in study_targets() if path.endswith(".json")],
+    output:
+        "results/bo_summary.json",
+    log:
+        "logs/bo_summary.log",
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    params:
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/bo_table.py"
