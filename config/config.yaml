@@ -103,9 +103,14 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
   penalty_slope: 0.5          # rejected X: log10(2) (1 + s ln(1 - decision)); 0: paper's constant
   storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
   studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
-    model: {design: model, t_target_meV: 0.8, modes: [penalty, constraint], seeds: [0, 1, 2]}
+    model: {design: model, t_target_meV: 0.8, modes: [penalty, constraint],
+            seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
+    modelTPE: {design: model, t_target_meV: 0.8, sampler: tpe,     # baselines for samplers.png
+               seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
+    modelRandom: {design: model, t_target_meV: 0.8, sampler: random, seeds: [0, 1, 2, 3, 4]}
     experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty, constraint],
-                   seeds: [0, 1, 2]}
+                   seeds: [0, 1, 2, 3, 4]}
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
-  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 300}
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 300,
+           mode: constraint}          # step 0 hit 10 % 5 times in constraint mode, once in penalty
