@@ -530,13 +530,12 @@ properties:
         n_trials: {type: integer, minimum: 1, default: 300, description: Trials per step at most.}
         mode: {enum: [penalty, constraint], default: penalty}
         seed: {type: integer, minimum: 0, default: 0}
-        uniform_pick:
+        uniform_barriers:
           type: boolean
           default: true
           description: >
-            Every step but the last runs all its trials and keeps, of those on target, the one
-            whose new outer barrier is closest to the inner one (it becomes the next bond's
-            barrier); false is the paper's first hit.
+            Every step but the last sets its new outer barrier equal to its inner one instead
+            of tuning it (it becomes the next bond's barrier); false is the paper's procedure.
 
   designs:
     type: object

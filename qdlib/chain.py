@@ -136,6 +136,9 @@ class ChainStep:
         The picked trial.
     voltages_V, pitch_nm
         The chain after the step: the start with the pick's free values in place.
+    tied
+        ``(gate, source)`` index pairs: ``gate`` is set to ``source``'s voltage in every
+        trial (``uniform_barriers``), empty otherwise.
     """
 
     step: int
@@ -146,6 +149,7 @@ class ChainStep:
     selection: bo.Selection
     voltages_V: np.ndarray
     pitch_nm: np.ndarray
+    tied: tuple[tuple[int, int], ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,7 +232,7 @@ def run_chain(
     threads: int | None = 1,
     penalty_slope: float = 0.0,
     initial_points: StepStart | None = None,
-    uniform_pick: bool = False,
+    uniform_barriers: bool = False,
     progress: bool = False,
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
@@ -256,14 +260,15 @@ def run_chain(
         :func:`qdlib.bo.run_study` takes them (keys: the step's free gates and
         :data:`qdlib.bo.PITCH`), given the chain as it stands before the step (earlier
         steps' picks in place). Called once a step; ``None`` starts every step uniformly.
-    uniform_pick
-        Every step but the last runs all ``n_trials`` and picks, among its trials within
-        tolerance on every bond so far, the one whose new outer barrier ``B_{k+2}`` is
-        closest to its inner barrier ``B_{k+1}``. The outer barrier is frozen and becomes the
-        next bond's barrier: the paper's first hit is often a strongly closed one (measured:
-        ``B2 = -1.38 V`` against ``B1 = 1.16 V``, after which no ``(P2, B3, a_1)`` in the box
-        gave ``|t_1|`` above 1e-13 meV). ``False``: the paper's first hit. The last step
-        always stops at its first hit.
+    uniform_barriers
+        Every step but the last sets its new outer barrier to its inner one, ``B_{k+2} =
+        B_{k+1}`` in every trial, instead of tuning it: step 0 tunes ``B0 P0 B1 P1`` and
+        ``a_0``, step ``k`` only ``P_{k+1}`` and ``a_k``; the last step tunes its ``P`` and
+        outer ``B`` (the chain's end) as in the paper. The frozen outer barrier becomes the
+        next bond's barrier; left free (the paper's procedure) step 0 picks whatever ``B2``
+        its two-dot window likes (measured: ``+0.57 V`` against ``B1 = 0.17 V``, and after
+        that no ``(P2, B3, a_1)`` in the box separated dots 1 and 2). Initial points drop
+        the keys of tied gates.
     study_name
         Prefix of the step studies ``{study_name}.step{k}``.
     tolerance
@@ -302,7 +307,8 @@ def run_chain(
     pitches = _start(start_pitch_nm, pitch_bounds, [f"a_{j}" for j in range(n_bond)], "nm")
     steps: list[ChainStep] = []
     for k in range(n_bond):
-        free = free_gates(k)
+        ties = _ties(k, n_bond) if uniform_barriers else ()
+        free = tuple(i for i in free_gates(k) if i not in dict(ties))
         space = bo.SearchSpace(
             tuple(gates[i] for i in free),
             tuple(bounds[list(free), 0]),
@@ -310,9 +316,11 @@ def run_chain(
             tuple(pitch_bounds[k]),
         )
         step_targets = np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan)
-        collect = uniform_pick and k < n_bond - 1
+        starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
         study = bo.run_study(
-            _step_evaluator(classify, chain_evaluate, voltages, pitches, step=k),
+            _step_evaluator(
+                classify, chain_evaluate, voltages, pitches, step=k, free=free, ties=ties
+            ),
             space=space,
             n_trials=n_trials,
             t_target_meV=step_targets,
@@ -324,12 +332,10 @@ def run_chain(
             tolerance=tolerance,
             sampler=sampler,
             n_startup_trials=n_startup_trials,
-            stop_on_target=stop_on_target and not collect,
+            stop_on_target=stop_on_target,
             threads=threads,
             penalty_slope=penalty_slope,
-            initial_points=(
-                initial_points(k, voltages.copy(), pitches.copy()) if initial_points else None
-            ),
+            initial_points=[{g: v for g, v in p.items() if g in space.names} for p in starts],
             metadata={
                 "chain": {
                     "n_dots": n_dots,
@@ -340,11 +346,10 @@ def run_chain(
             },
             progress=progress,
         )
-        selection = bo.select_trial(
-            study, tolerance=tolerance, rank=_barrier_rank(space, k, voltages) if collect else None
-        )
+        selection = bo.select_trial(study, tolerance=tolerance)
         after_V, after_a = voltages.copy(), pitches.copy()
         after_V[list(free)] = selection.voltages_V
+        _tie(after_V, ties)
         after_a[k] = selection.pitch_nm
         steps.append(
             ChainStep(
@@ -356,6 +361,7 @@ def run_chain(
                 selection=selection,
                 voltages_V=_read_only(after_V),
                 pitch_nm=_read_only(after_a),
+                tied=ties,
             )
         )
         voltages, pitches = after_V, after_a
@@ -403,6 +409,8 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         step_voltage = voltage[k]  # a view: one advanced index keeps the (trial, gate) order
         step_voltage[:n] = step.start_voltages_V
         step_voltage[:n, cols] = table.voltages_V
+        for gate, source in step.tied:
+            step_voltage[:n, gate] = step_voltage[:n, source]
         pitch[k, :n] = step.start_pitch_nm
         pitch[k, :n, k] = table.pitch_nm
         t[k, :n], J[k, :n], U[k, :n], e[k, :n] = table.t_meV, table.J_meV, table.U_meV, table.e_meV
@@ -498,6 +506,7 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
                 "step": s.step,
                 "study_name": summary["study_name"],
                 "free_gates": [result.gates[i] for i in s.free],
+                "tied_gates": {result.gates[g]: result.gates[src] for g, src in s.tied},
                 "trials_used": summary["trials_used"],
                 "trials_failed": summary["trials_failed"],
                 "trials_to_target": summary["trials_to_target"],
@@ -537,9 +546,11 @@ def _step_evaluator(
     pitch_nm: np.ndarray,
     *,
     step: int,
+    free: tuple[int, ...],
+    ties: tuple[tuple[int, int], ...] = (),
 ) -> bo.Evaluator:
     """``evaluate`` of step ``step``: the frozen chain with the trial's free values put in."""
-    free = list(free_gates(step))
+    free_list = list(free)
     windows = classified_windows(step)
     base_V, base_a = voltages_V.copy(), pitch_nm.copy()
     n_bond = len(base_a)
@@ -547,7 +558,8 @@ def _step_evaluator(
 
     def evaluate(v_free: np.ndarray, a: float) -> bo.Evaluation:
         V, A = base_V.copy(), base_a.copy()
-        V[free], A[step] = v_free, a
+        V[free_list], A[step] = v_free, a
+        _tie(V, ties)
         V.flags.writeable = A.flags.writeable = False
         decision = min(float(classify(V[window(j)], float(A[j]))) for j in windows)
         if not decision > 0:
@@ -572,24 +584,14 @@ def _step_evaluator(
     return evaluate
 
 
-def _barrier_rank(
-    space: bo.SearchSpace, step: int, voltages_V: np.ndarray
-) -> Callable[[bo.TrialTable], np.ndarray]:
-    """``|B_{k+2} - B_{k+1}|`` of every trial of ``step`` (V): the uniform-pick rank.
+def _ties(step: int, n_bond: int) -> tuple[tuple[int, int], ...]:
+    """``uniform_barriers`` of ``step``: its outer barrier copies its inner one (not the last)."""
+    return () if step == n_bond - 1 else ((2 * step + 4, 2 * step + 2),)
 
-    ``B_{k+1}`` is free in step 0 and frozen (``voltages_V``, the chain so far) after it.
-    """
-    outer = space.gates.index(f"B{step + 2}")
-    inner = f"B{step + 1}"
 
-    def rank(table: bo.TrialTable) -> np.ndarray:
-        if inner in space.gates:
-            b_inner = table.voltages_V[:, space.gates.index(inner)]
-        else:
-            b_inner = voltages_V[2 * (step + 1)]
-        return np.abs(table.voltages_V[:, outer] - b_inner)
-
-    return rank
+def _tie(voltages_V: np.ndarray, ties: tuple[tuple[int, int], ...]) -> None:
+    for gate, source in ties:
+        voltages_V[gate] = voltages_V[source]
 
 
 def _pad(a: np.ndarray, n: int) -> np.ndarray:

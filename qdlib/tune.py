@@ -89,7 +89,7 @@ def chain_warm_start(
     9e-6 to 1.8 meV). Step
     ``k >= 1`` (``P_{k+1}``, ``B_{k+2}``, ``a_k``): first the mirror image of the bond before
     about dot ``k``, ``(P_{k-1}, B_{k-1}, a_{k-1})``, which repeats its ``t`` when
-    ``B_{k+1} = B_k`` (what :func:`qdlib.chain.run_chain`'s ``uniform_pick`` aims at) up to
+    ``B_{k+1} = B_k`` (what :func:`qdlib.chain.run_chain`'s ``uniform_barriers`` sets) up to
     the gates further out; then ``n - 1`` points with the ``(P1, B2)`` of accepted training
     samples put behind the frozen ``B_k P_k B_{k+1}``, kept where the SVM accepts that window,
     drawn by the samples' own tunnel barrier as in step 0, at the pitch ``a_{k-1}``. Every

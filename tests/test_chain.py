@@ -216,18 +216,25 @@ def test_initial_points_start_each_step_from_the_chain_so_far():
     assert first[1].params[bo.PITCH] == result.steps[0].pitch_nm[0]
 
 
-def test_uniform_pick_leaves_the_next_barrier_like_the_last():
-    result = run(3, n_trials=30, uniform_pick=True)
-    step0 = result.steps[0]
-    table = bo.trial_table(step0.study)
-    assert len(table) == 30  # not stopped at the first hit
-    within = table.accepted & (np.abs(np.abs(table.t_meV[:, 0]) / T - 1) <= 0.1)
-    assert within.sum() >= 2
-    gap = np.abs(table.voltages_V[:, 4] - table.voltages_V[:, 2])  # |B2 - B1|
-    assert step0.selection.within_tolerance
-    assert gap[step0.selection.iteration - 1] == gap[within].min()
-    first_hit = run(3, n_trials=30).steps[0]
-    assert first_hit.selection.iteration <= step0.selection.iteration
-    # the last step still stops at its first hit
-    last = bo.trial_table(result.steps[1].study)
-    assert result.within_tolerance and len(last) == result.steps[1].selection.iteration
+def test_uniform_barriers_tie_each_new_outer_barrier_to_the_inner_one():
+    spy = Spy()
+    result = run(4, spy, uniform_barriers=True)
+    assert [s.free for s in result.steps] == [(0, 1, 2, 3), (5,), (7, 8)]
+    assert [s.tied for s in result.steps] == [((4, 2),), ((6, 4),), ()]
+    V = result.voltages_V
+    assert V[4] == V[2] and V[6] == V[4]  # B2 = B1, B3 = B2: every inner barrier alike
+    assert V[8] != V[6]  # the chain's end barrier is tuned in the last step
+    for window, _ in spy.windows:  # the SVM saw the tie in every window of steps 0 and 1
+        assert window.shape == (5,)
+    for V_trial, _, n in spy.chains:
+        if n < 4:
+            assert V_trial[2 * n] == V_trial[2 * n - 2]
+    ds = chain.chain_dataset(result)
+    step0 = ds["voltage"].sel(step=0).values[: len(bo.trial_table(result.steps[0].study))]
+    np.testing.assert_array_equal(step0[:, 4], step0[:, 2])
+    summary = chain.chain_summary(result)
+    assert summary["steps"][0]["tied_gates"] == {"B2": "B1"}
+    assert summary["steps"][0]["free_gates"] == ["B0", "P0", "B1", "P1"]
+    # the synthetic t_j depends on B_{j+1}: with the ties every bond so far is recomputed
+    t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
+    np.testing.assert_allclose(result.steps[-1].selection.t_meV, t)

@@ -56,7 +56,7 @@ with threadpool_limits(limits=1):
         n_startup_trials=int(bo_cfg["n_startup_trials"]),
         penalty_slope=float(bo_cfg["penalty_slope"]),
         initial_points=start,
-        uniform_pick=bool(cfg["uniform_pick"]),
+        uniform_barriers=bool(cfg["uniform_barriers"]),
         progress=True,
     )
 summary = chain.chain_summary(result)
