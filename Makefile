@@ -1,5 +1,5 @@
 # Two commands do all the set-up on a fresh machine:
-#   make run    the default workflow (config/config.yaml)
+#   make run    the default workflow (config/config.yaml), then report.html
 #   make test   the whole test suite
 # Both create .venv when missing and install qdlib into it (versions from requirements.lock).
 
@@ -20,6 +20,7 @@ $(STAMP): pyproject.toml requirements.lock
 
 run: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) $(if $(CONFIG),--configfile $(CONFIG),)
+	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
