@@ -704,15 +704,12 @@ def select_trial(
     *,
     tolerance: float | None = None,
     U_target_meV: float | ArrayLike | None = None,
-    rank: Callable[[TrialTable], np.ndarray] | None = None,
 ) -> Selection:
     """The final ``X`` of a study.
 
     Among the accepted trials with every targeted bond within ``tolerance``: the one closest
     to the ``U`` target (largest relative error over the dots) when one is given, else the one
-    closest in ``t`` (largest relative error over the targeted bonds), else, with ``rank``,
-    the one of lowest ``rank(table)`` (one score per row of :func:`trial_table`; a chain
-    step uses it to leave the next bond tunable). If no trial is within
+    closest in ``t`` (largest relative error over the targeted bonds). If no trial is within
     tolerance: the lowest total loss (the sum of the per-bond losses over the targeted bonds;
     the study loss for one bond), flagged ``within_tolerance = False``. Ties go to the earlier
     trial.
@@ -734,7 +731,7 @@ def select_trial(
     if len(table) == 0:
         raise ValueError(f"study {study.study_name!r} has no COMPLETE trial to select from")
     targets = _stored_targets(study)
-    i, within = _select(table, targets, tol, U_targets, rank)
+    i, within = _select(table, targets, tol, U_targets)
     return Selection(
         number=int(table.number[i]),
         iteration=i + 1,
@@ -946,22 +943,13 @@ def studies_table(summaries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]
 
 
 def _select(
-    table: TrialTable,
-    targets: np.ndarray,
-    tol: float,
-    U_targets: np.ndarray | None,
-    rank: Callable[[TrialTable], np.ndarray] | None = None,
+    table: TrialTable, targets: np.ndarray, tol: float, U_targets: np.ndarray | None
 ) -> tuple[int, np.ndarray]:
     """Index of the selected row (see :func:`select_trial`) and the within-tolerance mask."""
     within = _within(table, targets, tol)
     if within.any():
         rows = np.flatnonzero(within)
-        if U_targets is not None:
-            key = _U_errors(table.U_meV, U_targets)
-        elif rank is not None:
-            key = np.asarray(rank(table), dtype=float)
-        else:
-            key = _worst(table, targets)
+        key = _U_errors(table.U_meV, U_targets) if U_targets is not None else _worst(table, targets)
         # A within-tolerance row without U (NaN) ranks last, but still beats any other row.
         return int(rows[np.argmin(np.nan_to_num(key[rows], nan=np.inf))]), within
     targeted = ~np.isnan(targets)
