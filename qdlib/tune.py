@@ -56,17 +56,9 @@ def warm_start_points(
     with the lowest barrier do).
     """
     accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
-    rows = _draw_lowest(
-        accepted, tunnel_barrier_meV(trainset)[accepted], n, lowest_barrier_fraction, seed
-    )
-    gates = [str(g) for g in trainset["gate"].values]
-    return [
-        {
-            **dict(zip(gates, trainset["voltage"].values[r].tolist(), strict=True)),
-            bo.PITCH: float(pitch_nm),
-        }
-        for r in rows
-    ]
+    keep = _share(lowest_barrier_fraction, accepted.size)
+    rows = _draw_lowest(accepted, tunnel_barrier_meV(trainset)[accepted], n, keep, seed)
+    return _window_points(trainset, trainset["voltage"].values[rows], pitch_nm)
 
 
 def chain_warm_start(
@@ -98,30 +90,25 @@ def chain_warm_start(
     accepted = np.flatnonzero(trainset[f"label_{label}"].values == 1)
     voltages = trainset["voltage"].values[accepted]
     barrier = tunnel_barrier_meV(trainset)[accepted]
-    gates = [str(g) for g in trainset["gate"].values]
+    keep = _share(lowest_barrier_fraction, accepted.size)
 
     def start(step: int, voltages_V: np.ndarray, chain_pitch_nm: np.ndarray):
         step_seed = int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
         if n == 0:
             return []
         if step == 0:
-            keep = max(2 * n, math.ceil(lowest_barrier_fraction * accepted.size))
-            low = np.argsort(barrier, kind="stable")[:keep]
+            low = np.argsort(barrier, kind="stable")[: max(2 * n, keep)]
             gap = np.abs(voltages[low, 4] - voltages[low, 2])  # |B2 - B1|
-            rows = _draw_lowest(low, gap, n, 2 * n / max(low.size, 1), step_seed)
-            return [
-                {
-                    **dict(zip(gates, voltages[r].tolist(), strict=True)),
-                    bo.PITCH: float(pitch_nm),
-                }
-                for r in rows
-            ]
+            rows = _draw_lowest(low, gap, n, 2 * n, step_seed)
+            return _window_points(trainset, voltages[rows], pitch_nm)
         a = float(chain_pitch_nm[step - 1])
         mirror = (voltages_V[2 * step - 1], voltages_V[2 * step - 2])  # P_{k-1}, B_{k-1}
         frozen = np.broadcast_to(voltages_V[2 * step : 2 * step + 3], (len(accepted), 3))
         windows = np.concatenate([frozen, voltages[:, 3:]], axis=1)
         ok = np.flatnonzero(model.decision_function(windows) > 0)
-        rows = _draw_lowest(ok, barrier[ok], n - 1, lowest_barrier_fraction, step_seed)
+        rows = _draw_lowest(
+            ok, barrier[ok], n - 1, _share(lowest_barrier_fraction, ok.size), step_seed
+        )
         return [
             {f"P{step + 1}": float(p), f"B{step + 2}": float(b), bo.PITCH: a}
             for p, b in [mirror, *(voltages[r, 3:5] for r in rows)]
@@ -130,16 +117,31 @@ def chain_warm_start(
     return start
 
 
-def _draw_lowest(
-    rows: np.ndarray, score: np.ndarray, n: int, fraction: float, seed: int
-) -> np.ndarray:
-    """``n`` of ``rows`` (sorted), drawn among the ``fraction`` (at least ``n``) lowest scores."""
+def _share(fraction: float, size: int) -> int:
+    """How many of ``size`` candidates the ``lowest_barrier_fraction`` keeps."""
     if not 0 < fraction <= 1:
         raise ValueError(f"lowest_barrier_fraction must lie in (0, 1], got {fraction!r}")
+    return math.ceil(fraction * size)
+
+
+def _window_points(
+    trainset: xr.Dataset, voltages_V: np.ndarray, pitch_nm: float
+) -> list[dict[str, float]]:
+    """Rows of window voltages as Optuna start points at ``pitch_nm``."""
+    gates = [str(g) for g in trainset["gate"].values]
+    return [
+        {**dict(zip(gates, row.tolist(), strict=True)), bo.PITCH: float(pitch_nm)}
+        for row in voltages_V
+    ]
+
+
+def _draw_lowest(
+    rows: np.ndarray, score: np.ndarray, n: int, keep: int, seed: int
+) -> np.ndarray:
+    """``n`` of ``rows`` (sorted), drawn among the ``keep`` (at least ``n``) lowest scores."""
     if n == 0 or rows.size == 0:
         return rows[:0]
-    keep = max(n, math.ceil(fraction * rows.size))
-    candidates = rows[np.argsort(score, kind="stable")[:keep]]
+    candidates = rows[np.argsort(score, kind="stable")[: max(n, keep)]]
     rng = np.random.default_rng(seed)
     return np.sort(rng.choice(candidates, size=min(n, candidates.size), replace=False))
 
