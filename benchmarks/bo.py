@@ -32,7 +32,7 @@ is called once in every worker process.
 Run: ``.venv/bin/python benchmarks/bo.py [--seeds 5] [--max-trials 100] [--workers 2]
 [--configs gp-penalty,gp-constraint,tpe-penalty,random] [--tolerance 0.01]
 [--objective module:factory | --config FILE --study NAME [--set key=value]...]``. The default
-(synthetic) run takes a few minutes on 2 cores; the real model study about 1-2 min a study.
+(synthetic) run takes a few minutes on 2 cores; a real model study 15-40 s (200 trials).
 """
 
 from __future__ import annotations
