@@ -113,4 +113,4 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 300,
-           mode: constraint}          # step 0 hit 10 % 5 times in constraint mode, once in penalty
+           mode: constraint}   # uniform_barriers and mirror_start default to true (schema)

@@ -536,6 +536,13 @@ properties:
           description: >
             Every step but the last sets its new outer barrier equal to its inner one instead
             of tuning it (it becomes the next bond's barrier); false is the paper's procedure.
+        mirror_start:
+          type: boolean
+          default: true
+          description: >
+            In every step the gates and pitches not tuned yet follow the trial as its mirror
+            image about the new plunger, and the Hubbard model holds every dot that defines;
+            false keeps them at the centre of their range and models the first k + 2 dots.
 
   designs:
     type: object

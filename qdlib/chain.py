@@ -25,6 +25,8 @@ The physics enters as two callables:
     are not part of the model yet, since at those start values they need not hold a well
     (step 0 of a 3-dot chain with ``P2 = B3 = 0 V`` has none under ``P2``, and a whole-chain
     solve would reject every trial). The later bonds' ``t`` are NaN in the step's trials.
+    With ``mirror_start`` they instead follow the trial as its mirror image and the model
+    holds every dot that gives gates to (``n_dots`` up to ``2k + 3``).
 
 The loss of step ``k`` is that of ``t_k`` alone (one target at a time, as in the paper), but a
 trial counts as on target, for stopping and for the pick, only when every bond ``0 ... k`` is
@@ -138,7 +140,12 @@ class ChainStep:
         The chain after the step: the start with the pick's free values in place.
     tied
         ``(gate, source)`` index pairs: ``gate`` is set to ``source``'s voltage in every
-        trial (``uniform_barriers``), empty otherwise.
+        trial (``uniform_barriers``, ``mirror_start``), in this order.
+    tied_pitch
+        ``(bond, source)`` pairs of pitches set the same way (``mirror_start``).
+    n_model_dots
+        Dots in the step's Hubbard model: the first ``k + 2``, or with ``mirror_start``
+        also those the mirror gives gates to.
     """
 
     step: int
@@ -150,6 +157,8 @@ class ChainStep:
     voltages_V: np.ndarray
     pitch_nm: np.ndarray
     tied: tuple[tuple[int, int], ...] = ()
+    tied_pitch: tuple[tuple[int, int], ...] = ()
+    n_model_dots: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -233,6 +242,7 @@ def run_chain(
     penalty_slope: float = 0.0,
     initial_points: StepStart | None = None,
     uniform_barriers: bool = False,
+    mirror_start: bool = False,
     progress: bool = False,
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
@@ -269,6 +279,15 @@ def run_chain(
         its two-dot window likes (measured: ``+0.57 V`` against ``B1 = 0.17 V``, and after
         that no ``(P2, B3, a_1)`` in the box separated dots 1 and 2). Initial points drop
         the keys of tied gates.
+    mirror_start
+        In step ``k`` the gates and pitches not tuned yet follow the trial as its mirror
+        image about the new plunger ``P_{k+1}`` (gate ``2p - j`` for gate ``j``, bond
+        ``2k + 1 - j`` for bond ``j``, where those exist), and the Hubbard model holds every dot
+        whose gates that defines, instead of keeping the start values and only the first
+        ``k + 2`` dots. The chain then exists from step 0 and each step starts from the
+        configuration it was tuned in: with ``P1`` frozen, the crosstalk of a later ``P2``
+        otherwise left dot 1 4 meV below the end dots (measured, 3-dot model chain). The SVM
+        still judges only the windows of bonds ``<= k``.
     study_name
         Prefix of the step studies ``{study_name}.step{k}``.
     tolerance
@@ -309,6 +328,8 @@ def run_chain(
     for k in range(n_bond):
         ties = _ties(k, n_bond) if uniform_barriers else ()
         free = tuple(i for i in free_gates(k) if i not in dict(ties))
+        mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
+        ties = ties + mirror
         space = bo.SearchSpace(
             tuple(gates[i] for i in free),
             tuple(bounds[list(free), 0]),
@@ -319,7 +340,8 @@ def run_chain(
         starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
         study = bo.run_study(
             _step_evaluator(
-                classify, chain_evaluate, voltages, pitches, step=k, free=free, ties=ties
+                classify, chain_evaluate, voltages, pitches, step=k, free=free, ties=ties,
+                tied_pitch=mirror_pitch, n_model_dots=n_model,
             ),
             space=space,
             n_trials=n_trials,
@@ -349,8 +371,9 @@ def run_chain(
         selection = bo.select_trial(study, tolerance=tolerance)
         after_V, after_a = voltages.copy(), pitches.copy()
         after_V[list(free)] = selection.voltages_V
-        _tie(after_V, ties)
         after_a[k] = selection.pitch_nm
+        _tie(after_V, ties)
+        _tie(after_a, mirror_pitch)
         steps.append(
             ChainStep(
                 step=k,
@@ -362,6 +385,8 @@ def run_chain(
                 voltages_V=_read_only(after_V),
                 pitch_nm=_read_only(after_a),
                 tied=ties,
+                tied_pitch=mirror_pitch,
+                n_model_dots=n_model,
             )
         )
         voltages, pitches = after_V, after_a
@@ -401,6 +426,7 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
     decision, loss = np.full(shape, np.nan), np.full(shape, np.nan)
     sample_time, wall_time = np.full(shape, np.nan), np.full(shape, np.nan)
     free = np.zeros((n_step, n_gate), dtype=np.int8)
+    tied_to = np.full((n_step, n_gate), -1, dtype=np.int64)
     selected = np.zeros(n_step, dtype=np.int64)
     selected_within = np.zeros(n_step, dtype=np.int8)
     for k, (step, table) in enumerate(zip(result.steps, tables, strict=True)):
@@ -413,6 +439,8 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
             step_voltage[:n, gate] = step_voltage[:n, source]
         pitch[k, :n] = step.start_pitch_nm
         pitch[k, :n, k] = table.pitch_nm
+        for bond, source in step.tied_pitch:
+            pitch[k, :n, bond] = pitch[k, :n, source]
         t[k, :n], J[k, :n], U[k, :n], e[k, :n] = table.t_meV, table.J_meV, table.U_meV, table.e_meV
         number[k, :n] = table.number
         accepted[k, :n] = table.accepted
@@ -422,6 +450,8 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         decision[k, :n], loss[k, :n] = table.decision, table.loss
         sample_time[k, :n], wall_time[k, :n] = table.sample_time_s, table.wall_time_s
         free[k, cols] = 1
+        for gate, source in step.tied:
+            tied_to[k, gate] = source
         selected[k] = step.selection.iteration - 1
         selected_within[k] = step.selection.within_tolerance
     S, ST = ("step",), ("step", "trial")
@@ -430,6 +460,11 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         "voltage": ((*ST, "gate"), voltage, _attrs("V", "gate voltage of the whole chain")),
         "pitch": ((*ST, "bond"), pitch, _attrs("nm", "dot pitch a of the bond")),
         "free": (("step", "gate"), free, _attrs("1", "gate optimised in this step (0/1)")),
+        "tied_to": (
+            ("step", "gate"),
+            tied_to,
+            _attrs("1", "index of the gate whose voltage this one copies in the step (-1: none)"),
+        ),
         "trial_number": (
             ST,
             number,
@@ -548,18 +583,21 @@ def _step_evaluator(
     step: int,
     free: tuple[int, ...],
     ties: tuple[tuple[int, int], ...] = (),
+    tied_pitch: tuple[tuple[int, int], ...] = (),
+    n_model_dots: int | None = None,
 ) -> bo.Evaluator:
     """``evaluate`` of step ``step``: the frozen chain with the trial's free values put in."""
     free_list = list(free)
     windows = classified_windows(step)
     base_V, base_a = voltages_V.copy(), pitch_nm.copy()
     n_bond = len(base_a)
-    active = step + 1  # bonds in the model so far
+    active = (step + 2 if n_model_dots is None else n_model_dots) - 1  # bonds in the model
 
     def evaluate(v_free: np.ndarray, a: float) -> bo.Evaluation:
         V, A = base_V.copy(), base_a.copy()
         V[free_list], A[step] = v_free, a
         _tie(V, ties)
+        _tie(A, tied_pitch)
         V.flags.writeable = A.flags.writeable = False
         decision = min(float(classify(V[window(j)], float(A[j]))) for j in windows)
         if not decision > 0:
@@ -589,9 +627,26 @@ def _ties(step: int, n_bond: int) -> tuple[tuple[int, int], ...]:
     return () if step == n_bond - 1 else ((2 * step + 4, 2 * step + 2),)
 
 
-def _tie(voltages_V: np.ndarray, ties: tuple[tuple[int, int], ...]) -> None:
-    for gate, source in ties:
-        voltages_V[gate] = voltages_V[source]
+def _tie(values: np.ndarray, ties: tuple[tuple[int, int], ...]) -> None:
+    for index, source in ties:
+        values[index] = values[source]
+
+
+def _mirror(
+    step: int, n_dots: int
+) -> tuple[tuple[tuple[int, int], ...], tuple[tuple[int, int], ...], int]:
+    """``mirror_start`` of ``step``: gate pairs, pitch pairs and the dots in the model.
+
+    Mirror about the step's new plunger ``P_{k+1}`` (gate ``p = 2k + 3``, dot ``k + 1``):
+    gate ``j > p + 1`` copies ``2p - j``, bond ``j > k`` copies ``2k + 1 - j``; dot
+    ``k + 1 + i`` has gates when ``k + 1 - i >= 0``.
+    """
+    p, n_gate = 2 * step + 3, 2 * n_dots + 1
+    gates = tuple((j, 2 * p - j) for j in range(p + 2, n_gate) if 2 * p - j >= 0)
+    pitches = tuple(
+        (j, 2 * step + 1 - j) for j in range(step + 1, n_dots - 1) if 2 * step + 1 - j >= 0
+    )
+    return gates, pitches, min(n_dots, 2 * step + 3)
 
 
 def _pad(a: np.ndarray, n: int) -> np.ndarray:

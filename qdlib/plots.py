@@ -1122,12 +1122,15 @@ def plot_fig8(chain: xr.Dataset, final: xr.Dataset | None, *, title: str = "") -
         if ok[pick] and np.isfinite(t_pick) and t_pick > 0:
             ax.plot(pick + 1, t_pick, "o", color=CHOSEN_COLOUR, ms=10, mec="k", label="chosen")
         free = [g for g, f in zip(gates, step["free"].values, strict=True) if f]
+        tied = [f"{g} = {gates[int(src)]}"
+                for g, src in zip(gates, step["tied_to"].values, strict=True) if src >= 0]
+        frozen = "; ".join([*tied, "rest frozen"])
         status = f"{int(ok.sum())} of {n} accepted" + ("" if drawn else ": nothing to show")
         if not drawn:
             ax.set_ylim(target / 100, target * 10)
         ax.set_yscale("log")
         ax.set(xlabel="iteration", ylabel="|t| (meV)", xlim=(0, n + 1),
-               title=f"step {k}: free {', '.join(free)} (rest frozen)\n{status}")
+               title=f"step {k}: free {', '.join(free)} ({frozen})\n{status}")
         ax.legend(fontsize=8, loc="lower right")
         ax.grid(alpha=0.3, which="both")
     ax = axes[-1]

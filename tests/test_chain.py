@@ -238,3 +238,39 @@ def test_uniform_barriers_tie_each_new_outer_barrier_to_the_inner_one():
     # the synthetic t_j depends on B_{j+1}: with the ties every bond so far is recomputed
     t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
     np.testing.assert_allclose(result.steps[-1].selection.t_meV, t)
+
+
+def test_mirror_start_builds_the_whole_chain_from_step_0():
+    spy = Spy()
+    result = run(3, spy, uniform_barriers=True, mirror_start=True)
+    step0, step1 = result.steps
+    assert step0.tied == ((4, 2), (5, 1), (6, 0))  # B2 = B1, then P2 = P0, B3 = B0
+    assert step0.tied_pitch == ((1, 0),) and step0.n_model_dots == 3
+    n0 = len(bo.trial_table(step0.study))
+    accepted0 = int(bo.trial_table(step0.study).accepted.sum())
+    for V, A, n in spy.chains[:accepted0]:
+        assert n == 3  # the mirrored dot 2 is in the model from step 0
+        np.testing.assert_array_equal(V[[4, 5, 6]], V[[2, 1, 0]])
+        assert A[1] == A[0]
+    # step 1 starts where step 0 left the chain: its mirror image of bond 0
+    np.testing.assert_array_equal(step1.start_voltages_V[[5, 6]], step0.voltages_V[[1, 0]])
+    assert step1.start_pitch_nm[1] == step0.pitch_nm[0]
+    assert step1.tied == () and step1.n_model_dots == 3
+    ds = chain.chain_dataset(result)
+    v0 = ds["voltage"].sel(step=0).values[:n0]
+    np.testing.assert_array_equal(v0[:, [4, 5, 6]], v0[:, [2, 1, 0]])
+    p0 = ds["pitch"].sel(step=0).values[:n0]
+    np.testing.assert_array_equal(p0[:, 1], p0[:, 0])
+    # the synthetic chain is not mirror-symmetric (t_j depends on B_{j+1}), so step 0's t_1
+    # is computed but not targeted: it never enters the loss or the stop
+    t1 = ds["t"].sel(step=0, bond=1).values[:n0]
+    assert np.isfinite(t1[ds["accepted"].sel(step=0).values[:n0] == 1]).all()
+
+
+def test_mirror_for_longer_chains_stops_at_the_first_gate():
+    gates, pitches, n_model = chain._mirror(0, 5)  # B0 P0 B1 P1 B2 | P2 B3 P3 B4 P4 B5
+    assert gates == ((5, 1), (6, 0)) and pitches == ((1, 0),) and n_model == 3
+    gates, pitches, n_model = chain._mirror(1, 5)  # about P2 (gate 5)
+    assert gates == ((7, 3), (8, 2), (9, 1), (10, 0)) and pitches == ((2, 1), (3, 0))
+    assert n_model == 5
+    assert chain._mirror(3, 5) == ((), (), 5)  # the last step: nothing left to mirror

@@ -130,11 +130,13 @@ def chain(n_trials: int, accepted: bool) -> xr.Dataset:
     gates = ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
     rng = np.random.default_rng(1)
     t = rng.uniform(0.01, 0.5, (2, n_trials, 2)) if accepted else np.full((2, n_trials, 2), np.nan)
-    free = np.array([[1, 1, 1, 1, 1, 0, 0], [0, 0, 0, 0, 0, 1, 1]], dtype=np.int8)
+    free = np.array([[1, 1, 1, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1, 1]], dtype=np.int8)
+    tied_to = np.array([[-1, -1, -1, -1, 2, 1, 0], [-1] * 7])  # B2 = B1, P2 = P0, B3 = B0
     return xr.Dataset(
         {"t": (("step", "trial", "bond"), t),
          "accepted": (("step", "trial"), np.full((2, n_trials), int(accepted), np.int8)),
-         "free": (("step", "gate"), free), "n_trials": ("step", [n_trials, n_trials]),
+         "free": (("step", "gate"), free), "tied_to": (("step", "gate"), tied_to),
+         "n_trials": ("step", [n_trials, n_trials]),
          "selected": ("step", [0, 1]), "t_target": ("bond", [0.3, 0.3]),
          "final_t": ("bond", t[-1, 1])},
         coords={"step": [0, 1], "trial": np.arange(n_trials), "gate": gates, "bond": [0, 1],

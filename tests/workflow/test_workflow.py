@@ -166,9 +166,13 @@ def test_chain(workdir):
     summary = json.loads((workdir / "results" / "chain3" / "chain_bo.json").read_text())
     assert summary["n_dots"] == 3
     assert summary["gates"] == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
-    # uniform_barriers (default): step 0 sets B2 = B1; the last step tunes the end barrier
+    # uniform_barriers (default): step 0 sets B2 = B1; the last step tunes the end barrier.
+    # mirror_start (default): in step 0, P2 and B3 mirror P0 and B0.
     assert [s["free_gates"] for s in summary["steps"]] == [["B0", "P0", "B1", "P1"], ["P2", "B3"]]
-    assert [s["tied_gates"] for s in summary["steps"]] == [{"B2": "B1"}, {}]
+    assert [s["tied_gates"] for s in summary["steps"]] == [
+        {"B2": "B1", "P2": "P0", "B3": "B0"},
+        {},
+    ]
     assert summary["voltages_V"]["B2"] == summary["voltages_V"]["B1"]
     ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)

@@ -57,6 +57,7 @@ with threadpool_limits(limits=1):
         penalty_slope=float(bo_cfg["penalty_slope"]),
         initial_points=start,
         uniform_barriers=bool(cfg["uniform_barriers"]),
+        mirror_start=bool(cfg["mirror_start"]),
         progress=True,
     )
 summary = chain.chain_summary(result)
