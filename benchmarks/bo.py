@@ -130,6 +130,7 @@ class RealStudy:
             node[leaf] = yaml.safe_load(value)
         cfg = qconfig.validate(cfg)
         cfg["bo"]["n_trials"] = max_trials
+        cfg["bo"]["studies"][self.study]["n_trials"] = max_trials
         cfg["bo"]["tolerance"] = tolerance
         cfg["bo"]["storage"] = None
         cfg["bo"]["studies"][self.study]["sampler"] = sampler

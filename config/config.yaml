@@ -109,7 +109,7 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
                seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
     modelRandom: {design: model, t_target_meV: 0.8, sampler: random, seeds: [0, 1, 2, 3, 4]}
     experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty, constraint],
-                   seeds: [0, 1, 2, 3, 4]}
+                   seeds: [0, 1, 2, 3, 4], n_trials: 400}   # rough near t~: 200 reach 3.9 %
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 300,

@@ -509,6 +509,11 @@ properties:
               default: [0]
               description: One study per seed.
             sampler: {enum: [gp, tpe, random], default: gp}
+            n_trials:
+              type: [integer, "null"]
+              minimum: 1
+              default: null
+              description: Trials of this study at most; null takes bo.n_trials.
 
   chains:
     type: object

@@ -59,7 +59,8 @@ bo:
   n_startup_trials: 5
   pitch_bounds_nm: [95.0, 115.0]
   studies:
-    tiny: {design: model, t_target_meV: 0.5, modes: [penalty, constraint], seeds: [0]}
+    tiny: {design: model, t_target_meV: 0.5, modes: [penalty, constraint], seeds: [0],
+           n_trials: 10}   # below bo.n_trials: the per-study override
 
 chains:
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.3, n_trials: 8}

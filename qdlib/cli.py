@@ -29,9 +29,9 @@ def _tune(args: argparse.Namespace) -> int:
     from qdlib.tune import load_study_inputs, tune_study
 
     config = load(args.config)
-    if args.n_trials is not None:
-        config["bo"]["n_trials"] = args.n_trials
     inputs = load_study_inputs(config, args.study, args.results)
+    if args.n_trials is not None:
+        config["bo"]["studies"][args.study]["n_trials"] = args.n_trials
     design = config["bo"]["studies"][args.study]["design"]
     stem = Path(args.results) / design / "bo" / f"{args.study}-{args.mode}-s{args.seed}"
     _, dataset, summary = tune_study(
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--study", required=True, help="a name under bo.studies")
     p.add_argument("--mode", choices=["penalty", "constraint"], default="penalty")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-trials", type=int, default=None, help="override bo.n_trials")
+    p.add_argument("--n-trials", type=int, default=None, help="override the study's n_trials")
     p.add_argument("--results", default="results", help="the workflow's results folder")
     p.set_defaults(func=_tune)
     args = parser.parse_args(argv)

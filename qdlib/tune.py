@@ -253,7 +253,7 @@ def tune_study(
         result = bo.run_study(
             TwoDotObjective(dots=dots, svm=model),
             space=space,
-            n_trials=int(cfg["n_trials"]),
+            n_trials=int(study_cfg["n_trials"] or cfg["n_trials"]),
             t_target_meV=float(study_cfg["t_target_meV"]),
             seed=seed,
             storage=cfg["storage"] or storage,

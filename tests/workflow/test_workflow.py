@@ -127,7 +127,8 @@ def test_bo_studies_and_resume(workdir):
     import json
 
     cfg = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
-    n_trials = cfg["bo"]["n_trials"]
+    n_trials = cfg["bo"]["studies"]["tiny"]["n_trials"]
+    assert n_trials < cfg["bo"]["n_trials"]  # the study's own cap wins
     for mode in ("penalty", "constraint"):
         stem = workdir / "results" / "model" / "bo" / f"tiny-{mode}-s0"
         ds = io.load(stem.with_suffix(".nc"))
@@ -179,29 +180,25 @@ def test_chain(workdir):
 
 
 def test_cli_tune_resumes_a_workflow_study(workdir):
-    # The study already holds n_trials trials: `qdlib tune` resumes it and adds none.
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "qdlib.cli",
-            "tune",
-            str(PROJECT_ROOT / "config" / "test.yaml"),
-            "--study",
-            "tiny",
-            "--results",
-            str(workdir / "results"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    def tune(*extra):
+        return subprocess.run(
+            [sys.executable, "-m", "qdlib.cli", "tune", str(PROJECT_ROOT / "config" / "test.yaml"),
+             "--study", "tiny", "--results", str(workdir / "results"), *extra],
+            capture_output=True, text=True, timeout=300,
+        )
+
+    path = workdir / "results" / "model" / "bo" / "tiny-penalty-s0.nc"
+    n_trials = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())["bo"][
+        "studies"]["tiny"]["n_trials"]
+    # The seeded tiny study never hits its target, so it holds all its n_trials trials:
+    # `qdlib tune` resumes it and adds none; --n-trials extends it by exactly one.
+    assert io.load(path).sizes["trial"] == n_trials
+    run = tune()
     assert run.returncode == 0, run.stderr[-3000:]
-    ds = io.load(workdir / "results" / "model" / "bo" / "tiny-penalty-s0.nc")
-    assert (
-        ds.sizes["trial"]
-        == yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())["bo"]["n_trials"]
-    )
+    assert io.load(path).sizes["trial"] == n_trials
+    run = tune("--n-trials", str(n_trials + 1))
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert io.load(path).sizes["trial"] == n_trials + 1
 
 
 @pytest.mark.parametrize(
