@@ -16,3 +16,15 @@ def read_only(a: ArrayLike) -> np.ndarray:
     out = np.array(a, dtype=float)
     out.flags.writeable = False
     return out
+
+
+def freeze_vectors(obj: object, names: tuple[str, ...]) -> None:
+    """Set each field ``names`` of a frozen dataclass to a read-only 1D float array.
+
+    Scalars become length-1 arrays; anything of higher rank is a ``ValueError``.
+    """
+    for name in names:
+        a = read_only(np.atleast_1d(np.asarray(getattr(obj, name), dtype=float)))
+        if a.ndim != 1:
+            raise ValueError(f"{name} must be a scalar or 1D, got shape {a.shape}")
+        object.__setattr__(obj, name, a)

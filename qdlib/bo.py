@@ -93,6 +93,7 @@ from numpy.typing import ArrayLike
 from optuna.trial import FrozenTrial, TrialState
 
 from qdlib._util import attrs as _attrs
+from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
 
 __all__ = [
@@ -321,12 +322,7 @@ class Evaluation:
             raise ValueError(f"decision must be finite, got {self.decision!r}")
         object.__setattr__(self, "accepted", bool(self.accepted))
         object.__setattr__(self, "decision", float(self.decision))
-        for name in ("t_meV", "U_meV", "e_meV", "J_meV"):
-            a = np.atleast_1d(np.array(getattr(self, name), dtype=float))
-            if a.ndim != 1:
-                raise ValueError(f"{name} must be a scalar or 1D, got shape {a.shape}")
-            a.flags.writeable = False
-            object.__setattr__(self, name, a)
+        _freeze_vectors(self, ("t_meV", "U_meV", "e_meV", "J_meV"))
 
 
 Evaluator = Callable[[np.ndarray, float], Evaluation]

@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike
 
 from qdlib import bo
 from qdlib._util import attrs as _attrs
+from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
 from qdlib.gates import model_gate_names
 
@@ -101,12 +102,7 @@ class ChainEvaluation:
     accepted: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("t_meV", "U_meV", "e_meV", "J_meV"):
-            a = np.atleast_1d(np.array(getattr(self, name), dtype=float))
-            if a.ndim != 1:
-                raise ValueError(f"{name} must be 1D, got shape {a.shape}")
-            a.flags.writeable = False
-            object.__setattr__(self, name, a)
+        _freeze_vectors(self, ("t_meV", "U_meV", "e_meV", "J_meV"))
         object.__setattr__(self, "accepted", bool(self.accepted))
 
 
