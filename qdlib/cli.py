@@ -37,6 +37,7 @@ def _tune(args: argparse.Namespace) -> int:
     _, dataset, summary = tune_study(
         inputs.unit,
         inputs.centres_nm,
+        inputs.record,
         inputs.model,
         config=config,
         study=args.study,

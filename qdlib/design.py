@@ -2,11 +2,18 @@
 
 ``results/{design}/design.nc`` holds everything the Poisson stage needs (gate coverage on the
 lateral grid, the vertical grid with its permittivities, the gate layer and 2DEG planes) and
-what later stages and figures read (gate roles, dot centres, the layer table).
+what later stages and figures read (gate roles, dot centres, the layer table), and the
+design's resolved record (:class:`DesignRecord`: tuned window, fixed voltages, nominal
+pitch), worked out once from the config here and read by every later stage.
+
+Derived designs are named here too (:func:`derived_designs`, :func:`chain_design`,
+:func:`validation_designs`), so the workflow and the scripts share one naming.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -55,13 +62,90 @@ def build_design(
     raise ValueError(f"design kind {kind!r} is not model, shapes or image")
 
 
-def design_dataset(design: GateDesign, stack: Heterostructure, stack_grid: StackGrid) -> xr.Dataset:
+@dataclass(frozen=True, eq=False)
+class DesignRecord:
+    """What the workflow resolves about a design once (stored in ``design.nc``).
+
+    Attributes
+    ----------
+    gates
+        Every gate, in the design's order.
+    window_gates
+        The tuned gates, in the order of the optimiser's (and the SVM's) voltage vector.
+    fixed_voltages_V
+        Voltage of every gate outside the window (V).
+    nominal_pitch_nm
+        The pitch as drawn (nm): ``pitch_nm`` of a model design, else the distance of the
+        first two dot centres; NaN for a design with fewer than two dots.
+    """
+
+    gates: tuple[str, ...]
+    window_gates: tuple[str, ...]
+    fixed_voltages_V: Mapping[str, float]
+    nominal_pitch_nm: float
+
+    def voltages(self, window_V: Mapping[str, float]) -> dict[str, float]:
+        """Every gate's voltage: the fixed ones, overridden by ``window_V`` (V)."""
+        return {**self.fixed_voltages_V, **window_V}
+
+
+def resolve_record(spec: Mapping[str, Any], design: GateDesign) -> DesignRecord:
+    """The record of a built design (window and fixed voltages from :func:`window_spec`)."""
+    window, fixed = window_spec(spec, list(design.names))
+    centres = np.asarray(design.dot_centres_nm, dtype=float).reshape(-1, 2)
+    if spec["kind"] == "model":
+        pitch = float(spec["pitch_nm"])
+    elif len(centres) >= 2:
+        pitch = float(np.linalg.norm(centres[1] - centres[0]))
+    else:
+        pitch = float("nan")
+    return DesignRecord(
+        gates=tuple(design.names),
+        window_gates=tuple(window),
+        fixed_voltages_V=fixed,
+        nominal_pitch_nm=pitch,
+    )
+
+
+def design_record(ds: xr.Dataset) -> DesignRecord:
+    """The :class:`DesignRecord` stored in a ``design.nc`` Dataset."""
+    fixed = ds["fixed_voltage"]
+    return DesignRecord(
+        gates=tuple(str(g) for g in ds["gate"].values),
+        window_gates=tuple(str(g) for g in ds["window_gate"].values),
+        fixed_voltages_V={
+            str(g): float(v) for g, v in zip(fixed["gate"].values, fixed.values, strict=True)
+            if not np.isnan(v)
+        },
+        nominal_pitch_nm=float(ds["nominal_pitch"]),
+    )
+
+
+def design_dataset(
+    design: GateDesign, stack: Heterostructure, stack_grid: StackGrid, record: DesignRecord
+) -> xr.Dataset:
     """Everything about a design as a Dataset (see the module docstring)."""
     grid = design.grid
     layers = stack.layers
     z_mid = 0.5 * (stack_grid.z_nm[1:] + stack_grid.z_nm[:-1])
+    fixed = [record.fixed_voltages_V.get(g, np.nan) for g in design.names]
     return xr.Dataset(
         {
+            "window_gate": (
+                ("window",),
+                np.array(record.window_gates, dtype=object),
+                {"units": "1", "long_name": "tuned gate, in the optimiser's order"},
+            ),
+            "fixed_voltage": (
+                ("gate",),
+                np.array(fixed, dtype=float),
+                {"units": "V", "long_name": "voltage of a gate outside the window (NaN: tuned)"},
+            ),
+            "nominal_pitch": (
+                (),
+                record.nominal_pitch_nm,
+                {"units": "nm", "long_name": "dot pitch as drawn"},
+            ),
             "coverage": (
                 ("gate", "y", "x"),
                 design.coverage,
@@ -118,6 +202,11 @@ def design_dataset(design: GateDesign, stack: Heterostructure, stack_grid: Stack
                 {"units": "1", "long_name": "dot index along x"},
             ),
             "xy": ("xy", ["x", "y"], {"units": "1", "long_name": "component"}),
+            "window": (
+                "window",
+                np.arange(len(record.window_gates)),
+                {"units": "1", "long_name": "position in the tuned window"},
+            ),
             "layer": (
                 "layer",
                 [la.name for la in layers],
@@ -175,12 +264,12 @@ def window_spec(spec: dict[str, Any], gate_names: list[str]) -> tuple[list[str],
     return window, fixed
 
 
-def derived_designs(name: str, spec: dict[str, Any]) -> dict[str, dict[str, Any]]:
+def derived_designs(name: str, spec: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Extra model designs a base design's tables need, by name.
 
     ``{name}-v{k}``: the geometry variants of ``tables.variants`` (k from 1);
     ``{name}-a{k}``: the design re-solved at ``tables.validation_pitches_nm[k]`` (k from 0),
-    except at the nominal pitch, which is the design itself.
+    except at the nominal pitch, which is the design itself (:func:`validation_designs`).
     """
     tables = spec.get("tables") or {}
     if spec["kind"] != "model":
@@ -191,10 +280,57 @@ def derived_designs(name: str, spec: dict[str, Any]) -> dict[str, dict[str, Any]
             )
         return {}
     base = {k: v for k, v in spec.items() if k != "tables"}
-    out = {}
-    for k, variant in enumerate(tables.get("variants") or [], start=1):
-        out[f"{name}-v{k}"] = {**base, **variant}
-    for k, pitch in enumerate(tables.get("validation_pitches_nm") or []):
-        if float(pitch) != float(spec["pitch_nm"]):
-            out[f"{name}-a{k}"] = {**base, "pitch_nm": float(pitch)}
+    out = {variant: {**base, **change} for variant, change in variant_designs(name, spec).items()}
+    for pitch, design in validation_designs(name, spec).items():
+        if design != name:
+            out[design] = {**base, "pitch_nm": pitch}
+    return out
+
+
+def variant_designs(name: str, spec: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """``{name}-v{k}`` (k from 1) -> the changed geometry of ``tables.variants[k - 1]``."""
+    variants = (spec.get("tables") or {}).get("variants") or []
+    return {f"{name}-v{k}": dict(change) for k, change in enumerate(variants, start=1)}
+
+
+def validation_designs(name: str, spec: Mapping[str, Any]) -> dict[float, str]:
+    """Validation pitch (nm) -> the design solved with its gates re-placed there.
+
+    ``{name}-a{k}`` for ``tables.validation_pitches_nm[k]``; ``name`` itself at the nominal
+    pitch.
+    """
+    pitches = (spec.get("tables") or {}).get("validation_pitches_nm") or []
+    return {
+        float(a): name if float(a) == float(spec["pitch_nm"]) else f"{name}-a{k}"
+        for k, a in enumerate(pitches)
+    }
+
+
+def chain_design(svm_spec: Mapping[str, Any], n_dots: int) -> dict[str, Any]:
+    """The N-dot chain of a model design: its geometry with ``n_dots`` dots, every gate tuned."""
+    dropped = ("tables", "window_gates", "fixed_voltages_V")
+    return {k: v for k, v in svm_spec.items() if k not in dropped} | {"n_dots": int(n_dots)}
+
+
+def all_designs(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Every design with a Poisson solve, by name: the configured ones, their derived
+    designs (:func:`derived_designs`) and one per chain (:func:`chain_design`).
+
+    Raises ``ValueError`` for a chain named like a design or whose ``svm_design`` is not a
+    model design of ``designs``.
+    """
+    designs = dict(config["designs"])
+    out = dict(designs)
+    for name, spec in designs.items():
+        out.update(derived_designs(name, spec))
+    for name, chain in config.get("chains", {}).items():
+        if name in out:
+            raise ValueError(f"chain {name!r} has the name of a design")
+        base = designs.get(chain["svm_design"])
+        if base is None or base["kind"] != "model":
+            raise ValueError(
+                f"at 'chains.{name}.svm_design': {chain['svm_design']!r} is not a model "
+                "design of 'designs'"
+            )
+        out[name] = chain_design(base, chain["n_dots"])
     return out

@@ -15,7 +15,7 @@ from threadpoolctl import threadpool_limits
 
 from qdlib import bo
 from qdlib.chain import StepStart
-from qdlib.design import window_spec
+from qdlib.design import DesignRecord, design_record
 from qdlib.material import Material
 from qdlib.objective import DotArray, HubbardSettings, TwoDotObjective
 from qdlib.svm import VoltageFilter
@@ -146,14 +146,9 @@ def _draw_lowest(
     return np.sort(rng.choice(candidates, size=min(n, candidates.size), replace=False))
 
 
-def nominal_pitch_nm(spec: Mapping[str, Any], centres_nm: Any, bounds_nm: Any) -> float:
-    """Pitch of the design as drawn (model: ``pitch_nm``; else the dot distance), in bounds."""
-    pitch = (
-        float(spec["pitch_nm"])
-        if spec["kind"] == "model"
-        else float(np.linalg.norm(np.diff(np.asarray(centres_nm)[:2], axis=0)))
-    )
-    return float(np.clip(pitch, *bounds_nm))
+def start_pitch_nm(record: DesignRecord, bounds_nm: Any) -> float:
+    """The design's nominal pitch, clipped into the study's pitch bounds (nm)."""
+    return float(np.clip(record.nominal_pitch_nm, *bounds_nm))
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +157,7 @@ class StudyInputs:
 
     unit: xr.Dataset
     centres_nm: np.ndarray
+    record: DesignRecord
     model: VoltageFilter
     trainset: xr.Dataset
 
@@ -184,9 +180,11 @@ def load_study_inputs(config: Mapping[str, Any], study: str, results: str | Path
         raise FileNotFoundError(
             f"missing {missing}: run `snakemake --cores 2 {folder}/svm.joblib` (or make run) first"
         )
+    design = io.load(needed[1])
     return StudyInputs(
         unit=io.load(needed[0]),
-        centres_nm=io.load(needed[1])["dot_centre_nm"].values,
+        centres_nm=design["dot_centre_nm"].values,
+        record=design_record(design),
         model=svm.load_model(needed[2]),
         trainset=io.load(needed[3]),
     )
@@ -195,6 +193,7 @@ def load_study_inputs(config: Mapping[str, Any], study: str, results: str | Path
 def tune_study(
     unit: xr.Dataset,
     centres_nm: Any,
+    record: DesignRecord,
     model: VoltageFilter,
     *,
     config: Mapping[str, Any],
@@ -213,8 +212,7 @@ def tune_study(
     """
     study_cfg = config["bo"]["studies"][study]
     cfg = config["bo"]
-    spec = config["designs"][study_cfg["design"]]
-    window, fixed = window_spec(spec, [str(g) for g in unit["gate"].values])
+    window, fixed = list(record.window_gates), dict(record.fixed_voltages_V)
     low, high = config["trainset"]["bounds_V"]
     dots = DotArray(
         unit=unit,
@@ -246,7 +244,7 @@ def tune_study(
             n=int(cfg["warm_start_trials"]),
             label=label,
             seed=seed,
-            pitch_nm=nominal_pitch_nm(spec, centres_nm, cfg["pitch_bounds_nm"]),
+            pitch_nm=start_pitch_nm(record, cfg["pitch_bounds_nm"]),
             lowest_barrier_fraction=float(cfg["warm_start_fraction"]),
         )
     with threadpool_limits(limits=1):  # a fixed thread count keeps GP trajectories reproducible

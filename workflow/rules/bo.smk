@@ -63,7 +63,6 @@ rule chain:
         hubbard=config["hubbard"],
         bounds=config["trainset"]["bounds_V"],
         material=config["material"],
-        svm_design=lambda wc: config["designs"][config["chains"][wc.chain]["svm_design"]],
         label="strict" if config["labels"]["strict"] else "paper",
         database=lambda wc: f"results/{wc.chain}/bo/chain.db",
         version=QDLIB_VERSION,

@@ -2,7 +2,7 @@
 import qdlib
 from qdlib.config import ConfigError, resolve_path
 from qdlib.config import validate as validate_config
-from qdlib.design import derived_designs
+from qdlib.design import all_designs, validation_designs, variant_designs
 from snakemake.exceptions import WorkflowError
 
 try:
@@ -11,27 +11,12 @@ except ConfigError as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
 
 DESIGNS = list(config["designs"])
-# Every design with a Poisson solve: the configured ones plus the geometry variants and
-# re-spaced copies that the Hubbard tables of model designs need.
-DESIGN_SPECS = dict(config["designs"])
-for _name, _spec in config["designs"].items():
-    try:
-        DESIGN_SPECS.update(derived_designs(_name, _spec))
-    except ValueError as err:
-        raise WorkflowError(f"invalid configuration: {err}") from None
-for _name, _chain in config["chains"].items():
-    if _name in DESIGN_SPECS:
-        raise WorkflowError(f"invalid configuration: chain {_name!r} has the name of a design")
-    _base = config["designs"].get(_chain["svm_design"])
-    if _base is None or _base["kind"] != "model":
-        raise WorkflowError(
-            f"invalid configuration at 'chains.{_name}.svm_design': "
-            f"{_chain['svm_design']!r} is not a model design of 'designs'"
-        )
-    # The N-dot chain: the SVM design's geometry with N dots.
-    DESIGN_SPECS[_name] = {
-        k: v for k, v in _base.items() if k not in ("tables", "window_gates", "fixed_voltages_V")
-    } | {"n_dots": _chain["n_dots"]}
+# Every design with a Poisson solve: the configured ones plus the geometry variants,
+# re-spaced copies and chains that the tables and chain studies need.
+try:
+    DESIGN_SPECS = all_designs(config)
+except ValueError as err:
+    raise WorkflowError(f"invalid configuration: {err}") from None
 for _name, _study in config["bo"]["studies"].items():
     if _study["design"] not in config["designs"]:
         raise WorkflowError(
@@ -65,14 +50,15 @@ def tables(design):
 
 
 def validation_units(wildcards):
-    """Unit potentials of a model design re-solved at each validation pitch, by pitch."""
-    spec = config["designs"][wildcards.design]
-    return {
-        f"a{k}": f"results/{wildcards.design}-a{k}/unit_potentials.nc"
-        if float(a) != float(spec["pitch_nm"])
-        else f"results/{wildcards.design}/unit_potentials.nc"
-        for k, a in enumerate(tables(wildcards.design).get("validation_pitches_nm", []))
-    }
+    """Unit potentials of a model design re-solved at each validation pitch, in order."""
+    pitches = validation_designs(wildcards.design, config["designs"][wildcards.design])
+    return [f"results/{name}/unit_potentials.nc" for name in pitches.values()]
+
+
+def variant_units(wildcards):
+    """Unit potentials of the geometry variants of a model design, in order."""
+    variants = variant_designs(wildcards.design, config["designs"][wildcards.design])
+    return [f"results/{name}/unit_potentials.nc" for name in variants]
 
 
 def hubbard_targets():

@@ -3,10 +3,7 @@ rule hubbard_vs_pitch:
     input:
         nominal="results/{design}/unit_potentials.nc",
         design="results/{design}/design.nc",
-        variants=lambda wc: [
-            f"results/{wc.design}-v{k}/unit_potentials.nc"
-            for k in range(1, len(tables(wc.design).get("variants", [])) + 1)
-        ],
+        variants=variant_units,
     output:
         "results/{design}/hubbard_vs_pitch.nc",
     log:
@@ -18,7 +15,7 @@ rule hubbard_vs_pitch:
         mem_mb=2000,
         runtime=30,
     params:
-        spec=lambda wc: config["designs"][wc.design],
+        tables=lambda wc: tables(wc.design),
         hubbard=config["hubbard"],
         material=config["material"],
         seed=config["seed"],
@@ -43,7 +40,7 @@ rule hubbard_vs_barrier:
         mem_mb=2000,
         runtime=30,
     params:
-        spec=lambda wc: config["designs"][wc.design],
+        tables=lambda wc: tables(wc.design),
         hubbard=config["hubbard"],
         material=config["material"],
         version=QDLIB_VERSION,
@@ -54,9 +51,8 @@ rule hubbard_vs_barrier:
 rule hubbard_validation:
     """Pitch by translation vs gates re-placed at the pitch; lcho vs grid (model designs)."""
     input:
-        nominal="results/{design}/unit_potentials.nc",
         design="results/{design}/design.nc",
-        exact=lambda wc: list(validation_units(wc).values()),
+        exact=validation_units,
     output:
         "results/{design}/hubbard_validation.nc",
     log:
@@ -68,7 +64,7 @@ rule hubbard_validation:
         mem_mb=2000,
         runtime=30,
     params:
-        spec=lambda wc: config["designs"][wc.design],
+        tables=lambda wc: tables(wc.design),
         hubbard=config["hubbard"],
         material=config["material"],
         version=QDLIB_VERSION,

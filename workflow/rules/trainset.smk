@@ -14,7 +14,6 @@ rule trainset_shard:
         mem_mb=2000,
         runtime=60,
     params:
-        spec=lambda wc: config["designs"][wc.design],
         trainset=config["trainset"],
         labels=config["labels"],
         material=config["material"],

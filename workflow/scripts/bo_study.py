@@ -1,6 +1,7 @@
 """Rule `bo_study`: one (resumable) Optuna study -> {study}-{mode}-s{seed}.nc and .json."""
 
 from qdlib import io, runlog, svm
+from qdlib.design import design_record
 from qdlib.tune import tune_study
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -8,7 +9,8 @@ log = runlog.setup(sm.log[0])
 seed = int(sm.wildcards.seed)
 _, dataset, summary = tune_study(
     io.load(sm.input.unit),
-    io.load(sm.input.design)["dot_centre_nm"].values,
+    (design := io.load(sm.input.design))["dot_centre_nm"].values,
+    design_record(design),
     svm.load_model(sm.input.svm),
     config=sm.params.config,
     study=sm.wildcards.study,

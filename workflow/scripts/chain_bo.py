@@ -5,7 +5,8 @@ from threadpoolctl import threadpool_limits
 from qdlib import chain, io, runlog, svm
 from qdlib.material import Material
 from qdlib.objective import ChainPhysics, DotArray, HubbardSettings
-from qdlib.tune import chain_warm_start, nominal_pitch_nm
+from qdlib.design import design_record
+from qdlib.tune import chain_warm_start, start_pitch_nm
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -27,7 +28,7 @@ start = chain_warm_start(
     physics.svm,
     n=int(bo_cfg["warm_start_trials"]),
     label=sm.params.label,
-    pitch_nm=nominal_pitch_nm(sm.params.svm_design, dots.centres_nm, bo_cfg["pitch_bounds_nm"]),
+    pitch_nm=start_pitch_nm(design_record(io.load(sm.input.design)), bo_cfg["pitch_bounds_nm"]),
     seed=int(cfg["seed"]),
     lowest_barrier_fraction=float(bo_cfg["warm_start_fraction"]),
 )

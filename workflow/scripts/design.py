@@ -1,7 +1,7 @@
 """Rule `design`: gate masks, stack and grid -> results/{design}/design.nc."""
 
 from qdlib import io, runlog
-from qdlib.design import build_design, design_dataset
+from qdlib.design import build_design, design_dataset, resolve_record
 from qdlib.heterostructure import Heterostructure
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -23,7 +23,7 @@ log.info(
     stack_grid.nz,
 )
 io.save(
-    design_dataset(design, stack, stack_grid),
+    design_dataset(design, stack, stack_grid, resolve_record(spec, design)),
     sm.output[0],
     provenance_json=io.provenance(
         design=spec, grid=sm.params.grid, heterostructure=sm.params.heterostructure

@@ -3,25 +3,24 @@
 import xarray as xr
 
 from qdlib import io, runlog
-from qdlib.design import window_spec
+from qdlib.design import design_record
 from qdlib.hubbard import table_vs_pitch
 from qdlib.material import Material
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
-spec, cfg = sm.params.spec, sm.params.hubbard
-tables = spec["tables"]
+tables, cfg = sm.params.tables, sm.params.hubbard
 material = Material.from_config(sm.params.material)
-centres = io.load(sm.input.design)["dot_centre_nm"].values
+design = io.load(sm.input.design)
+centres = design["dot_centre_nm"].values
+# The variants re-place the same gates, so they share the nominal design's record.
+voltages = design_record(design).voltages(tables["voltages_V"])
 labels = ["nominal"] + [
     ", ".join(f"{k}={v:g}" for k, v in variant.items()) for variant in tables["variants"]
 ]
 parts = []
 for label, path in zip(labels, [sm.input.nominal, *sm.input.variants], strict=True):
     unit = io.load(path)
-    gates = [str(g) for g in unit["gate"].values]
-    _, fixed = window_spec(spec, gates)
-    voltages = {**fixed, **tables["voltages_V"]}
     log.info("%s: t, U vs pitch at %s", label, voltages)
     parts.append(
         table_vs_pitch(

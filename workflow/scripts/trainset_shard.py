@@ -1,7 +1,7 @@
 """Rule `trainset_shard`: label samples [k n / K, (k + 1) n / K) of the seeded stream."""
 
 from qdlib import io, runlog
-from qdlib.design import window_spec
+from qdlib.design import design_record
 from qdlib.material import Material
 from qdlib.trainset import compute_shard
 
@@ -9,7 +9,9 @@ sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 cfg, labels = sm.params.trainset, sm.params.labels
 unit = io.load(sm.input.unit)
-window, fixed = window_spec(sm.params.spec, [str(g) for g in unit["gate"].values])
+design = io.load(sm.input.design)
+record = design_record(design)
+window, fixed = list(record.window_gates), dict(record.fixed_voltages_V)
 shard, n_shards = int(sm.wildcards.shard), int(cfg["n_shards"])
 log.info(
     "shard %d of %d: %d samples of %s in %s V, fixed %s",
@@ -28,7 +30,7 @@ ds = compute_shard(
     shard=shard,
     n_shards=n_shards,
     window_gates=window,
-    centres_nm=io.load(sm.input.design)["dot_centre_nm"].values,
+    centres_nm=design["dot_centre_nm"].values,
     window_margin_nm=float(cfg["window_margin_nm"]),
     fixed_voltages=fixed,
     material=Material.from_config(sm.params.material),

@@ -1,0 +1,104 @@
+"""The design record (window, fixed voltages, nominal pitch) and the names of derived designs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from qdlib import io
+from qdlib.config import PROJECT_ROOT, load
+from qdlib.design import (
+    all_designs,
+    build_design,
+    design_dataset,
+    design_record,
+    resolve_record,
+    validation_designs,
+)
+from qdlib.heterostructure import Heterostructure
+
+GRID = {"spacing_nm": 10.0, "size_nm": [400.0, 300.0]}
+MODEL = {
+    "kind": "model",
+    "n_dots": 2,
+    "pitch_nm": 105.0,
+    "plunger_diameter_nm": 70.0,
+    "barrier_width_nm": 15.0,
+    "barrier_length_nm": 120.0,
+}
+
+
+def _stored(spec: dict, tmp_path) -> tuple:
+    config = load(PROJECT_ROOT / "config" / "test.yaml")
+    design = build_design(spec, GRID)
+    stack = Heterostructure.from_config(config["heterostructure"])
+    record = resolve_record(spec, design)
+    ds = design_dataset(design, stack, stack.grid(5.0), record)
+    io.save(ds, tmp_path / "design.nc")
+    return record, design_record(io.load(tmp_path / "design.nc"))
+
+
+def test_model_record_round_trips_through_design_nc(tmp_path):
+    spec = {**MODEL, "n_dots": 3, "window_gates": ["B1", "P1", "B2", "P2", "B3"],
+            "fixed_voltages_V": {"B0": -1.5}}
+    made, read = _stored(spec, tmp_path)
+    assert read.gates == ("B0", "P0", "B1", "P1", "B2", "P2", "B3")
+    assert read.window_gates == ("B1", "P1", "B2", "P2", "B3")
+    # Gates outside the window and not configured are held at 0 V.
+    assert read.fixed_voltages_V == {"B0": -1.5, "P0": 0.0}
+    assert read.nominal_pitch_nm == 105.0
+    assert made.fixed_voltages_V == read.fixed_voltages_V
+    assert read.voltages({"P1": 1.0}) == {"B0": -1.5, "P0": 0.0, "P1": 1.0}
+
+
+def test_shapes_record_pitch_is_the_first_dot_distance(tmp_path):
+    gates = [
+        {"name": "B0", "role": "barrier", "shape": "rectangle", "x_nm": [-110, -95],
+         "y_nm": [-60, 60]},
+        {"name": "P0", "role": "plunger", "shape": "disc", "centre_nm": [-60, 0],
+         "diameter_nm": 60},
+        {"name": "B1", "role": "barrier", "shape": "rectangle", "x_nm": [-7.5, 7.5],
+         "y_nm": [-60, 0]},
+        {"name": "P1", "role": "plunger", "shape": "disc", "centre_nm": [60, 40],
+         "diameter_nm": 60},
+        {"name": "B2", "role": "barrier", "shape": "rectangle", "x_nm": [95, 110],
+         "y_nm": [-60, 60]},
+    ]
+    _, read = _stored({"kind": "shapes", "gates": gates}, tmp_path)
+    assert read.window_gates == ("B0", "P0", "B1", "P1", "B2")
+    assert read.fixed_voltages_V == {}
+    assert math.isclose(read.nominal_pitch_nm, math.hypot(120.0, 40.0), rel_tol=1e-12)
+
+
+def test_record_refuses_an_unknown_window_gate():
+    design = build_design(MODEL, GRID)
+    with pytest.raises(KeyError, match="X9"):
+        resolve_record({**MODEL, "window_gates": ["B0", "P0", "X9", "P1", "B2"]}, design)
+
+
+def test_derived_design_names_are_made_in_one_place():
+    spec = {**MODEL, "tables": {"variants": [{"plunger_diameter_nm": 60.0}],
+                                "validation_pitches_nm": [95, 105, 120]}}
+    assert validation_designs("m", spec) == {95.0: "m-a0", 105.0: "m", 120.0: "m-a2"}
+    config = {"designs": {"m": spec},
+              "chains": {"c3": {"svm_design": "m", "n_dots": 3}}}
+    designs = all_designs(config)
+    assert sorted(designs) == ["c3", "m", "m-a0", "m-a2", "m-v1"]
+    assert designs["m-v1"]["plunger_diameter_nm"] == 60.0
+    assert designs["m-a2"]["pitch_nm"] == 120.0 and "tables" not in designs["m-a2"]
+    assert designs["c3"]["n_dots"] == 3 and "tables" not in designs["c3"]
+    with pytest.raises(ValueError, match=r"chains\.c3\.svm_design"):
+        all_designs({"designs": {"m": spec},
+                     "chains": {"c3": {"svm_design": "nope", "n_dots": 3}}})
+
+
+def test_record_of_a_one_dot_design_has_no_pitch():
+    design = build_design({**MODEL, "n_dots": 3}, GRID)
+    one_dot = type(design)(
+        names=design.names, roles=design.roles, coverage=design.coverage,
+        dot_centres_nm=design.dot_centres_nm[:1], grid=design.grid,
+    )
+    record = resolve_record({"kind": "shapes"}, one_dot)
+    assert np.isnan(record.nominal_pitch_nm)
