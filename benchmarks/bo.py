@@ -1,10 +1,10 @@
 """Benchmark: trials to reach | |t|/t~ - 1 | <= 1 % per sampler and mode, and sampler cost.
 
 For every configuration (``GPSampler`` in penalty and constraint mode, ``TPESampler``,
-``RandomSampler``) and seed, one study of :func:`qdlib.bo.run_study` runs until a trial is
-within the tolerance (early stop) or ``--max-trials`` is spent. Reported: how many seeds reached
-the target, the median and spread (min-max) of the trials needed (censored runs count as
-``> max``), and the sampler's own time per trial (the ``sample_time_s`` user attribute: the
+``RandomSampler``) and seed, one study of :func:`qdlib.tuning.engine.run_study` runs until a
+trial is within the tolerance (early stop) or ``--max-trials`` is spent. Reported: how many
+seeds reached the target, the median and spread (min-max) of the trials needed (censored runs
+count as ``> max``), and the sampler's own time per trial (the ``sample_time_s`` user attribute: the
 suggest calls, where Optuna fits and optimises its model) binned by trial number.
 
 Objective. Until the physics lands, a synthetic stand-in for the model design's two-dot
@@ -18,7 +18,7 @@ spanning nine decades over the accepted box (median 5e-3 meV), so that, as in th
 probability 1.2e-4.
 
 Real physics: ``--config config/config.yaml --study model`` runs the configured study
-through :func:`qdlib.tune.tune_study` (SVM, superposition, translation, LCHO + vegas, and
+through :func:`qdlib.tuning.studies.tune_study` (SVM, superposition, translation, LCHO + vegas, and
 the config's warm start and penalty slope) on the workflow's outputs under ``--results``
 (``make run`` first), with the sampler and mode of each benchmark configuration and
 ``--max-trials`` as ``bo.n_trials``. ``--set bo.warm_start_fraction=1`` (dotted key, YAML
@@ -56,8 +56,11 @@ import numpy as np  # noqa: E402
 import optuna  # noqa: E402
 import yaml  # noqa: E402
 
-from qdlib import bo, io  # noqa: E402
 from qdlib import config as qconfig  # noqa: E402
+from qdlib import io  # noqa: E402
+from qdlib.tuning import engine, results  # noqa: E402
+from qdlib.tuning.loss import Evaluation, Evaluator  # noqa: E402
+from qdlib.tuning.space import SearchSpace  # noqa: E402
 
 CONFIGS: dict[str, tuple[str, str]] = {
     "gp-penalty": ("gp", "penalty"),
@@ -77,24 +80,24 @@ TIME_EDGES = (10, 25, 50, 100, 200, 500, 850, 1000, 1900)
 class Problem:
     """An objective to benchmark: the physics, its search space and the target."""
 
-    evaluate: bo.Evaluator
-    space: bo.SearchSpace
+    evaluate: Evaluator
+    space: SearchSpace
     t_target_meV: float
 
 
 def synthetic_problem() -> Problem:
     """The 6D synthetic two-dot window of the module docstring."""
 
-    def evaluate(voltages_V: np.ndarray, pitch_nm: float) -> bo.Evaluation:
+    def evaluate(voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
         B0, P0, B1, P1, B2 = voltages_V
         decision = min(P0 - B0, P0 - B1, P1 - B1, P1 - B2)
         if decision <= 0:
-            return bo.Evaluation(False, decision)
+            return Evaluation(False, decision)
         log_t = (0.5 + 1.2 * (B1 - (P0 + P1) / 2) + 0.2 * (B0 + B2) - (pitch_nm - 100) / 30
                  - 0.2 * (P0 - P1) ** 2)
-        return bo.Evaluation(True, decision, t_meV=10**log_t)
+        return Evaluation(True, decision, t_meV=10**log_t)
 
-    space = bo.SearchSpace.box(GATES, voltage_bounds_V=(-2.0, 2.0), pitch_bounds_nm=(60, 160))
+    space = SearchSpace.box(GATES, voltage_bounds_V=(-2.0, 2.0), pitch_bounds_nm=(60, 160))
     return Problem(evaluate, space, 0.8)
 
 
@@ -139,15 +142,21 @@ class RealStudy:
 
 def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: int,
              tolerance: float) -> optuna.Study:
-    """One configured study through :func:`qdlib.tune.tune_study`, stored in memory."""
-    from qdlib.tune import load_study_inputs, tune_study
+    """One configured study through :func:`qdlib.tuning.studies.tune_study`, in memory."""
+    from qdlib.cli import load_study_inputs
+    from qdlib.hubbard import HubbardSettings
+    from qdlib.material import Material
+    from qdlib.tuning.studies import tune_study
 
     cfg = real.config(sampler, max_trials, tolerance)
     inputs = load_study_inputs(cfg, real.study, real.results)
     study, _, _ = tune_study(
-        inputs.unit, inputs.centres_nm, inputs.model, config=cfg, study=real.study,
-        mode=mode, seed=seed, storage=optuna.storages.InMemoryStorage(),
-        trainset=inputs.trainset,
+        inputs, name=real.study, study=cfg["bo"]["studies"][real.study], bo=cfg["bo"],
+        bounds_V=cfg["trainset"]["bounds_V"],
+        label="strict" if cfg["labels"]["strict"] else "paper",
+        hubbard=HubbardSettings.from_config(cfg["hubbard"]),
+        material=Material.from_config(cfg["material"]), mode=mode, seed=seed,
+        storage=optuna.storages.InMemoryStorage(),
     )
     return study
 
@@ -163,13 +172,13 @@ def run_one(spec: str | RealStudy | None, config: str, seed: int, max_trials: in
         study = run_real(spec, sampler, mode, seed, max_trials, tolerance)
     else:
         problem = load_problem(spec)
-        study = bo.run_study(
+        study = engine.run_study(
             problem.evaluate, space=problem.space, n_trials=max_trials,
             t_target_meV=problem.t_target_meV, seed=seed, mode=mode, sampler=sampler,
             tolerance=tolerance, study_name=f"{config}-{seed}",
         )
-    summary = bo.study_summary(study, tolerance=tolerance)
-    table = bo.trial_table(study)
+    summary = results.study_summary(study, tolerance=tolerance)
+    table = results.trial_table(study)
     accepted = table.accepted.astype(bool)
     target = np.atleast_1d(summary["t_target_meV"])[0]
     errors = np.abs(np.abs(table.t_meV[accepted, 0]) / target - 1)
@@ -202,7 +211,7 @@ def report(results: list[dict], configs: list[str], max_trials: int, tolerance: 
         def shown(x: float | None) -> str:
             return f">{max_trials}" if x is None or x > max_trials else f"{x:g}"
 
-        med = shown(bo.median_trials(n))
+        med = shown(results.median_trials(n))
         spread = f"{shown(censored.min())}-{shown(censored.max())}"
         acc = np.mean([r["accepted_fraction"] for r in rows])
         wall = np.mean([r["wall_s"] for r in rows])

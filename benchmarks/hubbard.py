@@ -20,7 +20,7 @@ from threadpoolctl import threadpool_limits
 
 from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure, Layer
-from qdlib.hubbard import hubbard_parameters, potential_at_pitch
+from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
 from qdlib.material import Material
 from qdlib.poisson import PoissonProblem, unit_potentials
 
@@ -74,7 +74,7 @@ def main() -> None:
                 def call(method: str = method, coulomb: str = coulomb):
                     return hubbard_parameters(
                         window.potential, centres_nm=window.centres_nm, material=material,
-                        method=method, coulomb=coulomb,
+                        settings=HubbardSettings(method=method, coulomb=coulomb),
                     )
 
                 hub = call()

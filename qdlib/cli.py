@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from qdlib.config import ConfigError, load
 
@@ -24,27 +26,56 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def load_study_inputs(config: Mapping[str, Any], study: str, results: str | Path):
+    """The workflow outputs behind ``bo.studies[study]`` under ``results``.
+
+    Raises ``KeyError`` for an unknown study and ``FileNotFoundError`` naming the missing
+    files and the command that makes them.
+    """
+    from qdlib.tuning.studies import StudyInputs
+
+    studies = config["bo"]["studies"]
+    if study not in studies:
+        raise KeyError(f"no study {study!r} in the config; studies are {list(studies)}")
+    folder = Path(results) / studies[study]["design"]
+    files = {
+        "unit": folder / "unit_potentials.nc",
+        "design": folder / "design.nc",
+        "svm_model": folder / "svm.joblib",
+        "trainset": folder / "trainset.nc",
+    }
+    missing = [str(p) for p in files.values() if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"missing {missing}: run `snakemake --cores 2 {folder}/svm.joblib` (or make run) first"
+        )
+    return StudyInputs.read(**files)
+
+
 def _tune(args: argparse.Namespace) -> int:
     from qdlib import io
-    from qdlib.tune import load_study_inputs, tune_study
+    from qdlib.hubbard import HubbardSettings
+    from qdlib.material import Material
+    from qdlib.tuning.studies import study_stem, tune_study
 
     config = load(args.config)
     inputs = load_study_inputs(config, args.study, args.results)
+    study = config["bo"]["studies"][args.study]
     if args.n_trials is not None:
-        config["bo"]["studies"][args.study]["n_trials"] = args.n_trials
-    design = config["bo"]["studies"][args.study]["design"]
-    stem = Path(args.results) / design / "bo" / f"{args.study}-{args.mode}-s{args.seed}"
+        study["n_trials"] = args.n_trials
+    stem = study_stem(args.results, study["design"], args.study, args.mode, args.seed)
     _, dataset, summary = tune_study(
-        inputs.unit,
-        inputs.centres_nm,
-        inputs.record,
-        inputs.model,
-        config=config,
-        study=args.study,
+        inputs,
+        name=args.study,
+        study=study,
+        bo=config["bo"],
+        bounds_V=config["trainset"]["bounds_V"],
+        label="strict" if config["labels"]["strict"] else "paper",
+        hubbard=HubbardSettings.from_config(config["hubbard"]),
+        material=Material.from_config(config["material"]),
         mode=args.mode,
         seed=args.seed,
         storage=stem.with_suffix(".db"),
-        trainset=inputs.trainset,
         progress=True,
     )
     io.save(dataset, stem.with_suffix(".nc"))

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import xarray as xr
@@ -89,6 +89,60 @@ class WellError(ValueError):
     Raised for a missing or merged well, or a dot whose ground orbital is absent from the
     ``N`` lowest states. The tables record such points as NaN instead of stopping.
     """
+
+
+@dataclass(frozen=True)
+class HubbardSettings:
+    """How ``e``, ``t`` and ``U`` are computed (the ``hubbard`` config block).
+
+    Attributes
+    ----------
+    method
+        ``"lcho"``: eigenvectors from the oscillator basis with shells ``n + m <= n_shell``
+        (the paper's method); ``"grid"``: from the 5-point grid Hamiltonian (reference).
+    n_shell
+        LCHO basis size, >= 0 (ignored by ``"grid"``).
+    coulomb
+        ``"vegas"``: the paper's 6D Monte Carlo integral; ``"fourier"``: deterministic.
+    neval
+        vegas evaluations an iteration, >= 1000 (see :data:`DEFAULT_NEVAL`).
+    well_width_nm
+        ``z`` extent ``W`` of the carrier (nm), >= 0 (0: strictly 2D). An assumption; see the
+        module docstring.
+    margin_nm
+        Schrodinger window around the dot centres (nm), see :func:`potential_at_pitch`.
+    """
+
+    method: Method = "lcho"
+    n_shell: int = 4
+    coulomb: CoulombMethod = "vegas"
+    neval: int = DEFAULT_NEVAL
+    well_width_nm: float = DEFAULT_WELL_WIDTH_NM
+    margin_nm: float = DEFAULT_MARGIN_NM
+
+    def __post_init__(self) -> None:
+        if self.method not in _METHODS:
+            raise ValueError(f"method must be one of {_METHODS}, got {self.method!r}")
+        n = self.n_shell
+        if isinstance(n, bool) or int(n) != n or n < 0:
+            raise ValueError(f"n_shell must be an integer >= 0, got {n!r}")
+        if self.coulomb not in _COULOMB:
+            raise ValueError(f"coulomb must be one of {_COULOMB}, got {self.coulomb!r}")
+        if not (np.isfinite(self.well_width_nm) and self.well_width_nm >= 0):
+            raise ValueError(f"well_width_nm must be finite and >= 0, got {self.well_width_nm!r}")
+        if self.coulomb == "vegas" and not int(self.neval) >= 1000:
+            raise ValueError(f"neval must be >= 1000, got {self.neval!r}")
+        if not self.margin_nm > 0:
+            raise ValueError(f"margin_nm must be > 0, got {self.margin_nm!r}")
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> HubbardSettings:
+        """From the ``hubbard`` config block (keys not named here are ignored)."""
+        return cls(**{k: cfg[k] for k in cls.__dataclass_fields__ if k in cfg})
+
+
+DEFAULT_SETTINGS = HubbardSettings()
+"""The ``hubbard`` config block's defaults."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,11 +208,7 @@ def hubbard_parameters(
     *,
     centres_nm: ArrayLike,
     material: Material,
-    method: Method = "lcho",
-    n_shell: int = 4,
-    coulomb: CoulombMethod = "vegas",
-    well_width_nm: float = DEFAULT_WELL_WIDTH_NM,
-    neval: int = DEFAULT_NEVAL,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
     seed: int = 0,
 ) -> HubbardParameters:
     """``e``, ``t``, ``U`` and ``J`` of the dots of ``potential``.
@@ -174,18 +224,9 @@ def hubbard_parameters(
         of its own well, within 50 nm of its minimum.
     material
         Effective mass and permittivity (units ``a_B*``, ``Ry*``; Coulomb ``2/r`` in Ry*).
-    method
-        ``"lcho"``: eigenvectors from the oscillator basis with shells ``n + m <= n_shell``
-        (the paper's method); ``"grid"``: from the 5-point grid Hamiltonian (reference).
-    n_shell
-        LCHO basis size, >= 0 (ignored by ``"grid"``).
-    coulomb
-        ``"vegas"``: the paper's 6D Monte Carlo integral; ``"fourier"``: deterministic.
-    well_width_nm
-        ``z`` extent ``W`` of the carrier (nm), >= 0 (0: strictly 2D). An assumption; see the
-        module docstring.
-    neval
-        vegas evaluations an iteration, >= 1000 (see :data:`DEFAULT_NEVAL`).
+    settings
+        Method, basis, Coulomb integral and well width (:class:`HubbardSettings`; its
+        ``margin_nm`` is not used here: ``potential`` is the window).
     seed
         Seed of vegas. One generator serves the dots in turn, so a call is reproducible, and
         the same seed across calls (a table, a study) gives common random numbers: ``U``
@@ -203,14 +244,10 @@ def hubbard_parameters(
     ValueError
         Malformed potential (NaN, wrong dims, non-uniform grid) or centres, or a bad option.
     """
-    if coulomb not in _COULOMB:
-        raise ValueError(f"coulomb must be one of {_COULOMB}, got {coulomb!r}")
-    if not (np.isfinite(well_width_nm) and well_width_nm >= 0):
-        raise ValueError(f"well_width_nm must be finite and >= 0, got {well_width_nm!r}")
-    if coulomb == "vegas" and not int(neval) >= 1000:
-        raise ValueError(f"neval must be >= 1000, got {neval!r}")
+    method, coulomb, neval = settings.method, settings.coulomb, settings.neval
+    well_width_nm = settings.well_width_nm
     oscillators, dots = _dot_hamiltonian(
-        potential, centres_nm, material=material, method=method, n_shell=n_shell
+        potential, centres_nm, material=material, method=method, n_shell=settings.n_shell
     )
     h = grid_spacing_nm(potential)
     n = len(oscillators)
@@ -300,9 +337,7 @@ def lever_arms(
     material: Material,
     gates: Sequence[str] | None = None,
     pitch_nm: float | Sequence[float] | None = None,
-    method: Method = "lcho",
-    n_shell: int = 4,
-    margin_nm: float = DEFAULT_MARGIN_NM,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
 ) -> xr.DataArray:
     """Lever arms ``d e_i / d Z_g`` (meV/V) of every dot ``i`` and gate ``g``, first order.
 
@@ -324,12 +359,12 @@ def lever_arms(
 
     Parameters
     ----------
-    unit, voltages, centres_nm, material, pitch_nm, margin_nm
+    unit, voltages, centres_nm, material, pitch_nm
         As in :func:`potential_at_pitch`.
     gates
         Gates to report, in this order; all gates of ``unit`` by default.
-    method, n_shell
-        As in :func:`hubbard_parameters`.
+    settings
+        Its ``method``, ``n_shell`` and ``margin_nm`` (the window).
 
     Returns
     -------
@@ -349,10 +384,11 @@ def lever_arms(
         centres_nm=centres_nm,
         material=material,
         pitch_nm=pitch_nm,
-        margin_nm=margin_nm,
+        margin_nm=settings.margin_nm,
     )
     _, dots = _dot_hamiltonian(
-        moved.potential, moved.centres_nm, material=material, method=method, n_shell=n_shell
+        moved.potential, moved.centres_nm, material=material, method=settings.method,
+        n_shell=settings.n_shell,
     )
     h = grid_spacing_nm(moved.potential)
     window = {"x": moved.potential.coords["x"].values, "y": moved.potential.coords["y"].values}
@@ -384,13 +420,8 @@ def table_vs_pitch(
     *,
     centres_nm: ArrayLike,
     material: Material,
-    method: Method = "lcho",
-    n_shell: int = 4,
-    coulomb: CoulombMethod = "vegas",
-    well_width_nm: float = DEFAULT_WELL_WIDTH_NM,
-    neval: int = DEFAULT_NEVAL,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
     seed: int = 0,
-    margin_nm: float = DEFAULT_MARGIN_NM,
 ) -> xr.Dataset:
     """Hubbard parameters against the pitch ``a`` (paper Fig. 3a, b), at fixed voltages.
 
@@ -400,12 +431,13 @@ def table_vs_pitch(
 
     Parameters
     ----------
-    unit, voltages, centres_nm, material, margin_nm
+    unit, voltages, centres_nm, material
         As in :func:`potential_at_pitch`.
     pitches_nm
         ``(n_pitch,)`` pitches (nm), each > 0.
-    method, n_shell, coulomb, well_width_nm, neval, seed
-        As in :func:`hubbard_parameters` (the same seed at every pitch).
+    settings, seed
+        As in :func:`hubbard_parameters` (the same seed at every pitch); ``settings.margin_nm``
+        is the window.
 
     Returns
     -------
@@ -416,6 +448,7 @@ def table_vs_pitch(
         ``x_dot``, ``energy``, ``valid``.
     """
     pitches = _positive_1d(pitches_nm, "pitches_nm")
+    method, n_shell, margin_nm = settings.method, settings.n_shell, settings.margin_nm
     n = np.asarray(centres_nm, dtype=float).shape[0]
     t, J = (np.full((pitches.size, n - 1), np.nan) for _ in range(2))
     U, U_sdev, e, x_dot, energy = (np.full((pitches.size, n), np.nan) for _ in range(5))
@@ -435,11 +468,7 @@ def table_vs_pitch(
                 moved.potential,
                 centres_nm=moved.centres_nm,
                 material=material,
-                method=method,
-                n_shell=n_shell,
-                coulomb=coulomb,
-                well_width_nm=well_width_nm,
-                neval=neval,
+                settings=settings,
                 seed=seed,
             )
         except WellError as err:
@@ -475,9 +504,9 @@ def table_vs_pitch(
     ds.attrs.update(
         _settings(method, n_shell, margin_nm)
         | {
-            "coulomb": coulomb,
-            "well_width_nm": float(well_width_nm),
-            "neval": int(neval),
+            "coulomb": settings.coulomb,
+            "well_width_nm": float(settings.well_width_nm),
+            "neval": int(settings.neval),
             "seed": int(seed),
             "failures": "; ".join(failures),
         }
@@ -494,9 +523,7 @@ def table_vs_barrier(
     *,
     centres_nm: ArrayLike,
     material: Material,
-    method: Method = "lcho",
-    n_shell: int = 4,
-    margin_nm: float = DEFAULT_MARGIN_NM,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
 ) -> xr.Dataset:
     """``|t|`` against one barrier voltage for several pitches (paper Fig. 3c, d).
 
@@ -505,7 +532,7 @@ def table_vs_barrier(
 
     Parameters
     ----------
-    unit, centres_nm, material, margin_nm
+    unit, centres_nm, material
         As in :func:`potential_at_pitch`.
     base_voltages
         Voltages of every gate (V); ``barrier_gate``'s value is replaced by the sweep.
@@ -515,8 +542,8 @@ def table_vs_barrier(
         ``(n_v,)`` its voltages (V).
     pitches_nm
         ``(n_pitch,)`` pitches (nm), each > 0, applied to every bond.
-    method, n_shell
-        As in :func:`hubbard_parameters`.
+    settings
+        Its ``method``, ``n_shell`` and ``margin_nm`` (the window); no Coulomb integral.
 
     Returns
     -------
@@ -524,6 +551,7 @@ def table_vs_barrier(
         dims ``barrier_voltage``, ``pitch``, ``bond``, ``dot``; variables ``abs_t``, ``t``,
         ``e``, ``valid``.
     """
+    method, n_shell, margin_nm = settings.method, settings.n_shell, settings.margin_nm
     names = [str(g) for g in unit["gate"].values]
     if barrier_gate not in names:
         raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
@@ -610,8 +638,7 @@ def translation_vs_exact(
     *,
     nominal_pitch_nm: float,
     material: Material,
-    n_shell: int = 4,
-    margin_nm: float = DEFAULT_MARGIN_NM,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
 ) -> xr.Dataset:
     """Validate pitch by translation against exact geometries of the model chain.
 
@@ -632,8 +659,10 @@ def translation_vs_exact(
         ``(n_pitch,)`` pitches to compare (nm).
     nominal_pitch_nm
         Pitch ``a_nom`` whose potential is translated (nm).
-    material, n_shell, margin_nm
+    material
         As in :func:`table_vs_pitch`.
+    settings
+        Its ``n_shell`` and ``margin_nm`` (the window); both methods are run.
 
     Returns
     -------
@@ -644,6 +673,7 @@ def translation_vs_exact(
         ``translation_error`` = ``t_translation / t_exact - 1`` (source, pitch, bond);
         ``lcho_error`` = ``t_lcho / t_grid - 1`` (geometry, pitch, bond).
     """
+    n_shell, margin_nm = settings.n_shell, settings.margin_nm
     pitches = _positive_1d(pitches_nm, "pitches_nm")
     nominal = unit_at_pitch(float(nominal_pitch_nm))
     gates = tuple(str(g) for g in nominal["gate"].values)

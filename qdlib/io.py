@@ -171,21 +171,22 @@ def load(path: str | os.PathLike) -> xr.Dataset:
     return xr.load_dataset(path, engine=ENGINE)
 
 
-def _nan_to_none(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NumPy values as plain JSON types and NaN or inf as None (portable JSON)."""
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
-    if isinstance(obj, dict):
-        return {str(k): _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_nan_to_none(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.generic | np.ndarray):
-        return _nan_to_none(_jsonable(obj))
+        return jsonable(_jsonable(obj))
     return obj
 
 
 def save_json(obj: Any, path: str | os.PathLike) -> Path:
     """Write ``obj`` as indented JSON atomically; NaN and inf become ``null`` (valid JSON)."""
-    text = json.dumps(_nan_to_none(obj), indent=2, sort_keys=True, allow_nan=False)
+    text = json.dumps(jsonable(obj), indent=2, sort_keys=True, allow_nan=False)
     with atomic_write(path) as tmp:
         tmp.write_text(text + "\n")
     return Path(path)

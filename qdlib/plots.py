@@ -42,11 +42,12 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
-from qdlib.bo import PENALTY, Evaluation, loss, median_trials
 from qdlib.io import atomic_write
 from qdlib.material import Material
 from qdlib.schrodinger import solve_states
 from qdlib.svm import VoltageFilter
+from qdlib.tuning.loss import PENALTY, Evaluation, loss
+from qdlib.tuning.results import median_trials
 
 __all__ = [
     "GP_DESCRIPTION",
@@ -318,14 +319,14 @@ def loss_scan(
 ) -> xr.Dataset:
     """BO loss and verdict on a grid of one or two scanned gates through ``base_V``.
 
-    The loss is the study's: ``|log10((|t/t~| + 1)/2)|`` (:func:`qdlib.bo.loss`) where
-    ``evaluate`` accepts, :data:`qdlib.bo.PENALTY` where it rejects.
+    The loss is the study's: ``|log10((|t/t~| + 1)/2)|`` (:func:`qdlib.tuning.loss.loss`) where
+    ``evaluate`` accepts, :data:`qdlib.tuning.loss.PENALTY` where it rejects.
 
     Parameters
     ----------
     evaluate
         ``evaluate(voltages_V, pitch_nm) -> Evaluation``, e.g. the study's
-        :class:`qdlib.objective.TwoDotObjective`.
+        :class:`qdlib.tuning.physics.TwoDotObjective`.
     base_V
         Voltages (V) of ``gates``, in that order.
     gates

@@ -15,6 +15,7 @@ from numpy.testing import assert_allclose
 from qdlib.gates import LateralGrid, model_design, model_gate_names
 from qdlib.heterostructure import Heterostructure, Layer
 from qdlib.hubbard import (
+    HubbardSettings,
     WellError,
     hubbard_parameters,
     lever_arms,
@@ -26,6 +27,7 @@ from qdlib.hubbard import (
 from qdlib.material import Material
 from qdlib.poisson import PoissonProblem, unit_potentials
 
+FOURIER = HubbardSettings(coulomb="fourier")
 MAT = Material()
 H = 4.0  # nm
 PITCH = 70.0  # nm
@@ -78,14 +80,14 @@ def test_lcho_matches_grid_on_a_symmetric_double_well(unit: xr.Dataset) -> None:
     """t: 2 % at n_shell = 4 (measured -1.6 %), 0.2 % at n_shell = 6 (-0.07 %)."""
     w = window(unit, Z0)
     ref = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                             method="grid", coulomb="fourier")
+                             settings=HubbardSettings(method="grid", coulomb="fourier"))
     t_ref = ref.t_meV[0, 1]
     assert -0.3 < t_ref < -0.05
     assert_allclose(ref.e_meV[0], ref.e_meV[1], rtol=1e-9)
     assert_allclose(ref.t_meV, ref.t_meV.T, atol=0)
     for n_shell, rtol in ((4, 2e-2), (6, 2e-3)):
         hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                                 method="lcho", n_shell=n_shell, coulomb="fourier")
+                                 settings=HubbardSettings(n_shell=n_shell, coulomb="fourier"))
         assert_allclose(hub.t_meV[0, 1], t_ref, rtol=rtol, err_msg=f"n_shell={n_shell}")
         assert_allclose(hub.e_meV, ref.e_meV, atol=0.1 * abs(t_ref))
         assert_allclose(hub.U_meV, ref.U_meV, rtol=2e-3)
@@ -97,16 +99,18 @@ def test_lcho_matches_grid_on_a_symmetric_double_well(unit: xr.Dataset) -> None:
 def test_vegas_U_agrees_with_the_deterministic_value(unit: xr.Dataset) -> None:
     w = window(unit, Z0)
     kwargs = {"centres_nm": w.centres_nm, "material": MAT}
-    exact = hubbard_parameters(w.potential, coulomb="fourier", **kwargs)
+    exact = hubbard_parameters(w.potential, settings=FOURIER, **kwargs)
     assert np.all(exact.U_sdev_meV == 0)
-    mc = hubbard_parameters(w.potential, coulomb="vegas", seed=3, **kwargs)
+    mc = hubbard_parameters(w.potential, seed=3, **kwargs)
     assert np.all(np.abs(mc.U_meV - exact.U_meV) < 3 * mc.U_sdev_meV)
     assert np.all(mc.U_sdev_meV < 1e-2 * mc.U_meV)  # the 1 % budget, default neval
     assert 5.0 < exact.U_meV[0] < 10.0  # ~7.3 meV for l ~ 15 nm in a 10 nm well
-    again = hubbard_parameters(w.potential, coulomb="vegas", seed=3, **kwargs)
+    again = hubbard_parameters(w.potential, seed=3, **kwargs)
     assert_allclose(again.U_meV, mc.U_meV, rtol=0, atol=0)
     # A thinner well packs the charge closer: U grows.
-    thin = hubbard_parameters(w.potential, coulomb="fourier", well_width_nm=2.0, **kwargs)
+    thin = hubbard_parameters(
+        w.potential, settings=HubbardSettings(coulomb="fourier", well_width_nm=2.0), **kwargs
+    )
     assert np.all(thin.U_meV > exact.U_meV)
 
 
@@ -114,7 +118,7 @@ def test_exchange_is_4_t2_over_U(unit: xr.Dataset) -> None:
     for voltages in (Z0, {**Z0, "P1": 0.102}):
         w = window(unit, voltages)
         hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                                 coulomb="fourier")
+                                 settings=FOURIER)
         t, (U0, U1) = hub.t_meV[0, 1], hub.U_meV
         assert_allclose(hub.J_meV[0, 1], 2 * t**2 / U0 + 2 * t**2 / U1, rtol=1e-12)
         assert_allclose(hub.J_meV[0, 1], 4 * t**2 / U0, rtol=2 * abs(U1 / U0 - 1) + 1e-12)
@@ -127,7 +131,8 @@ def test_detuned_double_well(unit: xr.Dataset, method: str) -> None:
     """A more positive P1 deepens the right well: e_R < e_L, by about its lever arm x dZ."""
     w = window(unit, {**Z0, "P1": 0.103})
     hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                             method=method, n_shell=6, coulomb="fourier")
+                             settings=HubbardSettings(method=method, n_shell=6,
+                                                      coulomb="fourier"))
     e_left, e_right = hub.e_meV
     assert 0.5 < e_left - e_right < 1.0  # ~ 260 meV/V x 3 mV
     h = np.diag(hub.e_meV) + hub.t_meV
@@ -140,7 +145,7 @@ def test_detuned_double_well(unit: xr.Dataset, method: str) -> None:
 def test_hubbard_parameters_result_is_frozen(unit: xr.Dataset) -> None:
     w = window(unit, Z0)
     hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                             coulomb="fourier")
+                             settings=FOURIER)
     with pytest.raises(ValueError, match="read-only"):
         hub.t_meV[0, 1] = 1.0
     with pytest.raises(AttributeError):
@@ -165,7 +170,7 @@ def test_lever_arms_match_finite_differences(unit: xr.Dataset, pitch: float | No
         for sign in (1, -1):
             w = window(unit, {**voltages, g: voltages[g] + sign * step}, pitch)
             e.append(hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                                        coulomb="fourier").e_meV)
+                                        settings=FOURIER).e_meV)
         fd[:, k] = (e[0] - e[1]) / (2 * step)
     assert_allclose(arms.values, fd, rtol=0, atol=1e-3 * np.abs(fd).max())
     # Each dot's own plunger dominates, and lowers its level.
@@ -182,7 +187,7 @@ def test_lever_arms_match_finite_differences(unit: xr.Dataset, pitch: float | No
 def test_bad_input_raises(unit: xr.Dataset) -> None:
     w = window(unit, Z0)
     V, c = w.potential, w.centres_nm
-    kwargs = {"material": MAT, "coulomb": "fourier"}
+    kwargs = {"material": MAT, "settings": FOURIER}
     with pytest.raises(ValueError, match="NaN") as info:
         hubbard_parameters(V.where(V.x < 60), centres_nm=c, **kwargs)
     assert not isinstance(info.value, WellError)
@@ -200,7 +205,7 @@ def test_bad_input_raises(unit: xr.Dataset) -> None:
         ({"coulomb": "vegas", "neval": 10}, "neval"),
     ):
         with pytest.raises(ValueError, match=match):
-            hubbard_parameters(V, centres_nm=c, **{**kwargs, **bad})
+            HubbardSettings(**{"coulomb": "fourier", **bad})
     with pytest.raises(ValueError, match="shape"):
         hubbard_parameters(V, centres_nm=[0.0, 1.0], **kwargs)
     with pytest.raises(KeyError, match="no gate"):
@@ -258,7 +263,7 @@ def test_table_vs_barrier_contract(unit: xr.Dataset, tmp_path) -> None:
 
 def test_translation_vs_exact_contract() -> None:
     ds = translation_vs_exact(unit_chain, Z0, [62.0, 70.0, 80.0], nominal_pitch_nm=70.0,
-                              material=MAT, n_shell=6)
+                              material=MAT, settings=HubbardSettings(n_shell=6))
     assert ds.t.dims == ("geometry", "source", "pitch", "bond")
     assert list(ds.geometry.values) == ["translation", "exact"]
     assert list(ds.source.values) == ["lcho", "grid"]

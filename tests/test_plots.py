@@ -8,10 +8,11 @@ import xarray as xr
 from matplotlib.figure import Figure
 from PIL import Image
 
-from qdlib import bo, plots
+from qdlib import plots
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV
 from qdlib.svm import VoltageFilter
+from qdlib.tuning.loss import PENALTY, Evaluation, loss
 
 GATES = ["B0", "P0", "B1", "P1", "B2"]
 ROLES = ["barrier", "plunger", "barrier", "plunger", "barrier"]
@@ -106,12 +107,12 @@ def learning_curve(sizes: list[int]) -> xr.Dataset:
 
 
 def study(accepted: np.ndarray, seed: int = 0) -> xr.Dataset:
-    """A study dataset like bo.study_dataset: t grows towards the 0.5 meV target."""
+    """A study dataset like results.study_dataset: t grows towards the 0.5 meV target."""
     rng = np.random.default_rng(seed)
     n = len(accepted)
     V = rng.uniform(-1, 2, (n, 5))
     t = np.where(accepted, 0.5 * 10 ** (-3 * rng.random(n)), np.nan)
-    f = np.where(accepted, bo.loss(np.nan_to_num(t), 0.5), bo.PENALTY)
+    f = np.where(accepted, loss(np.nan_to_num(t), 0.5), PENALTY)
     best = int(np.argmin(f))
     return xr.Dataset(
         {"voltage": (("trial", "gate"), V), "pitch": ("trial", rng.uniform(95, 115, n)),
@@ -205,16 +206,16 @@ def test_svm_plane_follows_the_filter(model):
 
 
 def test_loss_scan_uses_the_study_loss():
-    def evaluate(z: np.ndarray, a: float) -> bo.Evaluation:
+    def evaluate(z: np.ndarray, a: float) -> Evaluation:
         t = 10.0 ** (z[1] - 1.0)  # |t| = 1 meV at P0 = 1 V
-        return bo.Evaluation(accepted=z[3] > 0, decision=z[3], t_meV=[t])
+        return Evaluation(accepted=z[3] > 0, decision=z[3], t_meV=[t])
 
     base = np.array([0.0, 0.0, 0.0, 0.0, 0.0])
     scan = plots.loss_scan(evaluate, base, GATES, 100.0, 1.0,
                            {"P1": np.array([-1.0, 1.0]), "P0": np.array([0.0, 1.0])})
     assert scan["loss"].dims == ("P1", "P0")
-    np.testing.assert_allclose(scan["loss"].sel(P1=-1.0), bo.PENALTY)
-    np.testing.assert_allclose(scan["loss"].sel(P1=1.0), [bo.loss(0.1, 1.0), 0.0], atol=1e-12)
+    np.testing.assert_allclose(scan["loss"].sel(P1=-1.0), PENALTY)
+    np.testing.assert_allclose(scan["loss"].sel(P1=1.0), [loss(0.1, 1.0), 0.0], atol=1e-12)
     assert scan["accepted"].sum() == 2
 
 
@@ -290,9 +291,9 @@ def test_fig4a(tmp_path):
 
 @pytest.mark.parametrize("any_accepted", [True, False])
 def test_fig5(any_accepted, tmp_path):
-    def evaluate(z: np.ndarray, a: float) -> bo.Evaluation:
+    def evaluate(z: np.ndarray, a: float) -> Evaluation:
         ok = any_accepted and z[1] + z[3] > 1.5
-        return bo.Evaluation(accepted=ok, decision=1.0 if ok else -1.0,
+        return Evaluation(accepted=ok, decision=1.0 if ok else -1.0,
                              t_meV=[0.5 * 10 ** (z[2] - 1.0)])
 
     ds = study(np.arange(20) % 4 == 0 if any_accepted else np.zeros(20, bool))

@@ -8,7 +8,7 @@ rule bo_study:
     input:
         unit="results/{design}/unit_potentials.nc",
         design="results/{design}/design.nc",
-        svm="results/{design}/svm.joblib",
+        svm_model="results/{design}/svm.joblib",
         trainset="results/{design}/trainset.nc",
     output:
         dataset="results/{design}/bo/{study}-{mode}-s{seed}.nc",
@@ -22,16 +22,13 @@ rule bo_study:
         mem_mb=2000,
         runtime=120,
     params:
-        # The slices tune_study reads: this study, bo, its design, trainset box, hubbard, material.
-        config=lambda wc: {
-            "bo": config["bo"] | {"studies": {wc.study: study_config(wc)}},
-            "designs": {wc.design: config["designs"][wc.design]},
-            "trainset": {"bounds_V": config["trainset"]["bounds_V"]},
-            "labels": {"strict": config["labels"]["strict"]},
-            "hubbard": config["hubbard"],
-            "material": config["material"],
-        },
-        database=lambda wc: f"results/{wc.design}/bo/{wc.study}-{wc.mode}-s{wc.seed}.db",
+        study=study_config,
+        bo=BO_SETTINGS,
+        bounds=config["trainset"]["bounds_V"],
+        label=SVM_LABEL,
+        hubbard=config["hubbard"],
+        material=config["material"],
+        database=lambda wc: f"{study_stem('results', wc.design, wc.study, wc.mode, wc.seed)}.db",
         version=QDLIB_VERSION,
     script:
         "../scripts/bo_study.py"
@@ -42,8 +39,8 @@ rule chain:
     input:
         unit="results/{chain}/unit_potentials.nc",
         design="results/{chain}/design.nc",
-        svm=lambda wc: f"results/{config['chains'][wc.chain]['svm_design']}/svm.joblib",
-        trainset=lambda wc: f"results/{config['chains'][wc.chain]['svm_design']}/trainset.nc",
+        svm_model=lambda wc: f"results/{chain_svm_design(wc)}/svm.joblib",
+        trainset=lambda wc: f"results/{chain_svm_design(wc)}/trainset.nc",
     output:
         dataset="results/{chain}/chain_bo.nc",
         summary="results/{chain}/chain_bo.json",
@@ -59,11 +56,11 @@ rule chain:
         runtime=240,
     params:
         chain=lambda wc: config["chains"][wc.chain],
-        bo=config["bo"],
-        hubbard=config["hubbard"],
+        bo=BO_SETTINGS,
         bounds=config["trainset"]["bounds_V"],
+        label=SVM_LABEL,
+        hubbard=config["hubbard"],
         material=config["material"],
-        label="strict" if config["labels"]["strict"] else "paper",
         database=lambda wc: f"results/{wc.chain}/bo/chain.db",
         version=QDLIB_VERSION,
     script:
@@ -71,7 +68,7 @@ rule chain:
 
 
 rule bo_table:
-    """Every configured study's seeds pooled (qdlib.bo.studies_table): the README's BO rows."""
+    """Every configured study's seeds pooled (qdlib.tuning.results.studies_table): the README's BO rows."""
     input:
         lambda wc: [path for path in study_targets() if path.endswith(".json")],
     output:

@@ -3,6 +3,7 @@ import qdlib
 from qdlib.config import ConfigError, resolve_path
 from qdlib.config import validate as validate_config
 from qdlib.design import all_designs, validation_designs, variant_designs
+from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
 try:
@@ -24,6 +25,10 @@ for _name, _study in config["bo"]["studies"].items():
             f"{_study['design']!r}; designs are {DESIGNS}"
         )
 QDLIB_VERSION = qdlib.__version__
+# What every study and chain reads of the bo block: all but the studies themselves, so that
+# changing one study does not rerun the others.
+BO_SETTINGS = {k: v for k, v in config["bo"].items() if k != "studies"}
+SVM_LABEL = "strict" if config["labels"]["strict"] else "paper"
 
 
 wildcard_constraints:
@@ -82,7 +87,7 @@ def study_targets():
     for name, study in config["bo"]["studies"].items():
         for mode in study["modes"]:
             for seed in study["seeds"]:
-                stem = f"results/{study['design']}/bo/{name}-{mode}-s{seed}"
+                stem = study_stem("results", study["design"], name, mode, seed)
                 out += [f"{stem}.nc", f"{stem}.json"]
     return out
 
@@ -92,3 +97,8 @@ def study_config(wildcards):
     if study["design"] != wildcards.design:
         raise WorkflowError(f"study {wildcards.study!r} belongs to design {study['design']!r}")
     return study
+
+
+def chain_svm_design(wildcards):
+    """The two-dot design whose SVM and training set gate a chain."""
+    return config["chains"][wildcards.chain]["svm_design"]

@@ -1,31 +1,27 @@
 """Rule `bo_study`: one (resumable) Optuna study -> {study}-{mode}-s{seed}.nc and .json."""
 
-from qdlib import io, runlog, svm
-from qdlib.design import design_record
-from qdlib.tune import tune_study
+from qdlib import io, runlog
+from qdlib.hubbard import HubbardSettings
+from qdlib.material import Material
+from qdlib.tuning.studies import StudyInputs, tune_study
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
-seed = int(sm.wildcards.seed)
 _, dataset, summary = tune_study(
-    io.load(sm.input.unit),
-    (design := io.load(sm.input.design))["dot_centre_nm"].values,
-    design_record(design),
-    svm.load_model(sm.input.svm),
-    config=sm.params.config,
-    study=sm.wildcards.study,
+    StudyInputs.read(**sm.input),
+    name=sm.wildcards.study,
+    study=sm.params.study,
+    bo=sm.params.bo,
+    bounds_V=sm.params.bounds,
+    label=sm.params.label,
+    hubbard=HubbardSettings.from_config(sm.params.hubbard),
+    material=Material.from_config(sm.params.material),
     mode=sm.wildcards.mode,
-    seed=seed,
+    seed=int(sm.wildcards.seed),
     storage=sm.params.database,
-    trainset=io.load(sm.input.trainset),
     progress=True,
 )
 log.info("summary: %s", summary)
-io.save(
-    dataset,
-    sm.output.dataset,
-    provenance_json=io.provenance(
-        study=sm.params.config["bo"]["studies"][sm.wildcards.study], seed=seed
-    ),
-)
+provenance = io.provenance(study=sm.params.study, seed=int(sm.wildcards.seed))
+io.save(dataset, sm.output.dataset, provenance_json=provenance)
 io.save_json(summary, sm.output.summary)

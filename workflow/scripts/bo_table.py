@@ -3,11 +3,12 @@
 import json
 from pathlib import Path
 
-from qdlib import bo, io, runlog
+from qdlib import io, runlog
+from qdlib.tuning import results
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
-rows = bo.studies_table([json.loads(Path(p).read_text()) for p in sm.input])
+rows = results.studies_table([json.loads(Path(p).read_text()) for p in sm.input])
 for row in rows:
     log.info("%s", row)
 io.save_json(rows, sm.output[0])

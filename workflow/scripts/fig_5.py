@@ -7,8 +7,9 @@ import xarray as xr
 
 from qdlib import io, plots, runlog, svm
 from qdlib.design import window_spec
+from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
-from qdlib.objective import DotArray, HubbardSettings, TwoDotObjective
+from qdlib.tuning.physics import DotArray, TwoDotObjective
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -2,7 +2,7 @@
 
 from qdlib import io, runlog
 from qdlib.design import design_record
-from qdlib.hubbard import translation_vs_exact
+from qdlib.hubbard import HubbardSettings, translation_vs_exact
 from qdlib.material import Material
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -19,7 +19,6 @@ ds = translation_vs_exact(
     tables["validation_pitches_nm"],
     nominal_pitch_nm=record.nominal_pitch_nm,
     material=Material.from_config(sm.params.material),
-    n_shell=cfg["n_shell"],
-    margin_nm=cfg["margin_nm"],
+    settings=HubbardSettings.from_config(cfg),
 )
 io.save(ds, sm.output[0], provenance_json=io.provenance(tables=tables, hubbard=cfg))

@@ -2,7 +2,7 @@
 
 from qdlib import io, runlog
 from qdlib.design import design_record
-from qdlib.hubbard import table_vs_barrier
+from qdlib.hubbard import HubbardSettings, table_vs_barrier
 from qdlib.material import Material
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -17,9 +17,7 @@ ds = table_vs_barrier(
     tables["barrier_pitches_nm"],
     centres_nm=design["dot_centre_nm"].values,
     material=Material.from_config(sm.params.material),
-    method=cfg["method"],
-    n_shell=cfg["n_shell"],
-    margin_nm=cfg["margin_nm"],
+    settings=HubbardSettings.from_config(cfg),
 )
 log.info("%d valid points of %d", int(ds["valid"].sum()), ds["valid"].size)
 io.save(ds, sm.output[0], provenance_json=io.provenance(tables=tables, hubbard=cfg))

@@ -4,7 +4,7 @@ import xarray as xr
 
 from qdlib import io, runlog
 from qdlib.design import design_record
-from qdlib.hubbard import table_vs_pitch
+from qdlib.hubbard import HubbardSettings, table_vs_pitch
 from qdlib.material import Material
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -29,13 +29,8 @@ for label, path in zip(labels, [sm.input.nominal, *sm.input.variants], strict=Tr
             tables["pitches_nm"],
             centres_nm=centres,
             material=material,
-            method=cfg["method"],
-            n_shell=cfg["n_shell"],
-            coulomb=cfg["coulomb"],
-            well_width_nm=cfg["well_width_nm"],
-            neval=cfg["neval"],
+            settings=HubbardSettings.from_config(cfg),
             seed=sm.params.seed,
-            margin_nm=cfg["margin_nm"],
         )
     )
 ds = xr.concat(parts, dim="variant", combine_attrs="override")

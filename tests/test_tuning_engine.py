@@ -13,16 +13,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from optuna.trial import TrialState
 
-from qdlib import bo
 from qdlib.io import missing_attributes
+from qdlib.tuning import engine, results
+from qdlib.tuning.loss import PENALTY, Evaluation, loss, relative_error
+from qdlib.tuning.space import SearchSpace
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 T = 0.8  # target hopping (meV)
-SPACE = bo.SearchSpace.box(("B1",), voltage_bounds_V=(-2.0, 2.0), pitch_bounds_nm=(60.0, 140.0))
+SPACE = SearchSpace.box(("B1",), voltage_bounds_V=(-2.0, 2.0), pitch_bounds_nm=(60.0, 140.0))
 
 
-def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> bo.Evaluation:
+def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
     """log10(t/T) = B1 - (a - 100)/50: the target manifold is the line B1 = (a - 100)/50.
 
     The "SVM" accepts B1 < 1 (decision 1 - B1), which leaves most of the line feasible.
@@ -30,9 +32,9 @@ def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> bo.Evaluation:
     (B1,) = voltages_V
     decision = 1.0 - B1
     if decision <= 0:
-        return bo.Evaluation(False, decision)
+        return Evaluation(False, decision)
     t = T * 10 ** (B1 - (pitch_nm - 100.0) / 50.0)
-    return bo.Evaluation(
+    return Evaluation(
         True,
         decision,
         t_meV=t,
@@ -44,7 +46,7 @@ def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> bo.Evaluation:
 
 def study(**kwargs) -> optuna.Study:
     args = {"space": SPACE, "n_trials": 20, "t_target_meV": T, "seed": 0} | kwargs
-    return bo.run_study(synthetic, **args)
+    return engine.run_study(synthetic, **args)
 
 
 def params(s: optuna.Study) -> list[tuple[float, ...]]:
@@ -60,15 +62,15 @@ def reached(request) -> optuna.Study:
 
 
 def test_loss_fixed_points():
-    assert bo.loss(T, T) == 0.0
-    assert bo.loss(-T, T) == 0.0  # only |t| counts
-    assert bo.loss(0.0, T) == pytest.approx(math.log10(2))
-    assert bo.loss(3 * T, T) == pytest.approx(math.log10(2))
-    assert bo.PENALTY == pytest.approx(math.log10(2)) and bo.PENALTY > 0
-    np.testing.assert_allclose(bo.loss([0.0, T, 3 * T], T), [bo.PENALTY, 0.0, bo.PENALTY])
-    assert bo.relative_error(-0.9 * T, T) == pytest.approx(0.1)
+    assert loss(T, T) == 0.0
+    assert loss(-T, T) == 0.0  # only |t| counts
+    assert loss(0.0, T) == pytest.approx(math.log10(2))
+    assert loss(3 * T, T) == pytest.approx(math.log10(2))
+    assert PENALTY == pytest.approx(math.log10(2)) and PENALTY > 0
+    np.testing.assert_allclose(loss([0.0, T, 3 * T], T), [PENALTY, 0.0, PENALTY])
+    assert relative_error(-0.9 * T, T) == pytest.approx(0.1)
     with pytest.raises(ValueError, match="t_target_meV"):
-        bo.loss(1.0, 0.0)
+        loss(1.0, 0.0)
 
 
 @settings(max_examples=200, deadline=None)
@@ -78,8 +80,8 @@ def test_loss_fixed_points():
     sign=st.sampled_from([-1.0, 1.0]),
 )
 def test_penalty_bounds_every_physical_loss(t_target, ratio, sign):
-    f = bo.loss(sign * ratio * t_target, t_target)
-    assert 0.0 <= f <= bo.PENALTY * (1 + 1e-12)
+    f = loss(sign * ratio * t_target, t_target)
+    assert 0.0 <= f <= PENALTY * (1 + 1e-12)
 
 
 # --- validation ------------------------------------------------------------------------------
@@ -100,11 +102,11 @@ def test_penalty_bounds_every_physical_loss(t_target, ratio, sign):
 )
 def test_search_space_rejects_bad_bounds(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        bo.SearchSpace(**kwargs)
+        SearchSpace(**kwargs)
 
 
 def test_search_space_check_names_the_bad_value():
-    space = bo.SearchSpace.box(
+    space = SearchSpace.box(
         ("B0", "P0"), voltage_bounds_V=[(-1, 1), (0, 2)], pitch_bounds_nm=(60, 140)
     )
     assert space.names == ("B0", "P0", "a")
@@ -134,25 +136,25 @@ def test_run_study_rejects_bad_arguments(kwargs, match):
 
 def test_evaluation_contract():
     with pytest.raises(ValueError, match="decision"):
-        bo.Evaluation(True, float("nan"))
+        Evaluation(True, float("nan"))
     with pytest.raises(ValueError, match="t_meV"):
-        bo.Evaluation(True, 1.0, t_meV=np.ones((2, 2)))
+        Evaluation(True, 1.0, t_meV=np.ones((2, 2)))
 
     def two_hoppings(v, a):
-        return bo.Evaluation(True, 1.0, t_meV=[T, T])
+        return Evaluation(True, 1.0, t_meV=[T, T])
 
     with pytest.raises(ValueError, match="t_meV has 2 values"):
-        bo.run_study(two_hoppings, space=SPACE, n_trials=2, t_target_meV=T)
+        engine.run_study(two_hoppings, space=SPACE, n_trials=2, t_target_meV=T)
 
 
 # --- optimisation ----------------------------------------------------------------------------
 
 
 def test_study_reaches_tolerance_and_stops(reached):
-    summary = bo.study_summary(reached)
+    summary = results.study_summary(reached)
     assert summary["trials_to_target"] is not None
     assert summary["trials_used"] == summary["trials_to_target"]  # stopped at the first hit
-    sel = bo.select_trial(reached)
+    sel = results.select_trial(reached)
     assert sel.within_tolerance
     assert abs(abs(sel.t_meV[0]) / T - 1) <= 0.05
     # the hit lies on the known target manifold
@@ -167,15 +169,15 @@ def test_same_seed_repeats_trials():
 
 
 def test_constraint_mode_records_the_constraint(reached):
-    mode = bo.study_summary(reached)["mode"]
+    mode = results.study_summary(reached)["mode"]
     for trial in reached.get_trials(states=(TrialState.COMPLETE,)):
         if mode == "constraint":
-            assert trial.constraints == {bo.CONSTRAINT_KEY: -trial.user_attrs["decision"]}
+            assert trial.constraints == {engine.CONSTRAINT_KEY: -trial.user_attrs["decision"]}
         else:
             assert trial.constraints == {}
         if not trial.user_attrs["accepted"]:
-            assert trial.value == bo.PENALTY
-    assert ("constraint" in bo.study_dataset(reached)) == (mode == "constraint")
+            assert trial.value == PENALTY
+    assert ("constraint" in results.study_dataset(reached)) == (mode == "constraint")
 
 
 def test_torch_threads_pinned_and_restored():
@@ -186,7 +188,7 @@ def test_torch_threads_pinned_and_restored():
         return synthetic(v, a)
 
     before = torch.get_num_threads()
-    bo.run_study(spy, space=SPACE, n_trials=3, t_target_meV=T, threads=1)
+    engine.run_study(spy, space=SPACE, n_trials=3, t_target_meV=T, threads=1)
     assert set(seen) == {1}
     assert torch.get_num_threads() == before
 
@@ -228,13 +230,13 @@ def test_exception_in_objective_then_resume():
         return synthetic(v, a)
 
     with pytest.raises(RuntimeError, match="blew up"):
-        bo.run_study(
+        engine.run_study(
             flaky, space=SPACE, n_trials=12, t_target_meV=T, storage=storage, stop_on_target=False
         )
     s = study(storage=storage, n_trials=12, stop_on_target=False)
     assert len(s.get_trials(states=(TrialState.FAIL,))) == 1
     assert len(params(s)) == len(set(params(s))) == 12
-    assert bo.study_summary(s)["trials_failed"] == 1
+    assert results.study_summary(s)["trials_failed"] == 1
 
 
 def test_trial_left_running_is_failed_on_resume(tmp_path):
@@ -266,15 +268,15 @@ def test_resume_refuses_other_settings():
 
 def test_selection_prefers_the_U_target():
     s = study(n_trials=40, tolerance=0.6, stop_on_target=False, sampler="random")
-    table = bo.trial_table(s)
+    table = results.trial_table(s)
     U_target = 3.0
-    sel = bo.select_trial(s, U_target_meV=U_target)
+    sel = results.select_trial(s, U_target_meV=U_target)
     within = table.accepted & (np.abs(np.abs(table.t_meV[:, 0]) / T - 1) <= 0.6)
     assert within.sum() >= 2
     U_err = np.max(np.abs(table.U_meV / U_target - 1), axis=1)
     assert sel.within_tolerance
     assert sel.U_rel_error == pytest.approx(U_err[within].min())
-    closest_t = bo.select_trial(s)  # without a U target: closest in t
+    closest_t = results.select_trial(s)  # without a U target: closest in t
     assert closest_t.t_rel_error[0] == pytest.approx(
         np.abs(np.abs(table.t_meV[within, 0]) / T - 1).min()
     )
@@ -282,13 +284,13 @@ def test_selection_prefers_the_U_target():
 
 def test_selection_falls_back_to_best_loss():
     s = study(n_trials=10, tolerance=1e-9, stop_on_target=False, sampler="random")
-    sel = bo.select_trial(s)
+    sel = results.select_trial(s)
     assert not sel.within_tolerance
     assert sel.loss == min(t.value for t in s.trials)
 
 
 def test_dataset_contract(reached):
-    ds = bo.study_dataset(reached)
+    ds = results.study_dataset(reached)
     n = len(params(reached))
     assert dict(ds.sizes) == {"trial": n, "gate": 1, "bond": 1, "dot": 2}
     assert missing_attributes(ds) == []
@@ -299,11 +301,11 @@ def test_dataset_contract(reached):
     np.testing.assert_array_equal(ds["voltage"].values[:, 0], [t.params["B1"] for t in trials])
     np.testing.assert_array_equal(ds["loss"].values, [t.value for t in trials])
     assert int(ds["within_tolerance"].values[-1]) == 1
-    assert ds.attrs["selected_trial"] == bo.select_trial(reached).number
+    assert ds.attrs["selected_trial"] == results.select_trial(reached).number
 
 
 def test_summary_fields(reached):
-    summary = bo.study_summary(reached)
+    summary = results.study_summary(reached)
     json.dumps(summary, allow_nan=False)
     assert {
         "mode",
@@ -348,13 +350,13 @@ def test_initial_points_outside_the_space_are_refused(tmp_path, point, match):
 def test_penalty_slope_rises_away_from_the_svm_boundary():
     def rejected(decision):
         def evaluate(voltages_V, pitch_nm):
-            return bo.Evaluation(False, decision)
+            return Evaluation(False, decision)
 
         return evaluate
 
     values = []
     for decision in (-0.1, -1.0, -5.0):
-        s = bo.run_study(
+        s = engine.run_study(
             rejected(decision),
             space=SPACE,
             n_trials=1,
@@ -363,15 +365,15 @@ def test_penalty_slope_rises_away_from_the_svm_boundary():
             stop_on_target=False,
         )
         values.append(s.trials[0].value)
-    assert values[0] > bo.PENALTY  # above every physical loss
+    assert values[0] > PENALTY  # above every physical loss
     assert values[0] < values[1] < values[2]
     # logarithmic, not saturating: equal steps per e-fold of |decision|, so the far box slopes
-    steps = np.diff([bo.PENALTY, *values]) / np.diff(np.log1p([0.0, 0.1, 1.0, 5.0]))
-    np.testing.assert_allclose(steps, 0.5 * bo.PENALTY, rtol=1e-12)
-    flat = bo.run_study(rejected(-5.0), space=SPACE, n_trials=1, t_target_meV=T)
-    assert flat.trials[0].value == bo.PENALTY  # slope 0: the (corrected) constant
+    steps = np.diff([PENALTY, *values]) / np.diff(np.log1p([0.0, 0.1, 1.0, 5.0]))
+    np.testing.assert_allclose(steps, 0.5 * PENALTY, rtol=1e-12)
+    flat = engine.run_study(rejected(-5.0), space=SPACE, n_trials=1, t_target_meV=T)
+    assert flat.trials[0].value == PENALTY  # slope 0: the (corrected) constant
     with pytest.raises(ValueError, match="penalty_slope"):
-        bo.run_study(rejected(-1.0), space=SPACE, n_trials=1, t_target_meV=T, penalty_slope=-1)
+        engine.run_study(rejected(-1.0), space=SPACE, n_trials=1, t_target_meV=T, penalty_slope=-1)
 
 
 def test_studies_table_pools_seeds_with_censoring():
@@ -380,7 +382,7 @@ def test_studies_table_pools_seeds_with_censoring():
                 "seed": seed, "trials_to_target": hit, "trials_used": hit or used,
                 "tolerance": 0.01, "selected": {"t_rel_error": [error, None]}}
 
-    rows = bo.studies_table([
+    rows = results.studies_table([
         summary("model", 2, None, 0.05), summary("model", 0, 40, 0.004),
         summary("model", 1, 120, 0.009), summary("model", 0, None, 0.2, mode="constraint"),
     ])
@@ -392,8 +394,8 @@ def test_studies_table_pools_seeds_with_censoring():
     assert pen["median_error"] == 0.009 and pen["max_error"] == 0.05
     # one seed of one: the median seed never reached, so there is no median
     assert con["reached"] == 0 and con["median_trials"] is None and con["min_error"] == 0.2
-    two = bo.studies_table([summary("m", 0, 50, 0.0), summary("m", 1, None, 0.3)])[0]
+    two = results.studies_table([summary("m", 0, 50, 0.0), summary("m", 1, None, 0.3)])[0]
     assert two["median_trials"] == 50  # half the seeds by 50; no censored count averaged in
-    assert bo.median_trials([None, 30, None]) is None
-    assert bo.median_trials([None, 30, 10, None]) == 30
-    assert bo.median_trials([]) is None
+    assert results.median_trials([None, 30, None]) is None
+    assert results.median_trials([None, 30, 10, None]) == 30
+    assert results.median_trials([]) is None

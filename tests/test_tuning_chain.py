@@ -9,8 +9,8 @@ import numpy as np
 import optuna
 import pytest
 
-from qdlib import bo, chain
 from qdlib.io import missing_attributes
+from qdlib.tuning import chain, results, space
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)  # GP "converged" notes on flat steps
 
@@ -97,7 +97,7 @@ def test_frozen_parameters_stay_frozen(three):
 
 def test_svm_sees_the_right_windows(three):
     result, spy = three
-    tables = [bo.trial_table(s.study) for s in result.steps]
+    tables = [results.trial_table(s.study) for s in result.steps]
     n0, n1 = len(tables[0]), len(tables[1])
     assert len(spy.windows) == n0 + n1  # one classified window a trial
     pick0 = result.steps[0]
@@ -114,7 +114,7 @@ def test_svm_sees_the_right_windows(three):
 
 def test_every_bond_so_far_recomputed_in_every_trial(three):
     result, spy = three
-    n0 = int(bo.trial_table(result.steps[0].study).accepted.sum())
+    n0 = int(results.trial_table(result.steps[0].study).accepted.sum())
     step0, step1 = spy.chains[:n0], spy.chains[n0:]
     assert step0 and all(n == 2 for _, _, n in step0)  # step 0: the first two dots
     assert step1 and all(V.shape == (7,) and A.shape == (2,) and n == 3 for V, A, n in step1)
@@ -139,7 +139,7 @@ def test_final_pick_meets_every_bond(three):
 def test_dataset_and_summary(three):
     result, _ = three
     ds = chain.chain_dataset(result)
-    n_trial = max(len(bo.trial_table(s.study)) for s in result.steps)
+    n_trial = max(len(results.trial_table(s.study)) for s in result.steps)
     assert dict(ds.sizes) == {"step": 2, "trial": n_trial, "gate": 7, "bond": 2, "dot": 3}
     assert missing_attributes(ds) == []
     assert list(ds["gate"].values) == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
@@ -198,9 +198,9 @@ def test_initial_points_start_each_step_from_the_chain_so_far():
         plunger = float(voltages_V[2 * step + 1])  # the new plunger copies P_k
         voltages_V[:] = 99.0  # a copy: the chain must not see this
         if step == 0:
-            return [{"B0": -1.0, "P0": 1.5, "B1": 0.2, "P1": 1.5, "B2": -1.0, bo.PITCH: 100.0}]
+            return [{"B0": -1.0, "P0": 1.5, "B1": 0.2, "P1": 1.5, "B2": -1.0, space.PITCH: 100.0}]
         return [{f"P{step + 1}": plunger, f"B{step + 2}": -1.0,
-                 bo.PITCH: float(pitch_nm[step - 1])}]
+                 space.PITCH: float(pitch_nm[step - 1])}]
 
     result = run(3, n_trials=6, initial_points=start, stop_on_target=False)
     assert [c[0] for c in calls] == [0, 1]
@@ -209,11 +209,11 @@ def test_initial_points_start_each_step_from_the_chain_so_far():
     np.testing.assert_array_equal(calls[1][2], result.steps[0].pitch_nm)
     first = [s.study.trials[0] for s in result.steps]
     assert first[0].params == {"B0": -1.0, "P0": 1.5, "B1": 0.2, "P1": 1.5, "B2": -1.0,
-                               bo.PITCH: 100.0}
-    assert set(first[1].params) == {"P2", "B3", bo.PITCH}
+                               space.PITCH: 100.0}
+    assert set(first[1].params) == {"P2", "B3", space.PITCH}
     assert first[1].params["B3"] == -1.0
     assert first[1].params["P2"] == result.steps[0].voltages_V[3]
-    assert first[1].params[bo.PITCH] == result.steps[0].pitch_nm[0]
+    assert first[1].params[space.PITCH] == result.steps[0].pitch_nm[0]
 
 
 def test_uniform_barriers_tie_each_new_outer_barrier_to_the_inner_one():
@@ -230,7 +230,7 @@ def test_uniform_barriers_tie_each_new_outer_barrier_to_the_inner_one():
         if n < 4:
             assert V_trial[2 * n] == V_trial[2 * n - 2]
     ds = chain.chain_dataset(result)
-    step0 = ds["voltage"].sel(step=0).values[: len(bo.trial_table(result.steps[0].study))]
+    step0 = ds["voltage"].sel(step=0).values[: len(results.trial_table(result.steps[0].study))]
     np.testing.assert_array_equal(step0[:, 4], step0[:, 2])
     summary = chain.chain_summary(result)
     assert summary["steps"][0]["tied_gates"] == {"B2": "B1"}
@@ -246,8 +246,8 @@ def test_mirror_start_builds_the_whole_chain_from_step_0():
     step0, step1 = result.steps
     assert step0.tied == ((4, 2), (5, 1), (6, 0))  # B2 = B1, then P2 = P0, B3 = B0
     assert step0.tied_pitch == ((1, 0),) and step0.n_model_dots == 3
-    n0 = len(bo.trial_table(step0.study))
-    accepted0 = int(bo.trial_table(step0.study).accepted.sum())
+    n0 = len(results.trial_table(step0.study))
+    accepted0 = int(results.trial_table(step0.study).accepted.sum())
     for V, A, n in spy.chains[:accepted0]:
         assert n == 3  # the mirrored dot 2 is in the model from step 0
         np.testing.assert_array_equal(V[[4, 5, 6]], V[[2, 1, 0]])

@@ -1,11 +1,11 @@
-"""Warm-start points of a study, from the training set (qdlib.tune)."""
+"""Warm-start points of a study, from the training set (qdlib.tuning.warm_start)."""
 
 import numpy as np
 import pytest
 import xarray as xr
 
-from qdlib import bo
-from qdlib.tune import chain_warm_start, tunnel_barrier_meV, warm_start_points
+from qdlib.tuning.space import PITCH
+from qdlib.tuning.warm_start import chain_warm_start, tunnel_barrier_meV, warm_start_points
 
 GATES = ["B0", "P0", "B1", "P1", "B2"]
 
@@ -55,7 +55,7 @@ def test_warm_start_draws_only_low_barrier_accepted_samples():
         assert len(points) == 4
         rows = {round(p["B0"] * 100) // 5 for p in points}
         assert rows <= lowest and len(rows) == 4
-        assert all(p[bo.PITCH] == 105.0 for p in points)
+        assert all(p[PITCH] == 105.0 for p in points)
         assert [p["P1"] - p["B0"] for p in points] == pytest.approx([0.03] * 4)
     again = warm_start_points(ds, n=4, label="strict", pitch_nm=105.0, seed=3,
                               lowest_barrier_fraction=0.1)
@@ -98,7 +98,7 @@ def test_chain_warm_start_steps():
                              seed=7, lowest_barrier_fraction=0.5)
     chain_V = np.array([-1.0, 1.0, 0.5, 1.2, -1.5, 0.0, 0.0])  # B0 P0 B1 P1 B2 P2 B3
     step0 = start(0, chain_V, np.array([105.0, 105.0]))
-    assert len(step0) == 5 and all(set(p) == {*GATES, bo.PITCH} for p in step0)
+    assert len(step0) == 5 and all(set(p) == {*GATES, PITCH} for p in step0)
     # step 0: among the 10 lowest-barrier accepted samples with B2 closest to B1
     accepted_rows = np.flatnonzero(ds["label_strict"].values == 1)
     barrier = tunnel_barrier_meV(ds)[accepted_rows]
@@ -109,11 +109,11 @@ def test_chain_warm_start_steps():
     step1 = start(1, chain_V, np.array([98.0, 105.0]))
     assert len(step1) == 5
     # first the mirror image of bond 0 about dot 1: P2 = P0, B3 = B0, a_1 = a_0
-    assert step1[0] == {"P2": 1.0, "B3": -1.0, bo.PITCH: 98.0}
+    assert step1[0] == {"P2": 1.0, "B3": -1.0, PITCH: 98.0}
     samples = ds["voltage"].values
     accepted = ds["label_strict"].values == 1
     for p in step1[1:]:
-        assert set(p) == {"P2", "B3", bo.PITCH} and p[bo.PITCH] == 98.0  # the bond before
+        assert set(p) == {"P2", "B3", PITCH} and p[PITCH] == 98.0  # the bond before
         row = np.flatnonzero((samples[:, 3] == p["P2"]) & (samples[:, 4] == p["B3"]))
         assert row.size == 1 and accepted[row[0]]
         window = [[*chain_V[2:5], p["P2"], p["B3"]]]

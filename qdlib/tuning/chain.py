@@ -4,7 +4,7 @@ The chain has gates ``B0 P0 B1 P1 ... P{N-1} B{N}`` (``2N + 1`` voltages) and ``
 pitches ``a_j`` (bond ``j`` joins dots ``j`` and ``j + 1``). Step 0 optimises the first five
 voltages ``B0 P0 B1 P1 B2`` and ``a_0`` for ``t_0``; step ``k >= 1`` freezes everything found so
 far and optimises ``(P_{k+1}, B_{k+2}, a_k)`` for ``t_k``. ``N - 1`` steps, each a
-:func:`qdlib.bo.run_study` of dimension 6 or 3, whatever ``N``.
+:func:`qdlib.run_study` of dimension 6 or 3, whatever ``N``.
 
 The physics enters as two callables:
 
@@ -30,7 +30,7 @@ The physics enters as two callables:
 
 The loss of step ``k`` is that of ``t_k`` alone (one target at a time, as in the paper), but a
 trial counts as on target, for stopping and for the pick, only when every bond ``0 ... k`` is
-within the tolerance (paper: 10 %). The pick of each step is :func:`qdlib.bo.select_trial`'s:
+within the tolerance (paper: 10 %). The pick of each step is :func:`qdlib.select_trial`'s:
 the trial closest to target over all those bonds, else the lowest summed loss over them
 (flagged). Step ``k``'s study is ``{study_name}.step{k}`` in the shared storage; its frozen
 values are stored with it, so rerunning :func:`run_chain` resumes every step (finished steps
@@ -50,11 +50,15 @@ import optuna
 import xarray as xr
 from numpy.typing import ArrayLike
 
-from qdlib import bo
+from qdlib import io
 from qdlib._util import attrs as _attrs
 from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
 from qdlib.gates import model_gate_names
+from qdlib.tuning.engine import DEFAULT_N_STARTUP_TRIALS, SamplerName, run_study
+from qdlib.tuning.loss import Evaluation, Evaluator, Mode
+from qdlib.tuning.results import Selection, select_trial, study_summary, trial_table
+from qdlib.tuning.space import SearchSpace
 
 __all__ = [
     "DEFAULT_CHAIN_TOLERANCE",
@@ -149,7 +153,7 @@ class ChainStep:
     start_voltages_V: np.ndarray
     start_pitch_nm: np.ndarray
     study: optuna.Study
-    selection: bo.Selection
+    selection: Selection
     voltages_V: np.ndarray
     pitch_nm: np.ndarray
     tied: tuple[tuple[int, int], ...] = ()
@@ -227,10 +231,10 @@ def run_chain(
     seed: int = 0,
     storage: str | Path | optuna.storages.BaseStorage | None = None,
     study_name: str = "chain",
-    mode: bo.Mode = "penalty",
+    mode: Mode = "penalty",
     tolerance: float = DEFAULT_CHAIN_TOLERANCE,
-    sampler: bo.SamplerName = "gp",
-    n_startup_trials: int = bo.DEFAULT_N_STARTUP_TRIALS,
+    sampler: SamplerName = "gp",
+    n_startup_trials: int = DEFAULT_N_STARTUP_TRIALS,
     start_voltages_V: ArrayLike | None = None,
     start_pitch_nm: ArrayLike | None = None,
     stop_on_target: bool = True,
@@ -260,11 +264,11 @@ def run_chain(
     seed
         Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
     storage, mode, sampler, n_startup_trials, stop_on_target, threads, penalty_slope, progress
-        As :func:`qdlib.bo.run_study`, for every step.
+        As :func:`qdlib.run_study`, for every step.
     initial_points
         ``initial_points(step, voltages_V, pitch_nm)`` -> the step's first trials, as
-        :func:`qdlib.bo.run_study` takes them (keys: the step's free gates and
-        :data:`qdlib.bo.PITCH`), given the chain as it stands before the step (earlier
+        :func:`qdlib.run_study` takes them (keys: the step's free gates and
+        :data:`qdlib.PITCH`), given the chain as it stands before the step (earlier
         steps' picks in place). Called once a step; ``None`` starts every step uniformly.
     uniform_barriers
         Every step but the last sets its new outer barrier to its inner one, ``B_{k+2} =
@@ -326,7 +330,7 @@ def run_chain(
         free = tuple(i for i in free_gates(k) if i not in dict(ties))
         mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
         ties = ties + mirror
-        space = bo.SearchSpace(
+        space = SearchSpace(
             tuple(gates[i] for i in free),
             tuple(bounds[list(free), 0]),
             tuple(bounds[list(free), 1]),
@@ -334,7 +338,7 @@ def run_chain(
         )
         step_targets = np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan)
         starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
-        study = bo.run_study(
+        study = run_study(
             _step_evaluator(
                 classify, chain_evaluate, voltages, pitches, step=k, free=free, ties=ties,
                 tied_pitch=mirror_pitch, n_model_dots=n_model,
@@ -364,7 +368,7 @@ def run_chain(
             },
             progress=progress,
         )
-        selection = bo.select_trial(study, tolerance=tolerance)
+        selection = select_trial(study, tolerance=tolerance)
         after_V, after_a = voltages.copy(), pitches.copy()
         after_V[list(free)] = selection.voltages_V
         after_a[k] = selection.pitch_nm
@@ -408,7 +412,7 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
     hold the whole chain of every trial, frozen parts included. Every variable and coordinate
     has ``units`` and ``long_name``.
     """
-    tables = [bo.trial_table(s.study) for s in result.steps]
+    tables = [trial_table(s.study) for s in result.steps]
     n_step, n_gate, n_bond = len(result.steps), len(result.gates), len(result.t_target_meV)
     n_trial = max(len(t) for t in tables)
     shape = (n_step, n_trial)
@@ -531,7 +535,7 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
     final = result.steps[-1].selection
     steps = []
     for s in result.steps:
-        summary = bo.study_summary(s.study, tolerance=result.tolerance)
+        summary = study_summary(s.study, tolerance=result.tolerance)
         steps.append(
             {
                 "step": s.step,
@@ -548,7 +552,7 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
                 "t_rel_error": s.selection.t_rel_error,
             }
         )
-    return bo.jsonable(
+    return io.jsonable(
         {
             "n_dots": result.n_dots,
             "gates": list(result.gates),
@@ -581,7 +585,7 @@ def _step_evaluator(
     ties: tuple[tuple[int, int], ...] = (),
     tied_pitch: tuple[tuple[int, int], ...] = (),
     n_model_dots: int | None = None,
-) -> bo.Evaluator:
+) -> Evaluator:
     """``evaluate`` of step ``step``: the frozen chain with the trial's free values put in."""
     free_list = list(free)
     windows = classified_windows(step)
@@ -589,7 +593,7 @@ def _step_evaluator(
     n_bond = len(base_a)
     active = (step + 2 if n_model_dots is None else n_model_dots) - 1  # bonds in the model
 
-    def evaluate(v_free: np.ndarray, a: float) -> bo.Evaluation:
+    def evaluate(v_free: np.ndarray, a: float) -> Evaluation:
         V, A = base_V.copy(), base_a.copy()
         V[free_list], A[step] = v_free, a
         _tie(V, ties)
@@ -597,7 +601,7 @@ def _step_evaluator(
         V.flags.writeable = A.flags.writeable = False
         decision = min(float(classify(V[window(j)], float(A[j]))) for j in windows)
         if not decision > 0:
-            return bo.Evaluation(False, decision)
+            return Evaluation(False, decision)
         ce = chain_evaluate(V, A, active + 1)
         if not isinstance(ce, ChainEvaluation):
             raise TypeError(f"chain_evaluate must return a ChainEvaluation, got {type(ce)}")
@@ -606,7 +610,7 @@ def _step_evaluator(
                 f"chain_evaluate gave {ce.t_meV.size} hoppings for the {active} bonds of "
                 f"{active + 1} dots"
             )
-        return bo.Evaluation(
+        return Evaluation(
             ce.accepted,
             decision,
             t_meV=_pad(ce.t_meV, n_bond),

@@ -1,4 +1,4 @@
-"""The physics of one BO trial (qdlib.objective) on synthetic unit potentials."""
+"""The physics of one BO trial (qdlib.tuning.physics) on synthetic unit potentials."""
 
 from __future__ import annotations
 
@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 from test_hubbard import unit_chain
 
-from qdlib.hubbard import hubbard_parameters, potential_at_pitch
+from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
 from qdlib.material import Material
-from qdlib.objective import ChainPhysics, DotArray, HubbardSettings, TwoDotObjective
+from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
 
 PITCH = 70.0
 FAST = HubbardSettings(coulomb="fourier", margin_nm=80.0)
+FOURIER_ONLY = HubbardSettings(coulomb="fourier")
 CHAIN = ("B0", "P0", "B1", "P1", "B2", "P2", "B3")
 
 
@@ -48,7 +49,7 @@ def test_chain_so_far_ignores_the_dots_still_without_a_well():
                            centres_nm=dots.centres_nm[:2], material=Material(),
                            pitch_nm=[PITCH], margin_nm=FAST.margin_nm)
     ref = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=Material(),
-                             coulomb="fourier")
+                             settings=FOURIER_ONLY)
     np.testing.assert_allclose(first_two.t_meV, ref.t_meV[0, 1], rtol=1e-12)
     V[4:] = [0.0, 0.1, -0.05]  # a plunger on dot 2: now the whole chain holds three wells
     three = physics.evaluate(V, np.array([PITCH, PITCH]), 3)

@@ -1,8 +1,9 @@
-"""The physics behind one Bayesian-optimisation trial.
+"""The physics behind one trial: the SVM verdict and the Hubbard parameters of an ``X``.
 
 ``X = (window voltages, pitch a)`` -> SVM verdict -> carrier potential (superposition of the
 unit potentials, then the paper's pitch by translation) -> Hubbard parameters. The objects here
-are the callables that :func:`qdlib.bo.run_study` and :func:`qdlib.chain.run_chain` drive.
+are the callables that :func:`qdlib.tuning.engine.run_study` and
+:func:`qdlib.tuning.chain.run_chain` drive.
 
 An ``X`` the SVM accepts but whose potential turns out to have no two separate wells (an SVM
 false positive, :class:`qdlib.hubbard.WellError`) is reported as rejected, so it scores the
@@ -13,32 +14,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from qdlib.bo import Evaluation
-from qdlib.chain import ChainEvaluation
-from qdlib.hubbard import WellError, hubbard_parameters, potential_at_pitch
+from qdlib.hubbard import HubbardSettings, WellError, hubbard_parameters, potential_at_pitch
 from qdlib.material import Material
 from qdlib.svm import VoltageFilter
-
-
-@dataclass(frozen=True)
-class HubbardSettings:
-    """How ``t`` and ``U`` are computed (the ``hubbard`` config block)."""
-
-    method: str = "lcho"
-    n_shell: int = 4
-    coulomb: str = "vegas"
-    neval: int = 2000
-    well_width_nm: float = 10.0
-    margin_nm: float = 120.0
-
-    @classmethod
-    def from_config(cls, cfg: Mapping[str, Any]) -> HubbardSettings:
-        return cls(**{k: cfg[k] for k in cls.__dataclass_fields__ if k in cfg})
+from qdlib.tuning.chain import ChainEvaluation
+from qdlib.tuning.loss import Evaluation
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,16 +100,11 @@ class DotArray:
             pitch_nm=pitch_nm,
             margin_nm=self.hubbard.margin_nm,
         )
-        h = self.hubbard
         return hubbard_parameters(
             translated.potential,
             centres_nm=translated.centres_nm,
             material=self.material,
-            method=h.method,
-            n_shell=h.n_shell,
-            coulomb=h.coulomb,
-            well_width_nm=h.well_width_nm,
-            neval=h.neval,
+            settings=self.hubbard,
             seed=self.seed,
         )
 

@@ -1,0 +1,415 @@
+"""What a finished study says: its trials as arrays, the pick, a Dataset, a JSON summary,
+and the seeds of several studies pooled."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import optuna
+import xarray as xr
+from numpy.typing import ArrayLike
+from optuna.trial import TrialState
+
+from qdlib import io
+from qdlib._util import attrs as _attrs
+from qdlib._util import read_only as _read_only
+from qdlib.tuning.engine import (
+    CONSTRAINT_KEY,
+    selection_args,
+    stored_settings,
+    stored_targets,
+)
+from qdlib.tuning.loss import U_rel_errors, t_rel_errors
+
+__all__ = [
+    "Selection",
+    "TrialTable",
+    "median_trials",
+    "select_trial",
+    "studies_table",
+    "study_dataset",
+    "study_summary",
+    "trial_table",
+]
+
+@dataclass(frozen=True, eq=False)
+class TrialTable:
+    """The COMPLETE trials of a study as arrays, in trial order.
+
+    ``number`` is Optuna's trial number (FAIL trials leave gaps); rows of rejected trials hold
+    whatever ``evaluate`` returned (NaN where it returned nothing). ``constraint`` is NaN in
+    penalty mode.
+    """
+
+    number: np.ndarray
+    voltages_V: np.ndarray
+    pitch_nm: np.ndarray
+    accepted: np.ndarray
+    decision: np.ndarray
+    constraint: np.ndarray
+    t_meV: np.ndarray
+    U_meV: np.ndarray
+    e_meV: np.ndarray
+    J_meV: np.ndarray
+    loss: np.ndarray
+    sample_time_s: np.ndarray
+    eval_time_s: np.ndarray
+    wall_time_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.number)
+
+
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """The chosen trial of a study (:func:`select_trial`).
+
+    Attributes
+    ----------
+    number, iteration
+        Optuna trial number, and the 1-based count of COMPLETE trials up to it.
+    within_tolerance
+        Whether every targeted bond is within the tolerance; ``False`` flags a fallback to
+        the best loss.
+    voltages_V, pitch_nm
+        Its ``X``.
+    t_meV, U_meV, e_meV, J_meV
+        Its Hubbard parameters (NaN if no trial was accepted).
+    t_rel_error
+        ``(n_bonds,)`` relative error of ``|t|`` per bond, NaN for untargeted bonds.
+    U_rel_error
+        Largest relative error of ``U`` over the dots, NaN without a ``U`` target.
+    loss
+        Its study loss.
+    """
+
+    number: int
+    iteration: int
+    within_tolerance: bool
+    voltages_V: np.ndarray
+    pitch_nm: float
+    t_meV: np.ndarray
+    U_meV: np.ndarray
+    e_meV: np.ndarray
+    J_meV: np.ndarray
+    t_rel_error: np.ndarray
+    U_rel_error: float
+    loss: float
+
+
+def trial_table(study: optuna.Study) -> TrialTable:
+    """Arrays of the COMPLETE trials of a study made by :func:`run_study`."""
+    settings = stored_settings(study)
+    n_bond = len(settings["t_target_meV"])
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    trials = sorted(trials, key=lambda t: t.number)
+    n_gate = len(settings["space"]["gates"])
+
+    def column(key: str) -> np.ndarray:
+        return np.array([float(t.user_attrs[key]) for t in trials], dtype=float)
+
+    def matrix(key: str, width: int) -> np.ndarray:
+        out = np.full((len(trials), width), np.nan)
+        for i, t in enumerate(trials):
+            row = np.array(t.user_attrs[key], dtype=float)
+            out[i, : row.size] = row[:width]
+        return out
+
+    return TrialTable(
+        number=np.array([t.number for t in trials], dtype=np.int64),
+        voltages_V=matrix("voltages_V", n_gate),
+        pitch_nm=column("pitch_nm"),
+        accepted=np.array([bool(t.user_attrs["accepted"]) for t in trials], dtype=bool),
+        decision=column("decision"),
+        constraint=np.array(
+            [t.constraints.get(CONSTRAINT_KEY, np.nan) for t in trials], dtype=float
+        ),
+        t_meV=matrix("t_meV", n_bond),
+        U_meV=matrix("U_meV", n_bond + 1),
+        e_meV=matrix("e_meV", n_bond + 1),
+        J_meV=matrix("J_meV", n_bond),
+        loss=column("loss"),
+        sample_time_s=column("sample_time_s"),
+        eval_time_s=column("eval_time_s"),
+        wall_time_s=column("wall_time_s"),
+    )
+
+
+def select_trial(
+    study: optuna.Study,
+    *,
+    tolerance: float | None = None,
+    U_target_meV: float | ArrayLike | None = None,
+) -> Selection:
+    """The final ``X`` of a study.
+
+    Among the accepted trials with every targeted bond within ``tolerance``: the one closest
+    to the ``U`` target (largest relative error over the dots) when one is given, else the one
+    closest in ``t`` (largest relative error over the targeted bonds). If no trial is within
+    tolerance: the lowest total loss (the sum of the per-bond losses over the targeted bonds;
+    the study loss for one bond), flagged ``within_tolerance = False``. Ties go to the earlier
+    trial.
+
+    Parameters
+    ----------
+    study
+        A study made by :func:`run_study`.
+    tolerance, U_target_meV
+        Default: the values of the last :func:`run_study` call.
+
+    Raises
+    ------
+    ValueError
+        If the study has no COMPLETE trial.
+    """
+    tol, U_targets = selection_args(study, tolerance, U_target_meV)
+    table = trial_table(study)
+    if len(table) == 0:
+        raise ValueError(f"study {study.study_name!r} has no COMPLETE trial to select from")
+    targets = stored_targets(study)
+    i, within = _select(table, targets, tol, U_targets)
+    return Selection(
+        number=int(table.number[i]),
+        iteration=i + 1,
+        within_tolerance=bool(within[i]),
+        voltages_V=_read_only(table.voltages_V[i]),
+        pitch_nm=float(table.pitch_nm[i]),
+        t_meV=_read_only(table.t_meV[i]),
+        U_meV=_read_only(table.U_meV[i]),
+        e_meV=_read_only(table.e_meV[i]),
+        J_meV=_read_only(table.J_meV[i]),
+        t_rel_error=_read_only(t_rel_errors(table.t_meV[i], targets)),
+        U_rel_error=float(U_rel_errors(table.U_meV[i : i + 1], U_targets)[0]),
+        loss=float(table.loss[i]),
+    )
+
+
+def study_dataset(
+    study: optuna.Study,
+    *,
+    tolerance: float | None = None,
+    U_target_meV: float | ArrayLike | None = None,
+) -> xr.Dataset:
+    """The COMPLETE trials of a study as a dataset (dims ``trial``, ``gate``, ``bond``, ``dot``).
+
+    Every variable and coordinate has ``units`` and ``long_name``; the settings and the
+    selected trial (:func:`select_trial`, ``tolerance`` and ``U_target_meV`` as there) are
+    global attributes. ``constraint`` is present in constraint mode only.
+    """
+    settings = stored_settings(study)
+    tol, U_targets = selection_args(study, tolerance, U_target_meV)
+    table = trial_table(study)
+    targets = stored_targets(study)
+    space = settings["space"]
+    n = len(table)
+    rel = t_rel_errors(table.t_meV, targets)
+    within = _within(table, targets, tol)
+    T, TB, TD = ("trial",), ("trial", "bond"), ("trial", "dot")
+    data_vars: dict[str, Any] = {
+        "voltage": (("trial", "gate"), table.voltages_V, _attrs("V", "gate voltage")),
+        "pitch": (T, table.pitch_nm, _attrs("nm", "dot pitch a")),
+        "accepted": (
+            T,
+            table.accepted.astype(np.int8),
+            _attrs("1", "accepted by the SVM and the physics (0/1)"),
+        ),
+        "decision": (T, table.decision, _attrs("1", "SVM decision value (> 0: SVM accepts)")),
+        "t": (TB, table.t_meV, _attrs("meV", "hopping t of the bond")),
+        "t_rel_error": (TB, rel, _attrs("1", "| |t|/|t_target| - 1 | (NaN: no target)")),
+        "within_tolerance": (
+            T,
+            within.astype(np.int8),
+            _attrs("1", "accepted, every targeted bond within tolerance (0/1)"),
+        ),
+        "U": (TD, table.U_meV, _attrs("meV", "on-site Coulomb energy U")),
+        "e": (TD, table.e_meV, _attrs("meV", "on-site energy e")),
+        "J": (TB, table.J_meV, _attrs("meV", "superexchange J of the bond")),
+        "loss": (T, table.loss, _attrs("1", "BO loss of the trial")),
+        "sample_time": (T, table.sample_time_s, _attrs("s", "time the sampler took")),
+        "eval_time": (T, table.eval_time_s, _attrs("s", "time evaluate took")),
+        "wall_time": (T, table.wall_time_s, _attrs("s", "wall time of the trial")),
+        "t_target": ("bond", targets, _attrs("meV", "target |t| (NaN: no target)")),
+        "voltage_low": ("gate", np.array(space["low_V"]), _attrs("V", "lower voltage bound")),
+        "voltage_high": ("gate", np.array(space["high_V"]), _attrs("V", "upper voltage bound")),
+        "pitch_low": ((), space["pitch_nm"][0], _attrs("nm", "lower pitch bound")),
+        "pitch_high": ((), space["pitch_nm"][1], _attrs("nm", "upper pitch bound")),
+    }
+    if settings["mode"] == "constraint":
+        data_vars["constraint"] = (
+            T,
+            table.constraint,
+            _attrs("1", "Optuna constraint -decision (<= 0: feasible)"),
+        )
+    coords = {
+        "trial": ("trial", table.number, _attrs("1", "Optuna trial number")),
+        "iteration": (
+            "trial",
+            np.arange(1, n + 1),
+            _attrs("1", "COMPLETE trials up to and including this one"),
+        ),
+        "gate": ("gate", list(space["gates"]), _attrs("1", "optimised gate name")),
+        "bond": ("bond", np.arange(len(targets)), _attrs("1", "bond between dots j and j + 1")),
+        "dot": ("dot", np.arange(len(targets) + 1), _attrs("1", "dot number along the chain")),
+    }
+    attrs: dict[str, Any] = {
+        "study_name": study.study_name,
+        "mode": settings["mode"],
+        "sampler": settings["sampler"],
+        "seed": settings["seed"],
+        "n_startup_trials": settings["n_startup_trials"],
+        "loss_bond": settings["bond"],
+        "tolerance": tol,
+    }
+    if U_targets is not None:
+        attrs["U_target_meV"] = U_targets
+    if n:
+        i, sel_within = _select(table, targets, tol, U_targets)
+        attrs.update(
+            selected_trial=int(table.number[i]), selected_within_tolerance=int(sel_within[i])
+        )
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def study_summary(
+    study: optuna.Study,
+    *,
+    tolerance: float | None = None,
+    U_target_meV: float | ArrayLike | None = None,
+) -> dict[str, Any]:
+    """JSON-able summary: settings, trial counts and the selected trial (NaN becomes None).
+
+    ``trials_to_target`` is the number of COMPLETE trials up to the first one within
+    tolerance (None if none is).
+    """
+    settings = stored_settings(study)
+    tol, U_targets = selection_args(study, tolerance, U_target_meV)
+    table = trial_table(study)
+    targets = stored_targets(study)
+    within = _within(table, targets, tol)
+    summary: dict[str, Any] = {
+        "study_name": study.study_name,
+        "mode": settings["mode"],
+        "sampler": settings["sampler"],
+        "seed": settings["seed"],
+        "n_startup_trials": settings["n_startup_trials"],
+        "t_target_meV": settings["t_target_meV"],
+        "loss_bond": settings["bond"],
+        "U_target_meV": U_targets,
+        "tolerance": tol,
+        "trials_used": len(table),
+        "trials_failed": len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,))),
+        "accepted_fraction": float(table.accepted.mean()) if len(table) else None,
+        "trials_to_target": int(np.argmax(within)) + 1 if within.any() else None,
+        "selected": None,
+    }
+    if len(table):
+        sel = select_trial(study, tolerance=tol, U_target_meV=U_targets)
+        summary["selected"] = {
+            "trial": sel.number,
+            "iteration": sel.iteration,
+            "within_tolerance": sel.within_tolerance,
+            "voltages_V": dict(zip(settings["space"]["gates"], sel.voltages_V, strict=True)),
+            "pitch_nm": sel.pitch_nm,
+            "t_meV": sel.t_meV,
+            "U_meV": sel.U_meV,
+            "e_meV": sel.e_meV,
+            "J_meV": sel.J_meV,
+            "t_rel_error": sel.t_rel_error,
+            "U_rel_error": sel.U_rel_error,
+            "loss": sel.loss,
+        }
+    return io.jsonable(summary)
+
+
+def median_trials(trials: Sequence[int | None]) -> int | None:
+    """Trials by which half the seeds had reached the target: the lower median.
+
+    ``None`` marks a seed that never reached it (a right-censored count); the result is
+    ``None`` when fewer than half the seeds reached. The lower median avoids averaging a
+    censored count into the middle pair of an even number of seeds.
+    """
+    if not trials:
+        return None
+    ranked = sorted(trials, key=lambda k: math.inf if k is None else k)
+    middle = ranked[(len(ranked) - 1) // 2]
+    return None if middle is None else int(middle)
+
+
+def studies_table(summaries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Seeds of each study pooled: how many reached the tolerance, in how many trials.
+
+    ``summaries`` are :func:`study_summary` outputs named ``{study}-{mode}-s{seed}``; one row
+    per (study, sampler, mode): ``seeds``, ``reached``, ``median_trials`` (the lower median,
+    :func:`median_trials`), ``trials`` (per seed, None if not reached),
+    ``median_error``, ``min_error`` and ``max_error`` of the pick's worst bond ``|t/t~ - 1|``
+    (the first hit, or the lowest-loss trial when none hit), and ``tolerance``.
+    """
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for s in summaries:
+        key = (str(s["study_name"]).rsplit("-", 2)[0], str(s["sampler"]), str(s["mode"]))
+        groups.setdefault(key, []).append(s)
+    rows = []
+    for (study, sampler, mode), members in groups.items():
+        members = sorted(members, key=lambda m: int(m["seed"]))
+        trials = [m["trials_to_target"] for m in members]
+        errors = np.array(
+            [
+                max((e for e in (m["selected"] or {}).get("t_rel_error") or [] if e is not None),
+                    default=np.nan)
+                for m in members
+            ]
+        )
+        finite = errors[np.isfinite(errors)]
+        rows.append(
+            {
+                "study": study,
+                "sampler": sampler,
+                "mode": mode,
+                "seeds": [int(m["seed"]) for m in members],
+                "reached": sum(k is not None for k in trials),
+                "median_trials": median_trials(trials),
+                "trials": trials,
+                "median_error": float(np.median(finite)) if finite.size else None,
+                "min_error": float(finite.min()) if finite.size else None,
+                "max_error": float(finite.max()) if finite.size else None,
+                "tolerance": members[0]["tolerance"],
+            }
+        )
+    return rows
+
+
+def _select(
+    table: TrialTable, targets: np.ndarray, tol: float, U_targets: np.ndarray | None
+) -> tuple[int, np.ndarray]:
+    """Index of the selected row (see :func:`select_trial`) and the within-tolerance mask."""
+    within = _within(table, targets, tol)
+    if within.any():
+        rows = np.flatnonzero(within)
+        key = (
+            U_rel_errors(table.U_meV, U_targets)
+            if U_targets is not None
+            else _worst(table, targets)
+        )
+        # A within-tolerance row without U (NaN) ranks last, but still beats any other row.
+        return int(rows[np.argmin(np.nan_to_num(key[rows], nan=np.inf))]), within
+    targeted = ~np.isnan(targets)
+    t = table.t_meV[:, targeted]
+    total = np.sum(np.abs(np.log10((np.abs(t) / targets[targeted] + 1.0) / 2.0)), axis=1)
+    # Rejected rows (NaN t) all score PENALTY in the study; none beats an accepted row.
+    return int(np.argmin(np.where(table.accepted, total, np.inf))), within
+
+
+def _worst(table: TrialTable, targets: np.ndarray) -> np.ndarray:
+    """Largest relative error of ``|t|`` over the targeted bonds, per row (NaN if rejected)."""
+    return np.max(t_rel_errors(table.t_meV, targets)[:, ~np.isnan(targets)], axis=1)
+
+
+def _within(table: TrialTable, targets: np.ndarray, tol: float) -> np.ndarray:
+    if len(table) == 0:
+        return np.zeros(0, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        return table.accepted & (_worst(table, targets) <= tol)

@@ -1,0 +1,218 @@
+"""One entry point per kind of study, from plain config slices: two-dot studies and chains.
+
+:func:`tune_study` serves the ``bo_study`` rule, ``qdlib tune`` and ``benchmarks/bo.py``;
+:func:`tune_chain` the ``chain`` rule. Both take the workflow outputs a study needs
+(:class:`StudyInputs`) and the config blocks as they stand (a study's entry of
+``bo.studies`` or a chain's of ``chains``, the ``bo`` settings, the voltage box, the label the
+SVM was trained on, the Hubbard settings and the material), set up the physics
+(:mod:`qdlib.tuning.physics`) and the warm start (:mod:`qdlib.tuning.warm_start`), and run the
+engine with BLAS pinned to one thread (GP trajectories repeat only at a fixed thread count).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+import xarray as xr
+from threadpoolctl import threadpool_limits
+
+from qdlib import io, svm
+from qdlib.design import DesignRecord, design_record
+from qdlib.hubbard import HubbardSettings
+from qdlib.material import Material
+from qdlib.svm import VoltageFilter
+from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_chain
+from qdlib.tuning.engine import run_study
+from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
+from qdlib.tuning.results import study_dataset, study_summary
+from qdlib.tuning.space import SearchSpace
+from qdlib.tuning.warm_start import chain_warm_start, start_pitch_nm, warm_start_points
+
+__all__ = ["StudyInputs", "study_stem", "tune_chain", "tune_study"]
+
+Storage = str | os.PathLike | optuna.storages.BaseStorage
+
+
+@dataclass(frozen=True, eq=False)
+class StudyInputs:
+    """The workflow outputs a study needs: the design's unit potentials, its record and dot
+    centres (``design.nc``), and the SVM and training set it is gated and warm-started by."""
+
+    unit: xr.Dataset
+    centres_nm: np.ndarray
+    record: DesignRecord
+    model: VoltageFilter
+    trainset: xr.Dataset
+
+    @classmethod
+    def read(
+        cls,
+        *,
+        unit: str | os.PathLike,
+        design: str | os.PathLike,
+        svm_model: str | os.PathLike,
+        trainset: str | os.PathLike,
+    ) -> StudyInputs:
+        """Load the four files (``unit_potentials.nc``, ``design.nc``, ``svm.joblib``,
+        ``trainset.nc``)."""
+        ds = io.load(design)
+        return cls(
+            unit=io.load(unit),
+            centres_nm=ds["dot_centre_nm"].values,
+            record=design_record(ds),
+            model=svm.load_model(svm_model),
+            trainset=io.load(trainset),
+        )
+
+
+def study_stem(results: str | os.PathLike, design: str, study: str, mode: str, seed: int) -> Path:
+    """``{results}/{design}/bo/{study}-{mode}-s{seed}``: the study's ``.nc``, ``.json`` and
+    ``.db`` share it."""
+    return Path(results) / design / "bo" / f"{study}-{mode}-s{seed}"
+
+
+def tune_study(
+    inputs: StudyInputs,
+    *,
+    name: str,
+    study: Mapping[str, Any],
+    bo: Mapping[str, Any],
+    bounds_V: Sequence[float],
+    label: str,
+    hubbard: HubbardSettings,
+    material: Material,
+    mode: str,
+    seed: int,
+    storage: Storage,
+    progress: bool = False,
+) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
+    """Run (or resume) the two-dot study ``name`` (config ``study``) in one mode and seed.
+
+    The tuned gates are the design record's window, the other gates at its fixed voltages;
+    with ``bo.warm_start_trials > 0`` the first trials are accepted training samples
+    (:func:`qdlib.tuning.warm_start.warm_start_points`) at the nominal pitch.
+    ``bo.storage``, when set, replaces ``storage``. Returns the Optuna study, its trials as a
+    Dataset and the JSON-able summary.
+    """
+    record = inputs.record
+    window = record.window_gates
+    trainset_gates = [str(g) for g in inputs.trainset["gate"].values]
+    if trainset_gates != list(window):
+        raise ValueError(f"the training set's gates {trainset_gates} are not the window {window}")
+    low, high = bounds_V
+    dots = DotArray(
+        unit=inputs.unit,
+        tuned=window,
+        fixed_V=record.fixed_voltages_V,
+        centres_nm=inputs.centres_nm,
+        bounds_V=(low, high),
+        material=material,
+        hubbard=hubbard,
+        seed=seed,
+    )
+    initial = warm_start_points(
+        inputs.trainset,
+        n=int(bo["warm_start_trials"]),
+        label=label,
+        seed=seed,
+        pitch_nm=start_pitch_nm(record, bo["pitch_bounds_nm"]),
+        lowest_barrier_fraction=float(bo["warm_start_fraction"]),
+    )
+    U_target = study["U_target_meV"]
+    tolerance = float(bo["tolerance"])
+    with threadpool_limits(limits=1):
+        result = run_study(
+            TwoDotObjective(dots=dots, svm=inputs.model),
+            space=SearchSpace.box(
+                window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
+            ),
+            n_trials=int(study["n_trials"] or bo["n_trials"]),
+            t_target_meV=float(study["t_target_meV"]),
+            seed=seed,
+            storage=bo["storage"] or storage,
+            study_name=f"{name}-{mode}-s{seed}",
+            mode=mode,
+            tolerance=tolerance,
+            U_target_meV=U_target,
+            sampler=study["sampler"],
+            n_startup_trials=int(bo["n_startup_trials"]),
+            stop_on_target=U_target is None,
+            initial_points=initial,
+            penalty_slope=float(bo["penalty_slope"]),
+            progress=progress,
+        )
+    return (
+        result,
+        study_dataset(result, tolerance=tolerance, U_target_meV=U_target),
+        study_summary(result, tolerance=tolerance, U_target_meV=U_target),
+    )
+
+
+def tune_chain(
+    inputs: StudyInputs,
+    *,
+    name: str,
+    chain: Mapping[str, Any],
+    bo: Mapping[str, Any],
+    bounds_V: Sequence[float],
+    label: str,
+    hubbard: HubbardSettings,
+    material: Material,
+    storage: Storage,
+    progress: bool = False,
+) -> tuple[ChainResult, xr.Dataset, dict[str, Any]]:
+    """Run (or resume) the chain ``name`` (config ``chain``) bond by bond.
+
+    ``inputs`` holds the chain design's unit potentials and record, with the SVM and training
+    set of its two-dot ``svm_design``; every gate of the chain is tuned. Returns the chain
+    result, its Dataset and its JSON-able summary.
+    """
+    seed = int(chain["seed"])
+    dots = DotArray(
+        unit=inputs.unit,
+        tuned=inputs.record.gates,
+        fixed_V={},
+        centres_nm=inputs.centres_nm,
+        bounds_V=tuple(bounds_V),
+        material=material,
+        hubbard=hubbard,
+        seed=seed,
+    )
+    physics = ChainPhysics(dots=dots, svm=inputs.model)
+    start = chain_warm_start(
+        inputs.trainset,
+        physics.svm,
+        n=int(bo["warm_start_trials"]),
+        label=label,
+        pitch_nm=start_pitch_nm(inputs.record, bo["pitch_bounds_nm"]),
+        seed=seed,
+        lowest_barrier_fraction=float(bo["warm_start_fraction"]),
+    )
+    with threadpool_limits(limits=1):
+        result = run_chain(
+            physics.classify,
+            physics.evaluate,
+            n_dots=int(chain["n_dots"]),
+            n_trials=int(chain["n_trials"]),
+            t_target_meV=float(chain["t_target_meV"]),
+            pitch_bounds_nm=bo["pitch_bounds_nm"],
+            voltage_bounds_V=bounds_V,
+            seed=seed,
+            storage=bo["storage"] or storage,
+            study_name=name,
+            mode=chain["mode"],
+            tolerance=float(chain["tolerance"]),
+            n_startup_trials=int(bo["n_startup_trials"]),
+            penalty_slope=float(bo["penalty_slope"]),
+            initial_points=start,
+            uniform_barriers=bool(chain["uniform_barriers"]),
+            mirror_start=bool(chain["mirror_start"]),
+            progress=progress,
+        )
+    return result, chain_dataset(result), chain_summary(result)
