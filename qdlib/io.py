@@ -5,7 +5,8 @@ Physics modules never touch files; rule scripts and the CLI call these functions
 NetCDF contract: every data variable and coordinate carries ``units`` and ``long_name``
 attributes (checked on save), provenance is a JSON string attribute, and writes are atomic
 (a temporary file in the same folder, then ``os.replace``), so an interrupted job never
-leaves a half-written cache behind.
+leaves a half-written cache behind. Modules declare the variables of their datasets once, as
+a table of :class:`Variable`, and fill it with :func:`build_dataset`.
 """
 
 from __future__ import annotations
@@ -13,14 +14,16 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import xarray as xr
 import yaml
+from numpy.typing import ArrayLike
 
 from qdlib import __version__
 
@@ -30,6 +33,54 @@ REQUIRED_ATTRS = ("units", "long_name")
 
 class DatasetContractError(ValueError):
     """A dataset lacks the attributes every qdlib NetCDF file must carry."""
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One entry of a Dataset table: dimension names, units and a long name."""
+
+    dims: tuple[str, ...]
+    units: str
+    long_name: str
+
+
+def build_dataset(
+    table: Mapping[str, Variable],
+    data: Mapping[str, ArrayLike],
+    *,
+    attrs: Mapping[str, Any] | None = None,
+) -> xr.Dataset:
+    """A Dataset of the entries of ``table`` that ``data`` gives values for.
+
+    An entry named like its only dimension (``dims == (name,)``) becomes a coordinate, every
+    other one a data variable; each carries ``units`` and ``long_name`` from its entry.
+    Entries without a value are left out (optional variables). The variables keep the order
+    of ``table``, which is their order in a NetCDF file. Values go to xarray as they are:
+    arrays, lists, string lists, scalars for ``dims == ()``.
+
+    Raises
+    ------
+    KeyError
+        If ``data`` has a key that is not in ``table``.
+    ValueError
+        If a value's number of dimensions differs from its entry's ``dims``.
+    """
+    unknown = [name for name in data if name not in table]
+    if unknown:
+        raise KeyError(f"{unknown} not in the dataset table, which has {list(table)}")
+    variables = {}
+    for name, var in table.items():
+        if name not in data:
+            continue
+        value = data[name]
+        if np.ndim(value) != len(var.dims):
+            raise ValueError(
+                f"variable {name!r} has dims {var.dims} but a {np.ndim(value)}-dimensional value"
+            )
+        variables[name] = (var.dims, value, {"units": var.units, "long_name": var.long_name})
+    # xarray makes an entry named like its only dimension an (index) coordinate; one mapping,
+    # rather than separate data_vars and coords, keeps the order of the table.
+    return xr.Dataset(variables, attrs=dict(attrs or {}))
 
 
 @contextmanager

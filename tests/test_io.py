@@ -72,3 +72,67 @@ def test_written_files_are_not_private(tmp_path):
         os.umask(umask)
     assert path.stat().st_mode & 0o777 == 0o644
     assert json_path.read_text().strip() == '{\n  "x": null\n}'
+
+
+# ----------------------------------------------------------------------------- build_dataset
+
+TABLE = {
+    "x": io.Variable(("x",), "nm", "position"),
+    "name": io.Variable(("x",), "1", "point name"),
+    "V": io.Variable(("x",), "meV", "potential"),
+    "M": io.Variable(("x", "y"), "1", "matrix"),
+    "E0": io.Variable((), "meV", "offset"),
+    "W": io.Variable(("x",), "meV", "optional potential"),
+}
+
+
+def _built() -> xr.Dataset:
+    return io.build_dataset(
+        TABLE,
+        {
+            "x": [0.0, 5.0, 10.0],
+            "name": np.array(["a", "b", "c"]),
+            "V": np.arange(3.0),
+            "M": np.ones((3, 2)),
+            "E0": 1.5,
+        },
+        attrs={"seed": 3},
+    )
+
+
+def test_build_dataset_coordinates_and_variables():
+    ds = _built()
+    assert list(ds.coords) == ["x"]
+    assert list(ds.data_vars) == ["name", "V", "M", "E0"]
+    assert list(ds.variables) == ["x", "name", "V", "M", "E0"]  # the table's order
+    assert ds["M"].dims == ("x", "y") and ds["E0"].dims == ()
+    assert ds["name"].values.tolist() == ["a", "b", "c"]
+    assert ds.attrs == {"seed": 3}
+    assert io.missing_attributes(ds) == []
+    assert ds["V"].attrs == {"units": "meV", "long_name": "potential"}
+    assert ds["x"].attrs == {"units": "nm", "long_name": "position"}
+
+
+def test_build_dataset_leaves_out_optional_entries():
+    ds = _built()
+    assert "W" not in ds.variables
+    assert "W" in io.build_dataset(TABLE, {"x": [0.0], "W": [1.0]}).data_vars
+
+
+def test_build_dataset_refuses_unknown_keys():
+    with pytest.raises(KeyError, match=r"\['U'\].*'x'.*'W'"):
+        io.build_dataset(TABLE, {"x": [0.0], "U": [1.0]})
+
+
+def test_build_dataset_refuses_wrong_ndim():
+    with pytest.raises(ValueError, match="'M'"):
+        io.build_dataset(TABLE, {"M": np.ones(3)})
+    with pytest.raises(ValueError, match="'E0'"):
+        io.build_dataset(TABLE, {"E0": [1.0]})
+
+
+def test_build_dataset_round_trip(tmp_path):
+    ds = _built()
+    back = io.load(io.save(ds, tmp_path / "t.nc"))
+    xr.testing.assert_identical(back.drop_attrs(deep=False), ds.drop_attrs(deep=False))
+    assert back.attrs["seed"] == 3
