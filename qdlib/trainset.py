@@ -28,8 +28,8 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from tqdm import tqdm
 
-from qdlib._util import attrs as _attrs
 from qdlib._util import read_only as _read_only
+from qdlib.io import Variable, build_dataset
 from qdlib.labels import label_potential
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV
@@ -49,6 +49,56 @@ _DEFAULT_MATERIAL = Material()  # frozen, so one shared default instance is safe
 
 # Boolean results of a LabelResult, stored as int8 (NetCDF has no boolean type).
 _FLAGS = ("shortcut", "wells_separate", "label_strict", "label_paper")
+
+# The variables of a training set: evaluate_samples fills all but the box, which
+# compute_shard adds. Coordinates last, as in the files written so far.
+_TRAINSET_VARIABLES = {
+    "voltage": Variable(("sample", "gate"), "V", "gate voltage"),
+    "min_V": Variable(("sample",), "meV", "minimum of the potential energy on the window"),
+    "levels": Variable(
+        ("sample", "level"),
+        "meV",
+        "lowest single-particle levels (NaN: settled by the min V shortcut)",
+    ),
+    "p_j": Variable(
+        ("sample", "dot"),
+        "1",
+        "fraction of the n0-state density within radius_nm of the dot centre",
+    ),
+    "well_minimum": Variable(
+        ("sample", "dot"),
+        "meV",
+        "lowest local minimum of V within radius_nm of the dot (NaN: no well)",
+    ),
+    "well_x": Variable(("sample", "dot"), "nm", "x of the well minimum"),
+    "well_y": Variable(("sample", "dot"), "nm", "y of the well minimum"),
+    "saddle": Variable(
+        ("sample", "pair"),
+        "meV",
+        "lowest pass (minimax V) between the wells of dots j and j + 1",
+    ),
+    "shortcut": Variable(
+        ("sample",), "1", "label settled by min V >= mu without an eigensolve (0/1)"
+    ),
+    "wells_separate": Variable(
+        ("sample",), "1", "every dot has its own well, barriers above min_barrier_meV (0/1)"
+    ),
+    "label_strict": Variable(("sample",), "1", "accepted: paper criteria and separate wells (0/1)"),
+    "label_paper": Variable(
+        ("sample",), "1", "accepted: paper criteria p > p0 and E_n0 <= mu (0/1)"
+    ),
+    "sample": Variable(("sample",), "1", "global sample index"),
+    "gate": Variable(("gate",), "1", "sampled gate name"),
+    "level": Variable(("level",), "1", "level number, ascending"),
+    "dot": Variable(("dot",), "1", "dot number along the chain"),
+    "pair": Variable(("pair",), "1", "pair of dots j and j + 1"),
+    "dot_x": Variable(("dot",), "nm", "x of the dot centre"),
+    "dot_y": Variable(("dot",), "nm", "y of the dot centre"),
+    "voltage_low": Variable(("gate",), "V", "lower end of the sampled box"),
+    "voltage_high": Variable(("gate",), "V", "upper end of the sampled box"),
+}
+# Non-index coordinates (build_dataset makes them data variables).
+_DOT_CENTRES = ["dot_x", "dot_y"]
 
 
 def shard_rows(n_total: int, shard: int, n_shards: int) -> range:
@@ -369,61 +419,23 @@ def evaluate_samples(
         for name in _FLAGS:
             flags[name][i] = getattr(r, name)
 
-    S, D = ("sample",), ("sample", "dot")
-    data_vars = {
-        "voltage": (("sample", "gate"), Z, _attrs("V", "gate voltage")),
-        "min_V": (S, min_V, _attrs("meV", "minimum of the potential energy on the window")),
-        "levels": (
-            ("sample", "level"),
-            levels,
-            _attrs("meV", "lowest single-particle levels (NaN: settled by the min V shortcut)"),
-        ),
-        "p_j": (
-            D,
-            p_j,
-            _attrs("1", "fraction of the n0-state density within radius_nm of the dot centre"),
-        ),
-        "well_minimum": (
-            D,
-            well_min,
-            _attrs("meV", "lowest local minimum of V within radius_nm of the dot (NaN: no well)"),
-        ),
-        "well_x": (D, well_pos[..., 0], _attrs("nm", "x of the well minimum")),
-        "well_y": (D, well_pos[..., 1], _attrs("nm", "y of the well minimum")),
-        "saddle": (
-            ("sample", "pair"),
-            saddle,
-            _attrs("meV", "lowest pass (minimax V) between the wells of dots j and j + 1"),
-        ),
-        "shortcut": (
-            S,
-            flags["shortcut"],
-            _attrs("1", "label settled by min V >= mu without an eigensolve (0/1)"),
-        ),
-        "wells_separate": (
-            S,
-            flags["wells_separate"],
-            _attrs("1", "every dot has its own well, barriers above min_barrier_meV (0/1)"),
-        ),
-        "label_strict": (
-            S,
-            flags["label_strict"],
-            _attrs("1", "accepted: paper criteria and separate wells (0/1)"),
-        ),
-        "label_paper": (
-            S,
-            flags["label_paper"],
-            _attrs("1", "accepted: paper criteria p > p0 and E_n0 <= mu (0/1)"),
-        ),
-    }
-    coords = {
-        "sample": ("sample", index.astype(np.int64), _attrs("1", "global sample index")),
-        "gate": ("gate", list(window.gates), _attrs("1", "sampled gate name")),
-        "level": ("level", np.arange(1, n0 + 1), _attrs("1", "level number, ascending")),
-        "dot": ("dot", np.arange(n_dots), _attrs("1", "dot number along the chain")),
-        "pair": ("pair", np.arange(n_dots - 1), _attrs("1", "pair of dots j and j + 1")),
-        "dot_x": ("dot", centres[:, 0], _attrs("nm", "x of the dot centre")),
-        "dot_y": ("dot", centres[:, 1], _attrs("nm", "y of the dot centre")),
+    data = {
+        "voltage": Z,
+        "min_V": min_V,
+        "levels": levels,
+        "p_j": p_j,
+        "well_minimum": well_min,
+        "well_x": well_pos[..., 0],
+        "well_y": well_pos[..., 1],
+        "saddle": saddle,
+        **flags,
+        "sample": index.astype(np.int64),
+        "gate": list(window.gates),
+        "level": np.arange(1, n0 + 1),
+        "dot": np.arange(n_dots),
+        "pair": np.arange(n_dots - 1),
+        "dot_x": centres[:, 0],
+        "dot_y": centres[:, 1],
     }
     margin = np.broadcast_to(np.asarray(window_margin_nm, dtype=float), (2,))
     attrs = {
@@ -443,7 +455,7 @@ def evaluate_samples(
         "eps_r": material.eps_r,
         "carrier": material.carrier,
     }
-    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    return build_dataset(_TRAINSET_VARIABLES, data, attrs=attrs).set_coords(_DOT_CENTRES)
 
 
 def compute_shard(
@@ -495,8 +507,8 @@ def compute_shard(
         sample_index=np.arange(rows.start, rows.stop),
         **evaluate_kwargs,
     )
-    ds["voltage_low"] = ("gate", bounds[:, 0], _attrs("V", "lower end of the sampled box"))
-    ds["voltage_high"] = ("gate", bounds[:, 1], _attrs("V", "upper end of the sampled box"))
+    box = {"voltage_low": bounds[:, 0], "voltage_high": bounds[:, 1]}
+    ds.update(build_dataset(_TRAINSET_VARIABLES, box))
     ds.attrs.update(seed=int(seed), n_total=int(n_total))
     return ds
 
