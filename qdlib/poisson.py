@@ -43,7 +43,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -54,6 +54,7 @@ import xarray as xr
 
 from qdlib.gates import GateDesign
 from qdlib.heterostructure import StackGrid
+from qdlib.io import Variable, build_dataset
 
 Method = Literal["gmg", "amg", "sor"]
 
@@ -1084,10 +1085,34 @@ def _block_pcg(
     return n_iter
 
 
+# The variables of unit_potentials' dataset. The long names of phi_xz, n_iter and
+# solve_seconds are completed per call (cut position, solver), see _unit_potential_table.
+_UNIT_POTENTIAL_VARIABLES = {
+    "phi": Variable(
+        ("gate", "y", "x"),
+        "V/V",
+        "electrostatic potential at the 2DEG per volt on the gate (others at 0 V)",
+    ),
+    "phi0": Variable(
+        ("y", "x"), "V", "zero-voltage background potential at the 2DEG (no fixed charge)"
+    ),
+    "phi_xz": Variable(("gate", "z", "x"), "V/V", "potential per volt on the vertical cut"),
+    "residual": Variable(("gate",), "1", "final relative residual of the solve"),
+    "n_iter": Variable(("gate",), "1", "iterations"),
+    "solve_seconds": Variable(("gate",), "s", "wall time of the solve"),
+    "gate": Variable(("gate",), "1", "gate name"),
+    "y": Variable(("y",), "nm", "lateral position y"),
+    "x": Variable(("x",), "nm", "lateral position x"),
+    "z": Variable(("z",), "nm", "depth below the top of the stack"),
+}
+
+# One gate's solution: gate index, 2DEG plane, vertical cut, residual, iterations, seconds.
+_GateSolution = tuple[int, np.ndarray, np.ndarray, float, int, float]
+
 _SHARED_PROBLEM: PoissonProblem | None = None
 
 
-def _solve_gate(args: tuple[int, str, float, int | None, int, int]) -> tuple:
+def _solve_gate(args: tuple[int, str, float, int | None, int, int]) -> _GateSolution:
     """Worker: solve gate ``g`` at 1 V on the problem inherited from the parent process."""
     g, method, rtol, max_iter, k_2deg, j_cut = args
     problem = _SHARED_PROBLEM
@@ -1124,123 +1149,130 @@ def unit_potentials(
         cut at ``y = cut_y_nm`` (default: the dots' mean y); solver diagnostics per gate.
         ``V(Z) = q (phi0 + sum_g Z_g phi_g)`` for any voltages ``Z``.
     """
+    j_cut = _cut_index(problem, cut_y_nm)
+    if method == "gmg":
+        solutions = _solve_units_batched(problem, rtol, max_iter, j_cut, workers, progress)
+    else:
+        solutions = _solve_units_by_gate(problem, method, rtol, max_iter, j_cut, workers, progress)
+    return _unit_potential_dataset(problem, solutions, j_cut, method)
+
+
+def _cut_index(problem: PoissonProblem, cut_y_nm: float | None) -> int:
+    """Row of the lateral grid nearest ``cut_y_nm`` (default: the dots' mean y, else 0)."""
+    if cut_y_nm is None:
+        centres = problem.design.dot_centres_nm
+        cut_y_nm = float(np.mean(centres[:, 1])) if len(centres) else 0.0
+    return int(np.argmin(np.abs(problem.design.grid.y_nm - cut_y_nm)))
+
+
+def _solve_units_batched(
+    problem: PoissonProblem,
+    rtol: float,
+    max_iter: int | None,
+    j_cut: int,
+    threads: int,
+    progress: bool,
+) -> list[_GateSolution]:
+    """All gates at 1 V as one block of right-hand sides (``gmg``)."""
+    from tqdm.auto import tqdm
+
+    n_gates, k_2deg = len(problem.design.names), problem.stack.k_2deg
+    with tqdm(total=n_gates, desc="Poisson: unit potentials", disable=not progress) as bar:
+        solved = problem.solve_many(np.eye(n_gates), rtol=rtol, max_iter=max_iter, threads=threads)
+        bar.update(n_gates)
+    return [
+        (g, res.phi[k_2deg], res.phi[:, j_cut, :], res.residual, res.n_iter, res.seconds)
+        for g, res in enumerate(solved)
+    ]
+
+
+def _solve_units_by_gate(
+    problem: PoissonProblem,
+    method: Method,
+    rtol: float,
+    max_iter: int | None,
+    j_cut: int,
+    workers: int,
+    progress: bool,
+) -> list[_GateSolution]:
+    """Gate by gate (``amg``, ``sor``); with ``workers > 1`` in forked processes."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     from tqdm.auto import tqdm
 
     global _SHARED_PROBLEM
+    n_gates = len(problem.design.names)
+    jobs = [(g, method, rtol, max_iter, problem.stack.k_2deg, j_cut) for g in range(n_gates)]
+    if method == "amg":
+        problem.amg  # noqa: B018 -- build the hierarchy once, before any fork
+    _SHARED_PROBLEM = problem
+    try:
+        if workers > 1 and n_gates > 1:
+            with ProcessPoolExecutor(
+                max_workers=min(workers, n_gates), mp_context=mp.get_context("fork")
+            ) as pool:
+                return list(
+                    tqdm(
+                        pool.map(_solve_gate, jobs),
+                        total=n_gates,
+                        desc="Poisson: unit potentials",
+                        disable=not progress,
+                    )
+                )
+        return [
+            _solve_gate(job)
+            for job in tqdm(jobs, desc="Poisson: unit potentials", disable=not progress)
+        ]
+    finally:
+        _SHARED_PROBLEM = None
+
+
+def _unit_potential_dataset(
+    problem: PoissonProblem, solutions: list[_GateSolution], j_cut: int, method: Method
+) -> xr.Dataset:
+    """The dataset of :func:`unit_potentials` from the per-gate solutions."""
     design, stack = problem.design, problem.stack
     grid = design.grid
-    if cut_y_nm is None:
-        centres = design.dot_centres_nm
-        cut_y_nm = float(np.mean(centres[:, 1])) if len(centres) else 0.0
-    j_cut = int(np.argmin(np.abs(grid.y_nm - cut_y_nm)))
     n_gates = len(design.names)
     plane = np.empty((n_gates, *grid.shape))
     cut = np.empty((n_gates, stack.nz, grid.x_nm.size))
     residual = np.empty(n_gates)
     n_iter = np.empty(n_gates, dtype=np.int64)
     seconds = np.empty(n_gates)
-    if method == "gmg":
-        with tqdm(total=n_gates, desc="Poisson: unit potentials", disable=not progress) as bar:
-            solved = problem.solve_many(
-                np.eye(n_gates), rtol=rtol, max_iter=max_iter, threads=workers
-            )
-            bar.update(n_gates)
-        results = [
-            (g, res.phi[stack.k_2deg], res.phi[:, j_cut, :], res.residual, res.n_iter, res.seconds)
-            for g, res in enumerate(solved)
-        ]
-    else:
-        jobs = [(g, method, rtol, max_iter, stack.k_2deg, j_cut) for g in range(n_gates)]
-        if method == "amg":
-            problem.amg  # noqa: B018 -- build the hierarchy once, before any fork
-        _SHARED_PROBLEM = problem
-        try:
-            if workers > 1 and n_gates > 1:
-                with ProcessPoolExecutor(
-                    max_workers=min(workers, n_gates), mp_context=mp.get_context("fork")
-                ) as pool:
-                    results = list(
-                        tqdm(
-                            pool.map(_solve_gate, jobs),
-                            total=n_gates,
-                            desc="Poisson: unit potentials",
-                            disable=not progress,
-                        )
-                    )
-            else:
-                results = [
-                    _solve_gate(job)
-                    for job in tqdm(jobs, desc="Poisson: unit potentials", disable=not progress)
-                ]
-        finally:
-            _SHARED_PROBLEM = None
-    for g, p, c, r, n, s in results:
+    for g, p, c, r, n, s in solutions:
         plane[g], cut[g], residual[g], n_iter[g], seconds[g] = p, c, r, n, s
-    coords = {
-        "gate": ("gate", list(design.names), {"units": "1", "long_name": "gate name"}),
-        "y": ("y", grid.y_nm, {"units": "nm", "long_name": "lateral position y"}),
-        "x": ("x", grid.x_nm, {"units": "nm", "long_name": "lateral position x"}),
-        "z": ("z", stack.z_nm, {"units": "nm", "long_name": "depth below the top of the stack"}),
+    data = {
+        "phi": plane,
+        "phi0": np.zeros(grid.shape),
+        "phi_xz": cut,
+        "residual": residual,
+        "n_iter": n_iter,
+        "solve_seconds": seconds,
+        "gate": list(design.names),
+        "y": grid.y_nm,
+        "x": grid.x_nm,
+        "z": stack.z_nm,
     }
-    return xr.Dataset(
-        {
-            "phi": (
-                ("gate", "y", "x"),
-                plane,
-                {
-                    "units": "V/V",
-                    "long_name": "electrostatic potential at the 2DEG per volt "
-                    "on the gate (others at 0 V)",
-                },
-            ),
-            "phi0": (
-                ("y", "x"),
-                np.zeros(grid.shape),
-                {
-                    "units": "V",
-                    "long_name": "zero-voltage background potential at the 2DEG (no fixed charge)",
-                },
-            ),
-            "phi_xz": (
-                ("gate", "z", "x"),
-                cut,
-                {
-                    "units": "V/V",
-                    "long_name": f"potential per volt on the vertical cut "
-                    f"y = {grid.y_nm[j_cut]:.1f} nm",
-                },
-            ),
-            "residual": (
-                ("gate",),
-                residual,
-                {"units": "1", "long_name": "final relative residual of the solve"},
-            ),
-            "n_iter": (
-                ("gate",),
-                n_iter,
-                {
-                    "units": "1",
-                    "long_name": f"iterations ({method}: "
-                    + ("red-black sweeps" if method == "sor" else "CG iterations")
-                    + ")",
-                },
-            ),
-            "solve_seconds": (
-                ("gate",),
-                seconds,
-                {
-                    "units": "s",
-                    "long_name": "wall time of the solve"
-                    + (" (its share of the batched solve)" if method == "gmg" else ""),
-                },
-            ),
-        },
-        coords=coords,
-        attrs={
-            "two_deg_depth_nm": float(stack.z_nm[stack.k_2deg]),
-            "cut_y_nm": float(grid.y_nm[j_cut]),
-        },
-    )
+    cut_y_nm = float(grid.y_nm[j_cut])
+    attrs = {"two_deg_depth_nm": float(stack.z_nm[stack.k_2deg]), "cut_y_nm": cut_y_nm}
+    return build_dataset(_unit_potential_table(cut_y_nm, method), data, attrs=attrs)
+
+
+def _unit_potential_table(cut_y_nm: float, method: Method) -> dict[str, Variable]:
+    """:data:`_UNIT_POTENTIAL_VARIABLES` with the long names naming the cut and the solver."""
+    table = _UNIT_POTENTIAL_VARIABLES
+    sweeps = "red-black sweeps" if method == "sor" else "CG iterations"
+    share = " (its share of the batched solve)" if method == "gmg" else ""
+    return {
+        **table,
+        "phi_xz": replace(
+            table["phi_xz"], long_name=f"{table['phi_xz'].long_name} y = {cut_y_nm:.1f} nm"
+        ),
+        "n_iter": replace(
+            table["n_iter"], long_name=f"{table['n_iter'].long_name} ({method}: {sweeps})"
+        ),
+        "solve_seconds": replace(
+            table["solve_seconds"], long_name=table["solve_seconds"].long_name + share
+        ),
+    }
