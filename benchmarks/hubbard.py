@@ -2,9 +2,10 @@
 
 The default model design (h = 5 nm lateral, dz = 2 nm, box 600 x 400 nm; ~15 s of Poisson
 first) at P0 = P1 = 1.2 V, B0 = B2 = -2 V, B1 = +0.72 V (t ~ -0.86 meV), cut to the
-69 x 49 node window of ``docs/design.md`` section 3. Every method x Coulomb combination is
-timed on one BLAS thread (as in the parallel study and shard rules), after a warm-up call that
-builds the cached grid operators. Target: lcho + vegas under 0.5 s at 1 % precision of U.
+69 x 49 node window (``docs/design.md``, "Single-particle states"). Every method x Coulomb
+combination is timed on one BLAS thread (as in the parallel study and shard rules), after a
+warm-up call that builds the cached grid operators. Target: lcho + vegas under 0.5 s at 1 %
+precision of U.
 
 Run: ``.venv/bin/python benchmarks/hubbard.py [--repeat N]``.
 """

@@ -76,7 +76,8 @@ Measured on the model design's dot orbitals (h = 5 nm, W = 10 nm): relative sdev
 """
 
 DEFAULT_MARGIN_NM = 120.0
-"""Window around the dot centres (nm), as in ``docs/design.md`` section 3."""
+"""Window around the dot centres (nm): the 69 x 49 node window at h = 5 nm of
+``docs/design.md``, "Single-particle states"."""
 
 _METHODS = ("lcho", "grid")
 _COULOMB = ("vegas", "fourier")

@@ -287,7 +287,8 @@ def model_unit() -> xr.Dataset:
 
 
 def test_model_design_gives_the_design_hopping(model_unit: xr.Dataset) -> None:
-    """DESIGN section 3 (h = 5 nm): t = 0.8 meV near B1 = +0.72 V, 0.1 meV near +0.55 V.
+    """The tables' operating point (config/config.yaml, h = 5 nm): t = 0.8 meV near
+    B1 = +0.72 V, 0.1 meV near +0.55 V.
 
     h = 10 nm is coarse (measured here -0.59 and -0.069 meV; -0.86 and -0.096 at h = 5 nm),
     so only sign and order are checked.

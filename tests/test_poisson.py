@@ -33,7 +33,8 @@ def dls_rectangle(x, y, d, left=-30.0, right=30.0, bottom=-30.0, top=30.0):
 
 
 def test_dls_reference_values():
-    # The reference function itself, against the values quoted in DESIGN.md section 4.
+    # The reference function itself: the closed form of Davies, Larkin & Sukhorukov,
+    # J. Appl. Phys. 77, 4504 (1995), for the 60 x 60 nm gate at depth 50 nm.
     assert_allclose(dls_rectangle(0.0, 0.0, DEPTH), 0.1705497446, rtol=1e-9)
     assert_allclose(dls_rectangle(30.0, 0.0, DEPTH), 0.1293408555, rtol=1e-9)
     assert_allclose(dls_rectangle(60.0, 0.0, DEPTH), 0.0632121204, rtol=1e-9)
