@@ -6,16 +6,9 @@ from numpy.testing import assert_allclose
 
 from qdlib.heterostructure import Heterostructure, Layer
 
-PAPER = (
-    Layer("vacuum", 30, 1.0),
-    Layer("gates", 10, 10.0),
-    Layer("spacer", 30, 10.0),
-    Layer("well", 56, 16.0),
-)
 
-
-def test_paper_stack_on_the_paper_grid():
-    grid = Heterostructure(PAPER, "gates", 70.0).grid(1.0)
+def test_paper_stack_on_the_paper_grid(paper_layers):
+    grid = Heterostructure(paper_layers(), "gates", 70.0).grid(1.0)
     assert grid.nz == 127  # the paper's 127 vertical nodes
     assert grid.gate_k == (30, 40) and grid.k_2deg == 70
     assert_allclose(grid.eps_segment[:30], 1.0)
@@ -42,13 +35,14 @@ def test_interfaces_lie_on_nodes_for_uneven_thicknesses():
         (dict(two_deg_depth_nm=500.0), "strictly inside"),
     ],
 )
-def test_bad_stacks(kwargs, message):
+def test_bad_stacks(kwargs, message, paper_layers):
     with pytest.raises(ValueError, match=message):
-        Heterostructure(PAPER, **{"gate_layer": "gates", "two_deg_depth_nm": 70.0, **kwargs})
+        stack = {"gate_layer": "gates", "two_deg_depth_nm": 70.0, **kwargs}
+        Heterostructure(paper_layers(), **stack)
 
 
-def test_2deg_off_node_is_an_error():
+def test_2deg_off_node_is_an_error(paper_layers):
     with pytest.raises(ValueError, match="not on a grid node"):
-        Heterostructure(PAPER, "gates", 71.5).grid(2.0)
+        Heterostructure(paper_layers(), "gates", 71.5).grid(2.0)
     with pytest.raises(ValueError, match="thickness_nm must be >= 0"):
         Layer("x", -1.0, 2.0)

@@ -13,7 +13,7 @@ import xarray as xr
 from numpy.testing import assert_allclose
 
 from qdlib.gates import LateralGrid, model_design, model_gate_names
-from qdlib.heterostructure import Heterostructure, Layer
+from qdlib.heterostructure import Heterostructure
 from qdlib.hubbard import (
     WellError,
     hubbard_parameters,
@@ -275,14 +275,10 @@ def test_translation_vs_exact_contract() -> None:
 
 
 @pytest.fixture(scope="module")
-def model_unit() -> xr.Dataset:
+def model_unit(paper_layers) -> xr.Dataset:
     """The default model design on a coarse grid (h = 10 nm, dz = 5 nm): ~1 s of Poisson."""
     grid = LateralGrid.from_size(10.0, (600.0, 400.0))
-    stack = Heterostructure(
-        (Layer("vacuum", 30, 1), Layer("gates", 10, 10), Layer("spacer", 30, 10),
-         Layer("well", 130, 16)),
-        "gates", 70.0,
-    ).grid(5.0)
+    stack = Heterostructure(paper_layers(130.0), "gates", 70.0).grid(5.0)
     return unit_potentials(PoissonProblem(model_design(grid, pitch_nm=105.0), stack))
 
 

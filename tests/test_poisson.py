@@ -110,19 +110,10 @@ def test_buried_gate_edges_converge_at_second_order():
 
 
 @pytest.fixture(scope="module")
-def model_problem() -> PoissonProblem:
+def model_problem(paper_layers) -> PoissonProblem:
     grid = LateralGrid.from_size(10.0, (400.0, 300.0))
     design = model_design(grid)
-    stack = Heterostructure(
-        (
-            Layer("vacuum", 30, 1.0),
-            Layer("gates", 10, 10.0),
-            Layer("spacer", 30, 10.0),
-            Layer("well", 60, 16.0),
-        ),
-        "gates",
-        70.0,
-    ).grid(5.0)
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0).grid(5.0)
     return PoissonProblem(design, stack)
 
 

@@ -8,7 +8,7 @@ import xarray as xr
 from numpy.testing import assert_allclose, assert_array_equal
 
 from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure, Layer
+from qdlib.heterostructure import Heterostructure
 from qdlib.io import load, missing_attributes, save
 from qdlib.labels import label_potential, labels_from_raw
 from qdlib.poisson import PoissonProblem, unit_potentials
@@ -28,15 +28,11 @@ BOX = [(-2.0, 2.0)] * 5
 
 
 @pytest.fixture(scope="module")
-def model_unit() -> tuple[xr.Dataset, np.ndarray]:
+def model_unit(paper_layers) -> tuple[xr.Dataset, np.ndarray]:
     """Unit potentials of the default model design on a coarse grid (h = 10 nm, dz = 5 nm)."""
     grid = LateralGrid.from_size(10.0, (600.0, 400.0))
     design = model_design(grid)
-    stack = Heterostructure(
-        (Layer("vacuum", 30, 1), Layer("gates", 10, 10), Layer("spacer", 30, 10),
-         Layer("well", 130, 16)),
-        "gates", 70.0,
-    ).grid(5.0)
+    stack = Heterostructure(paper_layers(130.0), "gates", 70.0).grid(5.0)
     return unit_potentials(PoissonProblem(design, stack)), design.dot_centres_nm
 
 
