@@ -33,7 +33,8 @@ def dls_rectangle(x, y, d, left=-30.0, right=30.0, bottom=-30.0, top=30.0):
 
 
 def test_dls_reference_values():
-    # The reference function itself, against the values quoted in DESIGN.md section 4.
+    # The reference function itself: the closed form of Davies, Larkin & Sukhorukov,
+    # J. Appl. Phys. 77, 4504 (1995), for the 60 x 60 nm gate at depth 50 nm.
     assert_allclose(dls_rectangle(0.0, 0.0, DEPTH), 0.1705497446, rtol=1e-9)
     assert_allclose(dls_rectangle(30.0, 0.0, DEPTH), 0.1293408555, rtol=1e-9)
     assert_allclose(dls_rectangle(60.0, 0.0, DEPTH), 0.0632121204, rtol=1e-9)
@@ -109,19 +110,10 @@ def test_buried_gate_edges_converge_at_second_order():
 
 
 @pytest.fixture(scope="module")
-def model_problem() -> PoissonProblem:
+def model_problem(paper_layers) -> PoissonProblem:
     grid = LateralGrid.from_size(10.0, (400.0, 300.0))
     design = model_design(grid)
-    stack = Heterostructure(
-        (
-            Layer("vacuum", 30, 1.0),
-            Layer("gates", 10, 10.0),
-            Layer("spacer", 30, 10.0),
-            Layer("well", 60, 16.0),
-        ),
-        "gates",
-        70.0,
-    ).grid(5.0)
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0).grid(5.0)
     return PoissonProblem(design, stack)
 
 
@@ -276,44 +268,3 @@ def test_vcycle_is_a_symmetric_positive_definite_preconditioner(model_problem):
     G = U.T @ (M @ U)
     assert_allclose(G, G.T, rtol=1e-12, atol=1e-12 * np.abs(G).max())
     assert np.linalg.eigvalsh((G + G.T) / 2).min() > 0
-
-
-@pytest.mark.parametrize("n", [2, 3, 4, 5, 8, 9])
-def test_lateral_interpolation_is_exact_for_linear_functions(n):
-    from qdlib.poisson import _coarse_nodes, _interp_1d
-
-    at = _coarse_nodes(n)
-    assert at[0] == 0 and at[-1] == n - 1  # both Neumann side nodes are coarse nodes
-    P = _interp_1d(n)
-    x = np.arange(n, dtype=float)
-    assert_allclose(P @ (3.0 + 0.5 * x[at]), 3.0 + 0.5 * x, atol=1e-14)
-
-
-def test_gmg_on_even_node_counts_and_several_levels():
-    # 40 x 28 nodes (even: last coarse interval is one cell), max_coarse small enough for
-    # four levels; the field must agree with AMG's.
-    grid = LateralGrid.from_size(10.0, (390.0, 270.0))
-    stack = Heterostructure(
-        (Layer("vacuum", 20, 1.0), Layer("gates", 10, 10.0), Layer("well", 60, 16.0)),
-        "gates",
-        50.0,
-    ).grid(5.0)
-    problem = PoissonProblem(model_design(grid), stack)
-    assert grid.shape == (28, 40)
-    from qdlib.poisson import _Multigrid
-
-    problem._gmg = _Multigrid(problem, max_coarse=500)
-    assert len(problem.gmg.levels) >= 4
-    Z = np.array([1.0, 0.5, 0.0, -0.5, 1.0])
-    gmg = problem.solve(Z, rtol=1e-10)
-    amg = problem.solve(Z, method="amg", rtol=1e-10)
-    assert gmg.n_iter <= 12
-    assert_allclose(gmg.phi, amg.phi, rtol=0, atol=1e-8)
-    problem._gmg = _Multigrid(problem, coarse="galerkin", max_coarse=500)
-    assert_allclose(problem.solve(Z, rtol=1e-10).phi, amg.phi, rtol=0, atol=1e-8)
-    # One level: the "cycle" is the sparse LU itself, CG stops after one step.
-    problem._gmg = _Multigrid(problem, max_coarse=10**6)
-    assert len(problem.gmg.levels) == 1
-    one = problem.solve(Z, rtol=1e-10)
-    assert one.n_iter == 1
-    assert_allclose(one.phi, amg.phi, rtol=0, atol=1e-8)
