@@ -51,10 +51,10 @@ import xarray as xr
 from numpy.typing import ArrayLike
 
 from qdlib import io
-from qdlib._util import attrs as _attrs
 from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
 from qdlib.gates import model_gate_names
+from qdlib.io import Variable
 from qdlib.tuning.engine import DEFAULT_N_STARTUP_TRIALS, SamplerName, run_study
 from qdlib.tuning.loss import Evaluation, Evaluator, Mode
 from qdlib.tuning.results import Selection, select_trial, study_summary, trial_table
@@ -324,39 +324,40 @@ def run_chain(
         raise ValueError(f"pitch_bounds_nm must be positive, got {pitch_bounds.tolist()}")
     voltages = _start(start_voltages_V, bounds, [f"gate {g}" for g in gates], "V")
     pitches = _start(start_pitch_nm, pitch_bounds, [f"a_{j}" for j in range(n_bond)], "nm")
+    engine = {
+        "n_trials": n_trials,
+        "storage": storage,
+        "mode": mode,
+        "tolerance": tolerance,
+        "sampler": sampler,
+        "n_startup_trials": n_startup_trials,
+        "stop_on_target": stop_on_target,
+        "threads": threads,
+        "penalty_slope": penalty_slope,
+        "progress": progress,
+    }
     steps: list[ChainStep] = []
     for k in range(n_bond):
         ties = _ties(k, n_bond) if uniform_barriers else ()
         free = tuple(i for i in free_gates(k) if i not in dict(ties))
         mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
-        ties = ties + mirror
         space = SearchSpace(
             tuple(gates[i] for i in free),
             tuple(bounds[list(free), 0]),
             tuple(bounds[list(free), 1]),
             tuple(pitch_bounds[k]),
         )
-        step_targets = np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan)
         starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
         study = run_study(
             _step_evaluator(
-                classify, chain_evaluate, voltages, pitches, step=k, free=free, ties=ties,
-                tied_pitch=mirror_pitch, n_model_dots=n_model,
+                classify, chain_evaluate, voltages, pitches, step=k, free=free,
+                ties=ties + mirror, tied_pitch=mirror_pitch, n_model_dots=n_model,
             ),
             space=space,
-            n_trials=n_trials,
-            t_target_meV=step_targets,
+            t_target_meV=np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan),
             bond=k,
             seed=_step_seed(int(seed), k),
-            storage=storage,
             study_name=f"{study_name}.step{k}",
-            mode=mode,
-            tolerance=tolerance,
-            sampler=sampler,
-            n_startup_trials=n_startup_trials,
-            stop_on_target=stop_on_target,
-            threads=threads,
-            penalty_slope=penalty_slope,
             initial_points=[{g: v for g, v in p.items() if g in space.names} for p in starts],
             metadata={
                 "chain": {
@@ -366,30 +367,13 @@ def run_chain(
                     "pitch_nm": pitches.tolist(),
                 }
             },
-            progress=progress,
+            **engine,
         )
-        selection = select_trial(study, tolerance=tolerance)
-        after_V, after_a = voltages.copy(), pitches.copy()
-        after_V[list(free)] = selection.voltages_V
-        after_a[k] = selection.pitch_nm
-        _tie(after_V, ties)
-        _tie(after_a, mirror_pitch)
         steps.append(
-            ChainStep(
-                step=k,
-                free=free,
-                start_voltages_V=_read_only(voltages),
-                start_pitch_nm=_read_only(pitches),
-                study=study,
-                selection=selection,
-                voltages_V=_read_only(after_V),
-                pitch_nm=_read_only(after_a),
-                tied=ties,
-                tied_pitch=mirror_pitch,
-                n_model_dots=n_model,
-            )
+            _chain_step(k, study, voltages, pitches, free, ties + mirror, mirror_pitch, n_model,
+                        tolerance)
         )
-        voltages, pitches = after_V, after_a
+        voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
     return ChainResult(
         gates=gates,
         t_target_meV=_read_only(np.abs(targets)),
@@ -402,6 +386,51 @@ def run_chain(
         pitch_bounds_nm=_read_only(pitch_bounds),
         steps=tuple(steps),
     )
+
+
+_S, _ST = ("step",), ("step", "trial")
+_CHAIN_VARIABLES = {
+    "step": Variable(_S, "1", "step k, optimising bond k"),
+    "trial": Variable(("trial",), "1", "COMPLETE trial of the step, 0-based"),
+    "gate": Variable(("gate",), "1", "gate name"),
+    "bond": Variable(("bond",), "1", "bond between dots j and j + 1"),
+    "dot": Variable(("dot",), "1", "dot number along the chain"),
+    "voltage": Variable((*_ST, "gate"), "V", "gate voltage of the whole chain"),
+    "pitch": Variable((*_ST, "bond"), "nm", "dot pitch a of the bond"),
+    "free": Variable(("step", "gate"), "1", "gate optimised in this step (0/1)"),
+    "tied_to": Variable(
+        ("step", "gate"),
+        "1",
+        "index of the gate whose voltage this one copies in the step (-1: none)",
+    ),
+    "trial_number": Variable(_ST, "1", "Optuna trial number in the step's study (-1: no trial)"),
+    "accepted": Variable(_ST, "1", "accepted by the SVM and the physics (0/1, -1: no trial)"),
+    "within_tolerance": Variable(
+        _ST, "1", "every bond up to the step within tolerance (0/1, -1: no trial)"
+    ),
+    "decision": Variable(_ST, "1", "smallest SVM decision value of the classified windows"),
+    "loss": Variable(_ST, "1", "BO loss of the step's bond"),
+    "t": Variable((*_ST, "bond"), "meV", "hopping t of the bond"),
+    "J": Variable((*_ST, "bond"), "meV", "superexchange J of the bond"),
+    "U": Variable((*_ST, "dot"), "meV", "on-site Coulomb energy U"),
+    "e": Variable((*_ST, "dot"), "meV", "on-site energy e"),
+    "sample_time": Variable(_ST, "s", "time the sampler took"),
+    "wall_time": Variable(_ST, "s", "wall time of the trial"),
+    "n_trials": Variable(_S, "1", "COMPLETE trials of the step"),
+    "selected": Variable(_S, "1", "trial position of the step's pick"),
+    "selected_within_tolerance": Variable(
+        _S, "1", "the pick meets every bond up to the step (0/1)"
+    ),
+    "t_target": Variable(("bond",), "meV", "target |t| of the bond"),
+    "voltage_low": Variable(("gate",), "V", "lower voltage bound"),
+    "voltage_high": Variable(("gate",), "V", "upper voltage bound"),
+    "pitch_low": Variable(("bond",), "nm", "lower pitch bound"),
+    "pitch_high": Variable(("bond",), "nm", "upper pitch bound"),
+    "final_voltage": Variable(("gate",), "V", "final gate voltage"),
+    "final_pitch": Variable(("bond",), "nm", "final dot pitch"),
+    "final_t": Variable(("bond",), "meV", "hopping t of the final chain"),
+}
+"""The variables of :func:`chain_dataset`."""
 
 
 def chain_dataset(result: ChainResult) -> xr.Dataset:
@@ -454,70 +483,38 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
             tied_to[k, gate] = source
         selected[k] = step.selection.iteration - 1
         selected_within[k] = step.selection.within_tolerance
-    S, ST = ("step",), ("step", "trial")
-    final_t = result.steps[-1].selection.t_meV
-    data_vars: dict[str, Any] = {
-        "voltage": ((*ST, "gate"), voltage, _attrs("V", "gate voltage of the whole chain")),
-        "pitch": ((*ST, "bond"), pitch, _attrs("nm", "dot pitch a of the bond")),
-        "free": (("step", "gate"), free, _attrs("1", "gate optimised in this step (0/1)")),
-        "tied_to": (
-            ("step", "gate"),
-            tied_to,
-            _attrs("1", "index of the gate whose voltage this one copies in the step (-1: none)"),
-        ),
-        "trial_number": (
-            ST,
-            number,
-            _attrs("1", "Optuna trial number in the step's study (-1: no trial)"),
-        ),
-        "accepted": (
-            ST,
-            accepted,
-            _attrs("1", "accepted by the SVM and the physics (0/1, -1: no trial)"),
-        ),
-        "within_tolerance": (
-            ST,
-            within,
-            _attrs("1", "every bond up to the step within tolerance (0/1, -1: no trial)"),
-        ),
-        "decision": (
-            ST,
-            decision,
-            _attrs("1", "smallest SVM decision value of the classified windows"),
-        ),
-        "loss": (ST, loss, _attrs("1", "BO loss of the step's bond")),
-        "t": ((*ST, "bond"), t, _attrs("meV", "hopping t of the bond")),
-        "J": ((*ST, "bond"), J, _attrs("meV", "superexchange J of the bond")),
-        "U": ((*ST, "dot"), U, _attrs("meV", "on-site Coulomb energy U")),
-        "e": ((*ST, "dot"), e, _attrs("meV", "on-site energy e")),
-        "sample_time": (ST, sample_time, _attrs("s", "time the sampler took")),
-        "wall_time": (ST, wall_time, _attrs("s", "wall time of the trial")),
-        "n_trials": (
-            S,
-            np.array([len(tb) for tb in tables]),
-            _attrs("1", "COMPLETE trials of the step"),
-        ),
-        "selected": (S, selected, _attrs("1", "trial position of the step's pick")),
-        "selected_within_tolerance": (
-            S,
-            selected_within,
-            _attrs("1", "the pick meets every bond up to the step (0/1)"),
-        ),
-        "t_target": ("bond", result.t_target_meV, _attrs("meV", "target |t| of the bond")),
-        "voltage_low": ("gate", result.low_V, _attrs("V", "lower voltage bound")),
-        "voltage_high": ("gate", result.high_V, _attrs("V", "upper voltage bound")),
-        "pitch_low": ("bond", result.pitch_bounds_nm[:, 0], _attrs("nm", "lower pitch bound")),
-        "pitch_high": ("bond", result.pitch_bounds_nm[:, 1], _attrs("nm", "upper pitch bound")),
-        "final_voltage": ("gate", result.voltages_V, _attrs("V", "final gate voltage")),
-        "final_pitch": ("bond", result.pitch_nm, _attrs("nm", "final dot pitch")),
-        "final_t": ("bond", final_t, _attrs("meV", "hopping t of the final chain")),
-    }
-    coords = {
-        "step": ("step", np.arange(n_step), _attrs("1", "step k, optimising bond k")),
-        "trial": ("trial", np.arange(n_trial), _attrs("1", "COMPLETE trial of the step, 0-based")),
-        "gate": ("gate", list(result.gates), _attrs("1", "gate name")),
-        "bond": ("bond", np.arange(n_bond), _attrs("1", "bond between dots j and j + 1")),
-        "dot": ("dot", np.arange(n_bond + 1), _attrs("1", "dot number along the chain")),
+    data = {
+        "step": np.arange(n_step),
+        "trial": np.arange(n_trial),
+        "gate": list(result.gates),
+        "bond": np.arange(n_bond),
+        "dot": np.arange(n_bond + 1),
+        "voltage": voltage,
+        "pitch": pitch,
+        "free": free,
+        "tied_to": tied_to,
+        "trial_number": number,
+        "accepted": accepted,
+        "within_tolerance": within,
+        "decision": decision,
+        "loss": loss,
+        "t": t,
+        "J": J,
+        "U": U,
+        "e": e,
+        "sample_time": sample_time,
+        "wall_time": wall_time,
+        "n_trials": np.array([len(tb) for tb in tables]),
+        "selected": selected,
+        "selected_within_tolerance": selected_within,
+        "t_target": result.t_target_meV,
+        "voltage_low": result.low_V,
+        "voltage_high": result.high_V,
+        "pitch_low": result.pitch_bounds_nm[:, 0],
+        "pitch_high": result.pitch_bounds_nm[:, 1],
+        "final_voltage": result.voltages_V,
+        "final_pitch": result.pitch_nm,
+        "final_t": result.steps[-1].selection.t_meV,
     }
     attrs = {
         "mode": result.mode,
@@ -527,7 +524,7 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         "within_tolerance": int(result.within_tolerance),
         "study_names": ",".join(s.study.study_name for s in result.steps),
     }
-    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    return io.build_dataset(_CHAIN_VARIABLES, data, attrs=attrs)
 
 
 def chain_summary(result: ChainResult) -> dict[str, Any]:
@@ -571,6 +568,39 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
             "J_meV": final.J_meV,
             "steps": steps,
         }
+    )
+
+
+def _chain_step(
+    k: int,
+    study: optuna.Study,
+    voltages_V: np.ndarray,
+    pitch_nm: np.ndarray,
+    free: tuple[int, ...],
+    ties: tuple[tuple[int, int], ...],
+    tied_pitch: tuple[tuple[int, int], ...],
+    n_model_dots: int,
+    tolerance: float,
+) -> ChainStep:
+    """Step ``k`` done: its pick put into the chain, the ties applied."""
+    selection = select_trial(study, tolerance=tolerance)
+    after_V, after_a = voltages_V.copy(), pitch_nm.copy()
+    after_V[list(free)] = selection.voltages_V
+    after_a[k] = selection.pitch_nm
+    _tie(after_V, ties)
+    _tie(after_a, tied_pitch)
+    return ChainStep(
+        step=k,
+        free=free,
+        start_voltages_V=_read_only(voltages_V),
+        start_pitch_nm=_read_only(pitch_nm),
+        study=study,
+        selection=selection,
+        voltages_V=_read_only(after_V),
+        pitch_nm=_read_only(after_a),
+        tied=ties,
+        tied_pitch=tied_pitch,
+        n_model_dots=n_model_dots,
     )
 
 

@@ -300,23 +300,10 @@ def run_study(
     ValueError
         For a bad argument, or a stored study whose settings differ from these.
     """
-    if int(n_trials) != n_trials or n_trials < 1:
-        raise ValueError(f"n_trials must be an integer >= 1, got {n_trials!r}")
-    if int(n_startup_trials) != n_startup_trials or n_startup_trials < 1:
-        raise ValueError(f"n_startup_trials must be an integer >= 1, got {n_startup_trials!r}")
-    if threads is not None and (int(threads) != threads or threads < 1):
-        raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
-    if sampler not in SAMPLERS:
-        raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
-    for point in initial_points or []:
-        if set(point) != set(space.names):
-            raise ValueError(
-                f"an initial point has keys {sorted(point)}, the space {list(space.names)}"
-            )
-        space.check([point[g] for g in space.gates], point[PITCH])
-    check_tolerance(tolerance)
     targets = parse_t_targets(t_target_meV, bond)
-    check_mode(mode)
+    _check_run_args(
+        space, n_trials, n_startup_trials, threads, sampler, initial_points, tolerance, mode
+    )
     U_targets = parse_U_targets(U_target_meV)
     settings = io.jsonable(
         {
@@ -332,23 +319,14 @@ def run_study(
             "penalty_slope": float(penalty_slope),
         }
     )
-    study = optuna.create_study(
-        storage=_storage(storage),
-        study_name=study_name,
-        direction="minimize",
-        load_if_exists=True,
-        # Placeholder: the real sampler's seed depends on what the storage already holds.
-        sampler=optuna.samplers.RandomSampler(seed=0),
+    study = _open_study(
+        storage,
+        study_name,
+        settings,
+        selection={"tolerance": tolerance, "U_target_meV": U_targets},
+        fail_running=fail_running,
+        initial_points=initial_points,
     )
-    _store_settings(study, settings)
-    study.set_user_attr(
-        SELECTION_ATTR, io.jsonable({"tolerance": tolerance, "U_target_meV": U_targets})
-    )
-    if fail_running:
-        _fail_running(study)
-    if initial_points and not study.get_trials(deepcopy=False):
-        for point in initial_points:
-            study.enqueue_trial(dict(point))
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     hit = stop_on_target and any(hits_target(t.user_attrs, tolerance) for t in complete)
     remaining = 0 if hit else int(n_trials) - len(complete)
@@ -375,6 +353,63 @@ def run_study(
         if bar is not None:
             callbacks.append(_count_complete(bar))
         study.optimize(objective, n_trials=remaining, callbacks=callbacks, catch=())
+    return study
+
+
+def _check_run_args(
+    space: SearchSpace,
+    n_trials: int,
+    n_startup_trials: int,
+    threads: int | None,
+    sampler: str,
+    initial_points: Sequence[Mapping[str, float]] | None,
+    tolerance: float,
+    mode: str,
+) -> None:
+    """The argument checks of :func:`run_study`, before a study is opened."""
+    if int(n_trials) != n_trials or n_trials < 1:
+        raise ValueError(f"n_trials must be an integer >= 1, got {n_trials!r}")
+    if int(n_startup_trials) != n_startup_trials or n_startup_trials < 1:
+        raise ValueError(f"n_startup_trials must be an integer >= 1, got {n_startup_trials!r}")
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
+    if sampler not in SAMPLERS:
+        raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
+    for point in initial_points or []:
+        if set(point) != set(space.names):
+            raise ValueError(
+                f"an initial point has keys {sorted(point)}, the space {list(space.names)}"
+            )
+        space.check([point[g] for g in space.gates], point[PITCH])
+    check_tolerance(tolerance)
+    check_mode(mode)
+
+
+def _open_study(
+    storage: str | Path | optuna.storages.BaseStorage | None,
+    study_name: str,
+    settings: dict[str, Any],
+    *,
+    selection: Mapping[str, Any],
+    fail_running: bool,
+    initial_points: Sequence[Mapping[str, float]] | None,
+) -> optuna.Study:
+    """Create or load the study, check its stored settings, and enqueue a new one's start."""
+    study = optuna.create_study(
+        storage=_storage(storage),
+        study_name=study_name,
+        direction="minimize",
+        load_if_exists=True,
+        # Placeholder: the real sampler's seed depends on what the storage already holds.
+        sampler=optuna.samplers.RandomSampler(seed=0),
+    )
+    _store_settings(study, settings)
+    study.set_user_attr(SELECTION_ATTR, io.jsonable(selection))
+    if fail_running:
+        _fail_running(study)
+    if initial_points and not study.get_trials(deepcopy=False):
+        for point in initial_points:
+            study.enqueue_trial(dict(point))
     return study
 
 

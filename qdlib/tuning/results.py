@@ -15,8 +15,8 @@ from numpy.typing import ArrayLike
 from optuna.trial import TrialState
 
 from qdlib import io
-from qdlib._util import attrs as _attrs
 from qdlib._util import read_only as _read_only
+from qdlib.io import Variable
 from qdlib.tuning.engine import (
     CONSTRAINT_KEY,
     selection_args,
@@ -35,6 +35,37 @@ __all__ = [
     "study_summary",
     "trial_table",
 ]
+
+_T, _TB, _TD = ("trial",), ("trial", "bond"), ("trial", "dot")
+_STUDY_VARIABLES = {
+    "trial": Variable(_T, "1", "Optuna trial number"),
+    "gate": Variable(("gate",), "1", "optimised gate name"),
+    "bond": Variable(("bond",), "1", "bond between dots j and j + 1"),
+    "dot": Variable(("dot",), "1", "dot number along the chain"),
+    "iteration": Variable(_T, "1", "COMPLETE trials up to and including this one"),
+    "voltage": Variable(("trial", "gate"), "V", "gate voltage"),
+    "pitch": Variable(_T, "nm", "dot pitch a"),
+    "accepted": Variable(_T, "1", "accepted by the SVM and the physics (0/1)"),
+    "decision": Variable(_T, "1", "SVM decision value (> 0: SVM accepts)"),
+    "t": Variable(_TB, "meV", "hopping t of the bond"),
+    "t_rel_error": Variable(_TB, "1", "| |t|/|t_target| - 1 | (NaN: no target)"),
+    "within_tolerance": Variable(_T, "1", "accepted, every targeted bond within tolerance (0/1)"),
+    "U": Variable(_TD, "meV", "on-site Coulomb energy U"),
+    "e": Variable(_TD, "meV", "on-site energy e"),
+    "J": Variable(_TB, "meV", "superexchange J of the bond"),
+    "loss": Variable(_T, "1", "BO loss of the trial"),
+    "sample_time": Variable(_T, "s", "time the sampler took"),
+    "eval_time": Variable(_T, "s", "time evaluate took"),
+    "wall_time": Variable(_T, "s", "wall time of the trial"),
+    "t_target": Variable(("bond",), "meV", "target |t| (NaN: no target)"),
+    "voltage_low": Variable(("gate",), "V", "lower voltage bound"),
+    "voltage_high": Variable(("gate",), "V", "upper voltage bound"),
+    "pitch_low": Variable((), "nm", "lower pitch bound"),
+    "pitch_high": Variable((), "nm", "upper pitch bound"),
+    "constraint": Variable(_T, "1", "Optuna constraint -decision (<= 0: feasible)"),
+}
+"""The variables of :func:`study_dataset` (``constraint`` in constraint mode only)."""
+
 
 @dataclass(frozen=True, eq=False)
 class TrialTable:
@@ -208,53 +239,34 @@ def study_dataset(
     n = len(table)
     rel = t_rel_errors(table.t_meV, targets)
     within = _within(table, targets, tol)
-    T, TB, TD = ("trial",), ("trial", "bond"), ("trial", "dot")
-    data_vars: dict[str, Any] = {
-        "voltage": (("trial", "gate"), table.voltages_V, _attrs("V", "gate voltage")),
-        "pitch": (T, table.pitch_nm, _attrs("nm", "dot pitch a")),
-        "accepted": (
-            T,
-            table.accepted.astype(np.int8),
-            _attrs("1", "accepted by the SVM and the physics (0/1)"),
-        ),
-        "decision": (T, table.decision, _attrs("1", "SVM decision value (> 0: SVM accepts)")),
-        "t": (TB, table.t_meV, _attrs("meV", "hopping t of the bond")),
-        "t_rel_error": (TB, rel, _attrs("1", "| |t|/|t_target| - 1 | (NaN: no target)")),
-        "within_tolerance": (
-            T,
-            within.astype(np.int8),
-            _attrs("1", "accepted, every targeted bond within tolerance (0/1)"),
-        ),
-        "U": (TD, table.U_meV, _attrs("meV", "on-site Coulomb energy U")),
-        "e": (TD, table.e_meV, _attrs("meV", "on-site energy e")),
-        "J": (TB, table.J_meV, _attrs("meV", "superexchange J of the bond")),
-        "loss": (T, table.loss, _attrs("1", "BO loss of the trial")),
-        "sample_time": (T, table.sample_time_s, _attrs("s", "time the sampler took")),
-        "eval_time": (T, table.eval_time_s, _attrs("s", "time evaluate took")),
-        "wall_time": (T, table.wall_time_s, _attrs("s", "wall time of the trial")),
-        "t_target": ("bond", targets, _attrs("meV", "target |t| (NaN: no target)")),
-        "voltage_low": ("gate", np.array(space["low_V"]), _attrs("V", "lower voltage bound")),
-        "voltage_high": ("gate", np.array(space["high_V"]), _attrs("V", "upper voltage bound")),
-        "pitch_low": ((), space["pitch_nm"][0], _attrs("nm", "lower pitch bound")),
-        "pitch_high": ((), space["pitch_nm"][1], _attrs("nm", "upper pitch bound")),
+    data: dict[str, Any] = {
+        "trial": table.number,
+        "iteration": np.arange(1, n + 1),
+        "gate": list(space["gates"]),
+        "bond": np.arange(len(targets)),
+        "dot": np.arange(len(targets) + 1),
+        "voltage": table.voltages_V,
+        "pitch": table.pitch_nm,
+        "accepted": table.accepted.astype(np.int8),
+        "decision": table.decision,
+        "t": table.t_meV,
+        "t_rel_error": rel,
+        "within_tolerance": within.astype(np.int8),
+        "U": table.U_meV,
+        "e": table.e_meV,
+        "J": table.J_meV,
+        "loss": table.loss,
+        "sample_time": table.sample_time_s,
+        "eval_time": table.eval_time_s,
+        "wall_time": table.wall_time_s,
+        "t_target": targets,
+        "voltage_low": np.array(space["low_V"]),
+        "voltage_high": np.array(space["high_V"]),
+        "pitch_low": space["pitch_nm"][0],
+        "pitch_high": space["pitch_nm"][1],
     }
     if settings["mode"] == "constraint":
-        data_vars["constraint"] = (
-            T,
-            table.constraint,
-            _attrs("1", "Optuna constraint -decision (<= 0: feasible)"),
-        )
-    coords = {
-        "trial": ("trial", table.number, _attrs("1", "Optuna trial number")),
-        "iteration": (
-            "trial",
-            np.arange(1, n + 1),
-            _attrs("1", "COMPLETE trials up to and including this one"),
-        ),
-        "gate": ("gate", list(space["gates"]), _attrs("1", "optimised gate name")),
-        "bond": ("bond", np.arange(len(targets)), _attrs("1", "bond between dots j and j + 1")),
-        "dot": ("dot", np.arange(len(targets) + 1), _attrs("1", "dot number along the chain")),
-    }
+        data["constraint"] = table.constraint
     attrs: dict[str, Any] = {
         "study_name": study.study_name,
         "mode": settings["mode"],
@@ -271,7 +283,7 @@ def study_dataset(
         attrs.update(
             selected_trial=int(table.number[i]), selected_within_tolerance=int(sel_within[i])
         )
-    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    return io.build_dataset(_STUDY_VARIABLES, data, attrs=attrs).set_coords("iteration")
 
 
 def study_summary(
