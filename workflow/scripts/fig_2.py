@@ -5,9 +5,16 @@ from pathlib import Path
 
 import numpy as np
 
-from qdlib import io, plots, runlog, svm
+from qdlib import io, runlog, svm
 from qdlib.design import window_spec
 from qdlib.material import Material
+from qdlib.plots.data import (
+    classification_categories,
+    pick_accepted_sample,
+    potential_cuts,
+    svm_plane,
+)
+from qdlib.plots.figures import plot_fig2, save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -23,20 +30,20 @@ pred = model.predict(X[test], gates=gates)
 decision = model.decision_function(X[test], gates=gates)
 centres = design["dot_centre_nm"].values
 margin = float(sm.params.trainset["window_margin_nm"])
-cuts = plots.potential_cuts(
+cuts = potential_cuts(
     unit, X[test], gates,
     fixed_V=fixed,
     y_nm=float(np.mean(centres[:, 1])),
     material=Material.from_config(sm.params.material),
     x_range_nm=(centres[:, 0].min() - margin, centres[:, 0].max() + margin),
-).assign_coords(category=("sample", plots.classification_categories(y[test], pred)))
-base = X[test][plots.pick_accepted_sample(y[test], pred, decision)]
+).assign_coords(category=("sample", classification_categories(y[test], pred)))
+base = X[test][pick_accepted_sample(y[test], pred, decision)]
 base_V = dict(zip(gates, base.tolist(), strict=True))
 log.info("SVM planes through %s", base_V)
 b0, p0, b1, p1, b2 = window  # the window is B P B P B
 bounds = tuple(sm.params.trainset["bounds_V"])
-planes = [plots.svm_plane(model, base_V, p0, p1, bounds),
-          plots.svm_plane(model, base_V, p0, b1, bounds)]
-fig = plots.plot_fig2(cuts, planes, io.load(sm.input.learning),
-                      metrics=json.loads(Path(sm.input.metrics).read_text()), title=sm.params.name)
-plots.save_png(fig, sm.output[0])
+planes = [svm_plane(model, base_V, p0, p1, bounds),
+          svm_plane(model, base_V, p0, b1, bounds)]
+fig = plot_fig2(cuts, planes, io.load(sm.input.learning),
+                metrics=json.loads(Path(sm.input.metrics).read_text()), title=sm.params.name)
+save_png(fig, sm.output[0])

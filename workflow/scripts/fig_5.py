@@ -5,10 +5,12 @@ import dataclasses
 import numpy as np
 import xarray as xr
 
-from qdlib import io, plots, runlog, svm
+from qdlib import io, runlog, svm
 from qdlib.design import window_spec
 from qdlib.material import Material
 from qdlib.objective import DotArray, HubbardSettings, TwoDotObjective
+from qdlib.plots.data import gp_line, loss_scan
+from qdlib.plots.figures import plot_fig5, save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -45,15 +47,15 @@ scan = {p1: through_trial(p1, int(sm.params.resolution)),
         p0: through_trial(p0, int(sm.params.resolution))}
 log.info("loss on the %s-%s plane through trial %d: %d points", p0, p1, number,
          scan[p0].size * scan[p1].size)
-plane = plots.loss_scan(objective, base, window, pitch, t_target, scan)
+plane = loss_scan(objective, base, window, pitch, t_target, scan)
 line_V = through_trial(b1, int(sm.params.line_points))
 line = xr.merge([
-    plots.loss_scan(objective, base, window, pitch, t_target, {b1: line_V}),
-    plots.gp_line(study, b1, line_V, trial=number, seed=int(sm.params.seed)),
+    loss_scan(objective, base, window, pitch, t_target, {b1: line_V}),
+    gp_line(study, b1, line_V, trial=number, seed=int(sm.params.seed)),
 ], combine_attrs="no_conflicts")
 log.info("GP kernel: %s", line.attrs["kernel"])
 state = ("accepted" if int(chosen["accepted"]) else
          "rejected: no accepted trial scores below the penalty, lowest loss shown")
 title = (f"{sm.params.name}, study {study.attrs['study_name']}, trial {number} ({state}), "
          f"t~ = {t_target:g} meV")
-plots.save_png(plots.plot_fig5(plane, line, title=title), sm.output[0])
+save_png(plot_fig5(plane, line, title=title), sm.output[0])

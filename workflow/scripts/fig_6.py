@@ -2,10 +2,12 @@
 
 from scipy.sparse.linalg import ArpackNoConvergence
 
-from qdlib import io, plots, runlog
+from qdlib import io, runlog
 from qdlib.design import window_spec
 from qdlib.hubbard import potential_at_pitch
 from qdlib.material import Material
+from qdlib.plots.data import levels_on_cut
+from qdlib.plots.figures import plot_fig6, save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -26,9 +28,9 @@ for k, (name, spec) in enumerate(zip(sm.params.names, sm.params.specs, strict=Tr
         margin_nm=float(sm.params.hubbard["margin_nm"]),
     )
     try:
-        chosen[name] = plots.levels_on_cut(moved.potential, moved.centres_nm, material=material,
-                                           n_states=int(sm.params.n_states))
+        chosen[name] = levels_on_cut(moved.potential, moved.centres_nm, material=material,
+                                     n_states=int(sm.params.n_states))
     except ArpackNoConvergence as err:  # a wild rejected potential: show the t panel anyway
         log.warning("%s: no levels for the chosen trial: %s", name, err)
         chosen[name] = None
-plots.save_png(plots.plot_fig6(studies, chosen), sm.output[0])
+save_png(plot_fig6(studies, chosen), sm.output[0])

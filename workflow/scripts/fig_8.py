@@ -2,9 +2,11 @@
 
 from scipy.sparse.linalg import ArpackNoConvergence
 
-from qdlib import io, plots, runlog
+from qdlib import io, runlog
 from qdlib.hubbard import potential_at_pitch
 from qdlib.material import Material
+from qdlib.plots.data import levels_on_cut
+from qdlib.plots.figures import plot_fig8, save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -19,9 +21,9 @@ moved = potential_at_pitch(
     margin_nm=float(sm.params.hubbard["margin_nm"]),
 )
 try:
-    final = plots.levels_on_cut(moved.potential, moved.centres_nm, material=material,
-                                n_states=3 * chain.sizes["dot"])
+    final = levels_on_cut(moved.potential, moved.centres_nm, material=material,
+                          n_states=3 * chain.sizes["dot"])
 except ArpackNoConvergence as err:  # a wild potential: show the t panels anyway
     log.warning("no levels for the final chain: %s", err)
     final = None
-plots.save_png(plots.plot_fig8(chain, final, title=sm.params.name), sm.output[0])
+save_png(plot_fig8(chain, final, title=sm.params.name), sm.output[0])

@@ -3,7 +3,8 @@
 import json
 from pathlib import Path
 
-from qdlib import plots, runlog
+from qdlib import runlog
+from qdlib.plots.figures import plot_samplers, save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])
@@ -17,5 +18,5 @@ for path in sm.input:
         "trials_to_target": summary["trials_to_target"],
         "trials_used": summary["trials_used"],
     })
-fig = plots.plot_samplers(rows, tolerance=float(sm.params.tolerance))
-plots.save_png(fig, sm.output[0])
+fig = plot_samplers(rows, tolerance=float(sm.params.tolerance))
+save_png(fig, sm.output[0])
