@@ -11,34 +11,59 @@ them. Nothing here reads or writes files or draws, so all of it is testable with
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+import logging
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
+from scipy.sparse.linalg import ArpackNoConvergence
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
 from qdlib.bo import PENALTY, Evaluation, loss
+from qdlib.hubbard import potential_at_pitch
 from qdlib.material import Material
+from qdlib.objective import DotArray, HubbardSettings, TwoDotObjective
+from qdlib.potential import potential_energy_meV
 from qdlib.schrodinger import solve_states
-from qdlib.svm import VoltageFilter
+from qdlib.svm import VoltageFilter, train_test_rows
 
 __all__ = [
     "GP_DESCRIPTION",
+    "HeldOut",
+    "ReferencePotential",
+    "TwoDotWindow",
+    "chain_final_levels",
+    "chosen_trial_title",
     "classification_categories",
+    "dot_axis_cut",
+    "fig2_data",
+    "fig5_data",
     "gp_line",
+    "held_out_verdicts",
+    "levels_at_pitch",
     "levels_on_cut",
+    "loss_objective",
     "loss_scan",
     "minima_row",
     "pick_accepted_sample",
     "potential_cuts",
+    "reference_potential",
     "reference_voltages",
+    "sampler_rows",
+    "selected_trial_levels",
     "svm_plane",
+    "through_value",
+    "trial_voltages",
 ]
+
+_log = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------------------------
 # Building blocks: cuts, verdicts, losses and levels
@@ -411,3 +436,355 @@ def levels_on_cut(
     )
 
 
+
+# ---------------------------------------------------------------------------------------------
+# What each figure shows, from the workflow's datasets
+# ---------------------------------------------------------------------------------------------
+
+
+class TwoDotWindow(NamedTuple):
+    """The five gates of a two-dot window in their order along the dot axis: B P B P B.
+
+    ``TwoDotWindow(*window)`` names the gates of a :func:`qdlib.design.window_spec` window.
+    """
+
+    b0: str
+    p0: str
+    b1: str
+    p1: str
+    b2: str
+
+
+class ReferencePotential(NamedTuple):
+    """A design's carrier potential at its reference voltages (:func:`reference_potential`)."""
+
+    voltages_V: dict[str, float]
+    """Every gate's voltage (V), the window gates first (Fig. 1 shows those in its titles)."""
+    potential: xr.DataArray
+    """Carrier potential energy (meV), dims ``("y", "x")`` in nm."""
+    origin: str
+    """Where the window voltages come from, for the log (see :func:`reference_voltages`)."""
+
+
+def reference_potential(
+    unit: xr.Dataset,
+    trainset: xr.Dataset,
+    *,
+    window: Sequence[str],
+    fixed_V: Mapping[str, float],
+    table_V: Mapping[str, float] | None,
+    material: Material,
+    label: str = "strict",
+) -> ReferencePotential:
+    """The potential Fig. 1 shows for a design: the window at :func:`reference_voltages`.
+
+    ``V = q (phi_0 + sum_g Z_g phi_g)`` (:func:`qdlib.potential.potential_energy_meV`) with the
+    window gates at the table or training-sample voltages and every other gate at ``fixed_V``.
+    """
+    window_V, origin = reference_voltages(window, table_V, trainset, label=label)
+    voltages = {**window_V, **fixed_V}
+    return ReferencePotential(
+        voltages, potential_energy_meV(unit, voltages, material=material), origin
+    )
+
+
+class HeldOut(NamedTuple):
+    """The SVM's verdicts on the held-out samples of its training set."""
+
+    gates: list[str]
+    """The filter's gates, the columns of ``voltages_V``."""
+    voltages_V: np.ndarray
+    """``(n, len(gates))`` voltages (V)."""
+    y_true: np.ndarray
+    """``(n,)`` labels, 1 for accepted."""
+    y_pred: np.ndarray
+    """``(n,)`` the filter's labels."""
+    decision: np.ndarray
+    """``(n,)`` the filter's decision values (> 0: accepted)."""
+
+
+def held_out_verdicts(
+    trainset: xr.Dataset, model: VoltageFilter, *, label: str, test_fraction: float, seed: int
+) -> HeldOut:
+    """The samples the filter was not trained on and its verdicts on them.
+
+    The split is :func:`qdlib.svm.train_test_rows` with the labels, ``test_fraction`` and
+    ``seed`` of the ``svm`` rule, so that Fig. 2 shows exactly the held-out samples its
+    metrics are computed on.
+    """
+    gates = list(model.gates_)
+    X = trainset["voltage"].sel(gate=gates).transpose("sample", "gate").values
+    y = trainset[f"label_{label}"].values
+    _, test = train_test_rows(y, test_fraction, seed)
+    X, y = X[test], y[test]
+    return HeldOut(gates, X, y, model.predict(X, gates=gates),
+                   model.decision_function(X, gates=gates))
+
+
+def dot_axis_cut(centres_nm: ArrayLike, margin_nm: float) -> tuple[float, tuple[float, float]]:
+    """The line along the dots on which Fig. 2 cuts the potential.
+
+    Returns
+    -------
+    y_nm, x_range_nm
+        The dots' mean ``y`` (nm), and ``x`` from ``margin_nm`` before the first centre to
+        ``margin_nm`` beyond the last (nm): the training window's extent along the dot axis.
+    """
+    c = np.asarray(centres_nm, dtype=float)
+    return float(np.mean(c[:, 1])), (c[:, 0].min() - margin_nm, c[:, 0].max() + margin_nm)
+
+
+def fig2_data(
+    unit: xr.Dataset,
+    centres_nm: ArrayLike,
+    trainset: xr.Dataset,
+    model: VoltageFilter,
+    *,
+    window: Sequence[str],
+    fixed_V: Mapping[str, float],
+    label: str,
+    test_fraction: float,
+    seed: int,
+    margin_nm: float,
+    bounds_V: tuple[float, float],
+    material: Material,
+) -> tuple[xr.DataArray, list[xr.DataArray]]:
+    """The held-out potential cuts and the two SVM voltage planes of Fig. 2.
+
+    Parameters
+    ----------
+    unit, centres_nm
+        Unit potentials and ``(N, 2)`` dot centres (nm) of the design.
+    trainset, model, label, test_fraction, seed
+        The training set, the fitted filter and the ``svm`` rule's split
+        (:func:`held_out_verdicts`).
+    window, fixed_V
+        The two-dot window (B P B P B) and the voltages (V) of every other gate.
+    margin_nm
+        The training window's margin beyond the outer dots (nm; :func:`dot_axis_cut`).
+    bounds_V
+        Scan range of the planes (V): the training box.
+    material
+        Fixes the carrier sign.
+
+    Returns
+    -------
+    cuts
+        :func:`potential_cuts` (sample, x) in meV of the held-out samples along
+        :func:`dot_axis_cut`, with their :func:`classification_categories` as coordinate
+        ``category``.
+    planes
+        :func:`svm_plane` on the ``P0``-``P1`` and ``P0``-``B1`` planes through the sample
+        :func:`pick_accepted_sample` picks.
+    """
+    held = held_out_verdicts(trainset, model, label=label, test_fraction=test_fraction,
+                             seed=seed)
+    y_nm, x_range_nm = dot_axis_cut(centres_nm, margin_nm)
+    cuts = potential_cuts(
+        unit, held.voltages_V, held.gates, fixed_V=fixed_V, y_nm=y_nm, material=material,
+        x_range_nm=x_range_nm,
+    ).assign_coords(category=("sample", classification_categories(held.y_true, held.y_pred)))
+    base = held.voltages_V[pick_accepted_sample(held.y_true, held.y_pred, held.decision)]
+    base_V = dict(zip(held.gates, base.tolist(), strict=True))
+    w = TwoDotWindow(*window)
+    planes = [svm_plane(model, base_V, w.p0, w.p1, bounds_V),
+              svm_plane(model, base_V, w.p0, w.b1, bounds_V)]
+    return cuts, planes
+
+
+def through_value(bounds_V: tuple[float, float], n: int, value: float) -> np.ndarray:
+    """``n`` evenly spaced voltages across ``bounds_V`` and ``value``, sorted, unique (V).
+
+    A scan through a trial must hold the trial's own voltage so that it passes the trial.
+    """
+    return np.union1d(np.linspace(*bounds_V, n), [value])
+
+
+def loss_objective(
+    unit: xr.Dataset,
+    centres_nm: np.ndarray,
+    model: VoltageFilter,
+    *,
+    window: Sequence[str],
+    fixed_V: Mapping[str, float],
+    bounds_V: tuple[float, float],
+    material: Material,
+    hubbard: HubbardSettings,
+    seed: int,
+) -> TwoDotObjective:
+    """The BO study's objective ``evaluate(voltages_V, pitch_nm)``, for scanning its loss.
+
+    As the study's, except that ``U`` comes from the deterministic Fourier quadrature instead
+    of vegas: ``U`` does not enter the loss, and a scan makes hundreds of evaluations.
+    """
+    return TwoDotObjective(
+        dots=DotArray(
+            unit=unit,
+            tuned=tuple(window),
+            fixed_V=fixed_V,
+            centres_nm=centres_nm,
+            bounds_V=tuple(bounds_V),
+            material=material,
+            hubbard=dataclasses.replace(hubbard, coulomb="fourier"),
+            seed=seed,
+        ),
+        svm=model,
+    )
+
+
+def fig5_data(
+    study: xr.Dataset,
+    evaluate: Callable[[np.ndarray, float], Evaluation],
+    *,
+    window: Sequence[str],
+    t_target_meV: float,
+    bounds_V: tuple[float, float],
+    resolution: int,
+    line_points: int,
+    seed: int = 0,
+) -> tuple[xr.Dataset, xr.Dataset]:
+    """The loss landscape of Fig. 5 around a study's selected trial.
+
+    Every scan holds the other window gates and the pitch at the trial's and passes through
+    the trial's own voltages (:func:`through_value`).
+
+    Parameters
+    ----------
+    study
+        A study dataset (``bo/{study}-{mode}-s{seed}.nc``) with ``attrs["selected_trial"]``.
+    evaluate
+        The study's objective, e.g. :func:`loss_objective`.
+    window
+        The two-dot window (B P B P B), the order of the study's voltage vector.
+    t_target_meV
+        The study's target ``|t|`` (meV).
+    bounds_V
+        The voltage box (V) the scans span.
+    resolution
+        Voltages across the box along each plunger of the plane.
+    line_points
+        Voltages across the box along the barrier line.
+    seed
+        Seeds the GP refit (:func:`gp_line`).
+
+    Returns
+    -------
+    plane
+        :func:`loss_scan` over the plungers ``P1`` and ``P0`` (dims in that order).
+    line
+        :func:`loss_scan` along the middle barrier ``B1`` merged with :func:`gp_line` on the
+        same voltages.
+    """
+    number = int(study.attrs["selected_trial"])
+    chosen = study.sel(trial=number)
+    voltage = chosen["voltage"]
+    base, pitch = voltage.sel(gate=window).values, float(chosen["pitch"])
+    w = TwoDotWindow(*window)
+    scan = {g: through_value(bounds_V, resolution, voltage.sel(gate=g).item())
+            for g in (w.p1, w.p0)}
+    _log.info("loss on the %s-%s plane through trial %d: %d points", w.p0, w.p1, number,
+              scan[w.p0].size * scan[w.p1].size)
+    plane = loss_scan(evaluate, base, window, pitch, t_target_meV, scan)
+    line_V = through_value(bounds_V, line_points, voltage.sel(gate=w.b1).item())
+    line = xr.merge([
+        loss_scan(evaluate, base, window, pitch, t_target_meV, {w.b1: line_V}),
+        gp_line(study, w.b1, line_V, trial=number, seed=seed),
+    ], combine_attrs="no_conflicts")
+    return plane, line
+
+
+def chosen_trial_title(study: xr.Dataset, *, name: str, t_target_meV: float) -> str:
+    """What Fig. 5 shows: the design, the study, its selected trial and whether it was accepted.
+
+    A rejected selection means that no accepted trial scored below the penalty, so the study
+    selected its lowest-loss trial.
+    """
+    number = int(study.attrs["selected_trial"])
+    state = ("accepted" if int(study["accepted"].sel(trial=number)) else
+             "rejected: no accepted trial scores below the penalty, lowest loss shown")
+    return (f"{name}, study {study.attrs['study_name']}, trial {number} ({state}), "
+            f"t~ = {t_target_meV:g} meV")
+
+
+def trial_voltages(
+    study: xr.Dataset, trial: int, *, window: Sequence[str], fixed_V: Mapping[str, float]
+) -> dict[str, float]:
+    """Every gate's voltage (V) at a study trial: the window's from the trial, others fixed."""
+    tuned = study["voltage"].sel(trial=trial, gate=list(window)).values.tolist()
+    return {**fixed_V, **dict(zip(window, tuned, strict=True))}
+
+
+def levels_at_pitch(
+    unit: xr.Dataset,
+    voltages: Mapping[str, float],
+    *,
+    centres_nm: ArrayLike,
+    material: Material,
+    pitch_nm: float | Sequence[float],
+    margin_nm: float,
+    n_states: int,
+) -> xr.Dataset | None:
+    """:func:`levels_on_cut` of the potential the BO sees at ``voltages`` and ``pitch_nm``.
+
+    The windowed potential at that pitch (:func:`qdlib.hubbard.potential_at_pitch`). ``None``,
+    with a warning, where the eigensolver does not converge: a wild (rejected) potential, whose
+    figure still shows its ``|t|`` panels.
+    """
+    moved = potential_at_pitch(unit, voltages, centres_nm=centres_nm, material=material,
+                               pitch_nm=pitch_nm, margin_nm=margin_nm)
+    try:
+        return levels_on_cut(moved.potential, moved.centres_nm, material=material,
+                             n_states=n_states)
+    except ArpackNoConvergence as err:
+        _log.warning("no levels for the potential at pitch %s nm: %s", pitch_nm, err)
+        return None
+
+
+def selected_trial_levels(
+    study: xr.Dataset,
+    unit: xr.Dataset,
+    centres_nm: ArrayLike,
+    *,
+    window: Sequence[str],
+    fixed_V: Mapping[str, float],
+    material: Material,
+    margin_nm: float,
+    n_states: int,
+) -> xr.Dataset | None:
+    """Fig. 6: :func:`levels_at_pitch` at a study's selected trial (its voltages and pitch)."""
+    trial = int(study.attrs["selected_trial"])
+    return levels_at_pitch(
+        unit, trial_voltages(study, trial, window=window, fixed_V=fixed_V),
+        centres_nm=centres_nm, material=material,
+        pitch_nm=float(study["pitch"].sel(trial=trial)), margin_nm=margin_nm, n_states=n_states,
+    )
+
+
+def chain_final_levels(
+    chain: xr.Dataset, unit: xr.Dataset, centres_nm: ArrayLike, *, material: Material,
+    margin_nm: float,
+) -> xr.Dataset | None:
+    """Fig. 8: :func:`levels_at_pitch` at a chain's final voltages and pitches (``chain_bo.nc``).
+
+    Three levels a dot: the ground state of each well and some above it.
+    """
+    voltages = dict(zip(chain["gate"].values.tolist(), chain["final_voltage"].values.tolist(),
+                        strict=True))
+    return levels_at_pitch(unit, voltages, centres_nm=centres_nm, material=material,
+                           pitch_nm=chain["final_pitch"].values.tolist(), margin_nm=margin_nm,
+                           n_states=3 * chain.sizes["dot"])
+
+
+def sampler_rows(summaries: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The rows :func:`qdlib.plots.figures.plot_samplers` draws, one a study summary.
+
+    ``config`` is ``"{study}: {sampler}-{mode}"``, the study without its ``-{mode}-s{seed}``
+    tail (:func:`qdlib.bo.study_summary` names ``{study}-{mode}-s{seed}``): studies of
+    different designs and targets are not comparable, so the seeds are grouped by study too.
+    """
+    return [
+        {"config": f"{str(s['study_name']).rsplit('-', 2)[0]}: {s['sampler']}-{s['mode']}",
+         "trials_to_target": s["trials_to_target"],
+         "trials_used": s["trials_used"]}
+        for s in summaries
+    ]
