@@ -106,3 +106,116 @@ def study_config(wildcards):
     if study["design"] != wildcards.design:
         raise WorkflowError(f"study {wildcards.study!r} belongs to design {study['design']!r}")
     return study
+
+
+# Figures: inputs and targets of the figure rules.
+def figure_study(design):
+    """(study, mode, seed) a figure shows for a design: its first study, penalty mode if the
+    study runs it, first seed; None when the design has no study."""
+    for name, study in config["bo"]["studies"].items():
+        if study["design"] == design:
+            mode = "penalty" if "penalty" in study["modes"] else study["modes"][0]
+            return name, mode, study["seeds"][0]
+    return None
+
+
+def figure_study_file(design):
+    """The dataset of the study figure_study(design)."""
+    name, mode, seed = figure_study(design)
+    return f"results/{design}/bo/{name}-{mode}-s{seed}.nc"
+
+
+def figure_svm_design():
+    """The design of Fig. 2: the first model design (the paper's), else the first design."""
+    models = [d for d in DESIGNS if config["designs"][d]["kind"] == "model"]
+    return (models or DESIGNS)[0]
+
+
+def figure_bo_designs():
+    """Designs with a study, model designs first (Fig. 5 uses the first, Fig. 6 all)."""
+    with_study = [d for d in DESIGNS if figure_study(d) is not None]
+    return sorted(with_study, key=lambda d: config["designs"][d]["kind"] != "model")
+
+
+def figure_table_designs(key):
+    """Designs whose tables configure ``key`` (``pitches_nm``, ``barrier_V``...)."""
+    return [d for d in DESIGNS if tables(d).get(key)]
+
+
+def figure_sampler_configs():
+    """Distinct sampler-mode pairs of the configured studies."""
+    return {
+        (study["sampler"], mode)
+        for study in config["bo"]["studies"].values()
+        for mode in study["modes"]
+    }
+
+
+def figure_study_summaries():
+    """Summary JSON of every configured study, mode and seed."""
+    return [
+        f"results/{study['design']}/bo/{name}-{mode}-s{seed}.json"
+        for name, study in config["bo"]["studies"].items()
+        for mode in study["modes"]
+        for seed in study["seeds"]
+    ]
+
+
+def figure_t_target(design):
+    """Target |t| (meV) of the study figure_study(design)."""
+    return config["bo"]["studies"][figure_study(design)[0]]["t_target_meV"]
+
+
+def fig2_inputs(wildcards):
+    """Files of the SVM design that Fig. 2 draws."""
+    design = figure_svm_design()
+    files = {
+        "design": "design.nc",
+        "unit": "unit_potentials.nc",
+        "trainset": "trainset.nc",
+        "svm": "svm.joblib",
+        "metrics": "svm_metrics.json",
+        "learning": "learning_curve.nc",
+    }
+    return {key: f"results/{design}/{name}" for key, name in files.items()}
+
+
+def fig5_inputs(wildcards):
+    """Study, unit potentials, design and SVM of the first design with a study (Fig. 5)."""
+    design = figure_bo_designs()[0]
+    return {
+        "study": figure_study_file(design),
+        "unit": f"results/{design}/unit_potentials.nc",
+        "design": f"results/{design}/design.nc",
+        "svm": f"results/{design}/svm.joblib",
+    }
+
+
+def figure_chain():
+    """Name of the chain of Fig. 8: the first configured."""
+    return next(iter(config["chains"]))
+
+
+def fig8_inputs(wildcards):
+    """The chain of Fig. 8: its trials, unit potentials and design."""
+    files = {"chain": "chain_bo.nc", "unit": "unit_potentials.nc", "design": "design.nc"}
+    return {key: f"results/{figure_chain()}/{name}" for key, name in files.items()}
+
+
+def figure_targets():
+    """The figures this config can make, for `rule all`."""
+    out = []
+    if DESIGNS:
+        out += ["results/figures/fig1.png", "results/figures/fig2.png"]
+    if figure_table_designs("pitches_nm"):
+        out.append("results/figures/fig3.png")
+    out.append("results/figures/fig4a.png")
+    if figure_bo_designs():
+        out += ["results/figures/fig5.png", "results/figures/fig6.png"]
+    if config["chains"]:
+        out.append("results/figures/fig8.png")
+    if figure_table_designs("validation_pitches_nm"):
+        out.append("results/figures/validation.png")
+    if len(figure_sampler_configs()) > 1:
+        out.append("results/figures/samplers.png")
+    return out
