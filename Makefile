@@ -27,6 +27,8 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/snakefmt --check Snakefile workflow/rules
+	$(BIN)/snakemake --lint
 
 report: $(STAMP)
 	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)

@@ -14,6 +14,7 @@ report: "workflow/report/workflow.rst"
 # The default config is read only when no --configfile is given: Snakemake merges config
 # files key by key, which would otherwise add the default designs to every other config.
 if not config:
+
     configfile: Path(workflow.basedir) / "config" / "config.yaml"
 
 
@@ -28,16 +29,25 @@ include: "workflow/rules/figures.smk"
 
 
 rule all:
+    default_target: True
     input:
         expand("results/{design}/unit_potentials.nc", design=DESIGNS),
         expand(
             "results/{design}/{file}",
             design=DESIGNS,
-            file=["trainset.nc", "svm.joblib", "svm_metrics.json", "learning_curve.nc"],
+            file=[
+                "trainset.nc",
+                "svm.joblib",
+                "svm_metrics.json",
+                "learning_curve.nc",
+            ],
         ),
         hubbard_targets(),
         study_targets(),
         ["results/bo_summary.json"] if config["bo"]["studies"] else [],
-        expand("results/{chain}/chain_bo.{ext}", chain=config["chains"], ext=["nc", "json"]),
+        expand(
+            "results/{chain}/chain_bo.{ext}",
+            chain=config["chains"],
+            ext=["nc", "json"],
+        ),
         figure_targets(),
-    default_target: True

@@ -71,7 +71,7 @@ CONFIGS: dict[str, tuple[str, str]] = {
 }
 DEFAULT_CONFIGS = "gp-penalty,gp-constraint,tpe-penalty,random"
 GATES = ("B0", "P0", "B1", "P1", "B2")
-# Trial counts where the sampler time is reported (docs/design.md section 10 quotes 200, 500,
+# Trial counts where the sampler time is reported (the paper quotes 200, 500,
 # 850; the paper ran 1000 and 1900).
 TIME_EDGES = (10, 25, 50, 100, 200, 500, 850, 1000, 1900)
 

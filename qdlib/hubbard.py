@@ -1,7 +1,7 @@
 """Hubbard parameters of a gated dot array: e, t, U, J, lever arms, and their tables.
 
-Paper section III (``docs/design.md`` section 7). For a potential energy map ``V`` (meV) on
-the 2DEG plane and one centre guess per dot, :func:`hubbard_parameters`
+Paper section III (``docs/design.md``, "Hubbard parameters"). For a potential energy map ``V``
+(meV) on the 2DEG plane and one centre guess per dot, :func:`hubbard_parameters`
 
 1. fits a 2D oscillator to each well (:func:`qdlib.lcho.fit_oscillators`);
 2. builds Wannier-like dot orbitals ``w_i`` from the ``N`` lowest states, of the LCHO basis

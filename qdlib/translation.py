@@ -1,7 +1,7 @@
 """Dot pitch by translation: realise pitch ``a`` from the potential of the nominal geometry.
 
-Paper section III (``docs/design.md`` section 7): rather than re-solving Poisson for every
-pitch, the single-dot parts of the nominal potential are moved apart or together. With dot
+Paper section III (``docs/design.md``, "Hubbard parameters"): rather than re-solving Poisson for
+every pitch, the single-dot parts of the nominal potential are moved apart or together. With dot
 centres ``c_1 < ... < c_N`` along ``x`` (nominal pitches ``a_k = c_{k+1} - c_k``) and new
 pitches ``a'_k``:
 

@@ -17,6 +17,8 @@ rule bo_study:
         "logs/{design}/bo/{study}-{mode}-s{seed}.log",
     benchmark:
         "benchmarks/out/{design}/bo/{study}-{mode}-s{seed}.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -50,6 +52,8 @@ rule chain:
         "benchmarks/out/{chain}/chain_bo.tsv"
     wildcard_constraints:
         chain="|".join(config["chains"]) if config["chains"] else "(?!)",
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -75,6 +79,8 @@ rule bo_table:
         "results/bo_summary.json",
     log:
         "logs/bo_summary.log",
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=500,

@@ -95,7 +95,9 @@ def study_targets():
 def study_config(wildcards):
     study = config["bo"]["studies"][wildcards.study]
     if study["design"] != wildcards.design:
-        raise WorkflowError(f"study {wildcards.study!r} belongs to design {study['design']!r}")
+        raise WorkflowError(
+            f"study {wildcards.study!r} belongs to design {study['design']!r}"
+        )
     return study
 
 
@@ -194,7 +196,11 @@ def figure_chain():
 
 def fig8_inputs(wildcards):
     """The chain of Fig. 8: its trials, unit potentials and design."""
-    files = {"chain": "chain_bo.nc", "unit": "unit_potentials.nc", "design": "design.nc"}
+    files = {
+        "chain": "chain_bo.nc",
+        "unit": "unit_potentials.nc",
+        "design": "design.nc",
+    }
     return {key: f"results/{figure_chain()}/{name}" for key, name in files.items()}
 
 

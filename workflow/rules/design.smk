@@ -8,6 +8,8 @@ rule design:
         "logs/{design}/design.log",
     benchmark:
         "benchmarks/out/{design}/design.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,

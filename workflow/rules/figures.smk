@@ -14,12 +14,16 @@ rule fig1:
         trainset=expand("results/{design}/trainset.nc", design=DESIGNS),
     output:
         report(
-            "results/figures/fig1.png", caption="../report/fig1.rst", category=FIGURE_CATEGORY
+            "results/figures/fig1.png",
+            caption="../report/fig1.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig1.log",
     benchmark:
         "benchmarks/out/figures/fig1.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -50,12 +54,16 @@ rule fig2:
         unpack(fig2_inputs),
     output:
         report(
-            "results/figures/fig2.png", caption="../report/fig2.rst", category=FIGURE_CATEGORY
+            "results/figures/fig2.png",
+            caption="../report/fig2.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig2.log",
     benchmark:
         "benchmarks/out/figures/fig2.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -77,19 +85,25 @@ rule fig3:
     """U/|t| vs pitch and |t| vs barrier voltage (paper Fig. 3)."""
     input:
         pitch=expand(
-            "results/{design}/hubbard_vs_pitch.nc", design=figure_table_designs("pitches_nm")
+            "results/{design}/hubbard_vs_pitch.nc",
+            design=figure_table_designs("pitches_nm"),
         ),
         barrier=expand(
-            "results/{design}/hubbard_vs_barrier.nc", design=figure_table_designs("barrier_V")
+            "results/{design}/hubbard_vs_barrier.nc",
+            design=figure_table_designs("barrier_V"),
         ),
     output:
         report(
-            "results/figures/fig3.png", caption="../report/fig3.rst", category=FIGURE_CATEGORY
+            "results/figures/fig3.png",
+            caption="../report/fig3.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig3.log",
     benchmark:
         "benchmarks/out/figures/fig3.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=1000,
@@ -110,12 +124,16 @@ rule fig4a:
     """The BO loss against the plain log ratio (paper Fig. 4a)."""
     output:
         report(
-            "results/figures/fig4a.png", caption="../report/fig4a.rst", category=FIGURE_CATEGORY
+            "results/figures/fig4a.png",
+            caption="../report/fig4a.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig4a.log",
     benchmark:
         "benchmarks/out/figures/fig4a.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=1000,
@@ -132,12 +150,16 @@ rule fig5:
         unpack(fig5_inputs),
     output:
         report(
-            "results/figures/fig5.png", caption="../report/fig5.rst", category=FIGURE_CATEGORY
+            "results/figures/fig5.png",
+            caption="../report/fig5.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig5.log",
     benchmark:
         "benchmarks/out/figures/fig5.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -167,12 +189,16 @@ rule fig6:
         design=expand("results/{design}/design.nc", design=figure_bo_designs()),
     output:
         report(
-            "results/figures/fig6.png", caption="../report/fig6.rst", category=FIGURE_CATEGORY
+            "results/figures/fig6.png",
+            caption="../report/fig6.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig6.log",
     benchmark:
         "benchmarks/out/figures/fig6.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -196,12 +222,16 @@ rule fig8:
         unpack(fig8_inputs),
     output:
         report(
-            "results/figures/fig8.png", caption="../report/fig8.rst", category=FIGURE_CATEGORY
+            "results/figures/fig8.png",
+            caption="../report/fig8.rst",
+            category=FIGURE_CATEGORY,
         ),
     log:
         "logs/figures/fig8.log",
     benchmark:
         "benchmarks/out/figures/fig8.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -234,6 +264,8 @@ rule fig_validation:
         "logs/figures/validation.log",
     benchmark:
         "benchmarks/out/figures/validation.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=1000,
@@ -266,6 +298,8 @@ rule fig_samplers:
         "logs/figures/samplers.log",
     benchmark:
         "benchmarks/out/figures/samplers.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=1000,

@@ -10,6 +10,8 @@ rule hubbard_vs_pitch:
         "logs/{design}/hubbard_vs_pitch.log",
     benchmark:
         "benchmarks/out/{design}/hubbard_vs_pitch.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -35,6 +37,8 @@ rule hubbard_vs_barrier:
         "logs/{design}/hubbard_vs_barrier.log",
     benchmark:
         "benchmarks/out/{design}/hubbard_vs_barrier.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -59,6 +63,8 @@ rule hubbard_validation:
         "logs/{design}/hubbard_validation.log",
     benchmark:
         "benchmarks/out/{design}/hubbard_validation.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,

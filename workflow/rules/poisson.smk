@@ -8,6 +8,8 @@ rule unit_potentials:
         "logs/{design}/unit_potentials.log",
     benchmark:
         "benchmarks/out/{design}/unit_potentials.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: lambda wc: config["poisson"]["workers"]
     resources:
         mem_mb=12000,

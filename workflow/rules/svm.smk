@@ -9,6 +9,8 @@ rule svm:
         "logs/{design}/svm.log",
     benchmark:
         "benchmarks/out/{design}/svm.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: config["svm"]["n_jobs"]
     resources:
         mem_mb=4000,
@@ -32,6 +34,8 @@ rule learning_curve:
         "logs/{design}/learning_curve.log",
     benchmark:
         "benchmarks/out/{design}/learning_curve.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: config["svm"]["n_jobs"]
     resources:
         mem_mb=4000,

@@ -9,6 +9,8 @@ rule trainset_shard:
         "logs/{design}/trainset_shard_{shard}.log",
     benchmark:
         "benchmarks/out/{design}/trainset_shard_{shard}.tsv"
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=2000,
@@ -34,6 +36,8 @@ rule trainset:
         "results/{design}/trainset.nc",
     log:
         "logs/{design}/trainset.log",
+    conda:
+        "../envs/qdlib.yaml"
     threads: 1
     resources:
         mem_mb=4000,

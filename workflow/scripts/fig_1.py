@@ -14,7 +14,7 @@ for k, (name, table_V) in enumerate(zip(sm.params.names, sm.params.table_V, stri
     designs[name] = io.load(sm.input.design[k])
     record = design_record(designs[name])
     ref = reference_potential(
-        io.load(sm.input.unit[k]), io.load(sm.input.trainset[k]), window=record.window_gates,
+        io.load(sm.input.unit[k]), io.load(sm.input.trainset[k]), window=list(record.window_gates),
         fixed_V=record.fixed_voltages_V, table_V=table_V, material=material,
         label=sm.params.label,
     )

@@ -16,7 +16,7 @@ design = io.load(sm.input.design)
 record = design_record(design)
 cuts, planes = fig2_data(
     unit, design["dot_centre_nm"].values, io.load(sm.input.trainset), model,
-    window=record.window_gates, fixed_V=record.fixed_voltages_V, label=sm.params.label,
+    window=list(record.window_gates), fixed_V=record.fixed_voltages_V, label=sm.params.label,
     test_fraction=float(sm.params.svm["test_fraction"]), seed=int(sm.params.seed),
     margin_nm=float(sm.params.trainset["window_margin_nm"]),
     bounds_V=tuple(sm.params.trainset["bounds_V"]),

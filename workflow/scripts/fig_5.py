@@ -12,7 +12,7 @@ log = runlog.setup(sm.log[0])
 study, unit = io.load(sm.input.study), io.load(sm.input.unit)
 design = io.load(sm.input.design)
 record = design_record(design)
-window = record.window_gates
+window = list(record.window_gates)
 objective = loss_objective(
     unit, design["dot_centre_nm"].values, svm.load_model(sm.input.svm),
     window=window, fixed_V=record.fixed_voltages_V, bounds_V=tuple(sm.params.bounds),

@@ -16,7 +16,7 @@ for k, name in enumerate(sm.params.names):
     design = io.load(sm.input.design[k])
     record = design_record(design)
     chosen[name] = selected_trial_levels(
-        study, unit, design["dot_centre_nm"].values, window=record.window_gates,
+        study, unit, design["dot_centre_nm"].values, window=list(record.window_gates),
         fixed_V=record.fixed_voltages_V, material=material,
         margin_nm=float(sm.params.hubbard["margin_nm"]),
         n_states=int(sm.params.n_states),
