@@ -21,6 +21,7 @@ import xarray as xr
 
 from qdlib.gates import GateDesign, LateralGrid, image_design, model_design, shapes_design
 from qdlib.heterostructure import Heterostructure, StackGrid
+from qdlib.io import Variable, build_dataset
 
 
 def lateral_grid(grid_cfg: dict[str, Any]) -> LateralGrid:
@@ -121,106 +122,68 @@ def design_record(ds: xr.Dataset) -> DesignRecord:
     )
 
 
+_DESIGN_VARIABLES = {
+    "window_gate": Variable(("window",), "1", "tuned gate, in the optimiser's order"),
+    "fixed_voltage": Variable(("gate",), "V", "voltage of a gate outside the window (NaN: tuned)"),
+    "nominal_pitch": Variable((), "nm", "dot pitch as drawn"),
+    "coverage": Variable(
+        ("gate", "y", "x"), "1", "fraction of each node's cell covered by the gate"
+    ),
+    "role": Variable(("gate",), "1", "gate role"),
+    "dot_centre_nm": Variable(("dot", "xy"), "nm", "nominal dot centre"),
+    "eps_r": Variable(("z_mid",), "1", "relative permittivity of each vertical grid segment"),
+    "layer_top_nm": Variable(("layer",), "nm", "depth of the top of the layer"),
+    "layer_thickness_nm": Variable(("layer",), "nm", "layer thickness"),
+    "layer_eps_r": Variable(("layer",), "1", "layer relative permittivity"),
+    "gate": Variable(("gate",), "1", "gate name"),
+    "y": Variable(("y",), "nm", "lateral position y"),
+    "x": Variable(("x",), "nm", "lateral position x"),
+    "z": Variable(("z",), "nm", "depth below the top of the stack"),
+    "z_mid": Variable(("z_mid",), "nm", "depth of the vertical segment midpoints"),
+    "dot": Variable(("dot",), "1", "dot index along x"),
+    "xy": Variable(("xy",), "1", "component"),
+    "window": Variable(("window",), "1", "position in the tuned window"),
+    "layer": Variable(("layer",), "1", "layer name, top to bottom"),
+}
+"""The variables of :func:`design_dataset`; each named like its dimension is a coordinate."""
+
+
 def design_dataset(
     design: GateDesign, stack: Heterostructure, stack_grid: StackGrid, record: DesignRecord
 ) -> xr.Dataset:
     """Everything about a design as a Dataset (see the module docstring)."""
-    grid = design.grid
     layers = stack.layers
-    z_mid = 0.5 * (stack_grid.z_nm[1:] + stack_grid.z_nm[:-1])
-    fixed = [record.fixed_voltages_V.get(g, np.nan) for g in design.names]
-    return xr.Dataset(
-        {
-            "window_gate": (
-                ("window",),
-                np.array(record.window_gates, dtype=object),
-                {"units": "1", "long_name": "tuned gate, in the optimiser's order"},
-            ),
-            "fixed_voltage": (
-                ("gate",),
-                np.array(fixed, dtype=float),
-                {"units": "V", "long_name": "voltage of a gate outside the window (NaN: tuned)"},
-            ),
-            "nominal_pitch": (
-                (),
-                record.nominal_pitch_nm,
-                {"units": "nm", "long_name": "dot pitch as drawn"},
-            ),
-            "coverage": (
-                ("gate", "y", "x"),
-                design.coverage,
-                {"units": "1", "long_name": "fraction of each node's cell covered by the gate"},
-            ),
-            "role": (
-                ("gate",),
-                np.array(design.roles, dtype=object),
-                {"units": "1", "long_name": "gate role"},
-            ),
-            "dot_centre_nm": (
-                ("dot", "xy"),
-                design.dot_centres_nm,
-                {"units": "nm", "long_name": "nominal dot centre"},
-            ),
-            "eps_r": (
-                ("z_mid",),
-                stack_grid.eps_segment,
-                {"units": "1", "long_name": "relative permittivity of each vertical grid segment"},
-            ),
-            "layer_top_nm": (
-                ("layer",),
-                stack.interfaces_nm[:-1],
-                {"units": "nm", "long_name": "depth of the top of the layer"},
-            ),
-            "layer_thickness_nm": (
-                ("layer",),
-                [la.thickness_nm for la in layers],
-                {"units": "nm", "long_name": "layer thickness"},
-            ),
-            "layer_eps_r": (
-                ("layer",),
-                [la.eps_r for la in layers],
-                {"units": "1", "long_name": "layer relative permittivity"},
-            ),
-        },
-        coords={
-            "gate": ("gate", list(design.names), {"units": "1", "long_name": "gate name"}),
-            "y": ("y", grid.y_nm, {"units": "nm", "long_name": "lateral position y"}),
-            "x": ("x", grid.x_nm, {"units": "nm", "long_name": "lateral position x"}),
-            "z": (
-                "z",
-                stack_grid.z_nm,
-                {"units": "nm", "long_name": "depth below the top of the stack"},
-            ),
-            "z_mid": (
-                "z_mid",
-                z_mid,
-                {"units": "nm", "long_name": "depth of the vertical segment midpoints"},
-            ),
-            "dot": (
-                "dot",
-                np.arange(len(design.dot_centres_nm)),
-                {"units": "1", "long_name": "dot index along x"},
-            ),
-            "xy": ("xy", ["x", "y"], {"units": "1", "long_name": "component"}),
-            "window": (
-                "window",
-                np.arange(len(record.window_gates)),
-                {"units": "1", "long_name": "position in the tuned window"},
-            ),
-            "layer": (
-                "layer",
-                [la.name for la in layers],
-                {"units": "1", "long_name": "layer name, top to bottom"},
-            ),
-        },
-        attrs={
-            "gate_layer": stack.gate_layer,
-            "gate_k_top": int(stack_grid.gate_k[0]),
-            "gate_k_bottom": int(stack_grid.gate_k[1]),
-            "k_2deg": int(stack_grid.k_2deg),
-            "two_deg_depth_nm": float(stack.two_deg_depth_nm),
-        },
-    )
+    data = {
+        "window_gate": np.array(record.window_gates, dtype=object),
+        "fixed_voltage": np.array(
+            [record.fixed_voltages_V.get(g, np.nan) for g in design.names], dtype=float
+        ),
+        "nominal_pitch": record.nominal_pitch_nm,
+        "coverage": design.coverage,
+        "role": np.array(design.roles, dtype=object),
+        "dot_centre_nm": design.dot_centres_nm,
+        "eps_r": stack_grid.eps_segment,
+        "layer_top_nm": stack.interfaces_nm[:-1],
+        "layer_thickness_nm": [la.thickness_nm for la in layers],
+        "layer_eps_r": [la.eps_r for la in layers],
+        "gate": list(design.names),
+        "y": design.grid.y_nm,
+        "x": design.grid.x_nm,
+        "z": stack_grid.z_nm,
+        "z_mid": 0.5 * (stack_grid.z_nm[1:] + stack_grid.z_nm[:-1]),
+        "dot": np.arange(len(design.dot_centres_nm)),
+        "xy": ["x", "y"],
+        "window": np.arange(len(record.window_gates)),
+        "layer": [la.name for la in layers],
+    }
+    attrs = {
+        "gate_layer": stack.gate_layer,
+        "gate_k_top": int(stack_grid.gate_k[0]),
+        "gate_k_bottom": int(stack_grid.gate_k[1]),
+        "k_2deg": int(stack_grid.k_2deg),
+        "two_deg_depth_nm": float(stack.two_deg_depth_nm),
+    }
+    return build_dataset(_DESIGN_VARIABLES, data, attrs=attrs)
 
 
 def from_dataset(ds: xr.Dataset) -> tuple[GateDesign, StackGrid]:
