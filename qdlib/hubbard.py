@@ -30,7 +30,7 @@ infinite square well standing in for it.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -41,6 +41,7 @@ from qdlib._util import attrs as _attrs
 from qdlib._util import read_only as _frozen
 from qdlib.coulomb import coulomb_fourier, coulomb_vegas
 from qdlib.gates import model_gate_names
+from qdlib.io import Variable, build_dataset
 from qdlib.lcho import DotHamiltonian, Oscillator, dot_hamiltonian, fit_oscillators
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV, voltage_vector
@@ -82,6 +83,61 @@ DEFAULT_MARGIN_NM = 120.0
 _METHODS = ("lcho", "grid")
 _COULOMB = ("vegas", "fourier")
 _TRANSLATION = "translation of the nominal potential (qdlib.translation)"
+
+_CHAIN_COORDS = {
+    "pitch": Variable(("pitch",), "nm", "dot pitch a"),
+    "bond": Variable(("bond",), "1", "bond k between dots k and k+1"),
+    "dot": Variable(("dot",), "1", "dot index along the chain"),
+    "level": Variable(("level",), "1", "single-particle level"),
+}
+"""The coordinates of the tables below; each function fills those its variables use."""
+
+_PB, _PD = ("pitch", "bond"), ("pitch", "dot")
+_PITCH_VARIABLES = {
+    "t": Variable(_PB, "meV", "hopping t between dots k and k+1"),
+    "J": Variable(_PB, "meV", "superexchange J = 4 t^2 / U"),
+    "U_over_t": Variable(_PB, "1", "U/|t| with U the harmonic mean of the bond's two dots"),
+    "U": Variable(_PD, "meV", "on-site Coulomb energy U"),
+    "U_sdev": Variable(_PD, "meV", "Monte Carlo standard deviation of U"),
+    "e": Variable(_PD, "meV", "on-site energy e"),
+    "x_dot": Variable(_PD, "nm", "fitted x of the well bottom"),
+    "energy": Variable(("pitch", "level"), "meV", "lowest single-particle levels"),
+    "valid": Variable(("pitch",), "1", "one separate well a dot was found"),
+    **_CHAIN_COORDS,
+}
+"""The variables of :func:`table_vs_pitch`."""
+
+_VPB = ("barrier_voltage", "pitch", "bond")
+_BARRIER_VARIABLES = {
+    "abs_t": Variable(_VPB, "meV", "magnitude of the hopping |t| between dots k and k+1"),
+    "t": Variable(_VPB, "meV", "hopping t between dots k and k+1"),
+    "e": Variable(("barrier_voltage", "pitch", "dot"), "meV", "on-site energy e"),
+    "valid": Variable(("barrier_voltage", "pitch"), "1", "one separate well a dot was found"),
+    # table_vs_barrier names the gate in the long name
+    "barrier_voltage": Variable(("barrier_voltage",), "V", "voltage on the barrier gate"),
+    **_CHAIN_COORDS,
+}
+"""The variables of :func:`table_vs_barrier`."""
+
+_EXACT_VARIABLES = {
+    "t": Variable(
+        ("geometry", "source", "pitch", "bond"), "meV", "hopping t between dots k and k+1"
+    ),
+    "translation_error": Variable(
+        ("source", "pitch", "bond"),
+        "1",
+        "relative error of t by translation: t_translation / t_exact - 1",
+    ),
+    "lcho_error": Variable(
+        ("geometry", "pitch", "bond"), "1", "relative error of the LCHO t: t_lcho / t_grid - 1"
+    ),
+    "geometry": Variable(
+        ("geometry",), "1", "pitch realised by translation or by the exact design"
+    ),
+    "source": Variable(("source",), "1", "eigenvector source (method)"),
+    **_CHAIN_COORDS,
+}
+"""The variables of :func:`translation_vs_exact`."""
 
 
 class WellError(ValueError):
@@ -480,39 +536,29 @@ def table_vs_pitch(
         U[p], U_sdev[p], e[p] = hub.U_meV, hub.U_sdev_meV, hub.e_meV
         x_dot[p], energy[p] = hub.centres_nm[:, 0], hub.energies_meV
     U_bond = 2 / (1 / U[:, :-1] + 1 / U[:, 1:])
-    ds = xr.Dataset(
-        {
-            "t": (("pitch", "bond"), t, _attrs("meV", "hopping t between dots k and k+1")),
-            "J": (("pitch", "bond"), J, _attrs("meV", "superexchange J = 4 t^2 / U")),
-            "U_over_t": (
-                ("pitch", "bond"),
-                U_bond / np.abs(t),
-                _attrs("1", "U/|t| with U the harmonic mean of the bond's two dots"),
-            ),
-            "U": (("pitch", "dot"), U, _attrs("meV", "on-site Coulomb energy U")),
-            "U_sdev": (
-                ("pitch", "dot"),
-                U_sdev,
-                _attrs("meV", "Monte Carlo standard deviation of U"),
-            ),
-            "e": (("pitch", "dot"), e, _attrs("meV", "on-site energy e")),
-            "x_dot": (("pitch", "dot"), x_dot, _attrs("nm", "fitted x of the well bottom")),
-            "energy": (("pitch", "level"), energy, _attrs("meV", "lowest single-particle levels")),
-            "valid": (("pitch",), valid, _attrs("1", "one separate well a dot was found")),
-        },
-        coords=_coords(pitch=pitches, dot=n, bond=n - 1, level=n),
-    )
-    ds.attrs.update(
-        _settings(method, n_shell, margin_nm)
-        | {
-            "coulomb": settings.coulomb,
-            "well_width_nm": float(settings.well_width_nm),
-            "neval": int(settings.neval),
-            "seed": int(seed),
-            "failures": "; ".join(failures),
-        }
-    )
-    return ds
+    data = {
+        "t": t,
+        "J": J,
+        "U_over_t": U_bond / np.abs(t),
+        "U": U,
+        "U_sdev": U_sdev,
+        "e": e,
+        "x_dot": x_dot,
+        "energy": energy,
+        "valid": valid,
+        "pitch": pitches,
+        "bond": np.arange(n - 1),
+        "dot": np.arange(n),
+        "level": np.arange(n),
+    }
+    attrs = _settings(method, n_shell, margin_nm) | {
+        "coulomb": settings.coulomb,
+        "well_width_nm": float(settings.well_width_nm),
+        "neval": int(settings.neval),
+        "seed": int(seed),
+        "failures": "; ".join(failures),
+    }
+    return build_dataset(_PITCH_VARIABLES, data, attrs=attrs)
 
 
 def table_vs_barrier(
@@ -592,44 +638,27 @@ def table_vs_barrier(
                 continue
             valid[i, p] = True
             t[i, p], e[i, p] = _bonds(dots.t_meV), dots.e_meV
-    ds = xr.Dataset(
-        {
-            "abs_t": (
-                ("barrier_voltage", "pitch", "bond"),
-                np.abs(t),
-                _attrs("meV", "magnitude of the hopping |t| between dots k and k+1"),
-            ),
-            "t": (
-                ("barrier_voltage", "pitch", "bond"),
-                t,
-                _attrs("meV", "hopping t between dots k and k+1"),
-            ),
-            "e": (("barrier_voltage", "pitch", "dot"), e, _attrs("meV", "on-site energy e")),
-            "valid": (
-                ("barrier_voltage", "pitch"),
-                valid,
-                _attrs("1", "one separate well a dot was found"),
-            ),
-        },
-        coords={
-            "barrier_voltage": (
-                "barrier_voltage",
-                values,
-                _attrs("V", f"voltage on barrier gate {barrier_gate}"),
-            ),
-            **_coords(pitch=pitches, dot=n, bond=n - 1),
-        },
+    data = {
+        "abs_t": np.abs(t),
+        "t": t,
+        "e": e,
+        "valid": valid,
+        "barrier_voltage": values,
+        "pitch": pitches,
+        "bond": np.arange(n - 1),
+        "dot": np.arange(n),
+    }
+    table = dict(_BARRIER_VARIABLES)
+    table["barrier_voltage"] = replace(
+        table["barrier_voltage"], long_name=f"voltage on barrier gate {barrier_gate}"
     )
-    ds.attrs.update(
-        _settings(method, n_shell, margin_nm)
-        | {
-            "barrier_gate": barrier_gate,
-            "base_voltages_V": base.tolist(),
-            "gates": names,
-            "failures": "; ".join(failures),
-        }
-    )
-    return ds
+    attrs = _settings(method, n_shell, margin_nm) | {
+        "barrier_gate": barrier_gate,
+        "base_voltages_V": base.tolist(),
+        "gates": names,
+        "failures": "; ".join(failures),
+    }
+    return build_dataset(table, data, attrs=attrs)
 
 
 def translation_vs_exact(
@@ -708,44 +737,22 @@ def translation_vs_exact(
                     n_shell=n_shell,
                 )
                 t[i, m, p] = _bonds(dots.t_meV)
-    ds = xr.Dataset(
-        {
-            "t": (
-                ("geometry", "source", "pitch", "bond"),
-                t,
-                _attrs("meV", "hopping t between dots k and k+1"),
-            ),
-            "translation_error": (
-                ("source", "pitch", "bond"),
-                t[0] / t[1] - 1,
-                _attrs("1", "relative error of t by translation: t_translation / t_exact - 1"),
-            ),
-            "lcho_error": (
-                ("geometry", "pitch", "bond"),
-                t[:, 0] / t[:, 1] - 1,
-                _attrs("1", "relative error of the LCHO t: t_lcho / t_grid - 1"),
-            ),
-        },
-        coords={
-            "geometry": (
-                "geometry",
-                ["translation", "exact"],
-                _attrs("1", "pitch realised by translation or by the exact design"),
-            ),
-            "source": ("source", list(_METHODS), _attrs("1", "eigenvector source (method)")),
-            **_coords(pitch=pitches, bond=n - 1),
-        },
-    )
-    ds.attrs.update(
-        _settings("lcho, grid", n_shell, margin_nm)
-        | {
-            "pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
-            "nominal_pitch_nm": float(nominal_pitch_nm),
-            "voltages_V": voltage_vector(gates, voltages).tolist(),
-            "gates": list(gates),
-        }
-    )
-    return ds
+    data = {
+        "t": t,
+        "translation_error": t[0] / t[1] - 1,
+        "lcho_error": t[:, 0] / t[:, 1] - 1,
+        "geometry": ["translation", "exact"],
+        "source": list(_METHODS),
+        "pitch": pitches,
+        "bond": np.arange(n - 1),
+    }
+    attrs = _settings("lcho, grid", n_shell, margin_nm) | {
+        "pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
+        "nominal_pitch_nm": float(nominal_pitch_nm),
+        "voltages_V": voltage_vector(gates, voltages).tolist(),
+        "gates": list(gates),
+    }
+    return build_dataset(_EXACT_VARIABLES, data, attrs=attrs)
 
 
 def _dot_hamiltonian(
@@ -794,20 +801,6 @@ def _positive_1d(values: ArrayLike, name: str) -> np.ndarray:
     if a.ndim != 1 or a.size < 1 or not np.all(np.isfinite(a) & (a > 0)):
         raise ValueError(f"{name} must be a 1D array of finite values > 0, got {values!r}")
     return a
-
-
-def _coords(
-    *, pitch: np.ndarray, bond: int, dot: int | None = None, level: int | None = None
-) -> dict[str, tuple]:
-    coords = {
-        "pitch": ("pitch", pitch, _attrs("nm", "dot pitch a")),
-        "bond": ("bond", np.arange(bond), _attrs("1", "bond k between dots k and k+1")),
-    }
-    if dot is not None:
-        coords["dot"] = ("dot", np.arange(dot), _attrs("1", "dot index along the chain"))
-    if level is not None:
-        coords["level"] = ("level", np.arange(level), _attrs("1", "single-particle level"))
-    return coords
 
 
 def _settings(method: str, n_shell: int, margin_nm: float) -> dict[str, object]:
