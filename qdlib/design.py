@@ -153,11 +153,10 @@ def design_dataset(
 ) -> xr.Dataset:
     """Everything about a design as a Dataset (see the module docstring)."""
     layers = stack.layers
+    fixed = [record.fixed_voltages_V.get(g, np.nan) for g in design.names]
     data = {
         "window_gate": np.array(record.window_gates, dtype=object),
-        "fixed_voltage": np.array(
-            [record.fixed_voltages_V.get(g, np.nan) for g in design.names], dtype=float
-        ),
+        "fixed_voltage": np.array(fixed, dtype=float),
         "nominal_pitch": record.nominal_pitch_nm,
         "coverage": design.coverage,
         "role": np.array(design.roles, dtype=object),
