@@ -56,9 +56,9 @@ $defs:
       kind: {const: model}
       n_dots:
         type: integer
-        minimum: 1
+        minimum: 2
         default: 2
-        description: Number of dots N (N plungers, N + 1 barriers).
+        description: Number of dots N (N plungers, N + 1 barriers); the two-dot window needs 2.
       pitch_nm:
         type: number
         exclusiveMinimum: 0
@@ -441,8 +441,8 @@ properties:
     properties:
       n_trials: {type: integer, minimum: 1, default: 200,
                  description: Trials per study at most (a study stops once on target).}
-      tolerance: {type: number, exclusiveMinimum: 0, default: 0.01,
-                  description: "Target reached when |t/t~ - 1| <= tolerance."}
+      tolerance: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.01,
+                  description: "Target reached when |t/t~ - 1| <= tolerance (below 1: 1 admits t = 0)."}
       pitch_bounds_nm:
         $ref: "#/$defs/vector2"
         default: [90.0, 130.0]
@@ -500,12 +500,14 @@ properties:
               type: array
               items: {enum: [penalty, constraint]}
               minItems: 1
+              uniqueItems: true
               default: [penalty]
               description: penalty (the paper's loss) and/or constraint (SVM as Optuna constraint).
             seeds:
               type: array
               items: {type: integer, minimum: 0}
               minItems: 1
+              uniqueItems: true
               default: [0]
               description: One study per seed.
             sampler: {enum: [gp, tpe, random], default: gp}
@@ -530,8 +532,8 @@ properties:
           description: Model design whose two-dot SVM classifies every window; its geometry is reused.
         n_dots: {type: integer, minimum: 2, description: Number of dots N.}
         t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| of every bond (meV)."}
-        tolerance: {type: number, exclusiveMinimum: 0, default: 0.1,
-                    description: "Every bond within |t/t~ - 1| <= tolerance (paper 10 %)."}
+        tolerance: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.1,
+                    description: "Every bond within |t/t~ - 1| <= tolerance (paper 10 %; below 1)."}
         n_trials: {type: integer, minimum: 1, default: 300, description: Trials per step at most.}
         mode: {enum: [penalty, constraint], default: penalty}
         seed: {type: integer, minimum: 0, default: 0}

@@ -1,9 +1,14 @@
-"""Configuration: validation against ``config/schema.yaml`` with defaults filled in.
+"""Configuration: validation against ``config/schema.yaml`` with defaults filled in, then the
+semantic checks of :mod:`qdlib.config_checks` (rules across keys, gate names and files).
 
 Errors name the offending key as a dotted path and say how to fix it, before any job runs::
 
     config error at 'designs.model.pitch_nm': 'abc' is not of type 'number'
-      (Nominal dot pitch a_nom (nm); ...). Fix the value in your config file.
+      (Nominal dot pitch a_nom (nm); ...); fix: give a number
+    config error at 'designs.model.window_gates': no gate named ['X9'] in this design; gates
+      are ['B0', 'P0', 'B1', 'P1', 'B2']; fix: list five gates of the design, ...
+
+Image legends have their own schema, ``config/legend_schema.yaml`` (:func:`validate_legend`).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from qdlib.io import read_yaml
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SCHEMA_PATH = PROJECT_ROOT / "config" / "schema.yaml"
+LEGEND_SCHEMA_PATH = PROJECT_ROOT / "config" / "legend_schema.yaml"
 
 
 class ConfigError(ValueError):
@@ -60,10 +66,21 @@ def _describe(error: jsonschema.ValidationError) -> str:
     if error.validator == "additionalProperties":
         allowed = sorted(error.schema.get("properties", {}))
         msg += f"; allowed keys here: {allowed}" if allowed else ""
-        return f"config error at '{where}': {msg}. Remove or rename the key (typo?)."
+        return f"config error at '{where}': {msg}; fix: remove or rename the key (typo?)"
     hint = error.schema.get("description", "") if isinstance(error.schema, dict) else ""
     hint = f" ({' '.join(hint.split())})" if hint else ""
-    return f"config error at '{where}': {msg}{hint}. Fix the value in your config file."
+    return f"config error at '{where}': {msg}{hint}; fix: {_fix(error)}"
+
+
+def _fix(error: jsonschema.ValidationError) -> str:
+    """What to write instead, with a hint for numbers that were read as strings."""
+    if error.validator == "type" and isinstance(error.instance, str):
+        try:
+            float(error.instance)
+        except ValueError:
+            return "give a plain value of that type (units belong in the key name, not the value)"
+        return "write the number without quotes"
+    return "change the value in your config file"
 
 
 def _deepest(error: jsonschema.ValidationError) -> jsonschema.ValidationError:
@@ -73,8 +90,16 @@ def _deepest(error: jsonschema.ValidationError) -> jsonschema.ValidationError:
     return error
 
 
+def _schema_errors(instance: Any, validator: Any) -> list[str]:
+    errors = validator.iter_errors(instance)
+    return sorted({_describe(_deepest(e)) for e in errors})
+
+
 def validate(config: dict, schema: dict | None = None) -> dict:
-    """Validate ``config`` (in place) and fill in the schema defaults.
+    """Validate ``config`` (in place), fill in the schema defaults, then check its semantics.
+
+    The semantic checks (:func:`qdlib.config_checks.check`) run once the schema passes: they
+    rely on its types and defaults.
 
     Returns
     -------
@@ -84,26 +109,45 @@ def validate(config: dict, schema: dict | None = None) -> dict:
     Raises
     ------
     ConfigError
-        Naming every offending key with a dotted path.
+        Naming every offending key with a dotted path, and the fix.
     """
-    schema = load_schema() if schema is None else schema
     if not isinstance(config, dict):
         raise ConfigError(
-            f"config must be a mapping of keys to values, got {type(config).__name__}"
+            f"config error at '<top level>': the config must be a mapping of keys to values, "
+            f"got {type(config).__name__}; fix: write 'key: value' lines"
         )
-    validator = _DefaultsValidator(schema)
-    errors = sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.absolute_path)))
-    if errors:
-        messages = sorted({_describe(_deepest(e)) for e in errors})
+    schema = load_schema() if schema is None else schema
+    messages = _schema_errors(config, _DefaultsValidator(schema))
+    if not messages:
+        # Imported here: config_checks builds designs, whose image lookup uses this module.
+        from qdlib.config_checks import check
+
+        messages = [str(issue) for issue in check(config)]
+    if messages:
         raise ConfigError("\n".join(messages))
     return config
 
 
+def validate_legend(legend: Any, *, source: str | Path = "legend") -> dict:
+    """Check a parsed image legend against ``config/legend_schema.yaml``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source`` and every offending key of the legend.
+    """
+    messages = _schema_errors(legend, Draft202012Validator(load_schema(LEGEND_SCHEMA_PATH)))
+    if messages:
+        raise ConfigError(
+            f"legend {source}: " + "; ".join(m.removeprefix("config error ") for m in messages)
+        )
+    return legend
+
+
 def load(path: str | Path) -> dict:
     """Read and validate one config file."""
-    config = read_yaml(path) or {}
     try:
-        return validate(config)
+        return validate(read_yaml(path))
     except ConfigError as err:
         raise ConfigError(f"{path}:\n{err}") from None
 

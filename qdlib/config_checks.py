@@ -1,0 +1,450 @@
+"""Semantic checks of a schema-valid config: the rules that span keys, gate names or files.
+
+The schema checks every key on its own. :func:`check` builds what the workflow will build from
+the config -- the lateral grids, the layer stack and its vertical grid, every design's gates
+(the image and legend of an image design are read), the designs derived for the tables, the
+chains' designs, the training-set shards and the BO search space -- with the workflow's own
+constructors, solving nothing, and turns each constructor's ``ValueError`` into an
+:class:`Issue` at the key that caused it. Only rules that no constructor checks (a study naming
+a missing design, a fixed gate that is also in the window, ...) are written out here.
+
+:func:`qdlib.config.validate` runs these checks after the schema, so ``qdlib validate``,
+``qdlib tune`` and the Snakefile (before any job) refuse the same configs.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, TypeVar
+
+from qdlib import io
+from qdlib.bo import SearchSpace
+from qdlib.design import build_design, derived_designs, lateral_grid, window_spec
+from qdlib.gates import GateDesign, image_design
+from qdlib.heterostructure import Heterostructure
+from qdlib.potential import voltage_vector
+from qdlib.trainset import sample_voltages, shard_rows
+
+T = TypeVar("T")
+
+WINDOW_ROLES = ("barrier", "plunger", "barrier", "plunger", "barrier")
+"""Roles of the two-dot window: the training set, the warm start and BO read it as B P B P B."""
+
+_CHECKED_ERRORS = (ValueError, KeyError, FileNotFoundError)
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One semantic error: the dotted key path, what is wrong, and how to fix it."""
+
+    path: str
+    problem: str
+    fix: str
+
+    def __str__(self) -> str:
+        return f"config error at '{self.path}': {self.problem}; fix: {self.fix}"
+
+
+def check(config: Mapping[str, Any], *, workdir: str | Path = ".") -> list[Issue]:
+    """Every semantic issue of a schema-valid ``config`` (defaults filled in), in key order.
+
+    ``workdir`` is where relative image and legend paths are looked up first (then the project).
+    """
+    issues: list[Issue] = []
+    _check_stack(config["heterostructure"], issues)
+    grid_ok = _attempt(
+        issues, "grid.size_nm", "make each size a whole multiple (>= 2) of grid.spacing_nm",
+        lateral_grid, config["grid"],
+    ) is not None
+    bounds_ok = _check_trainset(config["trainset"], issues)
+    pitch_ok = (
+        _attempt(
+            issues, "bo.pitch_bounds_nm", "give [low, high] with 0 < low < high",
+            SearchSpace.box, ["G"], pitch_bounds_nm=config["bo"]["pitch_bounds_nm"],
+        )
+        is not None
+    )
+    box = (config["trainset"]["bounds_V"], config["bo"]["pitch_bounds_nm"])
+    designs: dict[str, GateDesign] = {}
+    for name, spec in config["designs"].items():
+        if not (grid_ok or spec.get("grid")):
+            continue  # its grid is reported above
+        design = _check_design(name, spec, config, issues, workdir=workdir)
+        if design is not None:
+            designs[name] = design
+            _check_window(name, spec, design, box if bounds_ok and pitch_ok else None, issues)
+    _check_derived(config, designs, issues)
+    _check_studies(config, issues)
+    _check_chains(config, designs, issues)
+    # Studies without their own n_trials all trip bo.n_startup_trials: report it once.
+    return list(dict.fromkeys(issues))
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _message(err: Exception) -> str:
+    # str(KeyError) wraps the message in quotes.
+    return str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+
+
+def _attempt(
+    issues: list[Issue], path: str, fix: str, build: Callable[..., T], *args: Any, **kwargs: Any
+) -> T | None:
+    """``build(*args, **kwargs)``, or ``None`` with its error recorded at ``path``."""
+    try:
+        return build(*args, **kwargs)
+    except _CHECKED_ERRORS as err:
+        issues.append(Issue(path, _message(err), fix))
+        return None
+
+
+def _named_key(message: str, base: str, keys: Mapping[str, str], default: str) -> str:
+    """``base.key`` for the first ``keys`` pattern in a constructor's message, else ``default``.
+
+    The constructors name the argument they refuse, so their message tells which key it was.
+    """
+    for key, pattern in keys.items():
+        if re.search(pattern, message):
+            return f"{base}.{key}"
+    return f"{base}.{default}" if default else base
+
+
+# --------------------------------------------------------------------------- global blocks
+
+
+def _check_stack(cfg: Mapping[str, Any], issues: list[Issue]) -> None:
+    """The layer stack and its vertical grid, as the design job builds them."""
+    try:
+        Heterostructure.from_config(cfg).grid(float(cfg["dz_nm"]))
+    except ValueError as err:
+        message = str(err)
+        path = _named_key(
+            message,
+            "heterostructure",
+            {"gate_layer": r"gate_layer", "two_deg_depth_nm": r"two_deg_depth_nm|2DEG"},
+            "layers",
+        )
+        fixes = {
+            "heterostructure.gate_layer": "name one of the layers in gate_layer",
+            "heterostructure.two_deg_depth_nm": (
+                "put the 2DEG inside the stack, below the gate layer and on a grid node: a "
+                "layer interface, or a depth that dz_nm divides within its layer"
+            ),
+            "heterostructure.layers": "give every layer a unique name",
+        }
+        issues.append(Issue(path, message, fixes[path]))
+
+
+def _check_trainset(cfg: Mapping[str, Any], issues: list[Issue]) -> bool:
+    """Shards and voltage box of the training set; whether the box is valid."""
+    _attempt(
+        issues, "trainset.n_shards",
+        f"use at most trainset.n_samples = {cfg['n_samples']} shards (no shard may be empty)",
+        shard_rows, cfg["n_samples"], 0, cfg["n_shards"],
+    )
+    box = _attempt(
+        issues, "trainset.bounds_V", "give [low, high] with low < high (V)",
+        sample_voltages, 1, [cfg["bounds_V"]], seed=0,
+    )
+    return box is not None
+
+
+# --------------------------------------------------------------------------- designs
+
+
+def _check_design(
+    name: str,
+    spec: Mapping[str, Any],
+    config: Mapping[str, Any],
+    issues: list[Issue],
+    *,
+    workdir: str | Path,
+) -> GateDesign | None:
+    """The design's gates, built as the design job builds them (nothing is solved)."""
+    base = f"designs.{name}"
+    grid_path = f"{base}.grid" if spec.get("grid") else "grid"
+    grid_cfg = spec.get("grid") or config["grid"]
+    if spec.get("grid") and _attempt(
+        issues, f"{grid_path}.size_nm", "make each size a whole multiple (>= 2) of spacing_nm",
+        lateral_grid, grid_cfg,
+    ) is None:
+        return None
+    if spec["kind"] == "image":
+        return _check_image_design(base, spec, grid_cfg, issues, workdir=workdir)
+    try:
+        return build_design(spec, grid_cfg)
+    except ValueError as err:
+        issues.append(_design_issue(base, spec, grid_path, str(err)))
+        return None
+
+
+def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: str) -> Issue:
+    """Key a model or shapes constructor error: the gate it names, else the design."""
+    if spec["kind"] == "model":
+        if re.search(r"beyond the grid", message):
+            return Issue(
+                f"{grid_path}.size_nm", message,
+                "enlarge the grid (or shrink the model) so that every gate lies inside it",
+            )
+        path = _named_key(message, base, {"pitch_nm": r"pitch_nm"}, "")
+        return Issue(path, message, "change the model's sizes so that its gates are separate")
+    if re.search(r"dot_centres_nm|dot centres", message):
+        return Issue(
+            f"{base}.dot_centres_nm", message, "give one centre per plunger (or fewer), or none"
+        )
+    gates = [str(g["name"]) for g in spec["gates"]]
+    named = re.match(r"gate '([^']+)'", message)
+    if named and gates.count(named.group(1)) == 1:
+        path = f"{base}.gates.{gates.index(named.group(1))}"
+    else:
+        path = f"{base}.gates"
+    return Issue(path, message, "fix the shape so that every gate is a separate conductor")
+
+
+def _check_image_design(
+    base: str,
+    spec: Mapping[str, Any],
+    grid_cfg: Mapping[str, Any],
+    issues: list[Issue],
+    *,
+    workdir: str | Path,
+) -> GateDesign | None:
+    """Find the image and legend, then rasterise the gates (see :func:`_image_gates`)."""
+    from qdlib.config import resolve_path
+
+    paths = []
+    for key in ("image", "legend"):
+        paths.append(
+            _attempt(
+                issues, f"{base}.{key}",
+                "give a path relative to the working directory or the qdlib folder",
+                resolve_path, spec[key], workdir=workdir,
+            )
+        )
+    if None in paths:
+        return None
+    stamps = tuple(p.stat().st_mtime_ns for p in paths)
+    grid_key = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in grid_cfg.items())
+    result = _image_gates(*paths, stamps, grid_key)
+    if isinstance(result, GateDesign):
+        return result
+    key, message, fix = result
+    issues.append(Issue(f"{base}.{key}", message, fix))
+    return None
+
+
+# Validation runs once per workflow or CLI call, but tests and the fuzzer run it hundreds of
+# times on the same files: the image design is the slow part (~0.5 s), so keep the last few,
+# keyed by path, modification time and grid.
+@lru_cache(maxsize=8)
+def _image_gates(
+    image_path: Path, legend_path: Path, stamps: tuple[int, int], grid_key: tuple
+) -> GateDesign | tuple[str, str, str]:
+    """Read the legend (checking its schema) and image, and build the image design.
+
+    Returns the design, or ``(key, message, fix)`` with the key under the design.
+    """
+    from qdlib.config import ConfigError, validate_legend
+
+    try:
+        legend = io.read_yaml(legend_path)
+        validate_legend(legend, source=legend_path)
+    except (ValueError, FileNotFoundError) as err:  # ConfigError is a ValueError
+        fix = "fix the legend file" if isinstance(err, ConfigError) else "fix the YAML"
+        return ("legend", str(err), fix)
+    try:
+        image = io.read_image(image_path)
+    except (ValueError, FileNotFoundError) as err:
+        return ("image", str(err), "give an RGB PNG image")
+    try:
+        return image_design(lateral_grid(dict(grid_key)), image, legend)
+    except ValueError as err:
+        message = str(err)
+        key = _named_key(message, "", {"image": r"^gate image", "legend": r"legend|dot centre"},
+                         "image")
+        return (key[1:], f"{legend_path.name}: {message}", "fix the image or its legend")
+
+
+def _check_window(
+    name: str,
+    spec: Mapping[str, Any],
+    design: GateDesign,
+    box: tuple[Any, Any] | None,
+    issues: list[Issue],
+) -> None:
+    """Window gates, fixed voltages, dot count and tables against the design's gate list.
+
+    ``box`` is ``(trainset.bounds_V, bo.pitch_bounds_nm)`` when both are valid.
+    """
+    base = f"designs.{name}"
+    names = list(design.names)
+    window_fix = "list five gates of the design, roles B P B P B, in window_gates"
+    window_only = {"window_gates": spec.get("window_gates")}
+    window = _attempt(issues, f"{base}.window_gates", window_fix, window_spec, window_only, names)
+    if window is None:
+        return
+    window = window[0]
+    fixed = _attempt(
+        issues, f"{base}.fixed_voltages_V", "name only gates of the design",
+        window_spec, spec, names,
+    )
+    roles = tuple(design.roles[names.index(g)] for g in window)
+    if roles != WINDOW_ROLES:
+        issues.append(
+            Issue(f"{base}.window_gates", f"the window {window} has roles {list(roles)}, "
+                  f"not {list(WINDOW_ROLES)}", window_fix)
+        )
+    both = sorted(set(window) & set(spec.get("fixed_voltages_V") or {}))
+    if both:
+        issues.append(
+            Issue(f"{base}.fixed_voltages_V", f"gates {both} are in the window, which BO and "
+                  "the training set vary", "remove them from fixed_voltages_V")
+        )
+    if box is not None:
+        _attempt(
+            issues, f"{base}.window_gates", window_fix,
+            SearchSpace.box, window, voltage_bounds_V=box[0], pitch_bounds_nm=box[1],
+        )
+    if len(design.dot_centres_nm) < 2:
+        issues.append(
+            Issue(
+                f"{base}.legend" if spec["kind"] == "image" else f"{base}.dot_centres_nm",
+                f"the design has {len(design.dot_centres_nm)} dot centre(s); the two-dot "
+                "window needs 2", "give (at least) two dot centres, one per window plunger",
+            )
+        )
+    if spec.get("tables") and fixed is not None:
+        _check_tables(f"{base}.tables", spec["tables"], names, fixed[1], issues)
+
+
+def _check_tables(
+    base: str,
+    tables: Mapping[str, Any],
+    names: list[str],
+    fixed: Mapping[str, float],
+    issues: list[Issue],
+) -> None:
+    """Gate names and sizes of a design's Hubbard tables."""
+    # The table jobs hold the gates outside the window at their fixed voltages.
+    _attempt(
+        issues, f"{base}.voltages_V", "give a voltage to every window gate and only to gates "
+        "of the design", voltage_vector, names, {**fixed, **tables["voltages_V"]},
+    )
+    if not tables["barrier_V"]:
+        return
+    if tables["barrier_gate"] not in names:
+        issues.append(
+            Issue(f"{base}.barrier_gate", f"no gate named {tables['barrier_gate']!r}; gates "
+                  f"are {names}", "name a gate of the design")
+        )
+    if not tables["barrier_pitches_nm"]:
+        issues.append(
+            Issue(f"{base}.barrier_pitches_nm", "the barrier table (barrier_V) needs pitches",
+                  "list pitches (nm), or leave barrier_V empty to skip the table")
+        )
+
+
+def _check_derived(
+    config: Mapping[str, Any], designs: Mapping[str, GateDesign], issues: list[Issue]
+) -> None:
+    """The geometry variants and re-spaced copies the tables of the built designs re-solve."""
+    for name in designs:
+        spec = config["designs"][name]
+        base = f"designs.{name}"
+        derived = _attempt(
+            issues, f"{base}.tables", "remove variants and validation_pitches_nm, or use a "
+            "model design", derived_designs, name, spec,
+        )
+        for derived_name, derived_spec in (derived or {}).items():
+            kind, k = derived_name[len(name) + 1], int(derived_name[len(name) + 2 :])
+            path = (
+                f"{base}.tables.variants.{k - 1}"
+                if kind == "v"
+                else f"{base}.tables.validation_pitches_nm.{k}"
+            )
+            if derived_name in config["designs"]:
+                issues.append(
+                    Issue(f"designs.{derived_name}", f"the name is taken by the design {path} "
+                          "derives for the tables", "rename the design")
+                )
+            _attempt(
+                issues, path, "choose sizes whose gates stay separate and inside the grid",
+                build_design, derived_spec, config["grid"],
+            )
+
+
+# --------------------------------------------------------------------------- BO
+
+
+def _check_startup(path: str, n_trials: int, what: str, config: Mapping[str, Any],
+                   issues: list[Issue]) -> None:
+    """Trials (``what`` = ``n_trials``) must leave the model-based sampler some to run."""
+    n_startup = config["bo"]["n_startup_trials"]
+    if n_startup > n_trials:
+        issues.append(
+            Issue(path, f"{what} = {n_trials} trials is fewer than bo.n_startup_trials = "
+                  f"{n_startup}: the model-based sampler would never run",
+                  "raise the trials above bo.n_startup_trials, or lower the latter")
+        )
+
+
+def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
+    cfg = config["bo"]
+    for name, study in cfg["studies"].items():
+        base = f"bo.studies.{name}"
+        if study["design"] not in config["designs"]:
+            issues.append(
+                Issue(f"{base}.design", f"no design named {study['design']!r}; designs are "
+                      f"{list(config['designs'])}", "name a design of 'designs'")
+            )
+        if study["sampler"] == "random":
+            continue
+        if study["n_trials"] is None:
+            _check_startup("bo.n_startup_trials", cfg["n_trials"], "bo.n_trials", config, issues)
+        else:
+            _check_startup(f"{base}.n_trials", study["n_trials"], f"{base}.n_trials", config,
+                           issues)
+
+
+def _check_chains(
+    config: Mapping[str, Any], designs: Mapping[str, GateDesign], issues: list[Issue]
+) -> None:
+    """Chain names, their SVM design and the N-dot model design each chain solves."""
+    taken = set(config["designs"])
+    for name, spec in config["designs"].items():
+        try:
+            taken |= set(derived_designs(name, spec))
+        except ValueError:
+            pass  # reported by _check_derived
+    for name, chain in config["chains"].items():
+        base = f"chains.{name}"
+        if name in taken:
+            issues.append(
+                Issue(base, f"a design is named {name!r} too; both would write results/{name}/",
+                      "rename the chain")
+            )
+        svm_spec = config["designs"].get(chain["svm_design"])
+        if svm_spec is None or svm_spec["kind"] != "model":
+            models = [n for n, s in config["designs"].items() if s["kind"] == "model"]
+            issues.append(
+                Issue(f"{base}.svm_design", f"{chain['svm_design']!r} is not a model design; "
+                      f"model designs are {models}", "name a model design of 'designs'")
+            )
+        elif chain["svm_design"] in designs:
+            _attempt(
+                issues, f"{base}.n_dots", "choose fewer dots or enlarge the grid",
+                build_design, chain_design(svm_spec, chain["n_dots"]), config["grid"],
+            )
+        _check_startup(f"{base}.n_trials", chain["n_trials"], f"{base}.n_trials (per step)",
+                       config, issues)
+
+
+def chain_design(svm_spec: Mapping[str, Any], n_dots: int) -> dict[str, Any]:
+    """The design of an N-dot chain: its SVM design's geometry with ``n_dots`` dots."""
+    skip = ("tables", "window_gates", "fixed_voltages_V")
+    return {k: v for k, v in svm_spec.items() if k not in skip} | {"n_dots": n_dots}
