@@ -79,7 +79,10 @@ def _fix(error: jsonschema.ValidationError) -> str:
             float(error.instance)
         except ValueError:
             return "give a plain value of that type (units belong in the key name, not the value)"
-        return "write the number without quotes"
+        return (
+            "write it as a number: no quotes, and a decimal point before any exponent "
+            "(1.0e-6; YAML 1.1 readers take 1e-6 for a string)"
+        )
     return "change the value in your config file"
 
 
@@ -145,9 +148,15 @@ def validate_legend(legend: Any, *, source: str | Path = "legend") -> dict:
 
 
 def load(path: str | Path) -> dict:
-    """Read and validate one config file."""
+    """Read and validate one config file (an empty file or a repeated key is an error)."""
     try:
-        return validate(read_yaml(path))
+        config = read_yaml(path)
+    except ValueError as err:
+        raise ConfigError(
+            f"config error in {err}; fix: write the config as 'key: value' lines, each key once"
+        ) from None
+    try:
+        return validate(config)
     except ConfigError as err:
         raise ConfigError(f"{path}:\n{err}") from None
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -141,15 +142,43 @@ def save_json(obj: Any, path: str | os.PathLike) -> Path:
 
 
 def read_yaml(path: str | os.PathLike) -> Any:
-    """Parse a YAML file, with the file named in any error."""
+    """Parse a non-empty YAML file, with the file named in any error.
+
+    Stricter than ``yaml.safe_load`` where it silently misreads a config: a repeated key is an
+    error (not "the last one wins"), and ``1e-6`` is a float, as in YAML 1.2 (YAML 1.1 needs
+    ``1.0e-6`` and reads ``1e-6`` as a string).
+    """
+
+    # Defined here so that io.py's change stays inside this one function.
+    class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+        def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+            seen: set = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                if key_node.tag != "tag:yaml.org,2002:merge" and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        "while reading a mapping", node.start_mark,
+                        f"found the key {key!r} twice", key_node.start_mark,
+                    )
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"),
+    )
     path = Path(path)
     try:
         with path.open() as fh:
-            return yaml.safe_load(fh)
+            data = yaml.load(fh, Loader=Loader)
     except OSError as err:
         raise FileNotFoundError(f"cannot read YAML file {path}: {err.strerror}") from err
-    except yaml.YAMLError as err:
+    except (yaml.YAMLError, TypeError) as err:  # TypeError: an unhashable key
         raise ValueError(f"{path} is not valid YAML: {err}") from err
+    if data is None:
+        raise ValueError(f"{path} is empty: it needs at least one 'key: value' line")
+    return data
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
