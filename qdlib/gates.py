@@ -157,7 +157,10 @@ def coverage_rectangle(
     grid: LateralGrid, x_nm: Sequence[float], y_nm: Sequence[float]
 ) -> np.ndarray:
     """Exact coverage of the axis-aligned rectangle ``x_nm[0] < x < x_nm[1]``, same for y."""
-    (x0, x1), (y0, y1) = sorted(x_nm), sorted(y_nm)
+    for axis, (lo, hi) in (("x_nm", x_nm), ("y_nm", y_nm)):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"rectangle {axis} = {[lo, hi]} must be [low, high] with low < high")
+    (x0, x1), (y0, y1) = x_nm, y_nm
     fx = _axis_fraction(grid, "x", np.array([x0]), np.array([x1]))[:, 0]
     fy = _axis_fraction(grid, "y", np.array([y0]), np.array([y1]))[:, 0]
     return fy[:, None] * fx[None, :]
@@ -187,6 +190,8 @@ def coverage_disc(
     grid: LateralGrid, centre_nm: Sequence[float], diameter_nm: float, *, n_sub: int = 8
 ) -> np.ndarray:
     """Coverage of a disc (supersampled)."""
+    if not (np.isfinite(diameter_nm) and diameter_nm > 0):
+        raise ValueError(f"disc diameter_nm = {diameter_nm} must be > 0")
     cx, cy = centre_nm
     r2 = (diameter_nm / 2) ** 2
     return coverage_region(grid, lambda x, y: (x - cx) ** 2 + (y - cy) ** 2 < r2, n_sub=n_sub)
@@ -196,9 +201,7 @@ def coverage_polygon(
     grid: LateralGrid, vertices_nm: Sequence[Sequence[float]], *, n_sub: int = 8
 ) -> np.ndarray:
     """Coverage of a simple polygon with vertices ``(x, y)`` in nm (supersampled)."""
-    verts = np.asarray(vertices_nm, dtype=float)
-    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
-        raise ValueError("a polygon needs at least 3 vertices given as [x, y] pairs")
+    verts = _simple_polygon(vertices_nm)
     path = PolygonPath(verts)
 
     def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -225,6 +228,141 @@ def coverage_pixels(
     Wx = _axis_fraction(grid, "x", col_edges[:-1], col_edges[1:])
     Wy = _axis_fraction(grid, "y", row_edges[1:], row_edges[:-1])
     return Wy @ mask.astype(float) @ Wx.T
+
+
+# --------------------------------------------------------------------------- geometry
+
+TOUCH_NM = 1e-6
+"""Gates closer than this (nm) touch: they would be one conductor."""
+
+
+def _simple_polygon(vertices_nm: Sequence[Sequence[float]]) -> np.ndarray:
+    """``(n, 2)`` vertices of a simple polygon: distinct corners, an area, no crossing edges."""
+    verts = np.asarray(vertices_nm, dtype=float)
+    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3 or not np.all(np.isfinite(verts)):
+        raise ValueError("a polygon needs at least 3 finite vertices given as [x, y] pairs")
+    n = len(verts)
+    edges = [(verts[i], verts[(i + 1) % n]) for i in range(n)]
+    for i, (a, b) in enumerate(edges):
+        if np.hypot(*(b - a)) <= TOUCH_NM:
+            raise ValueError(
+                f"polygon vertex {(i + 1) % n} repeats vertex {i}: list each corner once "
+                "(the polygon closes itself)"
+            )
+    for i in range(n):
+        for j in range(i + 2, n - (i == 0)):
+            if _segment_distance(*edges[i], *edges[j]) <= TOUCH_NM:
+                raise ValueError(
+                    f"the polygon intersects itself: edges {i} and {j} (from vertices {i} and "
+                    f"{j}) cross or touch; order the vertices around the outline"
+                )
+    x, y = verts.T
+    if abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2 <= TOUCH_NM**2:
+        raise ValueError("the polygon encloses no area (its vertices are collinear)")
+    return verts
+
+
+def _orientation(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    u = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return float(np.hypot(*(p - a - u * ab)))
+
+
+def _segment_distance(p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> float:
+    """Shortest distance between segments ``p1 p2`` and ``q1 q2`` (0 when they cross)."""
+    d1, d2 = _orientation(q1, q2, p1), _orientation(q1, q2, p2)
+    d3, d4 = _orientation(p1, p2, q1), _orientation(p1, p2, q2)
+    if d1 * d2 < 0 and d3 * d4 < 0:
+        return 0.0
+    return min(
+        _point_segment_distance(p1, q1, q2),
+        _point_segment_distance(p2, q1, q2),
+        _point_segment_distance(q1, p1, p2),
+        _point_segment_distance(q2, p1, p2),
+    )
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A gate's outline in nm: a polygon (``vertices``) or a disc (``centre``, ``radius``)."""
+
+    name: str
+    vertices: np.ndarray | None = None
+    centre: np.ndarray | None = None
+    radius: float = 0.0
+
+    @classmethod
+    def of_shape(cls, gate: dict[str, Any]) -> Footprint:
+        """Outline of a ``shapes`` design entry (its sizes checked by the coverage functions)."""
+        shape, name = gate.get("shape"), str(gate.get("name"))
+        if shape == "rectangle":
+            (x0, x1), (y0, y1) = gate["x_nm"], gate["y_nm"]
+            return cls(name, vertices=np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float))
+        if shape == "disc":
+            return cls(name, centre=np.asarray(gate["centre_nm"], float),
+                       radius=float(gate["diameter_nm"]) / 2)
+        return cls(name, vertices=np.asarray(gate["vertices_nm"], float))
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)``."""
+        if self.vertices is not None:
+            (x0, y0), (x1, y1) = self.vertices.min(axis=0), self.vertices.max(axis=0)
+            return float(x0), float(x1), float(y0), float(y1)
+        (cx, cy), r = self.centre, self.radius
+        return cx - r, cx + r, cy - r, cy + r
+
+    def distance(self, other: Footprint) -> float:
+        """Gap to ``other`` in nm; 0 when they touch or overlap."""
+        if self.vertices is None and other.vertices is None:
+            return max(0.0, float(np.hypot(*(self.centre - other.centre))) - self.radius
+                       - other.radius)
+        if self.vertices is None:
+            return other.distance(self)
+        edges = list(zip(self.vertices, np.roll(self.vertices, -1, axis=0), strict=True))
+        path = PolygonPath(self.vertices)
+        if other.vertices is None:
+            if path.contains_point(other.centre):
+                return 0.0
+            gap = min(_point_segment_distance(other.centre, a, b) for a, b in edges)
+            return max(0.0, gap - other.radius)
+        if path.contains_point(other.vertices[0]) or PolygonPath(other.vertices).contains_point(
+            self.vertices[0]
+        ):
+            return 0.0
+        others = list(zip(other.vertices, np.roll(other.vertices, -1, axis=0), strict=True))
+        return min(_segment_distance(a, b, c, d) for a, b in edges for c, d in others)
+
+
+def check_layout(grid: LateralGrid, footprints: Sequence[Footprint]) -> None:
+    """Every gate inside the grid's box, and no two gates touching.
+
+    Raises
+    ------
+    ValueError
+        Naming the gate (``gate 'X' ...``) or the two gates (``gates 'X' and 'Y' ...``).
+    """
+    box = (grid.x_nm[0], grid.x_nm[-1], grid.y_nm[0], grid.y_nm[-1])
+    for fp in footprints:
+        x0, x1, y0, y1 = fp.bounds()
+        if x0 < box[0] - TOUCH_NM or x1 > box[1] + TOUCH_NM or y0 < box[2] - TOUCH_NM or (
+            y1 > box[3] + TOUCH_NM
+        ):
+            raise ValueError(
+                f"gate {fp.name!r} reaches beyond the grid: it spans x in [{x0:g}, {x1:g}] and "
+                f"y in [{y0:g}, {y1:g}] nm, the grid x in [{box[0]:g}, {box[1]:g}] and y in "
+                f"[{box[2]:g}, {box[3]:g}] nm; move the gate inside or enlarge grid.size_nm"
+            )
+    for i, a in enumerate(footprints):
+        for b in footprints[i + 1 :]:
+            if a.distance(b) <= TOUCH_NM:
+                raise ValueError(
+                    f"gates {a.name!r} and {b.name!r} touch or overlap: gates must be separate "
+                    "conductors with a gap between them"
+                )
 
 
 # --------------------------------------------------------------------------- model design
@@ -262,6 +400,21 @@ def model_design(
     dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
     bars_x = (np.arange(n_dots + 1) - n_dots / 2) * pitch_nm
     half_w, half_l = barrier_width_nm / 2, barrier_length_nm / 2
+    names = model_gate_names(n_dots)
+    outlines = [
+        Footprint.of_shape(
+            {"name": names[2 * k], "shape": "rectangle",
+             "x_nm": (bars_x[k] - half_w, bars_x[k] + half_w), "y_nm": (-half_l, half_l)}
+        )
+        for k in range(n_dots + 1)
+    ] + [
+        Footprint.of_shape(
+            {"name": names[2 * j + 1], "shape": "disc", "centre_nm": (dots_x[j], 0.0),
+             "diameter_nm": plunger_diameter_nm}
+        )
+        for j in range(n_dots)
+    ]
+    check_layout(grid, outlines)
     cov, roles = [], []
     for k in range(n_dots + 1):
         cov.append(
@@ -273,7 +426,7 @@ def model_design(
             roles.append("plunger")
     centres = np.column_stack([dots_x, np.zeros(n_dots)])
     return GateDesign(
-        names=model_gate_names(n_dots),
+        names=names,
         roles=tuple(roles),
         coverage=np.asarray(cov),
         dot_centres_nm=centres,
@@ -295,23 +448,34 @@ def shapes_design(
 
     Each entry has ``name``, ``role`` and ``shape``: ``rectangle`` with ``x_nm: [x0, x1]``
     and ``y_nm: [y0, y1]``; ``disc`` with ``centre_nm`` and ``diameter_nm``; or ``polygon``
-    with ``vertices_nm: [[x, y], ...]``. Dot centres default to the plunger centroids.
+    with ``vertices_nm: [[x, y], ...]``. Dot centres default to the plunger centroids; given,
+    there are at most as many as plungers.
+
+    Raises
+    ------
+    ValueError
+        For a bad shape (a size <= 0, a self-intersecting polygon), a gate reaching beyond the
+        grid, gates that touch or overlap, or more dot centres than plungers.
     """
     if not gates:
         raise ValueError("a shapes design needs at least one gate")
     cov = []
     for gate in gates:
         shape = gate.get("shape")
-        if shape == "rectangle":
-            cov.append(coverage_rectangle(grid, gate["x_nm"], gate["y_nm"]))
-        elif shape == "disc":
-            cov.append(coverage_disc(grid, gate["centre_nm"], gate["diameter_nm"], n_sub=n_sub))
-        elif shape == "polygon":
-            cov.append(coverage_polygon(grid, gate["vertices_nm"], n_sub=n_sub))
-        else:
-            raise ValueError(
-                f"gate {gate.get('name')!r}: shape {shape!r} is not rectangle, disc or polygon"
-            )
+        try:
+            if shape == "rectangle":
+                cov.append(coverage_rectangle(grid, gate["x_nm"], gate["y_nm"]))
+            elif shape == "disc":
+                cov.append(
+                    coverage_disc(grid, gate["centre_nm"], gate["diameter_nm"], n_sub=n_sub)
+                )
+            elif shape == "polygon":
+                cov.append(coverage_polygon(grid, gate["vertices_nm"], n_sub=n_sub))
+            else:
+                raise ValueError(f"shape {shape!r} is not rectangle, disc or polygon")
+        except ValueError as err:
+            raise ValueError(f"gate {gate.get('name')!r}: {err}") from None
+    check_layout(grid, [Footprint.of_shape(g) for g in gates])
     coverage = np.asarray(cov)
     names = tuple(str(g["name"]) for g in gates)
     roles = tuple(str(g["role"]) for g in gates)
@@ -327,8 +491,14 @@ def _dot_centres(
     roles: Sequence[str],
     given: Sequence[Sequence[float]] | None,
 ) -> np.ndarray:
+    n_plungers = sum(role == "plunger" for role in roles)
     if given is not None:
         centres = np.asarray(given, dtype=float).reshape(-1, 2)
+        if not 1 <= len(centres) <= n_plungers:
+            raise ValueError(
+                f"{len(centres)} dot centres (dot_centres_nm) for {n_plungers} plungers: give "
+                "one to as many centres as plungers, or none for the plunger centroids"
+            )
     else:
         X, Y = np.meshgrid(grid.x_nm, grid.y_nm)
         centres = np.array(

@@ -215,7 +215,8 @@ class VoltageFilter(ClassifierMixin, BaseEstimator):
         ``gates`` (or a DataArray's ``gate`` coordinate) must repeat :attr:`gates_` in order;
         a plain array without names is checked by width only.
         """
-        return self.pipeline_.predict(self._validated(X, gates))
+        X = self._validated(X, gates)  # first: it raises NotFittedError before fit
+        return self.pipeline_.predict(X)
 
     def decision_function(self, X: ArrayLike | xr.DataArray, *,
                           gates: Sequence[str] | None = None) -> np.ndarray:
@@ -224,7 +225,8 @@ class VoltageFilter(ClassifierMixin, BaseEstimator):
         The value is the RBF expansion ``sum_i a_i y_i k(x_i, x) + b`` (dimensionless, about
         +-1 at the margins), usable as a smooth constraint. Gate checks as :meth:`predict`.
         """
-        return self.pipeline_.decision_function(self._validated(X, gates))
+        X = self._validated(X, gates)
+        return self.pipeline_.decision_function(X)
 
     def _validated(self, X: ArrayLike | xr.DataArray, gates: Sequence[str] | None) -> np.ndarray:
         check_is_fitted(self, "pipeline_")

@@ -49,14 +49,18 @@ def test_disc_and_polygon_areas_match_geometry():
 
 
 def test_model_design_layout():
-    design = model_design(GRID, n_dots=3, pitch_nm=100.0)
+    wide = LateralGrid.from_size(5.0, (400.0, 200.0))
+    design = model_design(wide, n_dots=3, pitch_nm=100.0)
     assert design.names == model_gate_names(3) == ("B0", "P0", "B1", "P1", "B2", "P2", "B3")
     assert design.roles == ("barrier", "plunger") * 3 + ("barrier",)
     assert_allclose(design.dot_centres_nm, [[-100.0, 0.0], [0.0, 0.0], [100.0, 0.0]])
     # Barrier B1 sits midway between P0 and P1 (x = -50) with the configured width.
     b1 = design.coverage[design.index("B1")]
     cols = np.flatnonzero(b1.max(axis=0) > 0)
-    assert_allclose(GRID.x_nm[cols].mean(), -50.0)
+    assert_allclose(wide.x_nm[cols].mean(), -50.0)
+    # On the narrower grid the outer barriers (x = +-150 +- 7.5 nm) would be cut off.
+    with pytest.raises(ValueError, match="gate 'B0' reaches beyond the grid"):
+        model_design(GRID, n_dots=3, pitch_nm=100.0)
 
 
 def test_model_design_rejects_gates_that_would_touch():
@@ -91,6 +95,67 @@ def test_shapes_design_and_its_errors():
         shapes_design(GRID, [dict(gates[1], x_nm=[0.1, 2.0])])  # narrower than h / 2
     with pytest.raises(ValueError, match="role 'drain'"):
         shapes_design(GRID, [dict(gates[0], role="drain")])
+
+
+RECT = dict(name="B0", role="barrier", shape="rectangle", x_nm=[-5.0, 5.0], y_nm=[-60, 60])
+DISC = dict(name="P0", role="plunger", shape="disc", centre_nm=[-40.0, 0.0], diameter_nm=50.0)
+
+
+@pytest.mark.parametrize(
+    ("gates", "message"),
+    [
+        ([dict(DISC, diameter_nm=-50.0)], "gate 'P0': disc diameter_nm = -50.0 must be > 0"),
+        ([dict(DISC, diameter_nm=0.0)], "gate 'P0': disc diameter_nm = 0.0 must be > 0"),
+        ([dict(RECT, x_nm=[5.0, -5.0])], r"gate 'B0': rectangle x_nm = \[5.0, -5.0\]"),
+        ([dict(RECT, y_nm=[3.0, 3.0])], "gate 'B0': rectangle y_nm"),
+        (
+            [dict(RECT, shape="polygon", vertices_nm=[[0, 0], [40, 40], [40, 0], [0, 40]])],
+            "gate 'B0': the polygon intersects itself: edges 0 and 2",
+        ),
+        (
+            [dict(RECT, shape="polygon", vertices_nm=[[0, 0], [40, 0], [80, 0]])],
+            "encloses no area",
+        ),
+        (
+            [dict(RECT, shape="polygon", vertices_nm=[[0, 0], [40, 0], [0, 40], [0, 0]])],
+            "vertex 0 repeats vertex 3",
+        ),
+        # Sharing the edge x = -5: no node is covered twice, but it is one conductor.
+        ([RECT, dict(RECT, name="B1", x_nm=[-30.0, -5.0])], "gates 'B0' and 'B1' touch"),
+        ([RECT, dict(DISC, centre_nm=[-30.0, 0.0])], "gates 'B0' and 'P0' touch"),
+        ([DISC, dict(DISC, name="P1", centre_nm=[10.0, 0.0])], "gates 'P0' and 'P1' touch"),
+        ([dict(RECT, y_nm=[-60, 140])], "gate 'B0' reaches beyond the grid"),
+        ([dict(DISC, centre_nm=[-140.0, 0.0])], "gate 'P0' reaches beyond the grid"),
+    ],
+)
+def test_shapes_design_refuses_bad_geometry(gates, message):
+    with pytest.raises(ValueError, match=message):
+        shapes_design(GRID, gates)
+
+
+def test_touching_check_keeps_gates_a_hair_apart():
+    apart = dict(RECT, name="B1", x_nm=[-30.0, -5.001])
+    assert shapes_design(GRID, [RECT, apart]).names == ("B0", "B1")
+
+
+def test_dot_centres_at_most_one_per_plunger():
+    two = [[-40.0, 0.0], [40.0, 0.0]]
+    with pytest.raises(ValueError, match=r"2 dot centres .* for 1 plungers"):
+        shapes_design(GRID, [DISC, RECT], dot_centres_nm=two)
+    with pytest.raises(ValueError, match="0 dot centres"):
+        shapes_design(GRID, [DISC, RECT], dot_centres_nm=[])
+    legend = {**LEGEND, "dot_centres_nm": [[0, 0], [10, 0]]}
+    with pytest.raises(ValueError, match=r"2 dot centres .* for 1 plungers"):
+        image_design(LateralGrid.from_size(5.0, (200.0, 150.0)), _image(), legend)
+
+
+def test_coverage_functions_refuse_what_shapes_refuse():
+    with pytest.raises(ValueError, match=r"diameter_nm = -70\.0 must be > 0"):
+        coverage_disc(GRID, (0.0, 0.0), -70.0)
+    with pytest.raises(ValueError, match="low < high"):
+        coverage_rectangle(GRID, (10.0, -10.0), (0.0, 5.0))
+    with pytest.raises(ValueError, match="intersects itself"):
+        coverage_polygon(GRID, [(0, 0), (40, 40), (40, 0), (0, 40)])
 
 
 # ---------------------------------------------------------------- image designs
