@@ -80,8 +80,7 @@ def check(config: Mapping[str, Any], *, workdir: str | Path = ".") -> list[Issue
     _check_derived(config, designs, issues)
     _check_studies(config, issues)
     _check_chains(config, designs, issues)
-    # Studies without their own n_trials all trip bo.n_startup_trials: report it once.
-    return list(dict.fromkeys(issues))
+    return issues
 
 
 # --------------------------------------------------------------------------- helpers
@@ -394,7 +393,9 @@ def _check_startup(path: str, n_trials: int, what: str, config: Mapping[str, Any
 
 
 def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
+    """Each study's design, and its trials against the start-up (also bo.n_trials')."""
     cfg = config["bo"]
+    _check_startup("bo.n_startup_trials", cfg["n_trials"], "bo.n_trials", config, issues)
     for name, study in cfg["studies"].items():
         base = f"bo.studies.{name}"
         if study["design"] not in config["designs"]:
@@ -402,11 +403,7 @@ def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
                 Issue(f"{base}.design", f"no design named {study['design']!r}; designs are "
                       f"{list(config['designs'])}", "name a design of 'designs'")
             )
-        if study["sampler"] == "random":
-            continue
-        if study["n_trials"] is None:
-            _check_startup("bo.n_startup_trials", cfg["n_trials"], "bo.n_trials", config, issues)
-        else:
+        if study["sampler"] != "random" and study["n_trials"] is not None:
             _check_startup(f"{base}.n_trials", study["n_trials"], f"{base}.n_trials", config,
                            issues)
 
