@@ -1,6 +1,6 @@
 """``qdlib`` command line: validate a config, or run one study outside Snakemake.
 
-    qdlib validate config/config.yaml
+    qdlib validate config/config.yaml [--print]
     qdlib tune config/config.yaml --study model --mode penalty --seed 0
 
 ``tune`` reads the unit potentials, design and SVM that the workflow wrote under
@@ -19,8 +19,13 @@ from qdlib.config import ConfigError, load
 
 
 def _validate(args: argparse.Namespace) -> int:
-    load(args.config)
-    print(f"{args.config}: valid")
+    config = load(args.config)
+    if args.print:
+        import yaml
+
+        print(yaml.safe_dump(config, sort_keys=False), end="")
+    else:
+        print(f"{args.config}: valid")
     return 0
 
 
@@ -55,8 +60,15 @@ def _tune(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="qdlib", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("validate", help="check a config file against config/schema.yaml")
+    p = sub.add_parser(
+        "validate",
+        help="check a config file: config/schema.yaml, then every rule across keys, gate names "
+        "and files (the Snakefile runs the same checks before any job)",
+    )
     p.add_argument("config")
+    p.add_argument(
+        "--print", action="store_true", help="print the effective config (defaults filled in)"
+    )
     p.set_defaults(func=_validate)
     p = sub.add_parser("tune", help="run (or resume) one BO study of a config")
     p.add_argument("config")
