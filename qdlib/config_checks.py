@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 from qdlib import io
 from qdlib.bo import SearchSpace
 from qdlib.design import build_design, derived_designs, lateral_grid, window_spec
-from qdlib.gates import GateDesign, image_design
+from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.potential import voltage_vector
 from qdlib.trainset import sample_voltages, shard_rows
@@ -49,10 +49,10 @@ class Issue:
         return f"config error at '{self.path}': {self.problem}; fix: {self.fix}"
 
 
-def check(config: Mapping[str, Any], *, workdir: str | Path = ".") -> list[Issue]:
-    """Every semantic issue of a schema-valid ``config`` (defaults filled in), in key order.
+def check(config: Mapping[str, Any]) -> list[Issue]:
+    """Every semantic issue of a schema-valid ``config`` (defaults filled in).
 
-    ``workdir`` is where relative image and legend paths are looked up first (then the project).
+    Relative image and legend paths are looked up in the working directory, then the project.
     """
     issues: list[Issue] = []
     _check_stack(config["heterostructure"], issues)
@@ -73,7 +73,7 @@ def check(config: Mapping[str, Any], *, workdir: str | Path = ".") -> list[Issue
     for name, spec in config["designs"].items():
         if not (grid_ok or spec.get("grid")):
             continue  # its grid is reported above
-        design = _check_design(name, spec, config, issues, workdir=workdir)
+        design = _check_design(name, spec, config, issues)
         if design is not None:
             designs[name] = design
             _check_window(name, spec, design, box if bounds_ok and pitch_ok else None, issues)
@@ -161,8 +161,6 @@ def _check_design(
     spec: Mapping[str, Any],
     config: Mapping[str, Any],
     issues: list[Issue],
-    *,
-    workdir: str | Path,
 ) -> GateDesign | None:
     """The design's gates, built as the design job builds them (nothing is solved)."""
     base = f"designs.{name}"
@@ -174,12 +172,15 @@ def _check_design(
     ) is None:
         return None
     if spec["kind"] == "image":
-        return _check_image_design(base, spec, grid_cfg, issues, workdir=workdir)
+        return _check_image_design(base, spec, grid_cfg, issues)
     try:
-        return build_design(spec, grid_cfg)
+        design = build_design(spec, grid_cfg)
+        if spec["kind"] == "shapes":
+            check_inside(design.grid, [Footprint.of_shape(g) for g in spec["gates"]])
     except ValueError as err:
         issues.append(_design_issue(base, spec, grid_path, str(err)))
         return None
+    return design
 
 
 def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: str) -> Issue:
@@ -210,8 +211,6 @@ def _check_image_design(
     spec: Mapping[str, Any],
     grid_cfg: Mapping[str, Any],
     issues: list[Issue],
-    *,
-    workdir: str | Path,
 ) -> GateDesign | None:
     """Find the image and legend, then rasterise the gates (see :func:`_image_gates`)."""
     from qdlib.config import resolve_path
@@ -222,7 +221,7 @@ def _check_image_design(
             _attempt(
                 issues, f"{base}.{key}",
                 "give a path relative to the working directory or the qdlib folder",
-                resolve_path, spec[key], workdir=workdir,
+                resolve_path, spec[key],
             )
         )
     if None in paths:

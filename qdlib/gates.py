@@ -337,13 +337,16 @@ class Footprint:
         return min(_segment_distance(a, b, c, d) for a, b in edges for c, d in others)
 
 
-def check_layout(grid: LateralGrid, footprints: Sequence[Footprint]) -> None:
-    """Every gate inside the grid's box, and no two gates touching.
+def check_inside(grid: LateralGrid, footprints: Sequence[Footprint]) -> None:
+    """Every gate inside the grid's box.
+
+    Not part of :func:`shapes_design`: a gate may cross a box edge that is a mirror plane of a
+    symmetric problem (a Neumann wall). Designs of the workflow config must lie inside.
 
     Raises
     ------
     ValueError
-        Naming the gate (``gate 'X' ...``) or the two gates (``gates 'X' and 'Y' ...``).
+        Naming the gate (``gate 'X' reaches beyond the grid ...``).
     """
     box = (grid.x_nm[0], grid.x_nm[-1], grid.y_nm[0], grid.y_nm[-1])
     for fp in footprints:
@@ -356,6 +359,16 @@ def check_layout(grid: LateralGrid, footprints: Sequence[Footprint]) -> None:
                 f"y in [{y0:g}, {y1:g}] nm, the grid x in [{box[0]:g}, {box[1]:g}] and y in "
                 f"[{box[2]:g}, {box[3]:g}] nm; move the gate inside or enlarge grid.size_nm"
             )
+
+
+def check_separate(footprints: Sequence[Footprint]) -> None:
+    """No two gates touching or overlapping (they would be one conductor).
+
+    Raises
+    ------
+    ValueError
+        Naming the two gates (``gates 'X' and 'Y' touch ...``).
+    """
     for i, a in enumerate(footprints):
         for b in footprints[i + 1 :]:
             if a.distance(b) <= TOUCH_NM:
@@ -414,7 +427,8 @@ def model_design(
         )
         for j in range(n_dots)
     ]
-    check_layout(grid, outlines)
+    # Its gates are separate by the gap check above; a model cut by the box is never meant.
+    check_inside(grid, outlines)
     cov, roles = [], []
     for k in range(n_dots + 1):
         cov.append(
@@ -454,8 +468,9 @@ def shapes_design(
     Raises
     ------
     ValueError
-        For a bad shape (a size <= 0, a self-intersecting polygon), a gate reaching beyond the
-        grid, gates that touch or overlap, or more dot centres than plungers.
+        For a bad shape (a size <= 0, a self-intersecting polygon), gates that touch or overlap,
+        or more dot centres than plungers. (A gate may cross the box edge; see
+        :func:`check_inside`.)
     """
     if not gates:
         raise ValueError("a shapes design needs at least one gate")
@@ -475,7 +490,7 @@ def shapes_design(
                 raise ValueError(f"shape {shape!r} is not rectangle, disc or polygon")
         except ValueError as err:
             raise ValueError(f"gate {gate.get('name')!r}: {err}") from None
-    check_layout(grid, [Footprint.of_shape(g) for g in gates])
+    check_separate([Footprint.of_shape(g) for g in gates])
     coverage = np.asarray(cov)
     names = tuple(str(g["name"]) for g in gates)
     roles = tuple(str(g["role"]) for g in gates)

@@ -9,7 +9,9 @@ from numpy.testing import assert_allclose
 from qdlib import io
 from qdlib.config import PROJECT_ROOT
 from qdlib.gates import (
+    Footprint,
     LateralGrid,
+    check_inside,
     coverage_disc,
     coverage_polygon,
     coverage_rectangle,
@@ -124,13 +126,19 @@ DISC = dict(name="P0", role="plunger", shape="disc", centre_nm=[-40.0, 0.0], dia
         ([RECT, dict(RECT, name="B1", x_nm=[-30.0, -5.0])], "gates 'B0' and 'B1' touch"),
         ([RECT, dict(DISC, centre_nm=[-30.0, 0.0])], "gates 'B0' and 'P0' touch"),
         ([DISC, dict(DISC, name="P1", centre_nm=[10.0, 0.0])], "gates 'P0' and 'P1' touch"),
-        ([dict(RECT, y_nm=[-60, 140])], "gate 'B0' reaches beyond the grid"),
-        ([dict(DISC, centre_nm=[-140.0, 0.0])], "gate 'P0' reaches beyond the grid"),
     ],
 )
 def test_shapes_design_refuses_bad_geometry(gates, message):
     with pytest.raises(ValueError, match=message):
         shapes_design(GRID, gates)
+
+
+def test_check_inside_names_the_gate_beyond_the_grid():
+    # shapes_design allows it (a box edge may be a mirror plane); configs call check_inside.
+    for gate in (dict(RECT, y_nm=[-60, 140]), dict(DISC, centre_nm=[-140.0, 0.0])):
+        shapes_design(GRID, [gate])
+        with pytest.raises(ValueError, match=f"gate '{gate['name']}' reaches beyond the grid"):
+            check_inside(GRID, [Footprint.of_shape(gate)])
 
 
 def test_touching_check_keeps_gates_a_hair_apart():
