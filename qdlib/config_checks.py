@@ -22,12 +22,12 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from qdlib import io
-from qdlib.bo import SearchSpace
 from qdlib.design import build_design, derived_designs, lateral_grid, window_spec
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.potential import voltage_vector
 from qdlib.trainset import sample_voltages, shard_rows
+from qdlib.tuning.space import SearchSpace
 
 T = TypeVar("T")
 

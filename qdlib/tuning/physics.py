@@ -153,7 +153,7 @@ class TwoDotObjective:
 
 @dataclass(frozen=True, eq=False)
 class ChainPhysics:
-    """The two callables of :func:`qdlib.chain.run_chain` for a model chain of N dots.
+    """The two callables of :func:`qdlib.tuning.chain.run_chain` for a model chain of N dots.
 
     ``classify(window_V, pitch)``: the two-dot SVM on one 5-gate window ``B_k P_k B_k+1 P_k+1
     B_k+2``, whatever its names (the roles match those it was trained on). ``evaluate(V, a,
