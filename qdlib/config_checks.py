@@ -252,9 +252,12 @@ def _image_gates(
     try:
         legend = io.read_yaml(legend_path)
         validate_legend(legend, source=legend_path)
-    except (ValueError, FileNotFoundError) as err:  # ConfigError is a ValueError
-        fix = "fix the legend file" if isinstance(err, ConfigError) else "fix the YAML"
-        return ("legend", str(err), fix)
+    except ConfigError as err:
+        # The legend's own schema error already says how to fix it.
+        message, _, fix = str(err).rpartition("; fix: ")
+        return ("legend", message, fix)
+    except (ValueError, FileNotFoundError) as err:
+        return ("legend", str(err), "fix the YAML")
     try:
         image = io.read_image(image_path)
     except (ValueError, FileNotFoundError) as err:
