@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from qdlib import io
-from qdlib.design import build_design, derived_designs, lateral_grid, window_spec
+from qdlib.design import build_design, chain_design, derived_designs, lateral_grid, window_spec
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.potential import voltage_vector
@@ -442,8 +442,3 @@ def _check_chains(
         _check_startup(f"{base}.n_trials", chain["n_trials"], f"{base}.n_trials (per step)",
                        config, issues)
 
-
-def chain_design(svm_spec: Mapping[str, Any], n_dots: int) -> dict[str, Any]:
-    """The design of an N-dot chain: its SVM design's geometry with ``n_dots`` dots."""
-    skip = ("tables", "window_gates", "fixed_voltages_V")
-    return {k: v for k, v in svm_spec.items() if k not in skip} | {"n_dots": n_dots}

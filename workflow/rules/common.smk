@@ -3,27 +3,23 @@ import qdlib
 from qdlib.config import ConfigError, resolve_path
 from qdlib.config import validate as validate_config
 from qdlib.design import all_designs, validation_designs, variant_designs
+from qdlib.io import read_yaml
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
 try:
+    # Snakemake reads --configfile with its own YAML loader; qdlib's reader also refuses
+    # repeated keys and empty files, as `qdlib validate` does.
+    for _path in workflow.configfiles:
+        read_yaml(_path)
     validate_config(config)
-except ConfigError as err:
+except (ConfigError, ValueError) as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
 
 DESIGNS = list(config["designs"])
 # Every design with a Poisson solve: the configured ones plus the geometry variants,
-# re-spaced copies and chains that the tables and chain studies need.
-try:
-    DESIGN_SPECS = all_designs(config)
-except ValueError as err:
-    raise WorkflowError(f"invalid configuration: {err}") from None
-for _name, _study in config["bo"]["studies"].items():
-    if _study["design"] not in config["designs"]:
-        raise WorkflowError(
-            f"invalid configuration at 'bo.studies.{_name}.design': no design named "
-            f"{_study['design']!r}; designs are {DESIGNS}"
-        )
+# re-spaced copies and chains that the tables and chain studies need (validated above).
+DESIGN_SPECS = all_designs(config)
 QDLIB_VERSION = qdlib.__version__
 # What every study and chain reads of the bo block: all but the studies themselves, so that
 # changing one study does not rerun the others.
