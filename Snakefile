@@ -1,21 +1,12 @@
 # qdlib workflow: gate voltages that make a quantum-dot array simulate a chosen Hubbard model.
 # Run `make run` (default config) or
 #   snakemake --cores 2 --configfile config/test.yaml
-from pathlib import Path
-
 from snakemake.utils import min_version
 
 min_version("9.0")
 
 
 report: "workflow/report/workflow.rst"
-
-
-# The default config is read only when no --configfile is given: Snakemake merges config
-# files key by key, which would otherwise add the default designs to every other config.
-if not config:
-
-    configfile: Path(workflow.basedir) / "config" / "config.yaml"
 
 
 include: "workflow/rules/common.smk"
@@ -31,9 +22,9 @@ include: "workflow/rules/figures.smk"
 rule all:
     default_target: True
     input:
-        expand("results/{design}/unit_potentials.nc", design=DESIGNS),
+        expand(result("{design}/unit_potentials.nc"), design=DESIGNS),
         expand(
-            "results/{design}/{file}",
+            result("{design}/{file}"),
             design=DESIGNS,
             file=[
                 "trainset.nc",
@@ -44,9 +35,9 @@ rule all:
         ),
         hubbard_targets(),
         study_targets(),
-        ["results/bo_summary.json"] if config["bo"]["studies"] else [],
+        [result("bo_summary.json")] if config["bo"]["studies"] else [],
         expand(
-            "results/{chain}/chain_bo.{ext}",
+            result("{chain}/chain_bo.{ext}"),
             chain=config["chains"],
             ext=["nc", "json"],
         ),

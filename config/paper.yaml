@@ -1,6 +1,7 @@
 # The paper's sizes: the 150 x 150 x 127 node Poisson grid (4 nm laterally, 1 nm vertically;
 # 30 nm vacuum, 10 nm gates, 30 nm spacer, 56 nm substrate) for both designs.
-# Run with: snakemake --cores 2 --configfile config/paper.yaml
+# Run with: make run CONFIG=config/paper.yaml (writes results/paper/, beside the default run)
+run: {name: paper}
 seed: 0
 
 heterostructure:

@@ -241,6 +241,20 @@ $defs:
         then: {$ref: "#/$defs/image_design"}
 
 properties:
+  run:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: What this run is called and where it writes.
+    properties:
+      name:
+        type: string
+        pattern: "^([A-Za-z0-9][A-Za-z0-9_-]*)?$"
+        default: ""
+        description: >
+          Name of the run: its files go to results/{name}/ and logs/{name}/, so that runs of
+          different configs never share caches. Empty (the default run) writes results/.
+
   seed:
     type: integer
     minimum: 0

@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("config")
     p.add_argument(
-        "--print", action="store_true", help="print the effective config (defaults filled in)"
+        "--print", action="store_true",
+        help="print the effective config (the file over config/config.yaml, defaults filled in)",
     )
     p.set_defaults(func=_validate)
     p = sub.add_parser("tune", help="run (or resume) one BO study of a config")

@@ -9,6 +9,11 @@ Errors name the offending key as a dotted path and say how to fix it, before any
       are ['B0', 'P0', 'B1', 'P1', 'B2']; fix: list five gates of the design, ...
 
 Image legends have their own schema, ``config/legend_schema.yaml`` (:func:`validate_legend`).
+
+A user config is read as "the default run, changed here" (:func:`overlay`): it is laid over
+``config/config.yaml``, nested settings merging key by key, while the named maps
+:data:`REPLACED_MAPS` (``designs``, ``bo.studies``, ``chains``) that a user config gives replace
+the default ones whole.
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ from qdlib.io import read_yaml
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SCHEMA_PATH = PROJECT_ROOT / "config" / "schema.yaml"
+DEFAULT_CONFIG_PATH = PROJECT_ROOT / "config" / "config.yaml"
+# Maps of named items: a user config that gives one means exactly these items.
+REPLACED_MAPS: tuple[tuple[str, ...], ...] = (("designs",), ("bo", "studies"), ("chains",))
 LEGEND_SCHEMA_PATH = PROJECT_ROOT / "config" / "legend_schema.yaml"
 
 
@@ -147,18 +155,64 @@ def validate_legend(legend: Any, *, source: str | Path = "legend") -> dict:
     return legend
 
 
-def load(path: str | Path) -> dict:
-    """Read and validate one config file (an empty file or a repeated key is an error)."""
+def overlay(base: dict, user: dict, _at: tuple[str, ...] = ()) -> dict:
+    """``user`` laid over ``base`` (neither is modified).
+
+    Mappings merge key by key, recursively, except at the paths of :data:`REPLACED_MAPS`,
+    where the user's map replaces the base's whole; any other user value (lists included)
+    replaces the base's.
+    """
+    merged = copy.deepcopy(base)
+    for key, value in user.items():
+        at = (*_at, str(key))
+        old = merged.get(key)
+        if isinstance(value, dict) and isinstance(old, dict) and at not in REPLACED_MAPS:
+            merged[key] = overlay(old, value, at)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+def read(path: str | Path) -> dict:
+    """Read one config file with qdlib's YAML reader (an empty file or a repeated key is an
+    error); not validated."""
     try:
         config = read_yaml(path)
     except ValueError as err:
         raise ConfigError(
             f"config error in {err}; fix: write the config as 'key: value' lines, each key once"
         ) from None
+    if not isinstance(config, dict):
+        raise ConfigError(
+            f"config error in {path}: the config must be a mapping of keys to values, got "
+            f"{type(config).__name__}; fix: write 'key: value' lines"
+        )
+    return config
+
+
+def effective(user: dict) -> dict:
+    """The validated config of a run: ``user`` over the default config (:func:`overlay`)."""
+    return validate(overlay(read(DEFAULT_CONFIG_PATH), user))
+
+
+def load(*paths: str | Path) -> dict:
+    """Read config files (later ones over earlier ones), lay them over the default config and
+    validate the result; no path gives the default run."""
+    user: dict = {}
+    for path in paths:
+        user = overlay(user, read(path))
     try:
-        return validate(config)
+        return effective(user)
     except ConfigError as err:
-        raise ConfigError(f"{path}:\n{err}") from None
+        where = ", ".join(str(p) for p in paths) or str(DEFAULT_CONFIG_PATH)
+        raise ConfigError(f"{where}:\n{err}") from None
+
+
+def run_dir(config: dict, root: str = "results") -> str:
+    """``{root}/`` or ``{root}/{run.name}/``, with the trailing slash (a path prefix): where a
+    run writes its results, logs and benchmark records."""
+    name = config["run"]["name"]
+    return f"{root}/{name}/" if name else f"{root}/"
 
 
 def resolve_path(path: str | Path, *, workdir: str | Path = ".") -> Path:

@@ -22,7 +22,7 @@ import yaml
 from sklearn.exceptions import NotFittedError
 
 from qdlib.cli import main
-from qdlib.config import PROJECT_ROOT, ConfigError, load, validate
+from qdlib.config import PROJECT_ROOT, ConfigError, load, overlay, validate
 from qdlib.io import read_yaml
 from qdlib.svm import VoltageFilter
 
@@ -310,3 +310,60 @@ def test_cli_and_snakemake_refuse_the_same_key(case, tmp_path, capsys):
     assert run.returncode != 0
     assert re.search(re.escape(f"config error at '{key}'"), run.stdout + run.stderr), run.stderr
     assert not (tmp_path / "results").exists()
+
+
+# ------------------------------------------------------------------ partial configs, run folders
+
+
+def test_overlay_merges_settings_and_replaces_named_maps():
+    base = {"bo": {"n_trials": 200, "tolerance": 0.01, "studies": {"a": {"x": 1}}},
+            "designs": {"model": {"kind": "model"}}, "grid": {"size_nm": [1, 2]}}
+    user = {"bo": {"n_trials": 5, "studies": {"b": {"x": 2}}}, "grid": {"size_nm": [3]}}
+    merged = overlay(base, user)
+    assert merged["bo"] == {"n_trials": 5, "tolerance": 0.01, "studies": {"b": {"x": 2}}}
+    assert merged["designs"] == {"model": {"kind": "model"}}  # not given: the default's
+    assert merged["grid"]["size_nm"] == [3]  # lists replace
+    assert base["bo"]["studies"] == {"a": {"x": 1}}  # inputs untouched
+
+
+def test_a_partial_config_is_the_default_run_changed_there(tmp_path):
+    path = tmp_path / "seed.yaml"
+    path.write_text("seed: 3\nbo: {n_trials: 50}\n")
+    config = load(path)
+    default = load()
+    assert config["seed"] == 3 and config["bo"]["n_trials"] == 50
+    assert config["bo"]["tolerance"] == default["bo"]["tolerance"]
+    for key in ("designs", "chains"):
+        assert config[key] == default[key]
+    assert config["bo"]["studies"] == default["bo"]["studies"]
+
+
+def test_a_config_giving_designs_and_studies_inherits_none_of_the_defaults():
+    config = load(PROJECT_ROOT / "config" / "test.yaml")
+    assert list(config["bo"]["studies"]) == ["tiny"]
+    assert list(config["designs"]) == ["model", "experimental"]
+    assert list(config["chains"]) == ["chain3"]
+
+
+@pytest.mark.workflow
+def test_snakemake_plans_the_default_run_for_a_partial_config(tmp_path):
+    run = run_snakemake({"seed": 3}, tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    for target in ("results/model/bo/model-penalty-s9.nc", "results/chain3/chain_bo.nc",
+                   "results/figures/fig8.png"):
+        assert target in run.stdout, target
+
+
+@pytest.mark.workflow
+def test_a_named_run_writes_its_own_folders(tmp_path):
+    run = run_snakemake({**TEST, "run": {"name": "trial1"}}, tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    outputs = {f for line in re.findall(r"output: (.+)", run.stdout) for f in line.split(", ")}
+    logs = set(re.findall(r"log: (\S+)", run.stdout))
+    assert "results/trial1/model/bo/tiny-penalty-s0.nc" in outputs
+    assert all(f.startswith("results/trial1/") for f in outputs), outputs
+    assert logs and all(f.startswith("logs/trial1/") for f in logs), logs
+
+
+def test_a_bad_run_name_names_the_key():
+    assert "'run.name'" in _errors(_set("run.name", "../elsewhere"))

@@ -6,17 +6,17 @@ rule bo_study:
     interrupted study resume.
     """
     input:
-        unit="results/{design}/unit_potentials.nc",
-        design="results/{design}/design.nc",
-        svm_model="results/{design}/svm.joblib",
-        trainset="results/{design}/trainset.nc",
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
+        svm_model=result("{design}/svm.joblib"),
+        trainset=result("{design}/trainset.nc"),
     output:
-        dataset="results/{design}/bo/{study}-{mode}-s{seed}.nc",
-        summary="results/{design}/bo/{study}-{mode}-s{seed}.json",
+        dataset=result("{design}/bo/{study}-{mode}-s{seed}.nc"),
+        summary=result("{design}/bo/{study}-{mode}-s{seed}.json"),
     log:
-        "logs/{design}/bo/{study}-{mode}-s{seed}.log",
+        logfile("{design}/bo/{study}-{mode}-s{seed}.log"),
     benchmark:
-        "benchmarks/out/{design}/bo/{study}-{mode}-s{seed}.tsv"
+        benchfile("{design}/bo/{study}-{mode}-s{seed}.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -39,17 +39,17 @@ rule bo_study:
 rule chain:
     """Iterative BO of an N-dot chain (paper Fig. 7), the two-dot SVM on every window."""
     input:
-        unit="results/{chain}/unit_potentials.nc",
-        design="results/{chain}/design.nc",
-        svm_model=lambda wc: f"results/{chain_svm_design(wc)}/svm.joblib",
-        trainset=lambda wc: f"results/{chain_svm_design(wc)}/trainset.nc",
+        unit=result("{chain}/unit_potentials.nc"),
+        design=result("{chain}/design.nc"),
+        svm_model=lambda wc: f"{RESULTS}{chain_svm_design(wc)}/svm.joblib",
+        trainset=lambda wc: f"{RESULTS}{chain_svm_design(wc)}/trainset.nc",
     output:
-        dataset="results/{chain}/chain_bo.nc",
-        summary="results/{chain}/chain_bo.json",
+        dataset=result("{chain}/chain_bo.nc"),
+        summary=result("{chain}/chain_bo.json"),
     log:
-        "logs/{chain}/chain_bo.log",
+        logfile("{chain}/chain_bo.log"),
     benchmark:
-        "benchmarks/out/{chain}/chain_bo.tsv"
+        benchfile("{chain}/chain_bo.tsv")
     wildcard_constraints:
         chain="|".join(config["chains"]) if config["chains"] else "(?!)",
     conda:
@@ -65,7 +65,7 @@ rule chain:
         label=SVM_LABEL,
         hubbard=config["hubbard"],
         material=config["material"],
-        database=lambda wc: f"results/{wc.chain}/bo/chain.db",
+        database=lambda wc: f"{RESULTS}{wc.chain}/bo/chain.db",
         version=QDLIB_VERSION,
     script:
         "../scripts/chain_bo.py"
@@ -76,9 +76,9 @@ rule bo_table:
     input:
         lambda wc: [path for path in study_targets() if path.endswith(".json")],
     output:
-        "results/bo_summary.json",
+        result("bo_summary.json"),
     log:
-        "logs/bo_summary.log",
+        logfile("bo_summary.log"),
     conda:
         "../envs/qdlib.yaml"
     threads: 1

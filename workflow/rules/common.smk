@@ -1,9 +1,9 @@
 # Shared helpers: validated config, design list, wildcard constraints.
 import qdlib
-from qdlib.config import ConfigError, resolve_path
-from qdlib.config import validate as validate_config
+from qdlib.config import ConfigError, resolve_path, run_dir
+from qdlib.config import effective as effective_config
+from qdlib.config import read as read_config
 from qdlib.design import all_designs, validation_designs, variant_designs
-from qdlib.io import read_yaml
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
@@ -11,10 +11,33 @@ try:
     # Snakemake reads --configfile with its own YAML loader; qdlib's reader also refuses
     # repeated keys and empty files, as `qdlib validate` does.
     for _path in workflow.configfiles:
-        read_yaml(_path)
-    validate_config(config)
-except (ConfigError, ValueError) as err:
+        read_config(_path)
+    # The user's config is "the default run, changed here" (qdlib.config.overlay).
+    _effective = effective_config(config)
+except ConfigError as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
+config.clear()
+config.update(_effective)
+# Where this run writes: results/, logs/, benchmarks/out/ (in {run.name}/ for a named run).
+RESULTS = run_dir(config, "results")
+LOGS = run_dir(config, "logs")
+BENCHMARKS = run_dir(config, "benchmarks/out")
+
+
+def result(path):
+    """``path`` (wildcards allowed) in this run's results folder."""
+    return f"{RESULTS}{path}"
+
+
+def logfile(path):
+    """``path`` in this run's logs folder."""
+    return f"{LOGS}{path}"
+
+
+def benchfile(path):
+    """``path`` in this run's benchmark records."""
+    return f"{BENCHMARKS}{path}"
+
 
 DESIGNS = list(config["designs"])
 # Every design with a Poisson solve: the configured ones plus the geometry variants,
@@ -53,13 +76,13 @@ def tables(design):
 def validation_units(wildcards):
     """Unit potentials of a model design re-solved at each validation pitch, in order."""
     pitches = validation_designs(wildcards.design, config["designs"][wildcards.design])
-    return [f"results/{name}/unit_potentials.nc" for name in pitches.values()]
+    return [f"{RESULTS}{name}/unit_potentials.nc" for name in pitches.values()]
 
 
 def variant_units(wildcards):
     """Unit potentials of the geometry variants of a model design, in order."""
     variants = variant_designs(wildcards.design, config["designs"][wildcards.design])
-    return [f"results/{name}/unit_potentials.nc" for name in variants]
+    return [f"{RESULTS}{name}/unit_potentials.nc" for name in variants]
 
 
 def hubbard_targets():
@@ -69,11 +92,11 @@ def hubbard_targets():
         spec = tables(name)
         if not spec:
             continue
-        out.append(f"results/{name}/hubbard_vs_pitch.nc")
+        out.append(f"{RESULTS}{name}/hubbard_vs_pitch.nc")
         if spec.get("barrier_V"):
-            out.append(f"results/{name}/hubbard_vs_barrier.nc")
+            out.append(f"{RESULTS}{name}/hubbard_vs_barrier.nc")
         if spec.get("validation_pitches_nm"):
-            out.append(f"results/{name}/hubbard_validation.nc")
+            out.append(f"{RESULTS}{name}/hubbard_validation.nc")
     return out
 
 
@@ -83,7 +106,7 @@ def study_targets():
     for name, study in config["bo"]["studies"].items():
         for mode in study["modes"]:
             for seed in study["seeds"]:
-                stem = study_stem("results", study["design"], name, mode, seed)
+                stem = study_stem(RESULTS, study["design"], name, mode, seed)
                 out += [f"{stem}.nc", f"{stem}.json"]
     return out
 
@@ -116,7 +139,7 @@ def figure_study(design):
 def figure_study_file(design):
     """The dataset of the study figure_study(design)."""
     name, mode, seed = figure_study(design)
-    return f"results/{design}/bo/{name}-{mode}-s{seed}.nc"
+    return f"{RESULTS}{design}/bo/{name}-{mode}-s{seed}.nc"
 
 
 def figure_svm_design():
@@ -148,7 +171,7 @@ def figure_sampler_configs():
 def figure_study_summaries():
     """Summary JSON of every configured study, mode and seed."""
     return [
-        f"results/{study['design']}/bo/{name}-{mode}-s{seed}.json"
+        f"{RESULTS}{study['design']}/bo/{name}-{mode}-s{seed}.json"
         for name, study in config["bo"]["studies"].items()
         for mode in study["modes"]
         for seed in study["seeds"]
@@ -171,7 +194,7 @@ def fig2_inputs(wildcards):
         "metrics": "svm_metrics.json",
         "learning": "learning_curve.nc",
     }
-    return {key: f"results/{design}/{name}" for key, name in files.items()}
+    return {key: f"{RESULTS}{design}/{name}" for key, name in files.items()}
 
 
 def fig5_inputs(wildcards):
@@ -179,9 +202,9 @@ def fig5_inputs(wildcards):
     design = figure_bo_designs()[0]
     return {
         "study": figure_study_file(design),
-        "unit": f"results/{design}/unit_potentials.nc",
-        "design": f"results/{design}/design.nc",
-        "svm": f"results/{design}/svm.joblib",
+        "unit": f"{RESULTS}{design}/unit_potentials.nc",
+        "design": f"{RESULTS}{design}/design.nc",
+        "svm": f"{RESULTS}{design}/svm.joblib",
     }
 
 
@@ -197,23 +220,23 @@ def fig8_inputs(wildcards):
         "unit": "unit_potentials.nc",
         "design": "design.nc",
     }
-    return {key: f"results/{figure_chain()}/{name}" for key, name in files.items()}
+    return {key: f"{RESULTS}{figure_chain()}/{name}" for key, name in files.items()}
 
 
 def figure_targets():
     """The figures this config can make, for `rule all`."""
     out = []
     if DESIGNS:
-        out += ["results/figures/fig1.png", "results/figures/fig2.png"]
+        out += [result("figures/fig1.png"), result("figures/fig2.png")]
     if figure_table_designs("pitches_nm"):
-        out.append("results/figures/fig3.png")
-    out.append("results/figures/fig4a.png")
+        out.append(result("figures/fig3.png"))
+    out.append(result("figures/fig4a.png"))
     if figure_bo_designs():
-        out += ["results/figures/fig5.png", "results/figures/fig6.png"]
+        out += [result("figures/fig5.png"), result("figures/fig6.png")]
     if config["chains"]:
-        out.append("results/figures/fig8.png")
+        out.append(result("figures/fig8.png"))
     if figure_table_designs("validation_pitches_nm"):
-        out.append("results/figures/validation.png")
+        out.append(result("figures/validation.png"))
     if len(figure_sampler_configs()) > 1:
-        out.append("results/figures/samplers.png")
+        out.append(result("figures/samplers.png"))
     return out

@@ -3,11 +3,11 @@ rule design:
     input:
         unpack(design_files),
     output:
-        "results/{design}/design.nc",
+        result("{design}/design.nc"),
     log:
-        "logs/{design}/design.log",
+        logfile("{design}/design.log"),
     benchmark:
-        "benchmarks/out/{design}/design.tsv"
+        benchfile("{design}/design.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1

@@ -9,19 +9,19 @@ FIGURE_CATEGORY = "Figures"
 rule fig1:
     """Gate layouts, stack cross-section, carrier potential and cuts (paper Fig. 1)."""
     input:
-        design=expand("results/{design}/design.nc", design=DESIGNS),
-        unit=expand("results/{design}/unit_potentials.nc", design=DESIGNS),
-        trainset=expand("results/{design}/trainset.nc", design=DESIGNS),
+        design=expand(result("{design}/design.nc"), design=DESIGNS),
+        unit=expand(result("{design}/unit_potentials.nc"), design=DESIGNS),
+        trainset=expand(result("{design}/trainset.nc"), design=DESIGNS),
     output:
         report(
-            "results/figures/fig1.png",
+            result("figures/fig1.png"),
             caption="../report/fig1.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig1.log",
+        logfile("figures/fig1.log"),
     benchmark:
-        "benchmarks/out/figures/fig1.tsv"
+        benchfile("figures/fig1.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -54,14 +54,14 @@ rule fig2:
         unpack(fig2_inputs),
     output:
         report(
-            "results/figures/fig2.png",
+            result("figures/fig2.png"),
             caption="../report/fig2.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig2.log",
+        logfile("figures/fig2.log"),
     benchmark:
-        "benchmarks/out/figures/fig2.tsv"
+        benchfile("figures/fig2.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -85,23 +85,23 @@ rule fig3:
     """U/|t| vs pitch and |t| vs barrier voltage (paper Fig. 3)."""
     input:
         pitch=expand(
-            "results/{design}/hubbard_vs_pitch.nc",
+            result("{design}/hubbard_vs_pitch.nc"),
             design=figure_table_designs("pitches_nm"),
         ),
         barrier=expand(
-            "results/{design}/hubbard_vs_barrier.nc",
+            result("{design}/hubbard_vs_barrier.nc"),
             design=figure_table_designs("barrier_V"),
         ),
     output:
         report(
-            "results/figures/fig3.png",
+            result("figures/fig3.png"),
             caption="../report/fig3.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig3.log",
+        logfile("figures/fig3.log"),
     benchmark:
-        "benchmarks/out/figures/fig3.tsv"
+        benchfile("figures/fig3.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -124,14 +124,14 @@ rule fig4a:
     """The BO loss against the plain log ratio (paper Fig. 4a)."""
     output:
         report(
-            "results/figures/fig4a.png",
+            result("figures/fig4a.png"),
             caption="../report/fig4a.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig4a.log",
+        logfile("figures/fig4a.log"),
     benchmark:
-        "benchmarks/out/figures/fig4a.tsv"
+        benchfile("figures/fig4a.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -150,14 +150,14 @@ rule fig5:
         unpack(fig5_inputs),
     output:
         report(
-            "results/figures/fig5.png",
+            result("figures/fig5.png"),
             caption="../report/fig5.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig5.log",
+        logfile("figures/fig5.log"),
     benchmark:
-        "benchmarks/out/figures/fig5.tsv"
+        benchfile("figures/fig5.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -185,18 +185,18 @@ rule fig6:
     """|t| vs iteration and the chosen potential with its levels, per design (paper Fig. 6)."""
     input:
         study=[figure_study_file(d) for d in figure_bo_designs()],
-        unit=expand("results/{design}/unit_potentials.nc", design=figure_bo_designs()),
-        design=expand("results/{design}/design.nc", design=figure_bo_designs()),
+        unit=expand(result("{design}/unit_potentials.nc"), design=figure_bo_designs()),
+        design=expand(result("{design}/design.nc"), design=figure_bo_designs()),
     output:
         report(
-            "results/figures/fig6.png",
+            result("figures/fig6.png"),
             caption="../report/fig6.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig6.log",
+        logfile("figures/fig6.log"),
     benchmark:
-        "benchmarks/out/figures/fig6.tsv"
+        benchfile("figures/fig6.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -222,14 +222,14 @@ rule fig8:
         unpack(fig8_inputs),
     output:
         report(
-            "results/figures/fig8.png",
+            result("figures/fig8.png"),
             caption="../report/fig8.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/fig8.log",
+        logfile("figures/fig8.log"),
     benchmark:
-        "benchmarks/out/figures/fig8.tsv"
+        benchfile("figures/fig8.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -251,19 +251,19 @@ rule fig_validation:
     """Translation vs re-solved geometry and LCHO vs grid eigenvectors (hubbard_validation)."""
     input:
         expand(
-            "results/{design}/hubbard_validation.nc",
+            result("{design}/hubbard_validation.nc"),
             design=figure_table_designs("validation_pitches_nm"),
         ),
     output:
         report(
-            "results/figures/validation.png",
+            result("figures/validation.png"),
             caption="../report/validation.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/validation.log",
+        logfile("figures/validation.log"),
     benchmark:
-        "benchmarks/out/figures/validation.tsv"
+        benchfile("figures/validation.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -290,14 +290,14 @@ rule fig_samplers:
         figure_study_summaries(),
     output:
         report(
-            "results/figures/samplers.png",
+            result("figures/samplers.png"),
             caption="../report/samplers.rst",
             category=FIGURE_CATEGORY,
         ),
     log:
-        "logs/figures/samplers.log",
+        logfile("figures/samplers.log"),
     benchmark:
-        "benchmarks/out/figures/samplers.tsv"
+        benchfile("figures/samplers.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1

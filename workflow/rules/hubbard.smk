@@ -1,15 +1,15 @@
 rule hubbard_vs_pitch:
     """t, U, U/t, e and J against the dot pitch (paper Fig. 3a, b), nominal + variants."""
     input:
-        nominal="results/{design}/unit_potentials.nc",
-        design="results/{design}/design.nc",
+        nominal=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
         variants=variant_units,
     output:
-        "results/{design}/hubbard_vs_pitch.nc",
+        result("{design}/hubbard_vs_pitch.nc"),
     log:
-        "logs/{design}/hubbard_vs_pitch.log",
+        logfile("{design}/hubbard_vs_pitch.log"),
     benchmark:
-        "benchmarks/out/{design}/hubbard_vs_pitch.tsv"
+        benchfile("{design}/hubbard_vs_pitch.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -29,14 +29,14 @@ rule hubbard_vs_pitch:
 rule hubbard_vs_barrier:
     """|t| against one barrier voltage for several pitches (paper Fig. 3c, d)."""
     input:
-        unit="results/{design}/unit_potentials.nc",
-        design="results/{design}/design.nc",
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
     output:
-        "results/{design}/hubbard_vs_barrier.nc",
+        result("{design}/hubbard_vs_barrier.nc"),
     log:
-        "logs/{design}/hubbard_vs_barrier.log",
+        logfile("{design}/hubbard_vs_barrier.log"),
     benchmark:
-        "benchmarks/out/{design}/hubbard_vs_barrier.tsv"
+        benchfile("{design}/hubbard_vs_barrier.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -55,14 +55,14 @@ rule hubbard_vs_barrier:
 rule hubbard_validation:
     """Pitch by translation vs gates re-placed at the pitch; lcho vs grid (model designs)."""
     input:
-        design="results/{design}/design.nc",
+        design=result("{design}/design.nc"),
         exact=validation_units,
     output:
-        "results/{design}/hubbard_validation.nc",
+        result("{design}/hubbard_validation.nc"),
     log:
-        "logs/{design}/hubbard_validation.log",
+        logfile("{design}/hubbard_validation.log"),
     benchmark:
-        "benchmarks/out/{design}/hubbard_validation.tsv"
+        benchfile("{design}/hubbard_validation.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1

@@ -1,13 +1,13 @@
 rule unit_potentials:
     """One unit-voltage potential per gate at the 2DEG (3D Poisson, line-multigrid batched CG)."""
     input:
-        "results/{design}/design.nc",
+        result("{design}/design.nc"),
     output:
-        "results/{design}/unit_potentials.nc",
+        result("{design}/unit_potentials.nc"),
     log:
-        "logs/{design}/unit_potentials.log",
+        logfile("{design}/unit_potentials.log"),
     benchmark:
-        "benchmarks/out/{design}/unit_potentials.tsv"
+        benchfile("{design}/unit_potentials.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: lambda wc: config["poisson"]["workers"]

@@ -1,14 +1,14 @@
 rule svm:
     """RBF SVM filter of the window voltages, chosen by stratified CV, scored on held-out data."""
     input:
-        "results/{design}/trainset.nc",
+        result("{design}/trainset.nc"),
     output:
-        model="results/{design}/svm.joblib",
-        metrics="results/{design}/svm_metrics.json",
+        model=result("{design}/svm.joblib"),
+        metrics=result("{design}/svm_metrics.json"),
     log:
-        "logs/{design}/svm.log",
+        logfile("{design}/svm.log"),
     benchmark:
-        "benchmarks/out/{design}/svm.tsv"
+        benchfile("{design}/svm.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: config["svm"]["n_jobs"]
@@ -27,13 +27,13 @@ rule svm:
 rule learning_curve:
     """SVM scores and the accepted fraction of predictions vs training-set size (Fig. 2f)."""
     input:
-        "results/{design}/trainset.nc",
+        result("{design}/trainset.nc"),
     output:
-        "results/{design}/learning_curve.nc",
+        result("{design}/learning_curve.nc"),
     log:
-        "logs/{design}/learning_curve.log",
+        logfile("{design}/learning_curve.log"),
     benchmark:
-        "benchmarks/out/{design}/learning_curve.tsv"
+        benchfile("{design}/learning_curve.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: config["svm"]["n_jobs"]

@@ -1,14 +1,14 @@
 rule trainset_shard:
     """Label one shard of the uniform voltage samples (Schrodinger solve + TB criteria)."""
     input:
-        unit="results/{design}/unit_potentials.nc",
-        design="results/{design}/design.nc",
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
     output:
-        "results/{design}/trainset/shard_{shard}.nc",
+        result("{design}/trainset/shard_{shard}.nc"),
     log:
-        "logs/{design}/trainset_shard_{shard}.log",
+        logfile("{design}/trainset_shard_{shard}.log"),
     benchmark:
-        "benchmarks/out/{design}/trainset_shard_{shard}.tsv"
+        benchfile("{design}/trainset_shard_{shard}.tsv")
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -29,13 +29,13 @@ rule trainset:
     """Gather the shards into one training set."""
     input:
         expand(
-            "results/{{design}}/trainset/shard_{shard}.nc",
+            result("{{design}}/trainset/shard_{shard}.nc"),
             shard=range(config["trainset"]["n_shards"]),
         ),
     output:
-        "results/{design}/trainset.nc",
+        result("{design}/trainset.nc"),
     log:
-        "logs/{design}/trainset.log",
+        logfile("{design}/trainset.log"),
     conda:
         "../envs/qdlib.yaml"
     threads: 1
