@@ -59,6 +59,7 @@ hubbard:                      # Hubbard parameters (tables and BO)
   neval: 2000                 # vegas evaluations per iteration
   well_width_nm: 10.0         # z extent of the carrier in U (assumed 2DEG width)
   margin_nm: 120.0            # Schrodinger window beyond the outer dot centres
+  min_projection_weight: 0.9  # every dot's s-orbital weight in the N lowest states
 
 designs:                      # each name becomes results/{name}/
   model:                      # the paper's model gates: 2 plunger discs, 3 barrier bars

@@ -446,6 +446,15 @@ properties:
         exclusiveMinimum: 0
         default: 120.0
         description: Schrodinger window reaches this far beyond the outer dot centres (nm).
+      min_projection_weight:
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.9
+        description: >
+          Least weight of every dot's s-orbital in the span of the N lowest states for the
+          N-site model to hold; below it a point is invalid (tables NaN, studies the
+          penalty). 0 turns the check off.
 
   bo:
     type: object

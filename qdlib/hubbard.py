@@ -12,7 +12,15 @@ Paper section III (``docs/design.md``, "Hubbard parameters"). For a potential en
    lowest state ``xi(z) = sqrt(2/W) sin(pi z/W)`` of a well of width ``W``, by vegas
    (``coulomb="vegas"``, the paper's) or the deterministic Fourier quadrature
    (``coulomb="fourier"``) of :mod:`qdlib.coulomb`;
-4. forms the superexchange ``J_ij = 2 t_ij^2 / U_i + 2 t_ij^2 / U_j``.
+4. forms the exchange ``J_ij`` of every coupled pair by exact diagonalisation of its
+   two-site, two-electron Hubbard model, detuning included (:mod:`qdlib.exchange`).
+
+Validity. The ``N``-site model exists only where the ``N`` lowest states are the dots'
+s-orbitals. Each dot's ``(0, 0)`` oscillator orbital must have at least
+``settings.min_projection_weight`` of its weight in their span; below that (a dot detuned by
+about its orbital spacing, whose s-orbital has left the ``N`` lowest states for the other dot's
+p-orbital) :func:`hubbard_parameters` raises :class:`WellError`, as for a missing well, before
+any Coulomb integral.
 
 Pitch enters through :func:`potential_at_pitch` (superposition of the unit potentials, then
 :func:`qdlib.translation.translate_pitch`, then a window around the dots). The tables
@@ -40,9 +48,10 @@ from numpy.typing import ArrayLike
 from qdlib._util import attrs as _attrs
 from qdlib._util import read_only as _frozen
 from qdlib.coulomb import coulomb_fourier, coulomb_vegas
+from qdlib.exchange import pair_exchange_meV
 from qdlib.gates import model_gate_names
 from qdlib.io import Variable, build_dataset
-from qdlib.lcho import DotHamiltonian, Oscillator, dot_hamiltonian, fit_oscillators
+from qdlib.lcho import DotHamiltonian, Oscillator, WellError, dot_hamiltonian, fit_oscillators
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV, voltage_vector
 from qdlib.schrodinger import crop_window, grid_spacing_nm
@@ -50,10 +59,12 @@ from qdlib.translation import TranslatedPotential, translate_pitch
 
 __all__ = [
     "DEFAULT_MARGIN_NM",
+    "DEFAULT_MIN_PROJECTION_WEIGHT",
     "DEFAULT_NEVAL",
     "DEFAULT_WELL_WIDTH_NM",
     "HubbardParameters",
     "WellError",
+    "check_projection_weight",
     "hubbard_parameters",
     "lever_arms",
     "potential_at_pitch",
@@ -76,6 +87,10 @@ Measured on the model design's dot orbitals (h = 5 nm, W = 10 nm): relative sdev
 0.3 % (1000: 0.5 %, 5000: 0.17 %) in ~20 ms a dot on one core.
 """
 
+DEFAULT_MIN_PROJECTION_WEIGHT = 0.9
+"""Least weight of a dot's s-orbital in the span of the ``N`` lowest states (why 0.9:
+``docs/design.md``, "Validity of the N-site model")."""
+
 DEFAULT_MARGIN_NM = 120.0
 """Window around the dot centres (nm): the 69 x 49 node window at h = 5 nm of
 ``docs/design.md``, "Single-particle states"."""
@@ -95,14 +110,14 @@ _CHAIN_COORDS = {
 _PB, _PD = ("pitch", "bond"), ("pitch", "dot")
 _PITCH_VARIABLES = {
     "t": Variable(_PB, "meV", "hopping t between dots k and k+1"),
-    "J": Variable(_PB, "meV", "superexchange J = 4 t^2 / U"),
+    "J": Variable(_PB, "meV", "exchange J of the bond's two-site Hubbard model"),
     "U_over_t": Variable(_PB, "1", "U/|t| with U the harmonic mean of the bond's two dots"),
     "U": Variable(_PD, "meV", "on-site Coulomb energy U"),
     "U_sdev": Variable(_PD, "meV", "Monte Carlo standard deviation of U"),
     "e": Variable(_PD, "meV", "on-site energy e"),
     "x_dot": Variable(_PD, "nm", "fitted x of the well bottom"),
     "energy": Variable(("pitch", "level"), "meV", "lowest single-particle levels"),
-    "valid": Variable(("pitch",), "1", "one separate well a dot was found"),
+    "valid": Variable(("pitch",), "1", "the N-site model holds (wells, projection weights)"),
     **_CHAIN_COORDS,
 }
 """The variables of :func:`table_vs_pitch`."""
@@ -112,7 +127,9 @@ _BARRIER_VARIABLES = {
     "abs_t": Variable(_VPB, "meV", "magnitude of the hopping |t| between dots k and k+1"),
     "t": Variable(_VPB, "meV", "hopping t between dots k and k+1"),
     "e": Variable(("barrier_voltage", "pitch", "dot"), "meV", "on-site energy e"),
-    "valid": Variable(("barrier_voltage", "pitch"), "1", "one separate well a dot was found"),
+    "valid": Variable(
+        ("barrier_voltage", "pitch"), "1", "the N-site model holds (wells, projection weights)"
+    ),
     # table_vs_barrier names the gate in the long name
     "barrier_voltage": Variable(("barrier_voltage",), "V", "voltage on the barrier gate"),
     **_CHAIN_COORDS,
@@ -140,14 +157,6 @@ _EXACT_VARIABLES = {
 """The variables of :func:`translation_vs_exact`."""
 
 
-class WellError(ValueError):
-    """The potential does not hold one separate well a dot.
-
-    Raised for a missing or merged well, or a dot whose ground orbital is absent from the
-    ``N`` lowest states. The tables record such points as NaN instead of stopping.
-    """
-
-
 @dataclass(frozen=True)
 class HubbardSettings:
     """How ``e``, ``t`` and ``U`` are computed (the ``hubbard`` config block).
@@ -168,6 +177,9 @@ class HubbardSettings:
         module docstring.
     margin_nm
         Schrodinger window around the dot centres (nm), see :func:`potential_at_pitch`.
+    min_projection_weight
+        In ``[0, 1]``: the least projection weight of every dot for the ``N``-site model to
+        hold (module docstring, "Validity"); 0 turns the check off.
     """
 
     method: Method = "lcho"
@@ -176,6 +188,7 @@ class HubbardSettings:
     neval: int = DEFAULT_NEVAL
     well_width_nm: float = DEFAULT_WELL_WIDTH_NM
     margin_nm: float = DEFAULT_MARGIN_NM
+    min_projection_weight: float = DEFAULT_MIN_PROJECTION_WEIGHT
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
@@ -191,6 +204,10 @@ class HubbardSettings:
             raise ValueError(f"neval must be >= 1000, got {self.neval!r}")
         if not self.margin_nm > 0:
             raise ValueError(f"margin_nm must be > 0, got {self.margin_nm!r}")
+        if not 0 <= self.min_projection_weight <= 1:
+            raise ValueError(
+                f"min_projection_weight must be in [0, 1], got {self.min_projection_weight!r}"
+            )
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> HubbardSettings:
@@ -217,10 +234,9 @@ class HubbardParameters:
         ``(N,)`` on-site Coulomb energies and their Monte Carlo standard deviations (meV);
         the deviation is 0 for ``coulomb="fourier"``.
     J_meV
-        ``(N, N)`` superexchange ``2 t_ij^2 / U_i + 2 t_ij^2 / U_j = 4 t_ij^2 / U_ij`` with
-        ``U_ij`` the harmonic mean of ``U_i`` and ``U_j`` (meV), zero diagonal. This is the
-        second-order result for the singlet-triplet splitting at zero detuning
-        ``e_i = e_j``, the point where exchange is usually quoted; detuning is not folded in.
+        ``(N, N)`` singlet-triplet splitting of each pair's two-site model with its own
+        ``e``, ``t`` and ``U`` (meV; :func:`qdlib.exchange.pair_exchange_meV`), zero diagonal;
+        ``4 t^2/U`` at zero detuning and ``|t| << U``.
     energies_meV
         ``(N,)`` the ``N`` lowest single-particle levels; ``eigvalsh(diag(e) + t)`` equals them.
     orbitals
@@ -297,14 +313,20 @@ def hubbard_parameters(
     ------
     WellError
         No well near a centre, two centres in one well, a well at the window edge, or a dot
-        whose ground orbital is missing from the ``N`` lowest states.
+        whose ground orbital has less than ``settings.min_projection_weight`` of its weight
+        in the span of the ``N`` lowest states (its ``projection_weight`` attribute).
     ValueError
         Malformed potential (NaN, wrong dims, non-uniform grid) or centres, or a bad option.
     """
     method, coulomb, neval = settings.method, settings.coulomb, settings.neval
     well_width_nm = settings.well_width_nm
     oscillators, dots = _dot_hamiltonian(
-        potential, centres_nm, material=material, method=method, n_shell=settings.n_shell
+        potential,
+        centres_nm,
+        material=material,
+        method=method,
+        n_shell=settings.n_shell,
+        min_weight=settings.min_projection_weight,
     )
     h = grid_spacing_nm(potential)
     n = len(oscillators)
@@ -317,8 +339,7 @@ def hubbard_parameters(
         else:
             U[i] = coulomb_fourier(w, h, well_width_nm, material)
     t = dots.t_meV
-    J = 2 * t**2 * (1 / U[:, None] + 1 / U[None, :])
-    np.fill_diagonal(J, 0.0)
+    J = pair_exchange_meV(dots.e_meV, t, U)
     return HubbardParameters(
         e_meV=_frozen(dots.e_meV),
         t_meV=_frozen(t),
@@ -335,6 +356,21 @@ def hubbard_parameters(
         coulomb=coulomb,
         well_width_nm=float(well_width_nm),
     )
+
+
+def check_projection_weight(weight: ArrayLike, minimum: float) -> None:
+    """Raise :class:`WellError` when a dot's s-orbital weight in the ``N`` lowest states is
+    below ``minimum`` (the ``N``-site model does not hold)."""
+    w = np.asarray(weight, dtype=float)
+    low = np.flatnonzero(w < minimum)
+    if low.size:
+        raise WellError(
+            f"dot(s) {low.tolist()} keep only {np.round(w[low], 3).tolist()} of their "
+            f"s-orbital in the {w.size} lowest states (< hubbard.min_projection_weight = "
+            f"{minimum}): those states are not the dots' s-orbitals (detuning near the "
+            "orbital spacing?)",
+            projection_weight=w,
+        )
 
 
 def potential_at_pitch(
@@ -444,8 +480,12 @@ def lever_arms(
         margin_nm=settings.margin_nm,
     )
     _, dots = _dot_hamiltonian(
-        moved.potential, moved.centres_nm, material=material, method=settings.method,
+        moved.potential,
+        moved.centres_nm,
+        material=material,
+        method=settings.method,
         n_shell=settings.n_shell,
+        min_weight=settings.min_projection_weight,
     )
     h = grid_spacing_nm(moved.potential)
     window = {"x": moved.potential.coords["x"].values, "y": moved.potential.coords["y"].values}
@@ -505,7 +545,7 @@ def table_vs_pitch(
         ``x_dot``, ``energy``, ``valid``.
     """
     pitches = _positive_1d(pitches_nm, "pitches_nm")
-    method, n_shell, margin_nm = settings.method, settings.n_shell, settings.margin_nm
+    margin_nm = settings.margin_nm
     n = np.asarray(centres_nm, dtype=float).shape[0]
     t, J = (np.full((pitches.size, n - 1), np.nan) for _ in range(2))
     U, U_sdev, e, x_dot, energy = (np.full((pitches.size, n), np.nan) for _ in range(5))
@@ -551,7 +591,7 @@ def table_vs_pitch(
         "dot": np.arange(n),
         "level": np.arange(n),
     }
-    attrs = _settings(method, n_shell, margin_nm) | {
+    attrs = _settings(settings) | {
         "coulomb": settings.coulomb,
         "well_width_nm": float(settings.well_width_nm),
         "neval": int(settings.neval),
@@ -632,6 +672,7 @@ def table_vs_barrier(
                     material=material,
                     method=method,
                     n_shell=n_shell,
+                    min_weight=settings.min_projection_weight,
                 )
             except WellError as err:
                 failures.append(f"{barrier_gate} = {v} V, pitch {a} nm: {err}")
@@ -652,7 +693,7 @@ def table_vs_barrier(
     table["barrier_voltage"] = replace(
         table["barrier_voltage"], long_name=f"voltage on barrier gate {barrier_gate}"
     )
-    attrs = _settings(method, n_shell, margin_nm) | {
+    attrs = _settings(settings) | {
         "barrier_gate": barrier_gate,
         "base_voltages_V": base.tolist(),
         "gates": names,
@@ -746,7 +787,7 @@ def translation_vs_exact(
         "pitch": pitches,
         "bond": np.arange(n - 1),
     }
-    attrs = _settings("lcho, grid", n_shell, margin_nm) | {
+    attrs = _settings(settings, method="lcho, grid") | {
         "pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
         "nominal_pitch_nm": float(nominal_pitch_nm),
         "voltages_V": voltage_vector(gates, voltages).tolist(),
@@ -762,8 +803,11 @@ def _dot_hamiltonian(
     material: Material,
     method: str,
     n_shell: int,
+    min_weight: float = 0.0,
 ) -> tuple[tuple[Oscillator, ...], DotHamiltonian]:
-    """Fitted oscillators and Wannier-like ``h``; physics failures raised as WellError."""
+    """Fitted oscillators and Wannier-like ``h``; a potential without the dots' wells, or a
+    dot with less than ``min_weight`` of its s-orbital in the ``N`` lowest states, raises
+    :class:`WellError`, anything else (bad input, a numerical failure) its own error."""
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     if isinstance(n_shell, bool) or int(n_shell) != n_shell or n_shell < 0:
@@ -774,15 +818,11 @@ def _dot_hamiltonian(
         raise ValueError(f"centres_nm must have shape (N, 2), got {centres.shape}")
     if not np.all(np.isfinite(centres)):
         raise ValueError(f"centres_nm must be finite, got {centres.tolist()}")
-    # With the arguments checked, what fails below is the potential's shape: no separate
-    # well a dot, or a dot missing from the N lowest states.
-    try:
-        oscillators = fit_oscillators(potential, centres, material=material)
-        dots = dot_hamiltonian(
-            potential, oscillators, material=material, source=method, n_shell=int(n_shell)
-        )
-    except ValueError as err:
-        raise WellError(str(err)) from err
+    oscillators = fit_oscillators(potential, centres, material=material)
+    dots = dot_hamiltonian(
+        potential, oscillators, material=material, source=method, n_shell=int(n_shell)
+    )
+    check_projection_weight(dots.projection_weight, min_weight)
     return oscillators, dots
 
 
@@ -803,10 +843,11 @@ def _positive_1d(values: ArrayLike, name: str) -> np.ndarray:
     return a
 
 
-def _settings(method: str, n_shell: int, margin_nm: float) -> dict[str, object]:
+def _settings(settings: HubbardSettings, method: str | None = None) -> dict[str, object]:
     return {
         "pitch_realisation": _TRANSLATION,
-        "method": method,
-        "n_shell": int(n_shell),
-        "window_margin_nm": float(margin_nm),
+        "method": method or settings.method,
+        "n_shell": int(settings.n_shell),
+        "window_margin_nm": float(settings.margin_nm),
+        "min_projection_weight": float(settings.min_projection_weight),
     }

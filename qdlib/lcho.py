@@ -59,6 +59,7 @@ __all__ = [
     "DotHamiltonian",
     "LCHOSolution",
     "Oscillator",
+    "WellError",
     "dot_hamiltonian",
     "fit_oscillators",
     "hermite_functions",
@@ -75,6 +76,28 @@ Source = Literal["lcho", "grid"]
 _GRAM_COND_MAX = 1e10
 # Monomials dx^i dy^j of the local cubic model of the well bottom.
 _CUBIC_POWERS = tuple((i, j) for i in range(4) for j in range(4 - i))
+
+
+class WellError(ValueError):
+    """The potential holds no ``N``-site model of these dots.
+
+    Raised for a missing or merged well, a well at the window edge, or dots whose ground
+    orbitals are not (all) among the ``N`` lowest states. A property of the potential, not a
+    numerical failure: callers score it as an invalid point (tables record NaN, studies the
+    penalty); numerical errors (``LinAlgError``, non-convergence) are never turned into it.
+
+    Attributes
+    ----------
+    projection_weight
+        ``(N,)`` weight of each dot's ``(0, 0)`` orbital in the span of the ``N`` lowest
+        states when it was computed, else ``None``.
+    """
+
+    def __init__(self, message: str, *, projection_weight: ArrayLike | None = None) -> None:
+        super().__init__(message)
+        self.projection_weight = (
+            None if projection_weight is None else np.asarray(projection_weight, dtype=float)
+        )
 
 
 @dataclass(frozen=True)
@@ -250,10 +273,12 @@ def fit_oscillators(
 
     Raises
     ------
+    WellError
+        No local minimum within ``search_radius_nm`` of a centre; a minimum closer than ``p``
+        nodes to the window edge; a fitted model without a minimum inside the fit window; two
+        centres sharing one minimum (wells merged).
     ValueError
-        NaN in ``V``; no local minimum within ``search_radius_nm`` of a centre; a minimum
-        closer than ``p`` nodes to the window edge; a fitted model without a minimum inside
-        the fit window; two centres sharing one minimum (wells merged).
+        NaN in ``V``, or a bad argument.
     """
     centres = _centres(centres_nm)
     if not search_radius_nm > 0:
@@ -279,18 +304,18 @@ def fit_oscillators(
         iy, ix = _descend(V, int(np.argmin(np.abs(y - cy))), int(np.argmin(np.abs(x - cx))))
         on_edge = iy in (0, V.shape[0] - 1) or ix in (0, V.shape[1] - 1)
         if on_edge or np.hypot(x[ix] - cx, y[iy] - cy) > search_radius_nm:
-            raise ValueError(
+            raise WellError(
                 f"no local minimum of the potential within {search_radius_nm} nm of the centre "
                 f"({cx}, {cy}) nm: the descent from it ends at ({x[ix]}, {y[iy]}) nm"
                 + (", on the window edge" if on_edge else "")
             )
         if (iy, ix) in nodes:
-            raise ValueError(
+            raise WellError(
                 f"wells merged: centres {centres[nodes.index((iy, ix))].tolist()} and "
                 f"[{cx}, {cy}] nm share the minimum at ({x[ix]}, {y[iy]}) nm"
             )
         if not (p <= iy < V.shape[0] - p and p <= ix < V.shape[1] - p):
-            raise ValueError(
+            raise WellError(
                 f"minimum near ({cx}, {cy}) nm at ({x[ix]}, {y[iy]}) nm is within "
                 f"{p} nodes of the window edge"
             )
@@ -300,7 +325,7 @@ def fit_oscillators(
         shift, V0, K = _cubic_minimum(coef, p)
         k, axes = np.linalg.eigh(K)  # meV per h^2
         if shift is None or not k[0] > 0:
-            raise ValueError(
+            raise WellError(
                 f"the well near ({cx}, {cy}) nm is not a minimum: no stationary point of the "
                 f"fitted model with positive curvature inside the fit window"
             )
@@ -547,9 +572,11 @@ def dot_hamiltonian(
 
     Raises
     ------
+    WellError
+        Projections so nearly dependent that a dot's ground orbital is missing from the span
+        of the ``N`` lowest states.
     ValueError
-        An unknown source, or projections so nearly dependent that a dot's ground orbital is
-        missing from the span of the ``N`` lowest states.
+        An unknown source.
     """
     n = len(oscillators)
     x = np.asarray(potential.coords["x"].values, dtype=float)
@@ -670,9 +697,10 @@ def _loewdin(B: np.ndarray) -> np.ndarray:
     """``B (B^T B)^-1/2``: the orthonormal columns closest to ``B`` (least squares)."""
     g, V = np.linalg.eigh(B.T @ B)
     if not g[0] > g[-1] / _GRAM_COND_MAX:
-        raise ValueError(
+        raise WellError(
             "the dots' (0, 0) orbitals are linearly dependent within the span of the N lowest "
-            f"states (Gram eigenvalues {g.tolist()}): a dot's ground state is missing from it"
+            f"states (Gram eigenvalues {g.tolist()}): a dot's ground state is missing from it",
+            projection_weight=np.einsum("ki,ki->i", B, B),
         )
     return B @ ((V / np.sqrt(g)) @ V.T)
 

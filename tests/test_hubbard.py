@@ -12,6 +12,7 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose
 
+from qdlib.exchange import exchange_meV
 from qdlib.gates import LateralGrid, model_design, model_gate_names
 from qdlib.heterostructure import Heterostructure
 from qdlib.hubbard import (
@@ -114,14 +115,19 @@ def test_vegas_U_agrees_with_the_deterministic_value(unit: xr.Dataset) -> None:
     assert np.all(thin.U_meV > exact.U_meV)
 
 
-def test_exchange_is_4_t2_over_U(unit: xr.Dataset) -> None:
+def test_exchange_is_the_detuned_two_site_result(unit: xr.Dataset) -> None:
     for voltages in (Z0, {**Z0, "P1": 0.102}):
         w = window(unit, voltages)
         hub = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
                                  settings=FOURIER)
         t, (U0, U1) = hub.t_meV[0, 1], hub.U_meV
-        assert_allclose(hub.J_meV[0, 1], 2 * t**2 / U0 + 2 * t**2 / U1, rtol=1e-12)
-        assert_allclose(hub.J_meV[0, 1], 4 * t**2 / U0, rtol=2 * abs(U1 / U0 - 1) + 1e-12)
+        eps = hub.e_meV[0] - hub.e_meV[1]
+        # Second order in t with the detuned (2,0) and (0,2) energies U0 + eps, U1 - eps; the
+        # exact value differs at fourth order, (t / U)^2 relative.
+        second_order = 2 * t**2 / (U0 + eps) + 2 * t**2 / (U1 - eps)
+        rel = 20 * (t / min(U0 + eps, U1 - eps)) ** 2
+        assert_allclose(hub.J_meV[0, 1], second_order, rtol=rel)
+        assert hub.J_meV[0, 1] < second_order  # level repulsion: exact below second order
         assert_allclose(hub.J_meV, hub.J_meV.T, atol=0)
         assert np.all(np.diag(hub.J_meV) == 0) and np.all(np.diag(hub.t_meV) == 0)
 
@@ -228,7 +234,9 @@ def test_table_vs_pitch_contract(unit: xr.Dataset, tmp_path) -> None:
     t = ds.t.isel(bond=0).values
     assert np.all(np.diff(np.abs(t)) < 0)
     U_bond = 2 / (1 / ds.U.isel(dot=0) + 1 / ds.U.isel(dot=1))
-    assert_allclose(ds.J.isel(bond=0), 4 * t**2 / U_bond, rtol=1e-12)
+    J_ed = exchange_meV(ds.e.isel(dot=0), ds.e.isel(dot=1), t, ds.U.isel(dot=0),
+                        ds.U.isel(dot=1))
+    assert_allclose(ds.J.isel(bond=0), J_ed, rtol=1e-12)
     assert_allclose(ds.U_over_t.isel(bond=0), U_bond / np.abs(t), rtol=1e-12)
     assert np.all(np.diff(ds.U_over_t.isel(bond=0).values) > 0)  # paper Fig. 3a
     # The nominal pitch is the nominal potential: same t as a direct call.

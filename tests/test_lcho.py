@@ -14,8 +14,10 @@ import xarray as xr
 from numpy.testing import assert_allclose
 from scipy import special
 
+from qdlib.hubbard import HubbardSettings, hubbard_parameters
 from qdlib.lcho import (
     Oscillator,
+    WellError,
     dot_hamiltonian,
     fit_oscillators,
     hermite_functions,
@@ -123,13 +125,13 @@ def test_fit_rejects_bad_potentials() -> None:
     X, Y = np.meshgrid(V.x.values, V.y.values)
     with pytest.raises(ValueError, match="NaN"):
         fit_oscillators(V.where(V.x < 0), [(-a, 0), (a, 0)], material=MAT)
-    with pytest.raises(ValueError, match="no local minimum"):
+    with pytest.raises(WellError, match="no local minimum"):
         fit_oscillators(V, [(-a, 0), (a + 90, 0)], material=MAT)
     single = V.copy(data=0.5 * HW0 * (X**2 + Y**2) / L0**2)
-    with pytest.raises(ValueError, match="wells merged"):
+    with pytest.raises(WellError, match="wells merged"):
         fit_oscillators(single, [(-10, 0), (10, 0)], material=MAT)
     x1 = float(V.x[1])
-    with pytest.raises(ValueError, match="window edge"):
+    with pytest.raises(WellError, match="window edge"):
         fit_oscillators(V.copy(data=(X - x1) ** 2 + Y**2), [(x1, 0)], material=MAT)
     with pytest.raises(ValueError, match="no local minimum"):
         fit_oscillators(V.copy(data=X**2 - Y**2), [(0, 0)], material=MAT)
@@ -228,6 +230,30 @@ def test_detuned_double_well(source: str) -> None:
         ref = dot_hamiltonian(V, fit, material=MAT, source="grid")
         assert_allclose(hub.e_meV, ref.e_meV, atol=3e-4 * HW0)
         assert_allclose(hub.t_meV, ref.t_meV, rtol=5e-3)
+
+
+@pytest.mark.parametrize("method", ["grid", "lcho"])
+def test_detuning_near_the_orbital_spacing_is_flagged_invalid(method: str) -> None:
+    """BLD well at d = 3: at zero detuning the two-site model holds and t is the reference;
+    detuned by ~0.9 hbar w0, the right dot's s-orbital has left the two lowest states (the
+    left dot's p-orbital took its place) and the construction's t, 19x the real one, is an
+    artefact: refused, with the weights."""
+    settings = HubbardSettings(method=method, n_shell=6, coulomb="fourier")
+    V, a = quartic_double_well(3.0)
+    hub = hubbard_parameters(V, centres_nm=[(-a, 0), (a, 0)], material=MAT, settings=settings)
+    # the grid's 5-point error; LCHO's heavier barrier tails at d = 3 (as in the tests above)
+    rtol = {"grid": 5e-3, "lcho": 2e-2}[method]
+    assert_allclose(hub.t_meV[0, 1] / HW0, T_EXACT[3.0], rtol=rtol)
+    assert np.all(hub.projection_weight > 0.95)
+    V, a = quartic_double_well(3.0, tilt_meV=0.6 * HW0)
+    with pytest.raises(WellError, match="min_projection_weight") as info:
+        hubbard_parameters(V, centres_nm=[(-a, 0), (a, 0)], material=MAT, settings=settings)
+    assert info.value.projection_weight[1] < 0.1 < 0.9 < info.value.projection_weight[0]
+    unchecked = HubbardSettings(method=method, n_shell=6, coulomb="fourier",
+                                min_projection_weight=0.0)
+    artefact = hubbard_parameters(V, centres_nm=[(-a, 0), (a, 0)], material=MAT,
+                                  settings=unchecked)
+    assert abs(artefact.t_meV[0, 1] / HW0) > 10 * abs(T_EXACT[3.0])
 
 
 @pytest.mark.parametrize("source", ["grid", "lcho"])
