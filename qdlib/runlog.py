@@ -12,6 +12,10 @@ def setup(log_file: str | Path | None = None, *, name: str = "qdlib") -> logging
 
     Progress bars (tqdm) write to stderr, which Snakemake shows and, in rule scripts, the
     log captures through this handler's stream as well.
+
+    An uncaught exception is logged with its traceback (``sys.excepthook``), so a failed
+    rule's log file says why it failed; Python then exits non-zero as usual. Snakemake runs
+    every ``script:`` in its own Python process, so the hook covers exactly one rule script.
     """
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     if log_file:
@@ -23,4 +27,11 @@ def setup(log_file: str | Path | None = None, *, name: str = "qdlib") -> logging
         force=True,
         format="%(asctime)s %(name)s %(levelname)s: %(message)s",
     )
-    return logging.getLogger(name)
+    logger = logging.getLogger(name)
+
+    def log_uncaught(exc_type, exc, tb) -> None:
+        # Replaces the default hook: the stderr handler prints the same traceback.
+        logger.critical("failed with %s", exc_type.__name__, exc_info=(exc_type, exc, tb))
+
+    sys.excepthook = log_uncaught
+    return logger

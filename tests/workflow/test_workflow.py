@@ -14,10 +14,11 @@ from qdlib import io
 from qdlib.config import PROJECT_ROOT
 
 pytestmark = pytest.mark.workflow
+TEST_CONFIG = PROJECT_ROOT / "config" / "test.yaml"
 
 
-def snakemake(workdir: Path, configfile: Path, *targets: str) -> subprocess.CompletedProcess:
-    cmd = [
+def snakemake_cmd(workdir: Path, configfile: Path, *targets: str, cores: int = 2) -> list[str]:
+    return [
         sys.executable,
         "-m",
         "snakemake",
@@ -28,9 +29,15 @@ def snakemake(workdir: Path, configfile: Path, *targets: str) -> subprocess.Comp
         "--configfile",
         str(configfile),
         "--cores",
-        "2",
+        str(cores),
         *targets,
     ]
+
+
+def snakemake(
+    workdir: Path, configfile: Path, *targets: str, cores: int = 2
+) -> subprocess.CompletedProcess:
+    cmd = snakemake_cmd(workdir, configfile, *targets, cores=cores)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=900)
 
 
@@ -219,3 +226,18 @@ def test_report_builds(workdir):
     run = snakemake(workdir, PROJECT_ROOT / "config" / "test.yaml", "--report", "report.html")
     assert run.returncode == 0, run.stderr[-3000:]
     assert (workdir / "report.html").stat().st_size > 50_000
+
+
+def test_failed_job_log_holds_the_traceback(tmp_path):
+    # A corrupt input: the unit_potentials script fails inside its job, reading it.
+    design = tmp_path / "results" / "model" / "design.nc"
+    design.parent.mkdir(parents=True)
+    design.write_text("not a netCDF file\n")
+    run = snakemake(tmp_path, TEST_CONFIG, "results/model/unit_potentials.nc")
+    assert run.returncode != 0
+    assert "Error in rule unit_potentials" in run.stdout + run.stderr
+    log = (tmp_path / "logs" / "model" / "unit_potentials.log").read_text()
+    assert "CRITICAL" in log and "Traceback (most recent call last)" in log
+    assert "design_ds = io.load(sm.input[0])" in log  # the script's failing line
+    assert "design.nc" in log.rstrip().splitlines()[-1]  # the exception itself, last
+
