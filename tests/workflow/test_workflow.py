@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -241,3 +245,51 @@ def test_failed_job_log_holds_the_traceback(tmp_path):
     assert "design_ds = io.load(sm.input[0])" in log  # the script's failing line
     assert "design.nc" in log.rstrip().splitlines()[-1]  # the exception itself, last
 
+
+SHARD = "results/model/trainset/shard_0.nc"
+
+
+@pytest.fixture(scope="module")
+def upstream(tmp_path_factory) -> Path:
+    """A work folder holding the model design's unit potentials, the input of SHARD."""
+    work = tmp_path_factory.mktemp("upstream")
+    run = snakemake(work, TEST_CONFIG, "results/model/unit_potentials.nc")
+    assert run.returncode == 0, run.stderr[-3000:]
+    return work
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigint", "sigkill"])
+def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
+    """ctrl-c: SIGINT to the whole process group, as a terminal sends it; the job dies
+    before writing its output. sigint / sigkill: Snakemake alone is stopped, its job runs
+    on and writes its output, which stays marked incomplete: the rerun (no flag) must
+    run it again (rerun-incomplete in profiles/default) rather than refuse."""
+    work = tmp_path / "work"
+    shutil.copytree(upstream, work)
+    cmd = snakemake_cmd(work, TEST_CONFIG, SHARD, cores=1)
+    job_log = work / "logs" / "model" / "trainset_shard_0.log"
+    # stdout is a pipe the job inherits: reading it to the end waits for the job too.
+    first = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+    )
+    deadline = time.monotonic() + 120
+    while not (job_log.exists() and job_log.stat().st_size > 0):
+        assert first.poll() is None and time.monotonic() < deadline, "the job never started"
+        time.sleep(0.05)
+    assert any((work / ".snakemake" / "incomplete").iterdir())  # the job is running
+    if how == "ctrl-c":
+        os.killpg(first.pid, signal.SIGINT)
+    else:
+        os.kill(first.pid, signal.SIGINT if how == "sigint" else signal.SIGKILL)
+    first.communicate(timeout=120)
+    assert first.returncode != 0
+    assert (work / SHARD).exists() == (how != "ctrl-c")
+    if how == "sigkill":
+        # A killed Snakemake leaves its lock: the rerun says to run --unlock once.
+        locked = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert locked.returncode != 0 and "--unlock" in locked.stderr
+        assert snakemake(work, TEST_CONFIG, SHARD, "--unlock").returncode == 0
+    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert "IncompleteFilesException" not in rerun.stderr
+    assert io.load(work / SHARD).sizes["sample"] > 0
