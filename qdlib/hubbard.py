@@ -51,7 +51,15 @@ from qdlib.coulomb import coulomb_fourier, coulomb_vegas
 from qdlib.exchange import pair_exchange_meV
 from qdlib.gates import model_gate_names
 from qdlib.io import Variable, build_dataset
-from qdlib.lcho import DotHamiltonian, Oscillator, WellError, dot_hamiltonian, fit_oscillators
+from qdlib.lcho import (
+    DotHamiltonian,
+    Oscillator,
+    WellError,
+    dot_hamiltonian,
+    fit_oscillators,
+    lcho_basis,
+    lcho_matrices,
+)
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV, voltage_vector
 from qdlib.schrodinger import crop_window, grid_spacing_nm
@@ -63,10 +71,12 @@ __all__ = [
     "DEFAULT_NEVAL",
     "DEFAULT_WELL_WIDTH_NM",
     "HubbardParameters",
+    "OnSite",
     "WellError",
     "check_projection_weight",
     "hubbard_parameters",
     "lever_arms",
+    "onsite_levels",
     "potential_at_pitch",
     "table_vs_barrier",
     "table_vs_pitch",
@@ -422,6 +432,100 @@ def potential_at_pitch(
     return TranslatedPotential(window, moved.centres_nm)
 
 
+@dataclass(frozen=True, eq=False)
+class OnSite:
+    """On-site energies of the dots and their first-order lever arms (:func:`onsite_levels`).
+
+    Attributes
+    ----------
+    e_meV
+        ``(N,)`` on-site energies (meV).
+    arms_meV_per_V
+        ``(N, n_gate)`` ``d e_i / d Z_g`` (meV/V) for the requested gates.
+    projection_weight
+        ``(N,)`` as in :class:`HubbardParameters`.
+    source
+        ``"wannier"``: ``e_i = h_ii`` of the Wannier-like orbitals (the Hubbard model's);
+        ``"oscillator"``: ``<phi_i|H|phi_i>`` of each dot's fitted ``(0, 0)`` oscillator
+        orbital, defined whatever the lowest states are (a coarse level for dots so
+        detuned that the Wannier construction does not hold).
+    """
+
+    e_meV: np.ndarray
+    arms_meV_per_V: np.ndarray
+    projection_weight: np.ndarray
+    source: str
+
+
+def onsite_levels(
+    unit: xr.Dataset,
+    voltages: Voltages,
+    *,
+    gates: Sequence[str],
+    centres_nm: ArrayLike,
+    material: Material,
+    pitch_nm: float | Sequence[float] | None = None,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
+    source: str = "wannier",
+) -> OnSite:
+    """On-site energies and lever arms ``d e_i / d Z_g = <w_i| q phi_g |w_i>`` (meV/V).
+
+    ``source="wannier"`` uses the Hubbard model's orbitals (:func:`lever_arms`; raises
+    :class:`WellError` where the model does not hold); ``"oscillator"`` the fitted ``(0,
+    0)`` orbitals ``phi_i``, normalised on the grid, with ``e_i = <phi_i|H|phi_i>`` (raises
+    only for missing wells). No Coulomb integral either way.
+    """
+    if source not in ("wannier", "oscillator"):
+        raise ValueError(f"source must be 'wannier' or 'oscillator', got {source!r}")
+    names = [str(g) for g in unit["gate"].values]
+    unknown = sorted(set(gates) - set(names))
+    if unknown:
+        raise KeyError(f"no gate named {unknown}; gates are {names}")
+    moved = potential_at_pitch(
+        unit,
+        voltages,
+        centres_nm=centres_nm,
+        material=material,
+        pitch_nm=pitch_nm,
+        margin_nm=settings.margin_nm,
+    )
+    h = grid_spacing_nm(moved.potential)
+    x = moved.potential.coords["x"].values
+    y = moved.potential.coords["y"].values
+    if source == "wannier":
+        _, dots = _dot_hamiltonian(
+            moved.potential,
+            moved.centres_nm,
+            material=material,
+            method=settings.method,
+            n_shell=settings.n_shell,
+            min_weight=settings.min_projection_weight,
+        )
+        e, weight, density = dots.e_meV, dots.projection_weight, dots.orbitals**2 * h * h
+    else:
+        oscillators = fit_oscillators(moved.potential, moved.centres_nm, material=material)
+        phi, _ = lcho_basis(oscillators, x, y, n_shell=0, material=material)
+        H, S = lcho_matrices(moved.potential, phi, material=material)
+        e = np.diag(H) / np.diag(S)
+        density = phi**2 * h * h / np.diag(S)[:, None, None]
+        weight = np.full(len(e), np.nan)
+    window = {"x": x, "y": y}
+    arms = np.empty((density.shape[0], len(gates)))
+    for k, g in enumerate(gates):
+        phi_g = unit["phi"].sel(gate=g).transpose("y", "x")
+        phi_g = xr.DataArray(phi_g.values, dims=("y", "x"), coords={"y": phi_g.y, "x": phi_g.x})
+        if pitch_nm is not None:
+            phi_g = translate_pitch(phi_g, centres_nm, pitch_nm).potential
+        qphi = material.charge_sign * 1e3 * phi_g.sel(window).values  # meV per V
+        arms[:, k] = np.tensordot(density, qphi, axes=2)
+    return OnSite(
+        e_meV=_frozen(np.asarray(e, dtype=float)),
+        arms_meV_per_V=_frozen(arms),
+        projection_weight=_frozen(np.asarray(weight, dtype=float)),
+        source=source,
+    )
+
+
 def lever_arms(
     unit: xr.Dataset,
     voltages: Voltages,
@@ -468,36 +572,16 @@ def lever_arms(
     """
     names = [str(g) for g in unit["gate"].values]
     chosen = names if gates is None else [str(g) for g in gates]
-    unknown = sorted(set(chosen) - set(names))
-    if unknown:
-        raise KeyError(f"no gate named {unknown}; gates are {names}")
-    moved = potential_at_pitch(
+    levels = onsite_levels(
         unit,
         voltages,
+        gates=chosen,
         centres_nm=centres_nm,
         material=material,
         pitch_nm=pitch_nm,
-        margin_nm=settings.margin_nm,
+        settings=settings,
     )
-    _, dots = _dot_hamiltonian(
-        moved.potential,
-        moved.centres_nm,
-        material=material,
-        method=settings.method,
-        n_shell=settings.n_shell,
-        min_weight=settings.min_projection_weight,
-    )
-    h = grid_spacing_nm(moved.potential)
-    window = {"x": moved.potential.coords["x"].values, "y": moved.potential.coords["y"].values}
-    density = dots.orbitals**2 * h * h
-    arms = np.empty((density.shape[0], len(chosen)))
-    for k, g in enumerate(chosen):
-        phi = unit["phi"].sel(gate=g).transpose("y", "x")
-        phi = xr.DataArray(phi.values, dims=("y", "x"), coords={"y": phi.y, "x": phi.x})
-        if pitch_nm is not None:
-            phi = translate_pitch(phi, centres_nm, pitch_nm).potential
-        qphi = material.charge_sign * 1e3 * phi.sel(window).values  # meV per V
-        arms[:, k] = np.tensordot(density, qphi, axes=2)
+    arms = levels.arms_meV_per_V
     return xr.DataArray(
         arms,
         dims=("dot", "gate"),

@@ -15,7 +15,7 @@ from optuna.trial import TrialState
 
 from qdlib.io import missing_attributes
 from qdlib.tuning import engine, results
-from qdlib.tuning.loss import PENALTY, Evaluation, loss, relative_error
+from qdlib.tuning.loss import PENALTY, Evaluation, Targets, loss, penalty, relative_error
 from qdlib.tuning.space import SearchSpace
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -73,15 +73,55 @@ def test_loss_fixed_points():
         loss(1.0, 0.0)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
     t_target=st.floats(1e-4, 1e3),
-    ratio=st.floats(0.0, 3.0),
+    ratio=st.floats(0.0, 1e6),
+    U_ratio=st.floats(0.0, 1e6),
     sign=st.sampled_from([-1.0, 1.0]),
+    decision=st.floats(-1e4, 1e4),
+    slope=st.floats(0.0, 10.0),
 )
-def test_penalty_bounds_every_physical_loss(t_target, ratio, sign):
-    f = loss(sign * ratio * t_target, t_target)
-    assert 0.0 <= f <= PENALTY * (1 + 1e-12)
+def test_penalty_lies_above_every_accepted_loss(t_target, ratio, U_ratio, sign, decision, slope):
+    """The Hubbard loss is capped below PENALTY for any t and U, however far off."""
+    ev = Evaluation(True, 1.0, t_meV=sign * ratio * t_target, U_meV=[5.0 * U_ratio, 5.0],
+                    e_meV=[0.0, 0.0])
+    for targets in (Targets(t_meV=t_target), Targets(t_meV=t_target, U_meV=5.0)):
+        f = targets.loss_of(ev)
+        assert 0.0 <= f < PENALTY <= penalty(decision, slope)
+    # The paper's loss is the uncapped Eq. 5.
+    paper = Targets(t_meV=t_target, loss="paper")
+    assert paper.loss_of(ev) == pytest.approx(loss(ratio * t_target, t_target))
+
+
+def test_on_target_means_t_U_and_detuning():
+    targets = Targets(t_meV=T, t_tolerance=0.01, U_meV=10.0, U_tolerance=0.02,
+                      detuning_tolerance_meV=0.05)
+    attrs = {"accepted": True, "t_rel_error": [0.001], "U_rel_error": 0.01, "detuning_meV": 0.01}
+    assert engine.hits_target(attrs, targets)
+    for key, off in (("t_rel_error", [0.02]), ("U_rel_error", 0.03), ("detuning_meV", 0.5),
+                     ("U_rel_error", None), ("accepted", False)):
+        assert not engine.hits_target({**attrs, key: off}, targets), key
+    # Without a U tolerance, U only ranks: a trial on t and detuning is on target.
+    ranking = Targets(t_meV=T, U_meV=10.0, detuning_tolerance_meV=0.05)
+    assert engine.hits_target({**attrs, "U_rel_error": 0.5}, ranking) and not ranking.stops
+    with pytest.raises(ValueError, match="U_tolerance needs a U target"):
+        Targets(t_meV=T, U_tolerance=0.02)
+    with pytest.raises(ValueError, match="detuning_tolerance_meV"):
+        Targets(t_meV=T, detuning_tolerance_meV=0.0)
+
+
+def test_a_trial_on_t_but_detuned_does_not_count():
+    """synthetic() detunes the dots by |B1|: t on target with |B1| > 0.05 is no hit."""
+    s = study(n_trials=40, tolerance=0.05, detuning_tolerance_meV=0.05)
+    summary = results.study_summary(s)
+    ds = results.study_dataset(s)
+    t_only = (ds.accepted == 1) & (ds.t_rel_error.max("bond") <= 0.05)
+    assert bool((t_only & (ds.detuning > 0.05)).any())  # such trials occurred...
+    assert not bool((ds.meets_targets == 1)[ds.detuning > 0.05].any())  # ...and did not count
+    if summary["trials_to_target"] is not None:
+        first = summary["trials_to_target"] - 1
+        assert float(ds.detuning[first]) <= 0.05 and summary["selected"]["meets_targets"]
 
 
 # --- validation ------------------------------------------------------------------------------
@@ -155,7 +195,7 @@ def test_study_reaches_tolerance_and_stops(reached):
     assert summary["trials_to_target"] is not None
     assert summary["trials_used"] == summary["trials_to_target"]  # stopped at the first hit
     sel = results.select_trial(reached)
-    assert sel.within_tolerance
+    assert sel.meets_targets
     assert abs(abs(sel.t_meV[0]) / T - 1) <= 0.05
     # the hit lies on the known target manifold
     assert sel.voltages_V[0] == pytest.approx((sel.pitch_nm - 100) / 50, abs=0.05 / math.log(10))
@@ -274,7 +314,7 @@ def test_selection_prefers_the_U_target():
     within = table.accepted & (np.abs(np.abs(table.t_meV[:, 0]) / T - 1) <= 0.6)
     assert within.sum() >= 2
     U_err = np.max(np.abs(table.U_meV / U_target - 1), axis=1)
-    assert sel.within_tolerance
+    assert sel.meets_targets
     assert sel.U_rel_error == pytest.approx(U_err[within].min())
     closest_t = results.select_trial(s)  # without a U target: closest in t
     assert closest_t.t_rel_error[0] == pytest.approx(
@@ -285,7 +325,7 @@ def test_selection_prefers_the_U_target():
 def test_selection_falls_back_to_best_loss():
     s = study(n_trials=10, tolerance=1e-9, stop_on_target=False, sampler="random")
     sel = results.select_trial(s)
-    assert not sel.within_tolerance
+    assert not sel.meets_targets
     assert sel.loss == min(t.value for t in s.trials)
 
 
@@ -300,7 +340,7 @@ def test_dataset_contract(reached):
     trials = reached.get_trials(states=(TrialState.COMPLETE,))
     np.testing.assert_array_equal(ds["voltage"].values[:, 0], [t.params["B1"] for t in trials])
     np.testing.assert_array_equal(ds["loss"].values, [t.value for t in trials])
-    assert int(ds["within_tolerance"].values[-1]) == 1
+    assert int(ds["meets_targets"].values[-1]) == 1
     assert ds.attrs["selected_trial"] == results.select_trial(reached).number
 
 
@@ -321,7 +361,7 @@ def test_summary_fields(reached):
     } <= set(summary)
     sel = summary["selected"]
     assert set(sel["voltages_V"]) == {"B1"}
-    assert {"pitch_nm", "t_meV", "U_meV", "t_rel_error", "U_rel_error", "within_tolerance"} <= set(
+    assert {"pitch_nm", "t_meV", "U_meV", "t_rel_error", "U_rel_error", "meets_targets"} <= set(
         sel
     )
     assert summary["seed"] == 0 and summary["sampler"] == "gp"

@@ -96,7 +96,11 @@ class ChainEvaluation:
         ``(N,)`` on-site Coulomb and on-site energies (meV); may be empty.
     accepted
         ``False`` when a physical check after the SVM fails (e.g. misaligned levels, a lost
-        well): the trial is then rejected like an SVM rejection.
+        well): the trial then scores like an SVM rejection.
+    invalid_reason
+        Why, when not accepted.
+    projection_weight
+        ``(N,)`` per dot, where computed.
     """
 
     t_meV: np.ndarray
@@ -104,10 +108,14 @@ class ChainEvaluation:
     e_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
     J_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
     accepted: bool = True
+    invalid_reason: str = ""
+    projection_weight: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
-        _freeze_vectors(self, ("t_meV", "U_meV", "e_meV", "J_meV"))
+        _freeze_vectors(self, ("t_meV", "U_meV", "e_meV", "J_meV", "projection_weight"))
         object.__setattr__(self, "accepted", bool(self.accepted))
+        if not self.accepted and not self.invalid_reason:
+            object.__setattr__(self, "invalid_reason", "refused by the chain's physics")
 
 
 Classifier = Callable[[np.ndarray, float], float]
@@ -194,7 +202,7 @@ class ChainResult:
     @property
     def within_tolerance(self) -> bool:
         """Whether the last pick meets every bond's target within the tolerance."""
-        return self.steps[-1].selection.within_tolerance
+        return self.steps[-1].selection.meets_targets
 
 
 def window(bond: int) -> slice:
@@ -482,7 +490,7 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         for gate, source in step.tied:
             tied_to[k, gate] = source
         selected[k] = step.selection.iteration - 1
-        selected_within[k] = step.selection.within_tolerance
+        selected_within[k] = step.selection.meets_targets
     data = {
         "step": np.arange(n_step),
         "trial": np.arange(n_trial),
@@ -544,7 +552,7 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
                 "trials_to_target": summary["trials_to_target"],
                 "accepted_fraction": summary["accepted_fraction"],
                 "selected_trial": s.selection.number,
-                "within_tolerance": s.selection.within_tolerance,
+                "within_tolerance": s.selection.meets_targets,
                 "t_meV": s.selection.t_meV,
                 "t_rel_error": s.selection.t_rel_error,
             }
@@ -647,6 +655,8 @@ def _step_evaluator(
             U_meV=_pad(ce.U_meV, n_bond + 1),
             e_meV=_pad(ce.e_meV, n_bond + 1),
             J_meV=_pad(ce.J_meV, n_bond),
+            invalid_reason="" if ce.accepted else ce.invalid_reason,
+            projection_weight=_pad(ce.projection_weight, n_bond + 1),
         )
 
     return evaluate

@@ -22,14 +22,16 @@ decisions:
   random start-up points of the first run (a repeated ``X``); the derived seed keeps a resumed
   study deterministic for a given interruption point, though not identical to an
   uninterrupted run (samplers keep state in memory that the database does not hold).
-- The settings that shape the trials (space, targets, mode, sampler, seed, start-up trials)
-  are stored with the study and checked on resume: a mismatch is a ``ValueError``, not a
-  silently mixed study. ``tolerance`` and the ``U`` target only affect the selection and may
-  change.
+- The settings that shape the trials (space, ``t`` and ``U`` targets, loss, mode, sampler,
+  seed, start-up trials) are stored with the study and checked on resume: a mismatch is a
+  ``ValueError``, not a silently mixed study. The tolerances (``t``, ``U``, detuning) only
+  judge the trials and may change.
 
-Stopping: by default the study stops at the first trial whose every targeted bond satisfies
-``| |t|/|t~| - 1 | <= tolerance``; with a ``U`` target, pass ``stop_on_target=False`` to
-collect several such trials to choose from (:func:`qdlib.tuning.results.select_trial`).
+Stopping: by default the study stops at the first trial that meets its targets
+(:class:`~qdlib.tuning.loss.Targets`: ``t`` on every targeted bond, ``U`` with a
+``U_tolerance``, the detuning with a ``detuning_tolerance_meV``, and a valid model). With a
+``U`` target but no ``U_tolerance`` it runs all its trials, and ``U`` ranks those within the
+rest (:func:`qdlib.tuning.results.select_trial`).
 
 Threads: ``GPSampler`` repeats its trials for a seed only at a fixed thread count. Optuna
 limits PyTorch to one thread only inside its kernel fit and acquisition L-BFGS, not around the
@@ -37,10 +39,13 @@ rest of the sampling, so :func:`run_study` pins PyTorch's intra-op threads (``th
 default 1) for the whole of a GP study and restores them after. BLAS threads used by the
 physics inside ``evaluate`` are the caller's affair (``OMP_NUM_THREADS`` before NumPy loads).
 
-Every COMPLETE trial carries user attributes ``voltages_V``, ``pitch_nm``, ``accepted``,
-``decision``, ``t_meV``, ``U_meV``, ``e_meV``, ``J_meV`` (per bond/dot lists), ``loss``,
-``t_rel_error`` and the times ``sample_time_s`` (the sampler's), ``eval_time_s`` and
-``wall_time_s``; :mod:`qdlib.tuning.results` reads them back.
+Every COMPLETE trial carries user attributes ``voltages_V`` (as evaluated: with the plungers
+corrected, :mod:`qdlib.virtual_gates`), ``suggested_V`` (the sampler's), ``pitch_nm``,
+``accepted``, ``invalid_reason`` (why the physics refused an SVM-accepted ``X``; empty
+otherwise), ``decision``, ``t_meV``, ``U_meV``, ``e_meV``, ``J_meV``, ``projection_weight``
+(per bond/dot lists), ``loss``, ``t_rel_error``, ``U_rel_error``, ``detuning_meV`` and the
+times ``sample_time_s`` (the sampler's), ``eval_time_s`` and ``wall_time_s``;
+:mod:`qdlib.tuning.results` reads them back.
 """
 
 from __future__ import annotations
@@ -65,14 +70,10 @@ from qdlib.tuning.loss import (
     Evaluation,
     Evaluator,
     Mode,
+    Targets,
     check_evaluation,
     check_mode,
-    check_tolerance,
-    loss,
-    parse_t_targets,
-    parse_U_targets,
     penalty,
-    t_rel_errors,
 )
 from qdlib.tuning.space import PITCH, SearchSpace
 
@@ -85,7 +86,6 @@ __all__ = [
     "hits_target",
     "make_sampler",
     "run_study",
-    "selection_args",
     "stored_settings",
     "stored_targets",
     "trial_objective",
@@ -142,8 +142,7 @@ def trial_objective(
     evaluate: Evaluator,
     *,
     space: SearchSpace,
-    t_target_meV: float | ArrayLike,
-    bond: int = 0,
+    targets: Targets,
     mode: Mode = "penalty",
     penalty_slope: float = 0.0,
 ) -> Callable[[optuna.Trial], float]:
@@ -155,26 +154,24 @@ def trial_objective(
         The physics, see :data:`Evaluator`.
     space
         Search space of ``X``.
-    t_target_meV
-        Target ``|t|`` per bond (meV); a scalar is one bond. NaN marks a bond without a
-        target (a chain's later bonds).
-    bond
-        The bond whose ``t`` enters the loss; its target must be finite.
+    targets
+        What the study aims at (:class:`~qdlib.tuning.loss.Targets`): the loss of an accepted
+        ``X`` is ``targets.loss_of``.
     mode
         ``"penalty"`` or ``"constraint"`` (module docstring).
     penalty_slope
-        Rejected ``X`` score ``PENALTY (1 + s log(1 + max(-decision, 0)))``: still above every
-        physical loss, but rising away from the SVM boundary, so the surrogate sees which way
-        feasibility lies instead of a flat plateau. ``0`` is the paper's constant. The
-        logarithm, not a saturating function: an RBF SVM with large ``C`` has decision
-        values of -10 to -400 across the box, and a penalty that saturates a few units from
-        the boundary leaves the far box flat, where the GP then spends its trials on the 64
-        corners (measured; a tanh slope left GP-penalty at 0 of 10 seeds).
+        Rejected (and invalid) ``X`` score ``PENALTY (1 + s log(1 + max(-decision, 0)))``:
+        above every accepted loss, and rising away from the SVM boundary, so the surrogate
+        sees which way feasibility lies instead of a flat plateau. ``0`` is the paper's
+        constant. The logarithm, not a saturating function: an RBF SVM with large ``C`` has
+        decision values of -10 to -400 across the box, and a penalty that saturates a few
+        units from the boundary leaves the far box flat, where the GP then spends its trials
+        on the 64 corners (measured; a tanh slope left GP-penalty at 0 of 10 seeds).
     """
-    targets = parse_t_targets(t_target_meV, bond)
     check_mode(mode)
     if not penalty_slope >= 0:
         raise ValueError(f"penalty_slope must be >= 0, got {penalty_slope!r}")
+    n_bond = len(targets.t_meV)
 
     def objective(trial: optuna.Trial) -> float:
         start = time.perf_counter()
@@ -184,26 +181,34 @@ def trial_objective(
         evaluated = time.perf_counter()
         if not isinstance(ev, Evaluation):
             raise TypeError(f"evaluate must return an Evaluation, got {type(ev).__name__}")
+        U_rel, det = math.nan, math.nan
         if ev.accepted:
-            check_evaluation(ev, targets)
-            value = float(loss(ev.t_meV[bond], targets[bond]))
-            rel = t_rel_errors(ev.t_meV, targets)
+            check_evaluation(ev, targets.t_meV)
+            value = targets.loss_of(ev)
+            t_rel, U_rel_row, det_row = targets.errors(ev.t_meV, _dots(ev.U_meV), _dots(ev.e_meV))
+            rel, U_rel, det = t_rel[0], float(U_rel_row[0]), float(det_row[0])
         else:
             value = penalty(ev.decision, penalty_slope)
-            rel = np.full(len(targets), np.nan)
+            rel = np.full(n_bond, np.nan)
         if mode == "constraint":
             trial.set_constraint(CONSTRAINT_KEY, -ev.decision)
+        evaluated_V = ev.voltages_V if ev.voltages_V.size else voltages
         attrs = {
-            "voltages_V": voltages.tolist(),
+            "voltages_V": np.asarray(evaluated_V, dtype=float).tolist(),
+            "suggested_V": voltages.tolist(),
             "pitch_nm": pitch,
             "accepted": ev.accepted,
+            "invalid_reason": ev.invalid_reason,
             "decision": ev.decision,
             "t_meV": _json_list(ev.t_meV),
             "U_meV": _json_list(ev.U_meV),
             "e_meV": _json_list(ev.e_meV),
             "J_meV": _json_list(ev.J_meV),
+            "projection_weight": _json_list(ev.projection_weight),
             "loss": value,
             "t_rel_error": _json_list(rel),
+            "U_rel_error": None if math.isnan(U_rel) else U_rel,
+            "detuning_meV": None if math.isnan(det) else det,
             "sample_time_s": sampled - start,
             "eval_time_s": evaluated - sampled,
             "wall_time_s": time.perf_counter() - start,
@@ -213,6 +218,11 @@ def trial_objective(
         return value
 
     return objective
+
+
+def _dots(values: np.ndarray) -> np.ndarray:
+    """``(1, n)`` row of per-dot values; NaN placeholder when the physics gave none."""
+    return values[None, :] if values.size else np.full((1, 1), np.nan)
 
 
 def run_study(
@@ -227,6 +237,9 @@ def run_study(
     mode: Mode = "penalty",
     tolerance: float = DEFAULT_TOLERANCE,
     U_target_meV: float | ArrayLike | None = None,
+    U_tolerance: float | None = None,
+    detuning_tolerance_meV: float | None = None,
+    loss_name: str = "hubbard",
     bond: int = 0,
     sampler: SamplerName = "gp",
     n_startup_trials: int = DEFAULT_N_STARTUP_TRIALS,
@@ -262,7 +275,15 @@ def run_study(
     tolerance
         Relative tolerance on ``|t|`` for stopping and selection, > 0.
     U_target_meV
-        Optional ``U`` target (scalar, or per dot) for :func:`select_trial`.
+        Optional ``U`` target (scalar, or per dot): in the ``"hubbard"`` loss, and for
+        :func:`select_trial`.
+    U_tolerance
+        Relative tolerance on ``U``; ``None``: ``U`` only ranks the trials within the other
+        targets, and the study does not stop early.
+    detuning_tolerance_meV
+        Largest ``max_ij |e_i - e_j|`` of a trial on target (meV), or ``None``.
+    loss_name
+        ``"hubbard"`` or ``"paper"`` (:mod:`qdlib.tuning.loss`).
     bond
         Bond whose ``t`` enters the loss.
     sampler
@@ -270,8 +291,8 @@ def run_study(
     n_startup_trials
         Random trials before the GP/TPE model is used, >= 1 (ignored by ``"random"``).
     stop_on_target
-        Stop at the first trial with every targeted bond within ``tolerance``; a resumed
-        study that already holds one runs no further trials.
+        Stop at the first trial that meets the targets (:meth:`Targets.met`; not when ``U``
+        only ranks); a resumed study that already holds one runs no further trials.
     fail_running
         Mark trials left RUNNING (by a killed process) FAIL before continuing. Pass
         ``False`` when several workers share the study.
@@ -300,15 +321,20 @@ def run_study(
     ValueError
         For a bad argument, or a stored study whose settings differ from these.
     """
-    targets = parse_t_targets(t_target_meV, bond)
-    _check_run_args(
-        space, n_trials, n_startup_trials, threads, sampler, initial_points, tolerance, mode
+    targets = Targets(
+        t_meV=t_target_meV,
+        bond=bond,
+        t_tolerance=tolerance,
+        U_meV=U_target_meV,
+        U_tolerance=U_tolerance,
+        detuning_tolerance_meV=detuning_tolerance_meV,
+        loss=loss_name,
     )
-    U_targets = parse_U_targets(U_target_meV)
+    _check_run_args(space, n_trials, n_startup_trials, threads, sampler, initial_points, mode)
     settings = io.jsonable(
         {
             "space": space.as_dict(),
-            "t_target_meV": targets,
+            "t_target_meV": targets.t_meV,
             "bond": int(bond),
             "mode": mode,
             "sampler": sampler,
@@ -317,18 +343,22 @@ def run_study(
             "metadata": dict(metadata or {}),
             "initial_points": [dict(p) for p in initial_points or []],
             "penalty_slope": float(penalty_slope),
+            # The loss reads these; the tolerances only judge trials and may change.
+            "loss": targets.loss,
+            "U_target_meV": targets.U_meV,
         }
     )
     study = _open_study(
         storage,
         study_name,
         settings,
-        selection={"tolerance": tolerance, "U_target_meV": U_targets},
+        selection=targets.as_dict(),
         fail_running=fail_running,
         initial_points=initial_points,
     )
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    hit = stop_on_target and any(hits_target(t.user_attrs, tolerance) for t in complete)
+    stop = stop_on_target and targets.stops
+    hit = stop and any(hits_target(t.user_attrs, targets) for t in complete)
     remaining = 0 if hit else int(n_trials) - len(complete)
     if remaining <= 0:
         return study
@@ -338,16 +368,11 @@ def run_study(
         n_startup_trials=int(n_startup_trials),
     )
     objective = trial_objective(
-        evaluate,
-        space=space,
-        t_target_meV=targets,
-        bond=bond,
-        mode=mode,
-        penalty_slope=penalty_slope,
+        evaluate, space=space, targets=targets, mode=mode, penalty_slope=penalty_slope
     )
     callbacks: list[Callable[[optuna.Study, FrozenTrial], None]] = []
-    if stop_on_target:
-        callbacks.append(_stop_on_target(tolerance))
+    if stop:
+        callbacks.append(_stop_on_target(targets))
     pin = _torch_threads(int(threads)) if sampler == "gp" and threads is not None else nullcontext()
     with pin, _progress(progress, total=int(n_trials), initial=len(complete)) as bar:
         if bar is not None:
@@ -363,7 +388,6 @@ def _check_run_args(
     threads: int | None,
     sampler: str,
     initial_points: Sequence[Mapping[str, float]] | None,
-    tolerance: float,
     mode: str,
 ) -> None:
     """The argument checks of :func:`run_study`, before a study is opened."""
@@ -381,7 +405,6 @@ def _check_run_args(
                 f"an initial point has keys {sorted(point)}, the space {list(space.names)}"
             )
         space.check([point[g] for g in space.gates], point[PITCH])
-    check_tolerance(tolerance)
     check_mode(mode)
 
 
@@ -413,15 +436,27 @@ def _open_study(
     return study
 
 
-def hits_target(user_attrs: Mapping[str, Any], tol: float) -> bool:
-    """Whether a recorded trial is accepted with every targeted bond within ``tol``."""
-    errors = [e for e in user_attrs.get("t_rel_error", []) if e is not None]
-    return bool(user_attrs.get("accepted")) and bool(errors) and max(errors) <= tol
+def hits_target(user_attrs: Mapping[str, Any], targets: Targets) -> bool:
+    """Whether a recorded trial meets ``targets`` (from its stored errors)."""
+    t_rel = np.array([_nan(e) for e in user_attrs.get("t_rel_error", [])], dtype=float)
+    if t_rel.size != targets.t_meV.size:
+        return False
+    met = targets.met(
+        np.array([bool(user_attrs.get("accepted"))]),
+        t_rel[None, :],
+        np.array([_nan(user_attrs.get("U_rel_error"))]),
+        np.array([_nan(user_attrs.get("detuning_meV"))]),
+    )
+    return bool(met[0])
 
 
-def _stop_on_target(tol: float) -> Callable[[optuna.Study, FrozenTrial], None]:
+def _nan(x: Any) -> float:
+    return math.nan if x is None else float(x)
+
+
+def _stop_on_target(targets: Targets) -> Callable[[optuna.Study, FrozenTrial], None]:
     def callback(study: optuna.Study, trial: FrozenTrial) -> None:
-        if trial.state == TrialState.COMPLETE and hits_target(trial.user_attrs, tol):
+        if trial.state == TrialState.COMPLETE and hits_target(trial.user_attrs, targets):
             study.stop()
 
     return callback
@@ -515,18 +550,30 @@ def stored_settings(study: optuna.Study) -> dict[str, Any]:
     return settings
 
 
-def stored_targets(study: optuna.Study) -> np.ndarray:
-    return np.array(stored_settings(study)["t_target_meV"], dtype=float)
-
-
-def selection_args(
-    study: optuna.Study, tolerance: float | None, U_target_meV: float | ArrayLike | None
-) -> tuple[float, np.ndarray | None]:
-    stored = study.user_attrs.get(SELECTION_ATTR, {})
-    tol = stored.get("tolerance", DEFAULT_TOLERANCE) if tolerance is None else tolerance
-    check_tolerance(tol)
-    U = stored.get("U_target_meV") if U_target_meV is None else U_target_meV
-    return float(tol), parse_U_targets(U)
+def stored_targets(
+    study: optuna.Study,
+    *,
+    tolerance: float | None = None,
+    U_target_meV: float | ArrayLike | None = None,
+) -> Targets:
+    """The targets of the last :func:`run_study` call, with ``tolerance`` (on ``t``) or
+    ``U_target_meV`` replaced when given. Studies stored before targets on the whole model
+    hold only a ``t`` tolerance and a ranking ``U`` target."""
+    settings = stored_settings(study)
+    stored = dict(study.user_attrs.get(SELECTION_ATTR, {}))
+    if "t_tolerance" not in stored:
+        stored = {
+            "t_target_meV": settings["t_target_meV"],
+            "bond": settings["bond"],
+            "t_tolerance": stored.get("tolerance", DEFAULT_TOLERANCE),
+            "U_target_meV": stored.get("U_target_meV"),
+            "loss": "paper" if "loss" not in settings else settings["loss"],
+        }
+    if tolerance is not None:
+        stored["t_tolerance"] = tolerance
+    if U_target_meV is not None:
+        stored["U_target_meV"] = U_target_meV
+    return Targets.from_dict(stored)
 
 
 def _json_list(a: np.ndarray) -> list[float | None]:

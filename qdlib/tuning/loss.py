@@ -12,6 +12,18 @@ at ``|t| = 3 |t~|``), shaped by the SVM decision value (:func:`penalty`; ``docs/
 "Bayesian optimisation"). Only the magnitude of ``t`` counts: its sign is a basis convention
 (``t < 0`` for the bonding-below-antibonding order).
 
+Targets (:class:`Targets`). A Hubbard simulator needs the whole model on target: ``|t|`` on
+every targeted bond within ``t_tolerance``, optionally ``U`` on every dot within
+``U_tolerance`` and the on-site energies within ``detuning_tolerance_meV`` of each other
+(``max_ij |e_i - e_j|``). A trial *meets the targets* when all of the given ones hold, and its
+model is valid (:class:`Evaluation`). The study loss (``loss="hubbard"``, the default) is the
+sum of the paper's per-target terms ``|log10((r + 1)/2)|`` for ``r = |t|/|t~|`` (the loss
+bond) and, with a ``U`` target, the worst ``U_i/U~_i``, capped below :data:`PENALTY`
+(:func:`capped`), so that every accepted loss lies strictly below every rejected one.
+``loss="paper"`` is the paper's uncapped single-``t`` loss (``config/paper.yaml``). The
+detuning is not a loss term: :mod:`qdlib.tuning.physics` removes it inside each trial with the
+virtual plunger gates, so only the target check reads it.
+
 Modes.
 
 ``"penalty"``
@@ -41,15 +53,19 @@ from qdlib._util import freeze_vectors as _freeze_vectors
 
 __all__ = [
     "DEFAULT_TOLERANCE",
+    "LOSSES",
     "MODES",
     "PENALTY",
     "Evaluation",
     "Evaluator",
     "Mode",
+    "Targets",
     "U_rel_errors",
+    "capped",
     "check_evaluation",
     "check_mode",
     "check_tolerance",
+    "detuning_meV",
     "loss",
     "parse_U_targets",
     "parse_t_targets",
@@ -72,6 +88,8 @@ DEFAULT_TOLERANCE = 0.01
 
 MODES: tuple[str, ...] = ("penalty", "constraint")
 
+LOSSES: tuple[str, ...] = ("hubbard", "paper")
+
 
 def loss(t_meV: ArrayLike, t_target_meV: float) -> float | np.ndarray:
     """BO loss ``|log10((|t/t~| + 1)/2)|`` of an accepted ``X`` (paper Eq. 5).
@@ -92,6 +110,21 @@ def loss(t_meV: ArrayLike, t_target_meV: float) -> float | np.ndarray:
     r = np.abs(np.asarray(t_meV, dtype=float)) / target
     f = np.abs(np.log10((r + 1.0) / 2.0))
     return float(f) if f.ndim == 0 else f
+
+
+def capped(f: ArrayLike) -> float | np.ndarray:
+    """``PENALTY f / (f + PENALTY)``: ``f (1 - f/PENALTY + ...)`` near 0, strictly below
+    :data:`PENALTY` for every finite ``f >= 0`` (monotone, so the order of accepted trials
+    is kept). Rational rather than ``tanh``, which rounds to 1 already at ``f ~ 6``."""
+    f = np.asarray(f, dtype=float)
+    out = PENALTY * f / (f + PENALTY)
+    return float(out) if out.ndim == 0 else out
+
+
+def detuning_meV(e_meV: ArrayLike) -> float:
+    """``max_ij |e_i - e_j|`` (meV); NaN for no on-site energies."""
+    e = np.asarray(e_meV, dtype=float)
+    return float(np.max(e) - np.min(e)) if e.size else math.nan
 
 
 def relative_error(t_meV: ArrayLike, t_target_meV: float) -> float | np.ndarray:
@@ -133,6 +166,16 @@ class Evaluation:
         ``(N - 1,)`` hopping and superexchange per bond (meV); a scalar is one bond.
     U_meV, e_meV
         ``(N,)`` on-site Coulomb and on-site energies per dot (meV).
+    invalid_reason
+        Why a point the SVM accepts has no valid ``N``-site model (missing wells, a dot's
+        s-orbital outside the ``N`` lowest states, plungers that cannot equalise the on-site
+        energies); empty when valid or when the SVM rejects it. Such a point is not
+        ``accepted``.
+    projection_weight
+        ``(N,)`` weight of each dot's s-orbital in the ``N`` lowest states, where computed.
+    voltages_V
+        The tuned voltages actually evaluated when the physics moved them (the virtual-gate
+        correction of the plungers); empty: those the sampler suggested.
     """
 
     accepted: bool
@@ -141,13 +184,25 @@ class Evaluation:
     U_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
     e_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
     J_meV: np.ndarray = field(default_factory=lambda: np.empty(0))
+    invalid_reason: str = ""
+    projection_weight: np.ndarray = field(default_factory=lambda: np.empty(0))
+    voltages_V: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
         if not math.isfinite(float(self.decision)):
             raise ValueError(f"decision must be finite, got {self.decision!r}")
         object.__setattr__(self, "accepted", bool(self.accepted))
         object.__setattr__(self, "decision", float(self.decision))
-        _freeze_vectors(self, ("t_meV", "U_meV", "e_meV", "J_meV"))
+        if self.accepted and self.invalid_reason:
+            raise ValueError("an accepted Evaluation has no invalid_reason")
+        _freeze_vectors(
+            self, ("t_meV", "U_meV", "e_meV", "J_meV", "projection_weight", "voltages_V")
+        )
+
+    @property
+    def invalid(self) -> bool:
+        """Accepted by the SVM, refused by the physics."""
+        return bool(self.invalid_reason)
 
 
 Evaluator = Callable[[np.ndarray, float], Evaluation]
@@ -196,6 +251,123 @@ def U_rel_errors(U_meV: np.ndarray, U_targets: np.ndarray | None) -> np.ndarray:
 
 def t_rel_errors(t_meV: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.abs(np.abs(t_meV) / targets - 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Targets:
+    """The Hubbard model a study aims at, and when a trial counts as on target.
+
+    Attributes
+    ----------
+    t_meV
+        ``(n_bond,)`` target ``|t~|`` per bond (meV), NaN for an untargeted bond.
+    bond
+        The bond whose ``t`` enters the loss (its target is finite).
+    t_tolerance
+        Largest ``| |t|/|t~| - 1 |`` on every targeted bond, in ``(0, 1)``.
+    U_meV
+        Target ``U`` (one for every dot, or one per dot; meV), or ``None``.
+    U_tolerance
+        Largest ``|U_i/U~_i - 1|``; ``None`` with a ``U`` target: ``U`` only ranks the trials
+        that meet the rest (the study then runs all its trials to choose among them).
+    detuning_tolerance_meV
+        Largest ``max_ij |e_i - e_j|`` (meV), or ``None`` for no detuning target.
+    loss
+        ``"hubbard"`` (module docstring) or ``"paper"``.
+    """
+
+    t_meV: np.ndarray
+    bond: int = 0
+    t_tolerance: float = DEFAULT_TOLERANCE
+    U_meV: np.ndarray | None = None
+    U_tolerance: float | None = None
+    detuning_tolerance_meV: float | None = None
+    loss: str = "hubbard"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "t_meV", parse_t_targets(self.t_meV, self.bond))
+        object.__setattr__(self, "U_meV", parse_U_targets(self.U_meV))
+        check_tolerance(self.t_tolerance)
+        if self.U_tolerance is not None:
+            check_tolerance(self.U_tolerance)
+            if self.U_meV is None:
+                raise ValueError("U_tolerance needs a U target (U_target_meV)")
+        det = self.detuning_tolerance_meV
+        if det is not None and not (math.isfinite(det) and det > 0):
+            raise ValueError(f"detuning_tolerance_meV must be finite and > 0, got {det!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if self.loss == "paper" and self.U_tolerance is not None:
+            raise ValueError("the paper's loss has no U term: drop U_tolerance or use 'hubbard'")
+
+    @property
+    def stops(self) -> bool:
+        """Whether meeting the targets ends a study (not when ``U`` only ranks)."""
+        return self.U_meV is None or self.U_tolerance is not None
+
+    def as_dict(self) -> dict:
+        """JSON-able, for the study's stored settings."""
+        return {
+            "t_target_meV": [None if math.isnan(x) else x for x in self.t_meV.tolist()],
+            "bond": int(self.bond),
+            "t_tolerance": float(self.t_tolerance),
+            "U_target_meV": None if self.U_meV is None else self.U_meV.tolist(),
+            "U_tolerance": self.U_tolerance,
+            "detuning_tolerance_meV": self.detuning_tolerance_meV,
+            "loss": self.loss,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Targets:
+        t = [math.nan if x is None else x for x in d["t_target_meV"]]
+        return cls(
+            t_meV=np.array(t, dtype=float),
+            bond=int(d["bond"]),
+            t_tolerance=float(d["t_tolerance"]),
+            U_meV=d.get("U_target_meV"),
+            U_tolerance=d.get("U_tolerance"),
+            detuning_tolerance_meV=d.get("detuning_tolerance_meV"),
+            loss=d.get("loss", "hubbard"),
+        )
+
+    def loss_of(self, ev: Evaluation) -> float:
+        """The study loss of an accepted evaluation."""
+        f = float(loss(ev.t_meV[self.bond], self.t_meV[self.bond]))
+        if self.loss == "paper":
+            return f
+        if self.U_meV is not None:
+            f += float(np.max(loss(ev.U_meV / self.U_meV, 1.0)))
+        return float(capped(f))
+
+    def errors(
+        self, t_meV: np.ndarray, U_meV: np.ndarray, e_meV: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per row of ``(n, n_bond)``, ``(n, n_dot)``, ``(n, n_dot)`` arrays: the ``t``
+        errors ``(n, n_bond)``, the worst ``U`` error ``(n,)`` (NaN without a target) and the
+        detuning ``(n,)`` (meV)."""
+        t_rel = t_rel_errors(np.atleast_2d(t_meV), self.t_meV)
+        U_rel = U_rel_errors(np.atleast_2d(U_meV), self.U_meV)
+        e = np.atleast_2d(e_meV)
+        det = np.full(len(e), np.nan)
+        rows = np.any(np.isfinite(e), axis=1)  # chains pad the dots not modelled yet with NaN
+        det[rows] = np.nanmax(e[rows], axis=1) - np.nanmin(e[rows], axis=1)
+        return t_rel, U_rel, det
+
+    def met(
+        self, accepted: np.ndarray, t_rel: np.ndarray, U_rel: np.ndarray, det_meV: np.ndarray
+    ) -> np.ndarray:
+        """Rows that meet every given target (accepted, hence a valid model); ``U`` counts
+        only with a ``U_tolerance``."""
+        targeted = ~np.isnan(self.t_meV)
+        with np.errstate(invalid="ignore"):
+            ok = np.asarray(accepted, dtype=bool) & np.all(
+                t_rel[:, targeted] <= self.t_tolerance, axis=1
+            )
+            if self.U_tolerance is not None:
+                ok &= U_rel <= self.U_tolerance
+            if self.detuning_tolerance_meV is not None:
+                ok &= det_meV <= self.detuning_tolerance_meV
+        return ok
 
 
 def check_evaluation(ev: Evaluation, targets: np.ndarray) -> None:

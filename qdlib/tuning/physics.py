@@ -5,9 +5,11 @@ unit potentials, then the paper's pitch by translation) -> Hubbard parameters. T
 are the callables that :func:`qdlib.tuning.engine.run_study` and
 :func:`qdlib.tuning.chain.run_chain` drive.
 
-An ``X`` the SVM accepts but whose potential turns out to have no two separate wells (an SVM
-false positive, :class:`qdlib.hubbard.WellError`) is reported as rejected, so it scores the
-penalty instead of a meaningless ``t``.
+An ``X`` the SVM accepts but whose potential has no valid ``N``-site model (an SVM false
+positive: no two separate wells, or a dot's s-orbital outside the ``N`` lowest states,
+:class:`qdlib.hubbard.WellError`) is reported as invalid, with the reason, so it scores the
+penalty instead of a meaningless ``t``. The two-dot objective can first correct the plungers
+to equal on-site energies (virtual gates, :mod:`qdlib.virtual_gates`).
 """
 
 from __future__ import annotations
@@ -18,11 +20,19 @@ from dataclasses import dataclass, field
 import numpy as np
 import xarray as xr
 
-from qdlib.hubbard import HubbardSettings, WellError, hubbard_parameters, potential_at_pitch
+from qdlib.hubbard import (
+    HubbardSettings,
+    OnSite,
+    WellError,
+    hubbard_parameters,
+    onsite_levels,
+    potential_at_pitch,
+)
 from qdlib.material import Material
 from qdlib.svm import VoltageFilter
 from qdlib.tuning.chain import ChainEvaluation
 from qdlib.tuning.loss import Evaluation
+from qdlib.virtual_gates import Equalised, equalise_plungers
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +119,59 @@ class DotArray:
         )
 
 
+    def plungers(self, n_dots: int | None = None) -> tuple[int, ...]:
+        """Index among the tuned gates of each dot's plunger: the tuned gate whose unit
+        potential is strongest at the dot's nominal centre."""
+        centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
+        phi = self.unit["phi"].sel(gate=list(self.tuned))
+        at = [
+            int(np.argmax(phi.sel(x=x, y=y, method="nearest").values)) for x, y in centres
+        ]
+        if len(set(at)) != len(at):
+            raise ValueError(
+                f"dots {list(range(len(at)))} share plungers {[self.tuned[i] for i in at]}: "
+                "every dot needs its own tuned plunger for equal on-site energies"
+            )
+        return tuple(at)
+
+    def onsite_at(
+        self,
+        tuned_V: Sequence[float],
+        pitch_nm: float | Sequence[float],
+        source: str = "wannier",
+        n_dots: int | None = None,
+    ) -> OnSite:
+        """On-site energies and the lever arms of the dots' plungers (dot order)."""
+        centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
+        return onsite_levels(
+            self.unit,
+            self.voltages(tuned_V),
+            gates=[self.tuned[i] for i in self.plungers(n_dots)],
+            centres_nm=centres,
+            material=self.material,
+            pitch_nm=pitch_nm,
+            settings=self.hubbard,
+            source=source,
+        )
+
+    def equalised(
+        self,
+        tuned_V: Sequence[float],
+        pitch_nm: float | Sequence[float],
+        tol_meV: float,
+        n_dots: int | None = None,
+    ) -> Equalised:
+        """The tuned voltages with the plungers corrected to equal on-site energies
+        (:func:`qdlib.virtual_gates.equalise_plungers`)."""
+        return equalise_plungers(
+            lambda v, source: self.onsite_at(v, pitch_nm, source, n_dots),
+            tuned_V,
+            self.plungers(n_dots),
+            bounds_V=self.bounds_V,
+            tol_meV=tol_meV,
+        )
+
+
 def _decision(model: VoltageFilter, window_V: np.ndarray, gates: Sequence[str] | None) -> float:
     return float(
         model.decision_function(np.asarray(window_V, dtype=float)[None, :], gates=gates)[0]
@@ -119,11 +182,18 @@ def _decision(model: VoltageFilter, window_V: np.ndarray, gates: Sequence[str] |
 class TwoDotObjective:
     """``evaluate(voltages_V, pitch_nm) -> Evaluation`` for a two-dot window.
 
-    The SVM sees the window voltages under the gate names it was trained on.
+    The SVM sees the window voltages under the gate names it was trained on. With
+    ``equalise_tol_meV`` set, an ``X`` the SVM accepts has its plungers corrected to equal
+    on-site energies (:meth:`DotArray.equalised`, within that many meV); the SVM then judges
+    the corrected point, and the Hubbard parameters are those of the corrected point. A point
+    with no valid two-site model (:class:`~qdlib.hubbard.WellError`: missing wells, a dot's
+    s-orbital outside the two lowest states, plungers that cannot equalise) is not accepted
+    and says why (``invalid_reason``); numerical failures propagate.
     """
 
     dots: DotArray
     svm: VoltageFilter
+    equalise_tol_meV: float | None = None
 
     def __post_init__(self) -> None:
         if tuple(self.svm.gates_) != tuple(self.dots.tuned):
@@ -131,16 +201,31 @@ class TwoDotObjective:
                 f"the SVM was trained on gates {list(self.svm.gates_)}, the study "
                 f"tunes {list(self.dots.tuned)}"
             )
+        tol = self.equalise_tol_meV
+        if tol is not None and not tol > 0:
+            raise ValueError(f"equalise_tol_meV must be > 0 or None, got {tol!r}")
 
     def __call__(self, voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
         self.dots.voltages(voltages_V)  # bounds check before anything else
         decision = _decision(self.svm, voltages_V, self.dots.tuned)
         if decision <= 0:
             return Evaluation(accepted=False, decision=decision)
+        v = np.asarray(voltages_V, dtype=float)
         try:
-            hp = self.dots.hubbard_at(voltages_V, pitch_nm)
-        except WellError:
-            return Evaluation(accepted=False, decision=decision)
+            if self.equalise_tol_meV is not None:
+                v = self.dots.equalised(v, pitch_nm, self.equalise_tol_meV).voltages_V
+                decision = _decision(self.svm, v, self.dots.tuned)
+                if decision <= 0:
+                    return Evaluation(accepted=False, decision=decision, voltages_V=v)
+            hp = self.dots.hubbard_at(v, pitch_nm)
+        except WellError as err:
+            return Evaluation(
+                accepted=False,
+                decision=decision,
+                invalid_reason=str(err),
+                projection_weight=_weights(err),
+                voltages_V=v,
+            )
         return Evaluation(
             accepted=True,
             decision=decision,
@@ -148,6 +233,8 @@ class TwoDotObjective:
             U_meV=hp.U_meV,
             e_meV=hp.e_meV,
             J_meV=np.diag(hp.J_meV, 1),
+            projection_weight=hp.projection_weight,
+            voltages_V=v,
         )
 
 
@@ -173,8 +260,21 @@ class ChainPhysics:
         pitches = list(np.atleast_1d(pitch_nm)[: n_dots - 1])
         try:
             hp = self.dots.hubbard_at(voltages_V, pitches, n_dots=n_dots)
-        except WellError:
-            return ChainEvaluation(t_meV=np.full(n_dots - 1, np.nan), accepted=False)
+        except WellError as err:
+            return ChainEvaluation(
+                t_meV=np.full(n_dots - 1, np.nan),
+                accepted=False,
+                invalid_reason=str(err),
+                projection_weight=_weights(err),
+            )
         return ChainEvaluation(
-            t_meV=np.diag(hp.t_meV, 1), U_meV=hp.U_meV, e_meV=hp.e_meV, J_meV=np.diag(hp.J_meV, 1)
+            t_meV=np.diag(hp.t_meV, 1),
+            U_meV=hp.U_meV,
+            e_meV=hp.e_meV,
+            J_meV=np.diag(hp.J_meV, 1),
+            projection_weight=hp.projection_weight,
         )
+
+
+def _weights(err: WellError) -> np.ndarray:
+    return np.empty(0) if err.projection_weight is None else err.projection_weight

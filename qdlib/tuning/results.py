@@ -17,13 +17,8 @@ from optuna.trial import TrialState
 from qdlib import io
 from qdlib._util import read_only as _read_only
 from qdlib.io import Variable
-from qdlib.tuning.engine import (
-    CONSTRAINT_KEY,
-    selection_args,
-    stored_settings,
-    stored_targets,
-)
-from qdlib.tuning.loss import U_rel_errors, t_rel_errors
+from qdlib.tuning.engine import CONSTRAINT_KEY, stored_settings, stored_targets
+from qdlib.tuning.loss import Targets
 
 __all__ = [
     "Selection",
@@ -45,14 +40,20 @@ _STUDY_VARIABLES = {
     "iteration": Variable(_T, "1", "COMPLETE trials up to and including this one"),
     "voltage": Variable(("trial", "gate"), "V", "gate voltage"),
     "pitch": Variable(_T, "nm", "dot pitch a"),
-    "accepted": Variable(_T, "1", "accepted by the SVM and the physics (0/1)"),
+    "suggested_voltage": Variable(("trial", "gate"), "V", "gate voltage the sampler chose"),
+    "accepted": Variable(_T, "1", "accepted by the SVM and a valid N-site model (0/1)"),
+    "invalid": Variable(_T, "1", "accepted by the SVM, no valid N-site model (0/1)"),
+    "invalid_reason": Variable(_T, "1", "why the physics refused the point (empty: did not)"),
     "decision": Variable(_T, "1", "SVM decision value (> 0: SVM accepts)"),
     "t": Variable(_TB, "meV", "hopping t of the bond"),
     "t_rel_error": Variable(_TB, "1", "| |t|/|t_target| - 1 | (NaN: no target)"),
-    "within_tolerance": Variable(_T, "1", "accepted, every targeted bond within tolerance (0/1)"),
+    "U_rel_error": Variable(_T, "1", "largest |U/U_target - 1| over the dots (NaN: no target)"),
+    "detuning": Variable(_T, "meV", "max_ij |e_i - e_j|"),
+    "meets_targets": Variable(_T, "1", "valid, and t, U, detuning all on target (0/1)"),
     "U": Variable(_TD, "meV", "on-site Coulomb energy U"),
     "e": Variable(_TD, "meV", "on-site energy e"),
-    "J": Variable(_TB, "meV", "superexchange J of the bond"),
+    "projection_weight": Variable(_TD, "1", "weight of the dot's s-orbital in the N lowest states"),
+    "J": Variable(_TB, "meV", "exchange J of the bond's two-site Hubbard model"),
     "loss": Variable(_T, "1", "BO loss of the trial"),
     "sample_time": Variable(_T, "s", "time the sampler took"),
     "eval_time": Variable(_T, "s", "time evaluate took"),
@@ -73,19 +74,23 @@ class TrialTable:
 
     ``number`` is Optuna's trial number (FAIL trials leave gaps); rows of rejected trials hold
     whatever ``evaluate`` returned (NaN where it returned nothing). ``constraint`` is NaN in
-    penalty mode.
+    penalty mode. ``invalid_reason`` is empty for every trial the physics did not refuse;
+    ``suggested_V`` equals ``voltages_V`` unless the plungers were corrected.
     """
 
     number: np.ndarray
     voltages_V: np.ndarray
+    suggested_V: np.ndarray
     pitch_nm: np.ndarray
     accepted: np.ndarray
+    invalid_reason: np.ndarray
     decision: np.ndarray
     constraint: np.ndarray
     t_meV: np.ndarray
     U_meV: np.ndarray
     e_meV: np.ndarray
     J_meV: np.ndarray
+    projection_weight: np.ndarray
     loss: np.ndarray
     sample_time_s: np.ndarray
     eval_time_s: np.ndarray
@@ -103,9 +108,9 @@ class Selection:
     ----------
     number, iteration
         Optuna trial number, and the 1-based count of COMPLETE trials up to it.
-    within_tolerance
-        Whether every targeted bond is within the tolerance; ``False`` flags a fallback to
-        the best loss.
+    meets_targets
+        Whether it meets every target (``t``, ``U`` with a tolerance, detuning); ``False``
+        flags a fallback to the best loss.
     voltages_V, pitch_nm
         Its ``X``.
     t_meV, U_meV, e_meV, J_meV
@@ -114,13 +119,17 @@ class Selection:
         ``(n_bonds,)`` relative error of ``|t|`` per bond, NaN for untargeted bonds.
     U_rel_error
         Largest relative error of ``U`` over the dots, NaN without a ``U`` target.
+    detuning_meV
+        ``max_ij |e_i - e_j|`` (meV).
+    projection_weight
+        Per dot (NaN where not computed).
     loss
         Its study loss.
     """
 
     number: int
     iteration: int
-    within_tolerance: bool
+    meets_targets: bool
     voltages_V: np.ndarray
     pitch_nm: float
     t_meV: np.ndarray
@@ -129,6 +138,8 @@ class Selection:
     J_meV: np.ndarray
     t_rel_error: np.ndarray
     U_rel_error: float
+    detuning_meV: float
+    projection_weight: np.ndarray
     loss: float
 
 
@@ -150,11 +161,15 @@ def trial_table(study: optuna.Study) -> TrialTable:
             out[i, : row.size] = row[:width]
         return out
 
+    voltages = matrix("voltages_V", n_gate)
     return TrialTable(
         number=np.array([t.number for t in trials], dtype=np.int64),
-        voltages_V=matrix("voltages_V", n_gate),
+        voltages_V=voltages,
+        suggested_V=matrix("suggested_V", n_gate) if _all_have(trials, "suggested_V") else voltages,
         pitch_nm=column("pitch_nm"),
         accepted=np.array([bool(t.user_attrs["accepted"]) for t in trials], dtype=bool),
+        invalid_reason=np.array([str(t.user_attrs.get("invalid_reason", "")) for t in trials],
+                                dtype=object),
         decision=column("decision"),
         constraint=np.array(
             [t.constraints.get(CONSTRAINT_KEY, np.nan) for t in trials], dtype=float
@@ -163,11 +178,19 @@ def trial_table(study: optuna.Study) -> TrialTable:
         U_meV=matrix("U_meV", n_bond + 1),
         e_meV=matrix("e_meV", n_bond + 1),
         J_meV=matrix("J_meV", n_bond),
+        projection_weight=matrix("projection_weight", n_bond + 1)
+        if _all_have(trials, "projection_weight")
+        else np.full((len(trials), n_bond + 1), np.nan),
         loss=column("loss"),
         sample_time_s=column("sample_time_s"),
         eval_time_s=column("eval_time_s"),
         wall_time_s=column("wall_time_s"),
     )
+
+
+def _all_have(trials: Sequence[Any], key: str) -> bool:
+    # Studies stored before a key existed lack it in every trial.
+    return all(key in t.user_attrs for t in trials)
 
 
 def select_trial(
@@ -178,43 +201,46 @@ def select_trial(
 ) -> Selection:
     """The final ``X`` of a study.
 
-    Among the accepted trials with every targeted bond within ``tolerance``: the one closest
-    to the ``U`` target (largest relative error over the dots) when one is given, else the one
-    closest in ``t`` (largest relative error over the targeted bonds). If no trial is within
-    tolerance: the lowest total loss (the sum of the per-bond losses over the targeted bonds;
-    the study loss for one bond), flagged ``within_tolerance = False``. Ties go to the earlier
-    trial.
+    Among the trials that meet the targets (:meth:`~qdlib.tuning.loss.Targets.met`): the one
+    closest to the ``U`` target (largest relative error over the dots) when one is given, else
+    the one closest in ``t`` (largest relative error over the targeted bonds). If none meets
+    them: the accepted trial with the lowest total loss (the sum of the per-bond ``t`` losses
+    over the targeted bonds, plus the ``U`` term with a ``U`` target), flagged
+    ``meets_targets = False``. Ties go to the earlier trial.
 
     Parameters
     ----------
     study
         A study made by :func:`run_study`.
     tolerance, U_target_meV
-        Default: the values of the last :func:`run_study` call.
+        Replace the stored ``t`` tolerance and ``U`` target (default: those of the last
+        :func:`run_study` call).
 
     Raises
     ------
     ValueError
         If the study has no COMPLETE trial.
     """
-    tol, U_targets = selection_args(study, tolerance, U_target_meV)
+    targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
     table = trial_table(study)
     if len(table) == 0:
         raise ValueError(f"study {study.study_name!r} has no COMPLETE trial to select from")
-    targets = stored_targets(study)
-    i, within = _select(table, targets, tol, U_targets)
+    t_rel, U_rel, det = targets.errors(table.t_meV, table.U_meV, table.e_meV)
+    i, met = _select(table, targets)
     return Selection(
         number=int(table.number[i]),
         iteration=i + 1,
-        within_tolerance=bool(within[i]),
+        meets_targets=bool(met[i]),
         voltages_V=_read_only(table.voltages_V[i]),
         pitch_nm=float(table.pitch_nm[i]),
         t_meV=_read_only(table.t_meV[i]),
         U_meV=_read_only(table.U_meV[i]),
         e_meV=_read_only(table.e_meV[i]),
         J_meV=_read_only(table.J_meV[i]),
-        t_rel_error=_read_only(t_rel_errors(table.t_meV[i], targets)),
-        U_rel_error=float(U_rel_errors(table.U_meV[i : i + 1], U_targets)[0]),
+        t_rel_error=_read_only(t_rel[i]),
+        U_rel_error=float(U_rel[i]),
+        detuning_meV=float(det[i]),
+        projection_weight=_read_only(table.projection_weight[i]),
         loss=float(table.loss[i]),
     )
 
@@ -232,34 +258,40 @@ def study_dataset(
     global attributes. ``constraint`` is present in constraint mode only.
     """
     settings = stored_settings(study)
-    tol, U_targets = selection_args(study, tolerance, U_target_meV)
+    targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
     table = trial_table(study)
-    targets = stored_targets(study)
     space = settings["space"]
     n = len(table)
-    rel = t_rel_errors(table.t_meV, targets)
-    within = _within(table, targets, tol)
+    t_rel, U_rel, det = targets.errors(table.t_meV, table.U_meV, table.e_meV)
+    met = targets.met(table.accepted, t_rel, U_rel, det)
+    n_bond = len(targets.t_meV)
     data: dict[str, Any] = {
         "trial": table.number,
         "iteration": np.arange(1, n + 1),
         "gate": list(space["gates"]),
-        "bond": np.arange(len(targets)),
-        "dot": np.arange(len(targets) + 1),
+        "bond": np.arange(n_bond),
+        "dot": np.arange(n_bond + 1),
         "voltage": table.voltages_V,
+        "suggested_voltage": table.suggested_V,
         "pitch": table.pitch_nm,
         "accepted": table.accepted.astype(np.int8),
+        "invalid": (table.invalid_reason != "").astype(np.int8),
+        "invalid_reason": table.invalid_reason.astype(str),
         "decision": table.decision,
         "t": table.t_meV,
-        "t_rel_error": rel,
-        "within_tolerance": within.astype(np.int8),
+        "t_rel_error": t_rel,
+        "U_rel_error": U_rel,
+        "detuning": det,
+        "meets_targets": met.astype(np.int8),
         "U": table.U_meV,
         "e": table.e_meV,
+        "projection_weight": table.projection_weight,
         "J": table.J_meV,
         "loss": table.loss,
         "sample_time": table.sample_time_s,
         "eval_time": table.eval_time_s,
         "wall_time": table.wall_time_s,
-        "t_target": targets,
+        "t_target": targets.t_meV,
         "voltage_low": np.array(space["low_V"]),
         "voltage_high": np.array(space["high_V"]),
         "pitch_low": space["pitch_nm"][0],
@@ -274,15 +306,17 @@ def study_dataset(
         "seed": settings["seed"],
         "n_startup_trials": settings["n_startup_trials"],
         "loss_bond": settings["bond"],
-        "tolerance": tol,
+        "loss": targets.loss,
+        "tolerance": targets.t_tolerance,
     }
-    if U_targets is not None:
-        attrs["U_target_meV"] = U_targets
+    for key in ("U_tolerance", "detuning_tolerance_meV"):
+        if getattr(targets, key) is not None:
+            attrs[key] = getattr(targets, key)
+    if targets.U_meV is not None:
+        attrs["U_target_meV"] = targets.U_meV
     if n:
-        i, sel_within = _select(table, targets, tol, U_targets)
-        attrs.update(
-            selected_trial=int(table.number[i]), selected_within_tolerance=int(sel_within[i])
-        )
+        i, sel_met = _select(table, targets)
+        attrs.update(selected_trial=int(table.number[i]), selected_meets_targets=int(sel_met[i]))
     return io.build_dataset(_STUDY_VARIABLES, data, attrs=attrs).set_coords("iteration")
 
 
@@ -294,42 +328,51 @@ def study_summary(
 ) -> dict[str, Any]:
     """JSON-able summary: settings, trial counts and the selected trial (NaN becomes None).
 
-    ``trials_to_target`` is the number of COMPLETE trials up to the first one within
-    tolerance (None if none is).
+    ``trials_to_target`` is the number of COMPLETE trials up to the first one that meets the
+    targets (None if none does); ``trials_invalid`` counts those the SVM accepted but whose
+    point has no valid ``N``-site model, ``trials_svm_rejected`` those the SVM rejected.
     """
     settings = stored_settings(study)
-    tol, U_targets = selection_args(study, tolerance, U_target_meV)
+    targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
     table = trial_table(study)
-    targets = stored_targets(study)
-    within = _within(table, targets, tol)
+    t_rel, U_rel, det = targets.errors(table.t_meV, table.U_meV, table.e_meV)
+    met = targets.met(table.accepted, t_rel, U_rel, det)
+    invalid = table.invalid_reason != ""
     summary: dict[str, Any] = {
         "study_name": study.study_name,
         "mode": settings["mode"],
         "sampler": settings["sampler"],
         "seed": settings["seed"],
         "n_startup_trials": settings["n_startup_trials"],
+        "loss": targets.loss,
         "t_target_meV": settings["t_target_meV"],
         "loss_bond": settings["bond"],
-        "U_target_meV": U_targets,
-        "tolerance": tol,
+        "U_target_meV": targets.U_meV,
+        "tolerance": targets.t_tolerance,
+        "U_tolerance": targets.U_tolerance,
+        "detuning_tolerance_meV": targets.detuning_tolerance_meV,
         "trials_used": len(table),
         "trials_failed": len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,))),
+        "trials_invalid": int(invalid.sum()),
+        "trials_svm_rejected": int((~table.accepted & ~invalid).sum()),
         "accepted_fraction": float(table.accepted.mean()) if len(table) else None,
-        "trials_to_target": int(np.argmax(within)) + 1 if within.any() else None,
+        "trials_to_target": int(np.argmax(met)) + 1 if met.any() else None,
         "selected": None,
     }
     if len(table):
-        sel = select_trial(study, tolerance=tol, U_target_meV=U_targets)
+        sel = select_trial(study, tolerance=tolerance, U_target_meV=U_target_meV)
         summary["selected"] = {
             "trial": sel.number,
             "iteration": sel.iteration,
-            "within_tolerance": sel.within_tolerance,
+            "meets_targets": sel.meets_targets,
             "voltages_V": dict(zip(settings["space"]["gates"], sel.voltages_V, strict=True)),
             "pitch_nm": sel.pitch_nm,
             "t_meV": sel.t_meV,
             "U_meV": sel.U_meV,
             "e_meV": sel.e_meV,
             "J_meV": sel.J_meV,
+            "detuning_meV": sel.detuning_meV,
+            "projection_weight": sel.projection_weight,
             "t_rel_error": sel.t_rel_error,
             "U_rel_error": sel.U_rel_error,
             "loss": sel.loss,
@@ -358,7 +401,9 @@ def studies_table(summaries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]
     per (study, sampler, mode): ``seeds``, ``reached``, ``median_trials`` (the lower median,
     :func:`median_trials`), ``trials`` (per seed, None if not reached),
     ``median_error``, ``min_error`` and ``max_error`` of the pick's worst bond ``|t/t~ - 1|``
-    (the first hit, or the lowest-loss trial when none hit), and ``tolerance``.
+    (the first hit, or the lowest-loss trial when none hit), ``median_U_error`` and
+    ``median_detuning_meV`` of the picks, ``invalid`` (trials with no valid model, summed over
+    the seeds) and ``tolerance``.
     """
     groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
     for s in summaries:
@@ -388,40 +433,39 @@ def studies_table(summaries: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]
                 "median_error": float(np.median(finite)) if finite.size else None,
                 "min_error": float(finite.min()) if finite.size else None,
                 "max_error": float(finite.max()) if finite.size else None,
+                "median_U_error": _median_of(members, "U_rel_error"),
+                "median_detuning_meV": _median_of(members, "detuning_meV"),
+                "invalid": sum(int(m.get("trials_invalid") or 0) for m in members),
                 "tolerance": members[0]["tolerance"],
             }
         )
     return rows
 
 
-def _select(
-    table: TrialTable, targets: np.ndarray, tol: float, U_targets: np.ndarray | None
-) -> tuple[int, np.ndarray]:
-    """Index of the selected row (see :func:`select_trial`) and the within-tolerance mask."""
-    within = _within(table, targets, tol)
-    if within.any():
-        rows = np.flatnonzero(within)
-        key = (
-            U_rel_errors(table.U_meV, U_targets)
-            if U_targets is not None
-            else _worst(table, targets)
-        )
-        # A within-tolerance row without U (NaN) ranks last, but still beats any other row.
-        return int(rows[np.argmin(np.nan_to_num(key[rows], nan=np.inf))]), within
-    targeted = ~np.isnan(targets)
-    t = table.t_meV[:, targeted]
-    total = np.sum(np.abs(np.log10((np.abs(t) / targets[targeted] + 1.0) / 2.0)), axis=1)
-    # Rejected rows (NaN t) all score PENALTY in the study; none beats an accepted row.
-    return int(np.argmin(np.where(table.accepted, total, np.inf))), within
-
-
-def _worst(table: TrialTable, targets: np.ndarray) -> np.ndarray:
-    """Largest relative error of ``|t|`` over the targeted bonds, per row (NaN if rejected)."""
-    return np.max(t_rel_errors(table.t_meV, targets)[:, ~np.isnan(targets)], axis=1)
-
-
-def _within(table: TrialTable, targets: np.ndarray, tol: float) -> np.ndarray:
+def _select(table: TrialTable, targets: Targets) -> tuple[int, np.ndarray]:
+    """Index of the selected row (see :func:`select_trial`) and the meets-targets mask."""
     if len(table) == 0:
-        return np.zeros(0, dtype=bool)
-    with np.errstate(invalid="ignore"):
-        return table.accepted & (_worst(table, targets) <= tol)
+        return 0, np.zeros(0, dtype=bool)
+    t_rel, U_rel, det = targets.errors(table.t_meV, table.U_meV, table.e_meV)
+    met = targets.met(table.accepted, t_rel, U_rel, det)
+    targeted = ~np.isnan(targets.t_meV)
+    if met.any():
+        rows = np.flatnonzero(met)
+        key = U_rel if targets.U_meV is not None else np.max(t_rel[:, targeted], axis=1)
+        # A row without U (NaN) ranks last, but still beats any row off target.
+        return int(rows[np.argmin(np.nan_to_num(key[rows], nan=np.inf))]), met
+    t = table.t_meV[:, targeted]
+    total = np.sum(np.abs(np.log10((np.abs(t) / targets.t_meV[targeted] + 1.0) / 2.0)), axis=1)
+    if targets.U_meV is not None:
+        with np.errstate(invalid="ignore"):
+            total = total + np.nanmax(
+                np.abs(np.log10((table.U_meV / targets.U_meV + 1.0) / 2.0)), axis=1
+            )
+    # Rejected rows (NaN t) all score the penalty in the study; none beats an accepted row.
+    return int(np.argmin(np.where(table.accepted, np.nan_to_num(total, nan=np.inf), np.inf))), met
+
+
+def _median_of(members: Sequence[Mapping[str, Any]], key: str) -> float | None:
+    values = [(m["selected"] or {}).get(key) for m in members]
+    finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.median(finite)) if finite else None
