@@ -11,6 +11,7 @@ a table of :class:`Variable`, and fill it with :func:`build_dataset`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -172,6 +173,15 @@ def load(path: str | os.PathLike) -> xr.Dataset:
     return xr.load_dataset(path, engine=ENGINE)
 
 
+def read_attrs(path: str | os.PathLike) -> dict[str, Any]:
+    """The global attributes of a NetCDF file, without loading its data."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such dataset: {path}")
+    with xr.open_dataset(path, engine=ENGINE) as ds:
+        return dict(ds.attrs)
+
+
 def jsonable(obj: Any) -> Any:
     """``obj`` with NumPy values as plain JSON types and NaN or inf as None (portable JSON)."""
     if isinstance(obj, float) and not np.isfinite(obj):
@@ -183,6 +193,46 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, np.generic | np.ndarray):
         return jsonable(_jsonable(obj))
     return obj
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes (hex), read in blocks: constant memory for any size."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return hashlib.file_digest(fh, "sha256").hexdigest()
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"no such file to digest: {path}") from err
+
+
+def json_digest(obj: Any) -> str:
+    """SHA-256 (hex) of ``obj`` as canonical JSON (:func:`jsonable`, sorted keys)."""
+    text = json.dumps(jsonable(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def differences(old: Any, new: Any, *, _prefix: str = "") -> dict[str, tuple[Any, Any]]:
+    """``{dotted key: (old value, new value)}`` where two JSON-like values differ.
+
+    Mappings present on both sides are compared key by key (``"inputs.files.unit"``); any
+    other value, or a key missing on one side (``None`` there), is compared whole.
+    """
+    if isinstance(old, Mapping) and isinstance(new, Mapping):
+        out: dict[str, tuple[Any, Any]] = {}
+        for key in sorted(set(old) | set(new), key=str):
+            out.update(differences(old.get(key), new.get(key), _prefix=f"{_prefix}{key}."))
+        return out
+    return {} if old == new else {_prefix.rstrip("."): (old, new)}
+
+
+def describe_differences(diff: Mapping[str, tuple[Any, Any]], *, width: int = 32) -> str:
+    """One line: ``key: old -> new, ...``, each value cut to ``width`` characters."""
+
+    def cut(value: Any) -> str:
+        text = json.dumps(jsonable(value), sort_keys=True, default=str)
+        return text if len(text) <= width else text[: width - 3] + "..."
+
+    return ", ".join(f"{key}: {cut(a)} -> {cut(b)}" for key, (a, b) in diff.items())
 
 
 def save_json(obj: Any, path: str | os.PathLike) -> Path:
