@@ -127,6 +127,7 @@ def test_search_space_check_names_the_bad_value():
         ({"t_target_meV": 0.0}, "t_target_meV"),
         ({"bond": 1}, "bond"),
         ({"threads": 0}, "threads"),
+        ({"on_mismatch": "resume"}, "on_mismatch"),
     ],
 )
 def test_run_study_rejects_bad_arguments(kwargs, match):
@@ -259,8 +260,75 @@ def test_resume_refuses_other_settings():
         study(storage=storage, n_trials=5, t_target_meV=0.5)
     with pytest.raises(ValueError, match="mode"):
         study(storage=storage, n_trials=5, mode="constraint")
-    with pytest.raises(ValueError, match=r"delete the study \(its SQLite file"):
+    with pytest.raises(ValueError, match=r"penalty_slope: 0\.0 -> 0\.5.*delete the study"):
         study(storage=storage, n_trials=5, penalty_slope=0.5)
+
+
+def test_resume_refusal_names_the_file_to_delete(tmp_path):
+    path = tmp_path / "s.db"
+    study(storage=path, n_trials=2, stop_on_target=False)
+    before = path.stat().st_mtime_ns
+    with pytest.raises(ValueError, match=rf"space\.high_V: .*delete {path} \(the study's SQLite"):
+        study(storage=path, n_trials=3, space=SearchSpace.box(
+            ("B1",), voltage_bounds_V=(-2.0, 1.0), pitch_bounds_nm=(60.0, 140.0)))
+    assert path.stat().st_mtime_ns == before  # refused before writing
+
+
+INPUTS = {"files": {"unit": "ab" * 32}, "digest": "0" * 64}
+
+
+def test_set_aside_renames_a_sqlite_file_and_starts_afresh(tmp_path, caplog):
+    path = tmp_path / "s.db"
+    study(storage=path, n_trials=3, stop_on_target=False, inputs=INPUTS)
+    other = INPUTS | {"files": {"unit": "cd" * 32}}
+    with pytest.raises(ValueError, match=r"inputs\.files\.unit: \"abab"):
+        study(storage=path, n_trials=4, stop_on_target=False, inputs=other)
+    # the same inputs resume: the trial count continues
+    assert len(study(storage=path, n_trials=4, stop_on_target=False, inputs=INPUTS).trials) == 4
+    with caplog.at_level("WARNING", logger="qdlib.tuning.engine"):
+        fresh = study(storage=path, n_trials=2, stop_on_target=False, inputs=other,
+                      on_mismatch="set_aside")
+    assert len(fresh.trials) == 2
+    assert engine.stored_settings(fresh)["inputs"] == other
+    (stale,) = tmp_path.glob("s.db.stale-*")
+    assert "inputs.files.unit" in caplog.text and stale.name in caplog.text
+    old = optuna.load_study(study_name="bo", storage=f"sqlite:///{stale}")
+    assert len(old.trials) == 4 and engine.stored_settings(old)["inputs"] == INPUTS
+
+
+def test_set_aside_in_another_storage_renames_the_study():
+    storage = optuna.storages.InMemoryStorage()
+    study(storage=storage, n_trials=3, stop_on_target=False)
+    fresh = study(storage=storage, n_trials=2, stop_on_target=False, mode="constraint",
+                  on_mismatch="set_aside")
+    assert len(fresh.trials) == 2
+    names = sorted(s.study_name for s in storage.get_all_studies())
+    assert names[0] == "bo" and names[1].startswith("bo.stale-")
+    assert len(optuna.load_study(study_name=names[1], storage=storage).trials) == 3
+
+
+def test_old_databases_without_inputs_resume_without_inputs(tmp_path):
+    path = tmp_path / "old.db"
+    s = study(storage=path, n_trials=2, stop_on_target=False)
+    settings = engine.stored_settings(s)
+    del settings["inputs"]  # as stored before the inputs were recorded
+    s.set_user_attr(engine._SETTINGS_ATTR, settings)
+    assert len(study(storage=path, n_trials=3, stop_on_target=False).trials) == 3
+    with pytest.raises(ValueError, match="inputs: null -> "):
+        study(storage=path, n_trials=3, stop_on_target=False, inputs=INPUTS)
+
+
+@pytest.mark.parametrize(
+    ("url", "match"),
+    [
+        ("foo://bar", "foo://bar: Can't load plugin"),
+        ("postgresql://nobody:secret@127.0.0.1:1/x", r"postgresql://nobody:\*\*\*@127"),
+    ],
+)
+def test_a_storage_that_cannot_be_opened_is_named(url, match):
+    with pytest.raises(engine.StorageError, match=match) as err:
+        study(storage=url, n_trials=2)
+    assert "secret" not in str(err.value)
 
 
 # --- selection and export --------------------------------------------------------------------

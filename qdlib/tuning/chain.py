@@ -40,7 +40,7 @@ replay their pick from the database) and refuses a study whose frozen values cha
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,7 +55,12 @@ from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
 from qdlib.gates import model_gate_names
 from qdlib.io import Variable
-from qdlib.tuning.engine import DEFAULT_N_STARTUP_TRIALS, SamplerName, run_study
+from qdlib.tuning.engine import (
+    DEFAULT_N_STARTUP_TRIALS,
+    MismatchPolicy,
+    SamplerName,
+    run_study,
+)
 from qdlib.tuning.loss import Evaluation, Evaluator, Mode
 from qdlib.tuning.results import Selection, select_trial, study_summary, trial_table
 from qdlib.tuning.space import SearchSpace
@@ -244,6 +249,8 @@ def run_chain(
     uniform_barriers: bool = False,
     mirror_start: bool = False,
     progress: bool = False,
+    inputs: Mapping[str, Any] | None = None,
+    on_mismatch: MismatchPolicy = "raise",
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
 
@@ -265,6 +272,10 @@ def run_chain(
         Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
     storage, mode, sampler, n_startup_trials, stop_on_target, threads, penalty_slope, progress
         As :func:`qdlib.run_study`, for every step.
+    inputs, on_mismatch
+        As :func:`qdlib.run_study`, for every step. When step ``k``'s stored study is set
+        aside, a SQLite file goes aside whole and steps ``0 .. k-1`` (checked and resumed
+        just before) are copied back into the fresh one.
     initial_points
         ``initial_points(step, voltages_V, pitch_nm)`` -> the step's first trials, as
         :func:`qdlib.run_study` takes them (keys: the step's free gates and
@@ -335,6 +346,8 @@ def run_chain(
         "threads": threads,
         "penalty_slope": penalty_slope,
         "progress": progress,
+        "inputs": inputs,
+        "on_mismatch": on_mismatch,
     }
     steps: list[ChainStep] = []
     for k in range(n_bond):
@@ -365,8 +378,12 @@ def run_chain(
                     "step": k,
                     "voltages_V": voltages.tolist(),
                     "pitch_nm": pitches.tolist(),
+                    # they change the physics of a trial, not its space
+                    "uniform_barriers": bool(uniform_barriers),
+                    "mirror_start": bool(mirror_start),
                 }
             },
+            keep_on_set_aside=[f"{study_name}.step{j}" for j in range(k)],
             **engine,
         )
         steps.append(

@@ -22,10 +22,21 @@ decisions:
   random start-up points of the first run (a repeated ``X``); the derived seed keeps a resumed
   study deterministic for a given interruption point, though not identical to an
   uninterrupted run (samplers keep state in memory that the database does not hold).
-- The settings that shape the trials (space, targets, mode, sampler, seed, start-up trials)
-  are stored with the study and checked on resume: a mismatch is a ``ValueError``, not a
-  silently mixed study. ``tolerance`` and the ``U`` target only affect the selection and may
-  change.
+- The settings that shape the trials (space, targets, mode, sampler, seed, start-up trials,
+  start points, penalty slope, ``metadata``) and the ``inputs`` the physics was built from
+  (:func:`qdlib.tuning.studies.inputs_digest`: a SHA-256 of each input file, the Hubbard
+  settings, the material, qdlib's version) are stored with the study and checked on resume,
+  so a study never resumes on other physics. A mismatch is a ``ValueError`` naming the
+  differing keys (``on_mismatch="raise"``, the default: the library and ``qdlib tune``), or,
+  with ``on_mismatch="set_aside"`` (the workflow's rules, which Snakemake reruns when their
+  params or input files change), the old study is kept aside and a fresh one started, with a
+  warning: a SQLite file is renamed to ``<file>.stale-<UTC time>``, a study in any other
+  storage is copied to ``<name>.stale-<UTC time>`` there and deleted. ``tolerance``, the
+  ``U`` target and ``n_trials`` only affect the selection or the length and may change.
+  Workers sharing one study must agree on all of it: one that sets the study aside pulls it
+  from under the others.
+- A storage that cannot be opened (bad URL, missing driver, no server) is a
+  :class:`StorageError` naming it, before anything is written.
 
 Stopping: by default the study stops at the first trial whose every targeted bond satisfies
 ``| |t|/|t~| - 1 | <= tolerance``; with a ``U`` target, pass ``stop_on_target=False`` to
@@ -47,10 +58,12 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, nullcontext
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
@@ -81,9 +94,12 @@ __all__ = [
     "DEFAULT_N_STARTUP_TRIALS",
     "SAMPLERS",
     "SELECTION_ATTR",
+    "MismatchPolicy",
     "SamplerName",
+    "StorageError",
     "hits_target",
     "make_sampler",
+    "open_storage",
     "run_study",
     "selection_args",
     "stored_settings",
@@ -92,6 +108,17 @@ __all__ = [
 ]
 
 SamplerName = Literal["gp", "tpe", "random"]
+
+MismatchPolicy = Literal["raise", "set_aside"]
+"""What :func:`run_study` does with a stored study made with other settings or inputs."""
+
+
+class StorageError(ValueError):
+    """A study storage that cannot be opened: ``url`` (password hidden) and ``reason``."""
+
+    def __init__(self, url: str, reason: str) -> None:
+        super().__init__(f"cannot open the study storage {url}: {reason}")
+        self.url, self.reason = url, reason
 
 
 DEFAULT_N_STARTUP_TRIALS = 10
@@ -237,6 +264,9 @@ def run_study(
     initial_points: Sequence[Mapping[str, float]] | None = None,
     penalty_slope: float = 0.0,
     progress: bool = False,
+    inputs: Mapping[str, Any] | None = None,
+    on_mismatch: MismatchPolicy = "raise",
+    keep_on_set_aside: Sequence[str] = (),
 ) -> optuna.Study:
     """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
 
@@ -290,6 +320,16 @@ def run_study(
         See :func:`trial_objective` (0: the paper's constant penalty).
     progress
         Show a tqdm bar of COMPLETE trials.
+    inputs
+        JSON-able description of the physics behind ``evaluate``
+        (:func:`qdlib.tuning.studies.inputs_digest`), stored with the settings and checked
+        on resume; ``None`` records none.
+    on_mismatch
+        ``"raise"``: a stored study with other settings or inputs is a ``ValueError``;
+        ``"set_aside"``: it is kept aside and a fresh study started (module docstring).
+    keep_on_set_aside
+        Other studies of a SQLite file that is set aside, copied back into the fresh file
+        (:func:`~qdlib.tuning.chain.run_chain` keeps the chain's earlier steps).
 
     Returns
     -------
@@ -297,13 +337,18 @@ def run_study(
 
     Raises
     ------
+    StorageError
+        If the storage cannot be opened.
     ValueError
-        For a bad argument, or a stored study whose settings differ from these.
+        For a bad argument, or (``on_mismatch="raise"``) a stored study whose settings or
+        inputs differ from these.
     """
     targets = parse_t_targets(t_target_meV, bond)
     _check_run_args(
         space, n_trials, n_startup_trials, threads, sampler, initial_points, tolerance, mode
     )
+    if on_mismatch not in ("raise", "set_aside"):
+        raise ValueError(f"on_mismatch must be 'raise' or 'set_aside', got {on_mismatch!r}")
     U_targets = parse_U_targets(U_target_meV)
     settings = io.jsonable(
         {
@@ -317,6 +362,7 @@ def run_study(
             "metadata": dict(metadata or {}),
             "initial_points": [dict(p) for p in initial_points or []],
             "penalty_slope": float(penalty_slope),
+            "inputs": None if inputs is None else dict(inputs),
         }
     )
     study = _open_study(
@@ -326,6 +372,8 @@ def run_study(
         selection={"tolerance": tolerance, "U_target_meV": U_targets},
         fail_running=fail_running,
         initial_points=initial_points,
+        on_mismatch=on_mismatch,
+        keep_on_set_aside=keep_on_set_aside,
     )
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     hit = stop_on_target and any(hits_target(t.user_attrs, tolerance) for t in complete)
@@ -393,17 +441,25 @@ def _open_study(
     selection: Mapping[str, Any],
     fail_running: bool,
     initial_points: Sequence[Mapping[str, float]] | None,
+    on_mismatch: MismatchPolicy,
+    keep_on_set_aside: Sequence[str],
 ) -> optuna.Study:
-    """Create or load the study, check its stored settings, and enqueue a new one's start."""
-    study = optuna.create_study(
-        storage=_storage(storage),
-        study_name=study_name,
-        direction="minimize",
-        load_if_exists=True,
-        # Placeholder: the real sampler's seed depends on what the storage already holds.
-        sampler=optuna.samplers.RandomSampler(seed=0),
-    )
-    _store_settings(study, settings)
+    """Create or load the study, check its stored settings (raise, or set the study aside),
+    and enqueue a new one's start."""
+    opened = open_storage(storage)
+    study = _load_or_create(opened, study_name)
+    diff = _settings_differences(study, settings)
+    if diff and on_mismatch == "raise":
+        where, fix = _where_and_fix(storage, study_name)
+        raise ValueError(
+            f"study {study_name!r} in {where} was made with other settings or inputs "
+            f"({io.describe_differences(diff)}); to start afresh {fix}"
+        )
+    if diff:
+        opened = _set_aside(opened, storage, study_name, diff, keep_on_set_aside)
+        study = _load_or_create(opened, study_name)
+    if _SETTINGS_ATTR not in study.user_attrs:
+        study.set_user_attr(_SETTINGS_ATTR, settings)
     study.set_user_attr(SELECTION_ATTR, io.jsonable(selection))
     if fail_running:
         _fail_running(study)
@@ -411,6 +467,23 @@ def _open_study(
         for point in initial_points:
             study.enqueue_trial(dict(point))
     return study
+
+
+def _load_or_create(storage: optuna.storages.BaseStorage, study_name: str) -> optuna.Study:
+    # Placeholder sampler: the real one's seed depends on what the storage already holds.
+    # An existing study is loaded without a create attempt, which would write to the file.
+    placeholder = optuna.samplers.RandomSampler(seed=0)
+    try:
+        storage.get_study_id_from_name(study_name)
+    except KeyError:
+        return optuna.create_study(
+            storage=storage,
+            study_name=study_name,
+            direction="minimize",
+            load_if_exists=True,
+            sampler=placeholder,
+        )
+    return optuna.load_study(study_name=study_name, storage=storage, sampler=placeholder)
 
 
 def hits_target(user_attrs: Mapping[str, Any], tol: float) -> bool:
@@ -474,19 +547,141 @@ def _progress(enabled: bool, *, total: int, initial: int) -> Iterator[Any]:
         yield bar
 
 
-def _storage(
-    storage: str | Path | optuna.storages.BaseStorage | None,
-) -> str | optuna.storages.BaseStorage | None:
-    if storage is None or isinstance(storage, optuna.storages.BaseStorage):
+def open_storage(
+    storage: str | os.PathLike | optuna.storages.BaseStorage | None,
+) -> optuna.storages.BaseStorage:
+    """The Optuna storage ``storage`` names, opened (tables created if new).
+
+    A path becomes ``sqlite:///<absolute path>`` (parent folders created), a string with
+    ``://`` is an RDB URL, an Optuna storage is returned as it is and ``None`` is a new
+    in-memory storage.
+
+    Raises
+    ------
+    StorageError
+        If the URL cannot be opened: unknown dialect, missing driver, no server, no access.
+    """
+    if storage is None:
+        return optuna.storages.InMemoryStorage()
+    if isinstance(storage, optuna.storages.BaseStorage):
         return storage
     if isinstance(storage, str) and "://" in storage:
-        return storage
-    path = Path(storage).absolute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return f"sqlite:///{path}"
+        url = storage
+    else:
+        path = Path(storage).absolute()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        url = f"sqlite:///{path}"
+    try:
+        return optuna.storages.RDBStorage(url)
+    except Exception as err:  # SQLAlchemy and driver errors have no common base class
+        reason = _first_line(err)
+        if isinstance(err, ImportError) and err.__cause__ is not None:  # Optuna's "install it"
+            reason = f"its driver is not installed ({_first_line(err.__cause__)})"
+        raise StorageError(hide_password(url), reason) from err
 
 
-def _store_settings(study: optuna.Study, settings: dict[str, Any]) -> None:
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def hide_password(url: str) -> str:
+    """``url`` with its password, if any, shown as ``***``."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except ArgumentError:
+        return url
+
+
+def _sqlite_file(storage: str | os.PathLike | optuna.storages.BaseStorage | None) -> Path | None:
+    """The SQLite file a path or ``sqlite:///`` URL names (None for anything else)."""
+    if storage is None or isinstance(storage, optuna.storages.BaseStorage):
+        return None
+    if not (isinstance(storage, str) and "://" in storage):
+        return Path(storage).absolute()
+    from sqlalchemy.engine import make_url
+
+    url = make_url(storage)
+    if url.get_backend_name() != "sqlite" or url.database in (None, "", ":memory:"):
+        return None
+    return Path(url.database).absolute()
+
+
+def _where_and_fix(
+    storage: str | os.PathLike | optuna.storages.BaseStorage | None, study_name: str
+) -> tuple[str, str]:
+    """Where the study is, and how to start it afresh, for an error message."""
+    path = _sqlite_file(storage)
+    if path is not None:
+        return str(path), f"delete {path} (the study's SQLite file) or use another study name"
+    if isinstance(storage, str):
+        url = hide_password(storage)
+        return url, (
+            f"run `optuna delete-study --storage '{url}' --study-name '{study_name}'` "
+            "or use another study name"
+        )
+    return "the given storage", "delete the study from the storage or use another study name"
+
+
+def _set_aside(
+    opened: optuna.storages.BaseStorage,
+    storage: str | os.PathLike | optuna.storages.BaseStorage | None,
+    study_name: str,
+    diff: Mapping[str, tuple[Any, Any]],
+    keep: Sequence[str],
+) -> optuna.storages.BaseStorage:
+    """Keep a mismatched study aside (module docstring); returns the storage to start afresh in."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+    reason = io.describe_differences(diff)
+    path = _sqlite_file(storage)
+    if path is not None and isinstance(opened, optuna.storages.RDBStorage):
+        stale = path.with_name(f"{path.name}.stale-{stamp}")
+        n = 1
+        while stale.exists():
+            stale, n = path.with_name(f"{path.name}.stale-{stamp}-{n}"), n + 1
+        opened.remove_session()
+        opened.engine.dispose()
+        for suffix in ("", "-journal", "-wal", "-shm"):  # SQLite's side files, if any
+            if Path(f"{path}{suffix}").exists():
+                os.replace(f"{path}{suffix}", f"{stale}{suffix}")
+        fresh = open_storage(storage)
+        kept = []
+        if keep:
+            old = optuna.storages.RDBStorage(f"sqlite:///{stale}")
+            kept = [s.study_name for s in old.get_all_studies() if s.study_name in set(keep)]
+            for name in kept:
+                optuna.copy_study(from_study_name=name, from_storage=old, to_storage=fresh)
+            old.engine.dispose()
+        _log.warning(
+            "study %r was made with other settings or inputs (%s): %s set aside as %s%s; "
+            "starting the study afresh",
+            study_name, reason, path, stale.name,
+            f", studies {kept} copied back" if kept else "",
+        )
+        return fresh
+    names = {s.study_name for s in opened.get_all_studies()}
+    aside, n = f"{study_name}.stale-{stamp}", 1
+    while aside in names:
+        aside, n = f"{study_name}.stale-{stamp}-{n}", n + 1
+    optuna.copy_study(
+        from_study_name=study_name, from_storage=opened, to_storage=opened, to_study_name=aside
+    )
+    optuna.delete_study(study_name=study_name, storage=opened)
+    _log.warning(
+        "study %r was made with other settings or inputs (%s): kept aside as study %r; "
+        "starting the study afresh",
+        study_name, reason, aside,
+    )
+    return opened
+
+
+def _settings_differences(
+    study: optuna.Study, settings: dict[str, Any]
+) -> dict[str, tuple[Any, Any]]:
+    """Stored against given settings, by dotted key; empty for a new study."""
     stored = study.user_attrs.get(_SETTINGS_ATTR)
     if stored is None:
         if study.get_trials(deepcopy=False):
@@ -494,16 +689,12 @@ def _store_settings(study: optuna.Study, settings: dict[str, Any]) -> None:
                 f"study {study.study_name!r} holds trials but no qdlib settings: "
                 "not made by run_study; use another study_name"
             )
-        study.set_user_attr(_SETTINGS_ATTR, settings)
-        return
-    diff = sorted(k for k in set(stored) | set(settings) if stored.get(k) != settings.get(k))
-    if diff:
-        raise ValueError(
-            f"study {study.study_name!r} was made with other settings ({', '.join(diff)}): "
-            f"stored {[stored.get(k) for k in diff]}, given {[settings.get(k) for k in diff]}; "
-            "to start afresh delete the study (its SQLite file, e.g. "
-            "results/{design}/bo/{study}-{mode}-s{seed}.db) or use another study_name"
-        )
+        return {}
+    # Databases made before the inputs were recorded have no "inputs" key: None there.
+    diff = io.differences({"inputs": None, **stored}, settings)
+    if any(k.startswith("inputs.") and k != "inputs.digest" for k in diff):
+        diff.pop("inputs.digest", None)  # the digest of what is named anyway
+    return diff
 
 
 def stored_settings(study: optuna.Study) -> dict[str, Any]:
