@@ -7,13 +7,21 @@
 SVM was trained on, the Hubbard settings and the material), set up the physics
 (:mod:`qdlib.tuning.physics`) and the warm start (:mod:`qdlib.tuning.warm_start`), and run the
 engine with BLAS pinned to one thread (GP trajectories repeat only at a fixed thread count).
+
+What a study ran on is recorded once, by :func:`inputs_digest` (a SHA-256 of each input file
+as read, the Hubbard settings, the material, qdlib's version): the engine stores it with the
+study and checks it on resume, and :func:`study_provenance` puts it, with the config slices,
+into the study's dataset, where ``qdlib tune`` compares it (:func:`provenance_differences`)
+before it would overwrite results made by another config. ``on_mismatch`` is the engine's:
+``"raise"`` (the library, ``qdlib tune``) or ``"set_aside"`` (the workflow's rules).
 """
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,19 +30,32 @@ import optuna
 import xarray as xr
 from threadpoolctl import threadpool_limits
 
-from qdlib import io, svm
+from qdlib import __version__, io, svm
 from qdlib.design import DesignRecord, design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
 from qdlib.svm import VoltageFilter
 from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_chain
-from qdlib.tuning.engine import run_study
+from qdlib.tuning.engine import MismatchPolicy, run_study
 from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
 from qdlib.tuning.results import study_dataset, study_summary
 from qdlib.tuning.space import SearchSpace
 from qdlib.tuning.warm_start import chain_warm_start, start_pitch_nm, warm_start_points
 
-__all__ = ["StudyInputs", "study_stem", "tune_chain", "tune_study"]
+__all__ = [
+    "INPUT_FILES",
+    "StudyInputs",
+    "file_digests",
+    "inputs_digest",
+    "provenance_differences",
+    "study_provenance",
+    "study_stem",
+    "tune_chain",
+    "tune_study",
+]
+
+INPUT_FILES = ("unit", "design", "svm_model", "trainset")
+"""The files a study reads (:meth:`StudyInputs.read`), by keyword."""
 
 Storage = str | os.PathLike | optuna.storages.BaseStorage
 
@@ -49,6 +70,9 @@ class StudyInputs:
     record: DesignRecord
     model: VoltageFilter
     trainset: xr.Dataset
+    file_digests: Mapping[str, str] = field(default_factory=dict)
+    """SHA-256 of each file read (:data:`INPUT_FILES`); empty for inputs built by hand, whose
+    files a resumed study then cannot check."""
 
     @classmethod
     def read(
@@ -60,7 +84,7 @@ class StudyInputs:
         trainset: str | os.PathLike,
     ) -> StudyInputs:
         """Load the four files (``unit_potentials.nc``, ``design.nc``, ``svm.joblib``,
-        ``trainset.nc``)."""
+        ``trainset.nc``) and digest them."""
         ds = io.load(design)
         return cls(
             unit=io.load(unit),
@@ -68,7 +92,85 @@ class StudyInputs:
             record=design_record(ds),
             model=svm.load_model(svm_model),
             trainset=io.load(trainset),
+            file_digests=file_digests(
+                {"unit": unit, "design": design, "svm_model": svm_model, "trainset": trainset}
+            ),
         )
+
+
+def file_digests(files: Mapping[str, str | os.PathLike]) -> dict[str, str]:
+    """``{key: SHA-256}`` of the files (:func:`qdlib.io.file_digest`), keys sorted."""
+    return {key: io.file_digest(files[key]) for key in sorted(files)}
+
+
+def inputs_digest(
+    digests: Mapping[str, str], *, hubbard: HubbardSettings, material: Material
+) -> dict[str, Any]:
+    """The physics a study runs on, as the engine stores and checks it (JSON-able).
+
+    ``files`` (``digests``, from :func:`file_digests`), ``hubbard`` and ``material`` (the
+    settings as dicts), ``qdlib_version``, and ``digest``: the SHA-256 of all of these, one
+    value to compare or to name a file by.
+    """
+    record = io.jsonable(
+        {
+            "files": dict(sorted(digests.items())),
+            "hubbard": asdict(hubbard),
+            "material": asdict(material),
+            "qdlib_version": __version__,
+        }
+    )
+    return {**record, "digest": io.json_digest(record)}
+
+
+def study_provenance(
+    inputs: Mapping[str, Any],
+    *,
+    study: Mapping[str, Any],
+    bo: Mapping[str, Any],
+    bounds_V: Sequence[float],
+    label: str,
+    mode: str,
+    seed: int,
+) -> str:
+    """Provenance JSON of a two-dot study's dataset: the config slices its rule reads (``bo``
+    without ``studies``), its mode and seed, and the ``inputs`` (:func:`inputs_digest`)."""
+    return io.provenance(
+        study=dict(study),
+        bo={k: v for k, v in bo.items() if k != "studies"},
+        bounds_V=list(bounds_V),
+        label=label,
+        mode=mode,
+        seed=int(seed),
+        inputs=dict(inputs),
+    )
+
+
+_MAY_CHANGE = frozenset(
+    {
+        "qdlib_version",  # inputs.qdlib_version is compared
+        "study.n_trials",  # a study extends; n_trials is its total
+        "bo.n_trials",
+        "bo.tolerance",  # selection only
+        "study.U_target_meV",
+        "study.modes",  # other modes and seeds are other studies
+        "study.seeds",
+    }
+)
+
+
+def provenance_differences(stored: str | None, current: str) -> dict[str, tuple[Any, Any]]:
+    """Where a dataset's ``provenance`` (``stored``; None: it has none) and the one the current
+    config would write (:func:`study_provenance`) differ in what shapes the trials, by dotted
+    key (:func:`qdlib.io.differences`). Trial counts, the tolerance and the ``U`` target may
+    differ, as on resume."""
+    old = {} if stored is None else json.loads(stored)
+    if not old:
+        return {"provenance": ("missing", "recorded")}
+    diff = io.differences(old, json.loads(current))
+    if any(k.startswith("inputs.") and k != "inputs.digest" for k in diff):
+        diff.pop("inputs.digest", None)  # the digest of what is named anyway
+    return {k: v for k, v in diff.items() if k not in _MAY_CHANGE}
 
 
 def study_stem(results: str | os.PathLike, design: str, study: str, mode: str, seed: int) -> Path:
@@ -91,14 +193,17 @@ def tune_study(
     seed: int,
     storage: Storage,
     progress: bool = False,
+    on_mismatch: MismatchPolicy = "raise",
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
     """Run (or resume) the two-dot study ``name`` (config ``study``) in one mode and seed.
 
     The tuned gates are the design record's window, the other gates at its fixed voltages;
     with ``bo.warm_start_trials > 0`` the first trials are accepted training samples
     (:func:`qdlib.tuning.warm_start.warm_start_points`) at the nominal pitch.
-    ``bo.storage``, when set, replaces ``storage``. Returns the Optuna study, its trials as a
-    Dataset and the JSON-able summary.
+    ``bo.storage``, when set, replaces ``storage``. ``on_mismatch`` (``"raise"`` or
+    ``"set_aside"``) is what the engine does with a stored study made with other settings
+    or inputs. Returns the Optuna study, its trials as a Dataset (its ``provenance``
+    attribute :func:`study_provenance`) and the JSON-able summary.
     """
     record = inputs.record
     window = record.window_gates
@@ -126,13 +231,15 @@ def tune_study(
     )
     U_target = study["U_target_meV"]
     tolerance = float(bo["tolerance"])
+    n_trials = study["n_trials"] if study["n_trials"] is not None else bo["n_trials"]
+    record = inputs_digest(inputs.file_digests, hubbard=hubbard, material=material)
     with threadpool_limits(limits=1):
         result = run_study(
             TwoDotObjective(dots=dots, svm=inputs.model),
             space=SearchSpace.box(
                 window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
             ),
-            n_trials=int(study["n_trials"] or bo["n_trials"]),
+            n_trials=int(n_trials),
             t_target_meV=float(study["t_target_meV"]),
             seed=seed,
             storage=bo["storage"] or storage,
@@ -146,12 +253,14 @@ def tune_study(
             initial_points=initial,
             penalty_slope=float(bo["penalty_slope"]),
             progress=progress,
+            inputs=record,
+            on_mismatch=on_mismatch,
         )
-    return (
-        result,
-        study_dataset(result, tolerance=tolerance, U_target_meV=U_target),
-        study_summary(result, tolerance=tolerance, U_target_meV=U_target),
+    dataset = study_dataset(result, tolerance=tolerance, U_target_meV=U_target)
+    dataset.attrs["provenance"] = study_provenance(
+        record, study=study, bo=bo, bounds_V=bounds_V, label=label, mode=mode, seed=seed
     )
+    return result, dataset, study_summary(result, tolerance=tolerance, U_target_meV=U_target)
 
 
 def tune_chain(
@@ -166,12 +275,15 @@ def tune_chain(
     material: Material,
     storage: Storage,
     progress: bool = False,
+    on_mismatch: MismatchPolicy = "raise",
 ) -> tuple[ChainResult, xr.Dataset, dict[str, Any]]:
     """Run (or resume) the chain ``name`` (config ``chain``) bond by bond.
 
     ``inputs`` holds the chain design's unit potentials and record, with the SVM and training
-    set of its two-dot ``svm_design``; every gate of the chain is tuned. Returns the chain
-    result, its Dataset and its JSON-able summary.
+    set of its two-dot ``svm_design``; every gate of the chain is tuned. ``on_mismatch`` as
+    in :func:`tune_study`. Returns the chain result, its Dataset (``provenance``: the chain's
+    config, ``bo`` without ``studies`` and the :func:`inputs_digest`) and its JSON-able
+    summary.
     """
     seed = int(chain["seed"])
     dots = DotArray(
@@ -194,6 +306,7 @@ def tune_chain(
         seed=seed,
         lowest_barrier_fraction=float(bo["warm_start_fraction"]),
     )
+    record = inputs_digest(inputs.file_digests, hubbard=hubbard, material=material)
     with threadpool_limits(limits=1):
         result = run_chain(
             physics.classify,
@@ -214,5 +327,11 @@ def tune_chain(
             uniform_barriers=bool(chain["uniform_barriers"]),
             mirror_start=bool(chain["mirror_start"]),
             progress=progress,
+            inputs=record,
+            on_mismatch=on_mismatch,
         )
-    return result, chain_dataset(result), chain_summary(result)
+    dataset = chain_dataset(result)
+    dataset.attrs["provenance"] = io.provenance(
+        chain=dict(chain), bo={k: v for k, v in bo.items() if k != "studies"}, inputs=record
+    )
+    return result, dataset, chain_summary(result)

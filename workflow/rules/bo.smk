@@ -3,7 +3,9 @@ rule bo_study:
 
     The study's database, results/{design}/bo/{study}-{mode}-s{seed}.db, is deliberately not
     an output: Snakemake deletes outputs before a job runs, and the database is what lets an
-    interrupted study resume.
+    interrupted study resume. One made with other settings or on other inputs (file digests,
+    hubbard, material, qdlib version) is renamed .db.stale-<UTC time> and the study started
+    afresh, with a warning in the log.
     """
     input:
         unit="results/{design}/unit_potentials.nc",
@@ -37,7 +39,11 @@ rule bo_study:
 
 
 rule chain:
-    """Iterative BO of an N-dot chain (paper Fig. 7), the two-dot SVM on every window."""
+    """Iterative BO of an N-dot chain (paper Fig. 7), the two-dot SVM on every window.
+
+    Its database, results/{chain}/bo/chain.db, resumes like a study's and is set aside the
+    same way (the steps checked before the differing one are copied into the fresh file).
+    """
     input:
         unit="results/{chain}/unit_potentials.nc",
         design="results/{chain}/design.nc",

@@ -1,4 +1,9 @@
-"""Rule `bo_study`: one (resumable) Optuna study -> {study}-{mode}-s{seed}.nc and .json."""
+"""Rule `bo_study`: one (resumable) Optuna study -> {study}-{mode}-s{seed}.nc and .json.
+
+A database made with other settings or inputs is set aside (renamed .db.stale-<UTC time>,
+with a warning in the log) and the study started afresh: Snakemake reran the job because
+they changed.
+"""
 
 from qdlib import io, runlog
 from qdlib.hubbard import HubbardSettings
@@ -20,8 +25,8 @@ _, dataset, summary = tune_study(
     seed=int(sm.wildcards.seed),
     storage=sm.params.database,
     progress=True,
+    on_mismatch="set_aside",
 )
 log.info("summary: %s", summary)
-provenance = io.provenance(study=sm.params.study, seed=int(sm.wildcards.seed))
-io.save(dataset, sm.output.dataset, provenance_json=provenance)
+io.save(dataset, sm.output.dataset)  # its provenance: tune_study's study_provenance
 io.save_json(summary, sm.output.summary)

@@ -1,4 +1,7 @@
-"""Rule `chain`: iterative BO of an N-dot chain -> chain_bo.nc and chain_bo.json."""
+"""Rule `chain`: iterative BO of an N-dot chain -> chain_bo.nc and chain_bo.json.
+
+A database made with other settings or inputs is set aside (as in bo_study.py).
+"""
 
 from qdlib import io, runlog
 from qdlib.hubbard import HubbardSettings
@@ -20,7 +23,8 @@ _, dataset, summary = tune_chain(
     material=Material.from_config(sm.params.material),
     storage=sm.params.database,
     progress=True,
+    on_mismatch="set_aside",
 )
 log.info("summary: %s", summary)
-io.save(dataset, sm.output.dataset, provenance_json=io.provenance(chain=cfg, bo=sm.params.bo))
+io.save(dataset, sm.output.dataset)  # its provenance: chain config, bo and inputs digest
 io.save_json(summary, sm.output.summary)
