@@ -149,7 +149,7 @@ def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: in
     from qdlib.tuning.studies import tune_study
 
     cfg = real.config(sampler, max_trials, tolerance)
-    inputs = load_study_inputs(cfg, real.study, real.results)
+    inputs = load_study_inputs(cfg, real.study, real.results, configfile=real.config_path)
     study, _, _ = tune_study(
         inputs, name=real.study, study=cfg["bo"]["studies"][real.study], bo=cfg["bo"],
         bounds_V=cfg["trainset"]["bounds_V"],

@@ -4,20 +4,29 @@
     qdlib tune config/config.yaml --study model --mode penalty --seed 0
 
 ``tune`` reads the unit potentials, design and SVM that the workflow wrote under
-``--results`` (run ``make run`` or ``snakemake results/<design>/svm.joblib`` first), shows a
-progress bar, resumes from the study's SQLite file if it exists, and prints the summary.
+``--results`` (the hint names the ``snakemake`` command that makes them), shows a progress
+bar, resumes from the study's SQLite file if it exists, and prints the summary. It refuses,
+with one line on stderr and exit code 2, before it writes anything: a ``bo.storage`` that
+cannot be opened; results (``{study}-{mode}-s{seed}.nc``) whose provenance shows another
+config or other inputs; a study database made with other settings or inputs (the workflow's
+rules set such a database aside instead, see :mod:`qdlib.tuning.engine`). Trial counts, the
+tolerance and the ``U`` target may differ: ``--n-trials`` extends a study.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import shutil
 import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from qdlib.config import ConfigError, load
+from qdlib.config import PROJECT_ROOT, ConfigError, load
+
+MAX_SEED = 2**32 - 1  # NumPy's and Optuna's samplers take 32-bit seeds
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -31,18 +40,24 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
-def load_study_inputs(config: Mapping[str, Any], study: str, results: str | Path):
-    """The workflow outputs behind ``bo.studies[study]`` under ``results``.
+def study_files(
+    config: Mapping[str, Any],
+    study: str,
+    results: str | Path,
+    *,
+    configfile: str | Path | None = None,
+) -> dict[str, Path]:
+    """The workflow outputs behind ``bo.studies[study]`` under ``results``, by
+    :meth:`~qdlib.tuning.studies.StudyInputs.read` keyword.
 
     Raises ``KeyError`` for an unknown study and ``FileNotFoundError`` naming the missing
-    files and the command that makes them.
+    files and the ``snakemake`` command (with ``--configfile configfile``) that makes them.
     """
-    from qdlib.tuning.studies import StudyInputs
-
     studies = config["bo"]["studies"]
     if study not in studies:
         raise KeyError(f"no study {study!r} in the config; studies are {list(studies)}")
-    folder = Path(results) / studies[study]["design"]
+    design = studies[study]["design"]
+    folder = Path(results) / design
     files = {
         "unit": folder / "unit_potentials.nc",
         "design": folder / "design.nc",
@@ -52,41 +67,153 @@ def load_study_inputs(config: Mapping[str, Any], study: str, results: str | Path
     missing = [str(p) for p in files.values() if not p.is_file()]
     if missing:
         raise FileNotFoundError(
-            f"missing {missing}: run `snakemake --cores 2 {folder}/svm.joblib` (or make run) first"
+            f"missing {', '.join(missing)}: {_make_hint(config, study, results, configfile)}"
         )
-    return StudyInputs.read(**files)
+    return files
+
+
+def _make_hint(
+    config: Mapping[str, Any], study: str, results: str | Path, configfile: str | Path | None
+) -> str:
+    """The command that makes a study's inputs, as it works from the current folder."""
+    from qdlib.design import all_designs
+
+    design = config["bo"]["studies"][study]["design"]
+    if design not in all_designs(config):  # validated configs never get here
+        return f"bo.studies.{study}.design {design!r} is not a design of the config; fix it"
+    given = Path(results).absolute()
+    # The rules write under results/ of Snakemake's working folder.
+    workdir = given.parent if given.name == "results" else given
+    here = Path.cwd().absolute()
+    snakemake = ["snakemake"] if shutil.which("snakemake") else [sys.executable, "-m", "snakemake"]
+    # The target first: --configfile takes every word after it.
+    cmd = [*snakemake, f"results/{design}/svm.joblib", "--cores", "2"]
+    config_arg = "<your config>" if configfile is None else str(configfile)
+    if workdir != here or not (here / "Snakefile").is_file():
+        cmd += ["--snakefile", str(PROJECT_ROOT / "Snakefile"), "--directory", str(workdir)]
+        if configfile is not None:
+            config_arg = str(Path(configfile).absolute())
+    cmd += ["--configfile", config_arg]
+    fresh = workdir / "results"
+    then = "rerun" if fresh == given else f"rerun with --results {fresh}"
+    return f"make them with `{shlex.join(cmd)}`, then {then}"
+
+
+def load_study_inputs(
+    config: Mapping[str, Any],
+    study: str,
+    results: str | Path,
+    *,
+    configfile: str | Path | None = None,
+):
+    """The workflow outputs behind ``bo.studies[study]`` under ``results``, read
+    (:func:`study_files` checks and names them)."""
+    from qdlib.tuning.studies import StudyInputs
+
+    return StudyInputs.read(**study_files(config, study, results, configfile=configfile))
+
+
+class Refusal(Exception):
+    """``qdlib tune`` will not run: the message is the one line it prints."""
+
+
+def _check_storage(url: str | None) -> None:
+    from qdlib.tuning.engine import StorageError, open_storage
+
+    if not url:
+        return
+    try:
+        open_storage(url)
+    except StorageError as err:
+        raise Refusal(
+            f"cannot open bo.storage {err.url}: {err.reason}; fix bo.storage: an RDB URL "
+            "Optuna can open (its driver installed, its server running), or null for one "
+            "SQLite file per study"
+        ) from None
+
+
+def _check_results(stem: Path, provenance: str, *, local_db: bool) -> None:
+    """Refuse to overwrite ``stem.nc`` (and its ``.json``, ``.db``) made by another config."""
+    from qdlib import io
+    from qdlib.tuning.studies import provenance_differences
+
+    nc = stem.with_suffix(".nc")
+    if not nc.is_file():
+        return
+    diff = provenance_differences(io.read_attrs(nc).get("provenance"), provenance)
+    if not diff:
+        return
+    old = [nc, stem.with_suffix(".json")] + ([stem.with_suffix(".db")] if local_db else [])
+    raise Refusal(
+        f"{nc} was made by another config or on other inputs "
+        f"({io.describe_differences(diff)}); rerun with the config that made it, or start "
+        f"afresh: rm {shlex.join(str(p) for p in old if p.exists())}"
+    )
 
 
 def _tune(args: argparse.Namespace) -> int:
     from qdlib import io
     from qdlib.hubbard import HubbardSettings
     from qdlib.material import Material
-    from qdlib.tuning.studies import study_stem, tune_study
+    from qdlib.tuning.studies import (
+        StudyInputs,
+        file_digests,
+        inputs_digest,
+        study_provenance,
+        study_stem,
+        tune_study,
+    )
 
     config = load(args.config)
-    inputs = load_study_inputs(config, args.study, args.results)
+    _check_storage(config["bo"]["storage"])
+    files = study_files(config, args.study, args.results, configfile=args.config)
     study = config["bo"]["studies"][args.study]
     if args.n_trials is not None:
         study["n_trials"] = args.n_trials
     stem = study_stem(args.results, study["design"], args.study, args.mode, args.seed)
+    settings = {
+        "study": study,
+        "bo": config["bo"],
+        "bounds_V": config["trainset"]["bounds_V"],
+        "label": "strict" if config["labels"]["strict"] else "paper",
+        "mode": args.mode,
+        "seed": args.seed,
+    }
+    hubbard = HubbardSettings.from_config(config["hubbard"])
+    material = Material.from_config(config["material"])
+    record = inputs_digest(file_digests(files), hubbard=hubbard, material=material)
+    _check_results(
+        stem, study_provenance(record, **settings), local_db=not config["bo"]["storage"]
+    )
     _, dataset, summary = tune_study(
-        inputs,
+        StudyInputs.read(**files),
         name=args.study,
-        study=study,
-        bo=config["bo"],
-        bounds_V=config["trainset"]["bounds_V"],
-        label="strict" if config["labels"]["strict"] else "paper",
-        hubbard=HubbardSettings.from_config(config["hubbard"]),
-        material=Material.from_config(config["material"]),
-        mode=args.mode,
-        seed=args.seed,
+        hubbard=hubbard,
+        material=material,
         storage=stem.with_suffix(".db"),
         progress=True,
+        **settings,
     )
     io.save(dataset, stem.with_suffix(".nc"))
     io.save_json(summary, stem.with_suffix(".json"))
     print(json.dumps(summary["selected"], indent=2, default=str))
     return 0
+
+
+def _at_least(low: int, high: int | None = None):
+    """An argparse type: an integer in ``[low, high]``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            bound = f">= {low}" if high is None else f"in [{low}, {high}]"
+            raise argparse.ArgumentTypeError(f"must be an integer {bound}, got {text!r}")
+        return value
+
+    return parse
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,15 +233,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("config")
     p.add_argument("--study", required=True, help="a name under bo.studies")
     p.add_argument("--mode", choices=["penalty", "constraint"], default="penalty")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-trials", type=int, default=None, help="override the study's n_trials")
+    p.add_argument("--seed", type=_at_least(0, MAX_SEED), default=0, help="sampler seed, >= 0")
+    p.add_argument(
+        "--n-trials",
+        type=_at_least(1),
+        default=None,
+        help="total COMPLETE trials, >= 1 (default: the study's n_trials); more extends it",
+    )
     p.add_argument("--results", default="results", help="the workflow's results folder")
     p.set_defaults(func=_tune)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, FileNotFoundError, ValueError, KeyError) as err:
-        print(f"qdlib: {err}", file=sys.stderr)
+    except (ConfigError, FileNotFoundError, ValueError, KeyError, Refusal) as err:
+        text = err.args[0] if isinstance(err, KeyError) and err.args else err
+        print(f"qdlib: {text}", file=sys.stderr)
         return 2
 
 

@@ -1,7 +1,12 @@
 """The qdlib command line."""
 
-import yaml
+from pathlib import Path
 
+import pytest
+import yaml
+from test_study_digest import touch_data, write_tiny_inputs
+
+from qdlib import io
 from qdlib.cli import main
 from qdlib.config import PROJECT_ROOT
 
@@ -17,9 +22,17 @@ def test_validate(capsys, tmp_path):
 
 def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
     config = str(PROJECT_ROOT / "config" / "test.yaml")
-    assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path)]) == 2
+    assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path / "results")]) == 2
     err = capsys.readouterr().err
-    assert "svm.joblib" in err and "snakemake --cores 2" in err
+    assert err.startswith(f"qdlib: missing {tmp_path}/results/model/unit_potentials.nc, ")
+    assert "snakemake results/model/svm.joblib --cores 2 " in err
+    assert f"--directory {tmp_path} --configfile {config}`, then rerun\n" in err
+    # a results folder the workflow cannot write: make it where it can, then point there
+    assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"--directory {tmp_path / 'out'} " in err
+    assert f"then rerun with --results {tmp_path / 'out' / 'results'}\n" in err
+    assert not any(tmp_path.iterdir())
     assert main(["tune", config, "--study", "nope", "--results", str(tmp_path)]) == 2
     assert "no study 'nope'" in capsys.readouterr().err
 
@@ -37,3 +50,103 @@ def test_validate_runs_the_semantic_checks(capsys, tmp_path):
     bad.write_text(yaml.safe_dump(config))
     assert main(["validate", str(bad)]) == 2
     assert "config error at 'bo.studies.tiny.design'" in capsys.readouterr().err
+
+
+# --- qdlib tune refuses what would corrupt ---------------------------------------------------
+
+
+def tiny_config(tmp_path, **bo) -> str:
+    """config/test.yaml with a study of 3 random trials on Fourier Coulomb integrals."""
+    config = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
+    del config["designs"]["experimental"]
+    config["hubbard"] = {"coulomb": "fourier", "margin_nm": 80.0}
+    config["bo"] |= {"n_trials": 3, "n_startup_trials": 2, "warm_start_trials": 1, **bo}
+    config["bo"]["studies"]["tiny"] |= {"n_trials": 3, "sampler": "random"}
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return str(path)
+
+
+def mtimes(folder):
+    return {p: p.stat().st_mtime_ns for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--n-trials", "0"], "argument --n-trials: must be an integer >= 1, got '0'"),
+        (["--n-trials", "-2"], "argument --n-trials: must be an integer >= 1, got '-2'"),
+        (["--seed", "-3"], "argument --seed: must be an integer in [0, 4294967295], got '-3'"),
+        (["--seed", "x"], "argument --seed: must be an integer, got 'x'"),
+    ],
+)
+def test_tune_refuses_bad_counts_and_seeds(args, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["tune", str(PROJECT_ROOT / "config" / "test.yaml"), "--study", "tiny",
+              "--results", str(tmp_path), *args])
+    assert exit_.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("url", "shown"),
+    [
+        ("foo://bar", "foo://bar: Can't load plugin: sqlalchemy.dialects:foo"),
+        ("postgresql://nobody:pw@127.0.0.1:1/x", "postgresql://nobody:***@127.0.0.1:1/x: "),
+    ],
+)
+def test_tune_refuses_a_storage_it_cannot_open(url, shown, tmp_path, capsys):
+    config = tiny_config(tmp_path, storage=url)
+    results = tmp_path / "results"
+    write_tiny_inputs(results / "model")
+    before = mtimes(tmp_path)
+    assert main(["tune", config, "--study", "tiny", "--results", str(results)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"qdlib: cannot open bo.storage {shown}") and err.count("\n") == 1
+    assert "pw" not in err and "Traceback" not in err
+    assert mtimes(tmp_path) == before
+
+
+def test_tune_refuses_results_of_another_config(tmp_path, capsys):
+    results = tmp_path / "results"
+    inputs = write_tiny_inputs(results / "model")
+    config = tiny_config(tmp_path)
+    tune = ["tune", config, "--study", "tiny", "--results", str(results)]
+    assert main(tune) == 0
+    stem = results / "model" / "bo" / "tiny-penalty-s0"
+    assert io.load(stem.with_suffix(".nc")).sizes["trial"] == 3
+    capsys.readouterr()
+    # the same config resumes; --n-trials extends the study
+    assert main([*tune, "--n-trials", "4"]) == 0
+    assert io.load(stem.with_suffix(".nc")).sizes["trial"] == 4
+    before = mtimes(results)
+    # another target |t|: the results on disk say so, and nothing is written
+    other = yaml.safe_load(Path(config).read_text())
+    other["bo"]["studies"]["tiny"]["t_target_meV"] = 0.4
+    Path(config).write_text(yaml.safe_dump(other))
+    capsys.readouterr()
+    assert main(tune) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"qdlib: {stem}.nc was made by another config or on other inputs " in err
+    assert "study.t_target_meV: 0.5 -> 0.4" in err
+    assert f"rm {stem}.nc {stem}.json {stem}.db" in err
+    assert mtimes(results) == before
+    # without the dataset, the study database refuses the same way
+    stem.with_suffix(".nc").unlink()
+    before = mtimes(results)
+    assert main(tune) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "t_target_meV: [0.5] -> [0.4]" in err
+    assert f"delete {stem}.db (the study's SQLite file)" in err
+    assert mtimes(results) == before
+    # other physics: one changed byte of the unit potentials is named
+    other["bo"]["studies"]["tiny"]["t_target_meV"] = 0.5
+    Path(config).write_text(yaml.safe_dump(other))
+    touch_data(inputs["unit"])
+    before = mtimes(results)
+    assert main(tune) == 2
+    err = capsys.readouterr().err
+    assert "inputs.files.unit: " in err and err.count("\n") == 1
+    assert mtimes(results) == before
