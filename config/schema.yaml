@@ -479,7 +479,7 @@ properties:
         default: null
         description: >
           Optuna storage URL for every study (e.g. postgresql://... for many workers); null
-          keeps one SQLite file per study at results/{design}/bo/{study}.db.
+          keeps one SQLite file per study at results/{design}/bo/{study}-{mode}-s{seed}.db.
       studies:
         type: object
         default: {}
