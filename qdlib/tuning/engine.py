@@ -577,7 +577,7 @@ def open_storage(
         reason = _first_line(err)
         if isinstance(err, ImportError) and err.__cause__ is not None:  # Optuna's "install it"
             reason = f"its driver is not installed ({_first_line(err.__cause__)})"
-        raise StorageError(hide_password(url), reason) from err
+        raise StorageError(_hide_password(url), reason) from err
 
 
 def _first_line(err: BaseException) -> str:
@@ -585,7 +585,7 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-def hide_password(url: str) -> str:
+def _hide_password(url: str) -> str:
     """``url`` with its password, if any, shown as ``***``."""
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import ArgumentError
@@ -618,7 +618,7 @@ def _where_and_fix(
     if path is not None:
         return str(path), f"delete {path} (the study's SQLite file) or use another study name"
     if isinstance(storage, str):
-        url = hide_password(storage)
+        url = _hide_password(storage)
         return url, (
             f"run `optuna delete-study --storage '{url}' --study-name '{study_name}'` "
             "or use another study name"
