@@ -95,23 +95,35 @@ designs:                      # each name becomes results/{name}/
       barrier_pitches_nm: [94, 104, 114]
 
 bo:                           # Bayesian optimisation (Optuna GPSampler), paper section IV
-  n_trials: 200               # per study at most; a study stops once |t/t~ - 1| <= tolerance
-  tolerance: 0.01
+  n_trials: 200               # per study at most; a study stops once it meets all its targets
+  tolerance: 0.01             # |t/t~ - 1| on target, for studies that give no tolerance
   pitch_bounds_nm: [90.0, 130.0]   # dot pitch a, realised by translation (paper)
   n_startup_trials: 10        # start-up trials before the GP
   warm_start_trials: 10       # ...taken from accepted training samples (0: uniform, paper)
   warm_start_fraction: 0.1    # ...among the 10 % with the lowest tunnel barrier (1: any)
   penalty_slope: 0.5          # rejected X: log10(2) (1 + s ln(1 - decision)); 0: paper's constant
+  loss: hubbard               # t term + U term, capped below the penalty (paper: Eq. 5 alone)
+  equalise_tol_meV: 0.001     # plungers corrected (virtual gates) to equal on-site energies
   storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
   studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
-    model: {design: model, t_target_meV: 0.8, modes: [penalty, constraint],
+    # Targets on the whole model: |t| within tolerance (bo.tolerance unless given), U within
+    # U_tolerance, on-site energies within detuning_tolerance_meV of each other. U~ = 9 meV:
+    # the middle of the 7.9-9.7 meV that |t| = 0.8 meV spans at a = 105 nm (docs/design.md).
+    model: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
+            detuning_tolerance_meV: 0.05, modes: [penalty, constraint],
             seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
-    modelTPE: {design: model, t_target_meV: 0.8, sampler: tpe,     # baselines for samplers.png
+    modelTPE: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
+               detuning_tolerance_meV: 0.05, sampler: tpe,     # baselines for samplers.png
                seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
-    modelRandom: {design: model, t_target_meV: 0.8, sampler: random, seeds: [0, 1, 2, 3, 4]}
-    experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty, constraint],
-                   seeds: [0, 1, 2, 3, 4], n_trials: 400}   # rough near t~: 200 reach 3.9 %
+    modelRandom: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
+                  detuning_tolerance_meV: 0.05, sampler: random, seeds: [0, 1, 2, 3, 4]}
+    experimental: {design: experimental, t_target_meV: 0.2, tolerance: 0.02,
+                   detuning_tolerance_meV: 0.02, modes: [penalty, constraint],
+                   seeds: [0, 1, 2, 3, 4], n_trials: 400}
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
-  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 300,
-           mode: constraint}   # uniform_barriers and mirror_start default to true (schema)
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.05,
+           detuning_tolerance_meV: 0.01, n_trials: 300, mode: constraint}
+  chain4: {svm_design: model, n_dots: 4, t_target_meV: 0.1, tolerance: 0.05,
+           detuning_tolerance_meV: 0.01, n_trials: 300, mode: constraint}
+  # uniform_barriers and mirror_start default to true (schema)

@@ -34,10 +34,12 @@ designs:
     image: config/designs/experimental.png
     legend: config/designs/experimental.yaml
 
-bo:                           # the paper's BO: constant penalty, uniform start, 1900 trials
-  n_trials: 1900
+bo:                           # the paper's BO: constant penalty, uniform start, 1900 trials,
+  n_trials: 1900              # its single-t loss and no plunger correction
   penalty_slope: 0.0
   warm_start_trials: 0
+  loss: paper
+  equalise_tol_meV: null
   studies:
     model: {design: model, t_target_meV: 0.8, modes: [penalty], seeds: [0]}
     experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty], seeds: [0]}

@@ -497,6 +497,19 @@ properties:
           Warm-start samples are drawn from this fraction of the accepted ones with the lowest
           tunnel barrier (saddle above the deeper well); 1 draws from all of them. Most
           accepted samples are isolated dots with |t| < 1e-10 meV, on the loss's flat plateau.
+      loss:
+        enum: [hubbard, paper]
+        default: hubbard
+        description: >
+          hubbard: the t term plus, with a U target, the U term, capped below the penalty;
+          paper: the paper's single-t loss (Eq. 5), uncapped.
+      equalise_tol_meV:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: 0.001
+        description: >
+          Inside every trial, the plungers are corrected (virtual gates from the layout) until
+          the on-site energies agree within this (meV); null: no correction (the paper).
       storage:
         type: [string, "null"]
         default: null
@@ -515,10 +528,32 @@ properties:
           properties:
             design: {type: string, description: Name of the design (its SVM gates the study).}
             t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| (meV)."}
+            tolerance:
+              type: [number, "null"]
+              exclusiveMinimum: 0
+              exclusiveMaximum: 1
+              default: null
+              description: "Largest |t/t~ - 1| on target; null takes bo.tolerance."
             U_target_meV:
               type: [number, "null"]
+              exclusiveMinimum: 0
               default: null
-              description: Optional U target (meV) to choose among the trials on target.
+              description: >
+                Optional U target (meV): a loss term, and with U_tolerance a target; without
+                U_tolerance it only ranks the trials on target (the study runs all trials).
+            U_tolerance:
+              type: [number, "null"]
+              exclusiveMinimum: 0
+              exclusiveMaximum: 1
+              default: null
+              description: "Largest |U/U~ - 1| on target (needs U_target_meV)."
+            detuning_tolerance_meV:
+              type: [number, "null"]
+              exclusiveMinimum: 0
+              default: null
+              description: >
+                Largest max_ij |e_i - e_j| (meV) of a trial on target; null: no detuning
+                target.
             modes:
               type: array
               items: {enum: [penalty, constraint]}
@@ -557,6 +592,13 @@ properties:
         t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| of every bond (meV)."}
         tolerance: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.1,
                     description: "Every bond within |t/t~ - 1| <= tolerance (paper 10 %; below 1)."}
+        detuning_tolerance_meV:
+          type: [number, "null"]
+          exclusiveMinimum: 0
+          default: null
+          description: >
+            Largest max_ij |e_i - e_j| (meV) over the dots modelled in a step for a trial on
+            target; null: no detuning target.
         n_trials: {type: integer, minimum: 1, default: 300, description: Trials per step at most.}
         mode: {enum: [penalty, constraint], default: penalty}
         seed: {type: integer, minimum: 0, default: 0}

@@ -395,7 +395,8 @@ def _check_startup(path: str, n_trials: int, what: str, config: Mapping[str, Any
 
 
 def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
-    """Each study's design, and its trials against the start-up (also bo.n_trials')."""
+    """Each study's design, its trials against the start-up (also bo.n_trials'), and its
+    targets against the loss and the plunger correction."""
     cfg = config["bo"]
     _check_startup("bo.n_startup_trials", cfg["n_trials"], "bo.n_trials", config, issues)
     for name, study in cfg["studies"].items():
@@ -408,6 +409,31 @@ def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
         if study["sampler"] != "random" and study["n_trials"] is not None:
             _check_startup(f"{base}.n_trials", study["n_trials"], f"{base}.n_trials", config,
                            issues)
+        if study["U_tolerance"] is not None and study["U_target_meV"] is None:
+            issues.append(
+                Issue(f"{base}.U_tolerance", "a U tolerance without a U target",
+                      "give U_target_meV too, or drop U_tolerance")
+            )
+        if study["U_tolerance"] is not None and cfg["loss"] == "paper":
+            issues.append(
+                Issue(f"{base}.U_tolerance", "bo.loss 'paper' has no U term to reach it",
+                      "use bo.loss: hubbard, or drop U_tolerance")
+            )
+        _check_detuning(base, study, config, issues)
+
+
+def _check_detuning(
+    base: str, entry: Mapping[str, Any], config: Mapping[str, Any], issues: list[Issue]
+) -> None:
+    """A study's or chain's detuning target must lie above where the plunger correction
+    stops."""
+    detuning, equalise = entry["detuning_tolerance_meV"], config["bo"]["equalise_tol_meV"]
+    if detuning is not None and equalise is not None and equalise >= detuning:
+        issues.append(
+            Issue(f"{base}.detuning_tolerance_meV", f"{detuning} meV is not above "
+                  f"bo.equalise_tol_meV = {equalise} meV, the detuning the plunger "
+                  "correction stops at", "lower bo.equalise_tol_meV below it")
+        )
 
 
 def _check_chains(
@@ -422,6 +448,7 @@ def _check_chains(
             pass  # reported by _check_derived
     for name, chain in config["chains"].items():
         base = f"chains.{name}"
+        _check_detuning(base, chain, config, issues)
         if name in taken:
             issues.append(
                 Issue(base, f"a design is named {name!r} too; both would write results/{name}/",

@@ -191,6 +191,13 @@ CASES = [
      "designs.experimental.image"),
     ("derived design name taken", _set("designs.model-v1", {"kind": "model"}),
      "designs.model-v1"),
+    # targets on the whole model (issue 11)
+    ("U tolerance without a U target", _set("bo.studies.tiny.U_tolerance", 0.02),
+     "bo.studies.tiny.U_tolerance"),
+    ("detuning target below the plunger correction",
+     _set("bo.studies.tiny.detuning_tolerance_meV", 0.0005),
+     "bo.studies.tiny.detuning_tolerance_meV"),
+    ("study tolerance of 1", _set("bo.studies.tiny.tolerance", 1.0), "bo.studies.tiny.tolerance"),
 ]
 
 

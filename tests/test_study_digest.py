@@ -37,9 +37,11 @@ GATES = ("B0", "P0", "B1", "P1", "B2")
 PITCH = 70.0
 HUBBARD = HubbardSettings(coulomb="fourier", margin_nm=80.0)
 STUDY = {"design": "model", "t_target_meV": 0.5, "U_target_meV": None, "sampler": "random",
-         "n_trials": 2, "modes": ["penalty"], "seeds": [0]}
+         "n_trials": 2, "modes": ["penalty"], "seeds": [0], "tolerance": None,
+         "U_tolerance": None, "detuning_tolerance_meV": None}
 BO = {"n_trials": 2, "n_startup_trials": 2, "pitch_bounds_nm": [95.0, 115.0], "tolerance": 0.01,
-      "warm_start_trials": 1, "warm_start_fraction": 1.0, "penalty_slope": 0.5, "storage": None}
+      "warm_start_trials": 1, "warm_start_fraction": 1.0, "penalty_slope": 0.5, "storage": None,
+      "loss": "hubbard", "equalise_tol_meV": 1e-3}
 
 
 def write_tiny_inputs(folder: Path) -> dict[str, Path]:

@@ -70,3 +70,60 @@ def test_objective_reports_the_corrected_point_and_the_invalid_ones():
     assert not flat.accepted and flat.invalid and "well" in flat.invalid_reason
     with pytest.raises(ValueError, match="equalise_tol_meV"):
         TwoDotObjective(dots=dots, svm=Filter(0.5), equalise_tol_meV=0.0)
+
+
+def test_chain_correction_moves_every_plunger_of_the_model():
+    """Three dots: the middle plunger sits higher; equal levels move all three plungers (the
+    frozen ones too), keep their sum, and respect the mirror symmetry P0 = P2."""
+    from qdlib.tuning.physics import ChainPhysics
+
+    physics = ChainPhysics(dots=chain_dots(3), svm=Filter(1.0), equalise_tol_meV=1e-3)
+    V = np.array([-0.05, 0.10, 0.0, 0.13, 0.0, 0.10, -0.05])
+    ce = physics.evaluate(V, np.array([PITCH, PITCH]), 3)
+    assert ce.accepted and np.ptp(ce.e_meV) <= 1e-3
+    P = ce.voltages_V[[1, 3, 5]]
+    assert P.sum() == pytest.approx(0.33, abs=1e-12)
+    assert P[0] == pytest.approx(P[2], abs=1e-5) and P[1] < 0.13
+    np.testing.assert_array_equal(ce.voltages_V[[0, 2, 4, 6]], V[[0, 2, 4, 6]])
+
+
+def test_virtual_gate_matrix_predicts_the_full_pipeline():
+    """J . dV against the full pipeline moved by dV along random directions (e first order,
+    t and U central differences): agreement to O(dV^2)."""
+    from dataclasses import replace
+
+    from qdlib.tuning.card import parameter_names, simulator_card, virtual_gate_matrix
+    from qdlib.tuning.loss import Targets
+
+    dots = chain_dots(2)
+    dots = replace(dots, hubbard=replace(dots.hubbard, coulomb="fourier"))
+    v = dots.equalised(np.array([-0.05, 0.09, 0.0, 0.12, -0.05]), PITCH, 1e-4).voltages_V
+    J = virtual_gate_matrix(dots, v, PITCH)
+    assert J.shape == (5, 5) and parameter_names(2) == ["e0", "e1", "t01", "U0", "U1"]
+
+    def params(w):
+        hp = dots.hubbard_at(w, PITCH)
+        return np.concatenate([hp.e_meV, np.diag(hp.t_meV, 1), hp.U_meV])
+
+    base = params(v)
+    rng = np.random.default_rng(1)
+    step = 2e-4  # V: t is quadratic in the detuning here, so the linear range is small
+    for _ in range(3):
+        d = rng.normal(size=5)
+        d *= step / np.linalg.norm(d)
+        moved = params(v + d) - base
+        predicted = J @ d
+        # e: first-order lever arms, the orbitals' rotation neglected (measured 0.2 % at zero
+        # detuning, where it is largest); t and U: central differences.
+        np.testing.assert_allclose(predicted[:2], moved[:2], rtol=1e-2)
+        np.testing.assert_allclose(predicted[2:], moved[2:], rtol=0.05)
+    # Each plunger lowers its own dot's level most.
+    assert J[0, 1] < J[0, 3] < 0 and J[1, 3] < J[1, 1] < 0
+    card, ds = simulator_card(dots, v, PITCH, targets=Targets(t_meV=1.0))
+    assert card["virtual_gates"]["gates"] == list(dots.tuned)
+    assert len(card["levels_meV"]) == 6 and card["detuning_meV"] <= 1e-4
+    # the grid's two lowest levels are the model's (LCHO) ones to the basis error
+    np.testing.assert_allclose(card["levels_meV"][:2], sorted(
+        np.linalg.eigvalsh(np.diag(card["e_meV"]) + np.array(
+            [[0, card["t_meV"][0]], [card["t_meV"][0], 0]]))), rtol=0, atol=0.01)  # LCHO basis
+    assert ds["pick_potential"].dims == ("y", "x") and ds["virtual_gates"].attrs["units"]

@@ -106,6 +106,10 @@ class ChainEvaluation:
         Why, when not accepted.
     projection_weight
         ``(N,)`` per dot, where computed.
+    voltages_V
+        ``(2N + 1,)`` the whole chain's voltages as evaluated, when the physics moved them
+        (plungers corrected to equal on-site energies, frozen ones included); empty: as
+        given.
     """
 
     t_meV: np.ndarray
@@ -115,9 +119,12 @@ class ChainEvaluation:
     accepted: bool = True
     invalid_reason: str = ""
     projection_weight: np.ndarray = field(default_factory=lambda: np.empty(0))
+    voltages_V: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
-        _freeze_vectors(self, ("t_meV", "U_meV", "e_meV", "J_meV", "projection_weight"))
+        _freeze_vectors(
+            self, ("t_meV", "U_meV", "e_meV", "J_meV", "projection_weight", "voltages_V")
+        )
         object.__setattr__(self, "accepted", bool(self.accepted))
         if not self.accepted and not self.invalid_reason:
             object.__setattr__(self, "invalid_reason", "refused by the chain's physics")
@@ -246,6 +253,8 @@ def run_chain(
     study_name: str = "chain",
     mode: Mode = "penalty",
     tolerance: float = DEFAULT_CHAIN_TOLERANCE,
+    detuning_tolerance_meV: float | None = None,
+    loss_name: str = "hubbard",
     sampler: SamplerName = "gp",
     n_startup_trials: int = DEFAULT_N_STARTUP_TRIALS,
     start_voltages_V: ArrayLike | None = None,
@@ -348,6 +357,8 @@ def run_chain(
         "storage": storage,
         "mode": mode,
         "tolerance": tolerance,
+        "detuning_tolerance_meV": detuning_tolerance_meV,
+        "loss_name": loss_name,
         "sampler": sampler,
         "n_startup_trials": n_startup_trials,
         "stop_on_target": stop_on_target,
@@ -611,6 +622,9 @@ def _chain_step(
     selection = select_trial(study, tolerance=tolerance)
     after_V, after_a = voltages_V.copy(), pitch_nm.copy()
     after_V[list(free)] = selection.voltages_V
+    picked = study.trials[selection.number].user_attrs.get("chain_voltages_V")
+    if picked:  # plungers corrected in the pick, frozen ones included
+        after_V[:] = picked
     after_a[k] = selection.pitch_nm
     _tie(after_V, ties)
     _tie(after_a, tied_pitch)
@@ -660,6 +674,14 @@ def _step_evaluator(
         ce = chain_evaluate(V, A, active + 1)
         if not isinstance(ce, ChainEvaluation):
             raise TypeError(f"chain_evaluate must return a ChainEvaluation, got {type(ce)}")
+        chain_V = ce.voltages_V if ce.voltages_V.size else V
+        if ce.voltages_V.size:
+            # The correction moved plungers, earlier windows' too: the SVM judges them again.
+            decision = min(
+                float(classify(chain_V[window(j)], float(A[j]))) for j in range(step + 1)
+            )
+            if not decision > 0:
+                return Evaluation(False, decision, chain_voltages_V=chain_V)
         if ce.t_meV.size != active:
             raise ValueError(
                 f"chain_evaluate gave {ce.t_meV.size} hoppings for the {active} bonds of "
@@ -674,6 +696,8 @@ def _step_evaluator(
             J_meV=_pad(ce.J_meV, n_bond),
             invalid_reason="" if ce.accepted else ce.invalid_reason,
             projection_weight=_pad(ce.projection_weight, n_bond + 1),
+            voltages_V=chain_V[free_list],
+            chain_voltages_V=chain_V,
         )
 
     return evaluate

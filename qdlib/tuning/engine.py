@@ -240,6 +240,8 @@ def trial_objective(
             "eval_time_s": evaluated - sampled,
             "wall_time_s": time.perf_counter() - start,
         }
+        if ev.chain_voltages_V.size:
+            attrs["chain_voltages_V"] = ev.chain_voltages_V.tolist()
         for key, item in attrs.items():
             trial.set_user_attr(key, item)
         return value

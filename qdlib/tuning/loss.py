@@ -176,6 +176,9 @@ class Evaluation:
     voltages_V
         The tuned voltages actually evaluated when the physics moved them (the virtual-gate
         correction of the plungers); empty: those the sampler suggested.
+    chain_voltages_V
+        A chain step's whole chain as evaluated (its frozen plungers may move too); empty
+        outside chains.
     """
 
     accepted: bool
@@ -187,6 +190,7 @@ class Evaluation:
     invalid_reason: str = ""
     projection_weight: np.ndarray = field(default_factory=lambda: np.empty(0))
     voltages_V: np.ndarray = field(default_factory=lambda: np.empty(0))
+    chain_voltages_V: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
         if not math.isfinite(float(self.decision)):
@@ -196,7 +200,9 @@ class Evaluation:
         if self.accepted and self.invalid_reason:
             raise ValueError("an accepted Evaluation has no invalid_reason")
         _freeze_vectors(
-            self, ("t_meV", "U_meV", "e_meV", "J_meV", "projection_weight", "voltages_V")
+            self,
+            ("t_meV", "U_meV", "e_meV", "J_meV", "projection_weight", "voltages_V",
+             "chain_voltages_V"),
         )
 
     @property

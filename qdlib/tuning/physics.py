@@ -30,6 +30,7 @@ from qdlib.hubbard import (
 )
 from qdlib.material import Material
 from qdlib.svm import VoltageFilter
+from qdlib.translation import TranslatedPotential
 from qdlib.tuning.chain import ChainEvaluation
 from qdlib.tuning.loss import Evaluation
 from qdlib.virtual_gates import Equalised, equalise_plungers
@@ -101,15 +102,7 @@ class DotArray:
         ``n_dots`` limits the model to the first dots (every gate still sets the potential);
         ``pitch_nm`` then holds one pitch for each of their bonds (or one for all).
         """
-        centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
-        translated = potential_at_pitch(
-            self.unit,
-            self.voltages(tuned_V),
-            centres_nm=centres,
-            material=self.material,
-            pitch_nm=pitch_nm,
-            margin_nm=self.hubbard.margin_nm,
-        )
+        translated = self.window_at(tuned_V, pitch_nm, n_dots)
         return hubbard_parameters(
             translated.potential,
             centres_nm=translated.centres_nm,
@@ -118,6 +111,24 @@ class DotArray:
             seed=self.seed,
         )
 
+
+    def window_at(
+        self,
+        tuned_V: Sequence[float],
+        pitch_nm: float | Sequence[float],
+        n_dots: int | None = None,
+    ) -> TranslatedPotential:
+        """The Schrodinger window of the first ``n_dots`` dots (all by default) at the tuned
+        voltages and pitch(es), with their centres."""
+        centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
+        return potential_at_pitch(
+            self.unit,
+            self.voltages(tuned_V),
+            centres_nm=centres,
+            material=self.material,
+            pitch_nm=pitch_nm,
+            margin_nm=self.hubbard.margin_nm,
+        )
 
     def plungers(self, n_dots: int | None = None) -> tuple[int, ...]:
         """Index among the tuned gates of each dot's plunger: the tuned gate whose unit
@@ -140,13 +151,17 @@ class DotArray:
         pitch_nm: float | Sequence[float],
         source: str = "wannier",
         n_dots: int | None = None,
+        gates: Sequence[str] | None = None,
     ) -> OnSite:
-        """On-site energies and the lever arms of the dots' plungers (dot order)."""
+        """On-site energies and the lever arms of ``gates`` (default: the dots' plungers, in
+        dot order)."""
         centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
+        if gates is None:
+            gates = [self.tuned[i] for i in self.plungers(n_dots)]
         return onsite_levels(
             self.unit,
             self.voltages(tuned_V),
-            gates=[self.tuned[i] for i in self.plungers(n_dots)],
+            gates=list(gates),
             centres_nm=centres,
             material=self.material,
             pitch_nm=pitch_nm,
@@ -245,11 +260,14 @@ class ChainPhysics:
     ``classify(window_V, pitch)``: the two-dot SVM on one 5-gate window ``B_k P_k B_k+1 P_k+1
     B_k+2``, whatever its names (the roles match those it was trained on). ``evaluate(V, a,
     n_dots)``: Hubbard parameters of the first ``n_dots`` dots, in the potential of every
-    gate, with the pitches of their bonds.
+    gate, with the pitches of their bonds; with ``equalise_tol_meV`` the plungers of those
+    dots (the frozen ones too) are first corrected to equal on-site energies and the
+    corrected chain is returned with them.
     """
 
     dots: DotArray
     svm: VoltageFilter
+    equalise_tol_meV: float | None = None
 
     def classify(self, window_V: np.ndarray, pitch_nm: float) -> float:
         return _decision(self.svm, window_V, None)
@@ -258,8 +276,12 @@ class ChainPhysics:
         self, voltages_V: np.ndarray, pitch_nm: np.ndarray, n_dots: int
     ) -> ChainEvaluation:
         pitches = list(np.atleast_1d(pitch_nm)[: n_dots - 1])
+        v = np.asarray(voltages_V, dtype=float)
+        corrected = self.equalise_tol_meV is not None
         try:
-            hp = self.dots.hubbard_at(voltages_V, pitches, n_dots=n_dots)
+            if corrected:
+                v = self.dots.equalised(v, pitches, self.equalise_tol_meV, n_dots).voltages_V
+            hp = self.dots.hubbard_at(v, pitches, n_dots=n_dots)
         except WellError as err:
             return ChainEvaluation(
                 t_meV=np.full(n_dots - 1, np.nan),
@@ -273,6 +295,7 @@ class ChainPhysics:
             e_meV=hp.e_meV,
             J_meV=np.diag(hp.J_meV, 1),
             projection_weight=hp.projection_weight,
+            voltages_V=v if corrected else np.empty(0),
         )
 
 

@@ -35,10 +35,12 @@ from qdlib.design import DesignRecord, design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
 from qdlib.svm import VoltageFilter
+from qdlib.tuning.card import simulator_card
 from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_chain
-from qdlib.tuning.engine import MismatchPolicy, run_study
+from qdlib.tuning.engine import MismatchPolicy, run_study, stored_targets
+from qdlib.tuning.loss import Targets
 from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
-from qdlib.tuning.results import study_dataset, study_summary
+from qdlib.tuning.results import select_trial, study_dataset, study_summary
 from qdlib.tuning.space import SearchSpace
 from qdlib.tuning.warm_start import chain_warm_start, start_pitch_nm, warm_start_points
 
@@ -230,12 +232,12 @@ def tune_study(
         lowest_barrier_fraction=float(bo["warm_start_fraction"]),
     )
     U_target = study["U_target_meV"]
-    tolerance = float(bo["tolerance"])
+    tolerance = float(study["tolerance"] or bo["tolerance"])
     n_trials = study["n_trials"] if study["n_trials"] is not None else bo["n_trials"]
     record = inputs_digest(inputs.file_digests, hubbard=hubbard, material=material)
     with threadpool_limits(limits=1):
         result = run_study(
-            TwoDotObjective(dots=dots, svm=inputs.model),
+            TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=bo["equalise_tol_meV"]),
             space=SearchSpace.box(
                 window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
             ),
@@ -247,9 +249,11 @@ def tune_study(
             mode=mode,
             tolerance=tolerance,
             U_target_meV=U_target,
+            U_tolerance=study["U_tolerance"],
+            detuning_tolerance_meV=study["detuning_tolerance_meV"],
+            loss_name=bo["loss"],
             sampler=study["sampler"],
             n_startup_trials=int(bo["n_startup_trials"]),
-            stop_on_target=U_target is None,
             initial_points=initial,
             penalty_slope=float(bo["penalty_slope"]),
             progress=progress,
@@ -257,10 +261,19 @@ def tune_study(
             on_mismatch=on_mismatch,
         )
     dataset = study_dataset(result, tolerance=tolerance, U_target_meV=U_target)
+    summary = study_summary(result, tolerance=tolerance, U_target_meV=U_target)
+    pick = select_trial(result, tolerance=tolerance, U_target_meV=U_target)
+    summary["card"] = None
+    if np.all(np.isfinite(pick.t_meV)):  # an accepted pick: a simulator to describe
+        card, arrays = simulator_card(
+            dots, pick.voltages_V, pick.pitch_nm, targets=stored_targets(result)
+        )
+        summary["card"] = card
+        dataset = dataset.merge(arrays, combine_attrs="override")
     dataset.attrs["provenance"] = study_provenance(
         record, study=study, bo=bo, bounds_V=bounds_V, label=label, mode=mode, seed=seed
     )
-    return result, dataset, study_summary(result, tolerance=tolerance, U_target_meV=U_target)
+    return result, dataset, summary
 
 
 def tune_chain(
@@ -296,7 +309,7 @@ def tune_chain(
         hubbard=hubbard,
         seed=seed,
     )
-    physics = ChainPhysics(dots=dots, svm=inputs.model)
+    physics = ChainPhysics(dots=dots, svm=inputs.model, equalise_tol_meV=bo["equalise_tol_meV"])
     start = chain_warm_start(
         inputs.trainset,
         physics.svm,
@@ -321,6 +334,8 @@ def tune_chain(
             study_name=name,
             mode=chain["mode"],
             tolerance=float(chain["tolerance"]),
+            detuning_tolerance_meV=chain["detuning_tolerance_meV"],
+            loss_name=bo["loss"],
             n_startup_trials=int(bo["n_startup_trials"]),
             penalty_slope=float(bo["penalty_slope"]),
             initial_points=start,
@@ -331,7 +346,19 @@ def tune_chain(
             on_mismatch=on_mismatch,
         )
     dataset = chain_dataset(result)
+    summary = chain_summary(result)
+    last = result.steps[-1].selection
+    summary["card"] = None
+    if np.all(np.isfinite(last.t_meV)):
+        targets = Targets(
+            t_meV=np.full(result.n_dots - 1, abs(float(chain["t_target_meV"]))),
+            t_tolerance=float(chain["tolerance"]),
+            detuning_tolerance_meV=chain["detuning_tolerance_meV"],
+        )
+        card, arrays = simulator_card(dots, result.voltages_V, result.pitch_nm, targets=targets)
+        summary["card"] = card
+        dataset = dataset.merge(arrays, combine_attrs="override")
     dataset.attrs["provenance"] = io.provenance(
         chain=dict(chain), bo={k: v for k, v in bo.items() if k != "studies"}, inputs=record
     )
-    return result, dataset, chain_summary(result)
+    return result, dataset, summary

@@ -1,0 +1,174 @@
+"""The simulator card of a pick: the Hubbard model a device tuned there simulates, and how to
+steer it (the virtual-gate matrix).
+
+For the picked voltages and pitch(es) of a study or chain, :func:`simulator_card` recomputes the
+model once more and collects what a user of the simulator needs: the gate voltages, ``e_i``,
+``t`` per bond, ``U_i``, the exchange ``J`` of each pair by exact diagonalisation of its two-site
+model (:mod:`qdlib.exchange`), ``hbar w`` and the projection weight per dot, the detuning, the
+lowest ``2N + 2`` single-particle levels of the grid Hamiltonian (does the ``N``-site model
+hold: are levels ``N+1...`` well above the ``N`` lowest?), and the Jacobian of the model
+parameters in the tuned gate voltages (:func:`virtual_gate_matrix`).
+
+Jacobian. ``d e_i / d V_g`` are the first-order lever arms ``<w_i| q phi_g |w_i>``
+(:func:`qdlib.hubbard.onsite_levels`); ``d t_ij / d V_g`` and ``d U_i / d V_g`` are central
+differences of the full pipeline with a step of ``step_V``, ``U`` from the deterministic Fourier
+quadrature (a vegas estimate's noise, ~0.3 % of ``U``, would swamp a millivolt difference).
+Inverting its plunger-barrier block gives the virtual gates that move one parameter at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from qdlib import io
+from qdlib.io import Variable
+from qdlib.schrodinger import solve_states
+from qdlib.tuning.loss import Targets
+from qdlib.tuning.physics import DotArray
+
+__all__ = ["DEFAULT_STEP_V", "card_dataset", "parameter_names", "simulator_card",
+           "virtual_gate_matrix"]
+
+DEFAULT_STEP_V = 1e-3
+"""Central-difference step of the Jacobian's ``t`` and ``U`` rows (V)."""
+
+
+def parameter_names(n_dots: int) -> list[str]:
+    """Rows of the virtual-gate matrix: ``e0 ... e{N-1}``, ``t01 ... t{N-2}{N-1}``,
+    ``U0 ... U{N-1}``."""
+    return (
+        [f"e{i}" for i in range(n_dots)]
+        + [f"t{i}{i + 1}" for i in range(n_dots - 1)]
+        + [f"U{i}" for i in range(n_dots)]
+    )
+
+
+def virtual_gate_matrix(
+    dots: DotArray,
+    tuned_V: Sequence[float],
+    pitch_nm: float | Sequence[float],
+    *,
+    n_dots: int | None = None,
+    step_V: float = DEFAULT_STEP_V,
+) -> np.ndarray:
+    """``(3N - 1, n_tuned)`` Jacobian ``d (e, t, U) / d V`` (meV/V), rows
+    :func:`parameter_names`, columns ``dots.tuned`` (module docstring)."""
+    v = np.asarray(tuned_V, dtype=float)
+    n = len(dots.centres_nm) if n_dots is None else int(n_dots)
+    deterministic = _exact(dots)
+    jac = np.empty((3 * n - 1, len(dots.tuned)))
+    jac[:n] = deterministic.onsite_at(v, pitch_nm, n_dots=n, gates=dots.tuned).arms_meV_per_V
+    for g in range(len(dots.tuned)):
+        rows = []
+        for sign in (1.0, -1.0):
+            w = v.copy()
+            w[g] += sign * step_V
+            hp = deterministic.hubbard_at(w, pitch_nm, n_dots=n)
+            rows.append(np.concatenate([np.diag(hp.t_meV, 1), hp.U_meV]))
+        jac[n:, g] = (rows[0] - rows[1]) / (2 * step_V)
+    return jac
+
+
+def simulator_card(
+    dots: DotArray,
+    tuned_V: Sequence[float],
+    pitch_nm: float | Sequence[float],
+    *,
+    targets: Targets,
+    n_dots: int | None = None,
+    step_V: float = DEFAULT_STEP_V,
+) -> tuple[dict[str, Any], xr.Dataset]:
+    """The card (JSON-able dict) and its Dataset (the potential, levels, matrix).
+
+    Keys: ``voltages_V`` (every gate), ``pitch_nm`` (per bond), ``e_meV``, ``t_meV`` (per bond),
+    ``U_meV``, ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
+    principal axes), ``projection_weight``, ``detuning_meV``, ``levels_meV`` (``2N + 2``
+    lowest, grid), ``meets_targets``, ``t_rel_error``, ``U_rel_error`` and
+    ``virtual_gates`` (``gates``, ``parameters``, ``matrix_meV_per_V``).
+
+    Raises
+    ------
+    qdlib.hubbard.WellError
+        If the pick holds no valid model (it is then not a simulator).
+    """
+    v = np.asarray(tuned_V, dtype=float)
+    n = len(dots.centres_nm) if n_dots is None else int(n_dots)
+    pitches = np.broadcast_to(np.asarray(pitch_nm, dtype=float), (max(n - 1, 1),))[: n - 1]
+    window = dots.window_at(v, pitch_nm, n)
+    hp = dots.hubbard_at(v, pitch_nm, n_dots=n)
+    levels = solve_states(window.potential, material=dots.material, n_states=2 * n + 2)
+    t = np.diag(hp.t_meV, 1)
+    t_rel, U_rel, det = targets.errors(t[None, :], hp.U_meV[None, :], hp.e_meV[None, :])
+    met = bool(targets.met(np.array([True]), t_rel, U_rel, det)[0])
+    matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V)
+    card = {
+        "voltages_V": dots.voltages(v),
+        "pitch_nm": pitches,
+        "e_meV": hp.e_meV,
+        "t_meV": t,
+        "U_meV": hp.U_meV,
+        "J_meV": np.diag(hp.J_meV, 1),
+        "hbar_omega_meV": [[o.hbar_wu_meV, o.hbar_wv_meV] for o in hp.oscillators],
+        "projection_weight": hp.projection_weight,
+        "detuning_meV": float(det[0]),
+        "levels_meV": levels.energies_meV,
+        "meets_targets": met,
+        "t_rel_error": t_rel[0],
+        "U_rel_error": float(U_rel[0]),
+        "virtual_gates": {
+            "gates": list(dots.tuned),
+            "parameters": parameter_names(n),
+            "matrix_meV_per_V": matrix,
+            "jacobian": "e: first-order lever arms; t, U: central differences "
+            f"(step {step_V} V, Fourier U)",
+        },
+    }
+    return io.jsonable(card), card_dataset(window.potential, levels.energies_meV, matrix,
+                                           list(dots.tuned), parameter_names(n))
+
+
+_CARD_VARIABLES = {
+    "pick_potential": Variable(("y", "x"), "meV", "carrier potential energy at the pick"),
+    "pick_levels": Variable(("level",), "meV", "lowest single-particle levels at the pick"),
+    "virtual_gates": Variable(
+        ("parameter", "gate"), "meV/V", "Jacobian d(e, t, U)/dV of the pick (virtual gates)"
+    ),
+    "x": Variable(("x",), "nm", "x of the Schrodinger window"),
+    "y": Variable(("y",), "nm", "y of the Schrodinger window"),
+    "level": Variable(("level",), "1", "single-particle level"),
+    "parameter": Variable(("parameter",), "1", "Hubbard parameter (e_i, t_ij, U_i)"),
+    "gate": Variable(("gate",), "1", "tuned gate name"),
+}
+
+
+def card_dataset(
+    potential: xr.DataArray,
+    levels_meV: np.ndarray,
+    matrix: np.ndarray,
+    gates: list[str],
+    parameters: list[str],
+) -> xr.Dataset:
+    """The card's arrays as a Dataset to merge into a study's (dims ``y``, ``x``, ``level``,
+    ``parameter``, ``gate``)."""
+    V = potential.transpose("y", "x")
+    data = {
+        "pick_potential": V.values,
+        "pick_levels": np.asarray(levels_meV, dtype=float),
+        "virtual_gates": matrix,
+        "x": V["x"].values,
+        "y": V["y"].values,
+        "level": np.arange(len(levels_meV)),
+        "parameter": parameters,
+        "gate": gates,
+    }
+    return io.build_dataset(_CARD_VARIABLES, data)
+
+
+def _exact(dots: DotArray) -> DotArray:
+    """The same dots with the deterministic Coulomb quadrature."""
+    return replace(dots, hubbard=replace(dots.hubbard, coulomb="fourier"))
