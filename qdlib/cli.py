@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from qdlib.config import PROJECT_ROOT, ConfigError, load
+from qdlib.config import PROJECT_ROOT, ConfigError, load, run_dir
 
 MAX_SEED = 2**32 - 1  # NumPy's and Optuna's samplers take 32-bit seeds
 
@@ -82,19 +82,22 @@ def _make_hint(
     if design not in all_designs(config):  # validated configs never get here
         return f"bo.studies.{study}.design {design!r} is not a design of the config; fix it"
     given = Path(results).absolute()
-    # The rules write under results/ of Snakemake's working folder.
-    workdir = given.parent if given.name == "results" else given
+    # The rules write under results/ (results/{run.name}/) of Snakemake's working folder.
+    prefix = Path(run_dir(config))
+    n_up = len(prefix.parts)
+    at_prefix = given.parts[-n_up:] == prefix.parts
+    workdir = Path(*given.parts[:-n_up]) if at_prefix else given
     here = Path.cwd().absolute()
     snakemake = ["snakemake"] if shutil.which("snakemake") else [sys.executable, "-m", "snakemake"]
     # The target first: --configfile takes every word after it.
-    cmd = [*snakemake, f"results/{design}/svm.joblib", "--cores", "2"]
+    cmd = [*snakemake, f"{prefix}/{design}/svm.joblib", "--cores", "2"]
     config_arg = "<your config>" if configfile is None else str(configfile)
     if workdir != here or not (here / "Snakefile").is_file():
         cmd += ["--snakefile", str(PROJECT_ROOT / "Snakefile"), "--directory", str(workdir)]
         if configfile is not None:
             config_arg = str(Path(configfile).absolute())
     cmd += ["--configfile", config_arg]
-    fresh = workdir / "results"
+    fresh = workdir / prefix
     then = "rerun" if fresh == given else f"rerun with --results {fresh}"
     return f"make them with `{shlex.join(cmd)}`, then {then}"
 
@@ -166,6 +169,8 @@ def _tune(args: argparse.Namespace) -> int:
 
     config = load(args.config)
     _check_storage(config["bo"]["storage"])
+    if args.results is None:
+        args.results = run_dir(config)
     files = study_files(config, args.study, args.results, configfile=args.config)
     study = config["bo"]["studies"][args.study]
     if args.n_trials is not None:
@@ -241,7 +246,11 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="total COMPLETE trials, >= 1 (default: the study's n_trials); more extends it",
     )
-    p.add_argument("--results", default="results", help="the workflow's results folder")
+    p.add_argument(
+        "--results",
+        default=None,
+        help="the workflow's results folder (default: results/, or results/{run.name}/)",
+    )
     p.set_defaults(func=_tune)
     args = parser.parse_args(argv)
     try:

@@ -37,6 +37,18 @@ def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
     assert "no study 'nope'" in capsys.readouterr().err
 
 
+def test_tune_of_a_named_run_reads_its_own_folder(tmp_path, capsys, monkeypatch):
+    named = tmp_path / "named.yaml"
+    named.write_text((PROJECT_ROOT / "config" / "test.yaml").read_text()
+                     + "\nrun: {name: trial1}\n")
+    monkeypatch.chdir(tmp_path)
+    assert main(["tune", str(named), "--study", "tiny"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("qdlib: missing results/trial1/model/unit_potentials.nc, ")
+    assert "snakemake results/trial1/model/svm.joblib --cores 2 " in err
+    assert not any(p.name != "named.yaml" for p in tmp_path.iterdir())
+
+
 def test_validate_prints_the_effective_config(capsys):
     assert main(["validate", str(PROJECT_ROOT / "config" / "test.yaml"), "--print"]) == 0
     config = yaml.safe_load(capsys.readouterr().out)
