@@ -1,12 +1,14 @@
 """Gate designs: named gate footprints rasterised onto the lateral grid, and dot centres.
 
-Three kinds of design give the same :class:`GateDesign`:
+Four kinds of design give the same :class:`GateDesign`:
 
 - ``model``: the parametric linear chain of N dots (N plunger discs, N + 1 barrier bars),
   gates named ``B0 P0 B1 P1 ... P{N-1} B{N}``;
 - ``shapes``: rectangles, discs and polygons listed in nm;
 - ``image``: a lithography image plus a legend, either colour-coded (one colour a gate) or
-  greyscale, thresholded into connected components named by seed points.
+  greyscale, thresholded into connected components named by seed points;
+- ``gds``: a GDSII layout plus a legend (:mod:`qdlib.gds`), its polygons rasterised by the
+  functions here.
 
 Rasterisation. A gate is stored as its *coverage* ``c`` in [0, 1] at every node: the fraction
 of the node's dual cell ``[x - h/2, x + h/2] x [y - h/2, y + h/2]`` (clipped to the box) that
@@ -172,18 +174,35 @@ def _axis_fraction(grid: LateralGrid, axis: str, a: np.ndarray, b: np.ndarray) -
 
 
 def coverage_region(
-    grid: LateralGrid, inside: Callable[[np.ndarray, np.ndarray], np.ndarray], *, n_sub: int = 8
+    grid: LateralGrid,
+    inside: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    *,
+    n_sub: int = 8,
+    bounds: Sequence[float] | None = None,
 ) -> np.ndarray:
-    """Coverage of the region ``inside(x, y)`` by ``n_sub x n_sub`` midpoint supersampling."""
+    """Coverage of the region ``inside(x, y)`` by ``n_sub x n_sub`` midpoint supersampling.
+
+    ``bounds = (x_min, x_max, y_min, y_max)``, when given, must contain the region: only the
+    cells that reach into it are sampled (the same coverage, faster for small gates).
+    """
     frac = (np.arange(n_sub) + 0.5) / n_sub
-    sub = []
-    for axis in "xy":
+    sub, keep = [], []
+    for k, axis in enumerate("xy"):
         lo, hi = grid.dual_intervals(axis)
-        sub.append(lo[:, None] + (hi - lo)[:, None] * frac[None, :])
-    xs, ys = sub  # (nx, n_sub), (ny, n_sub)
-    X = np.broadcast_to(xs[None, None, :, :], (ys.shape[0], n_sub, *xs.shape))
-    Y = np.broadcast_to(ys[:, :, None, None], X.shape)
-    return inside(X, Y).mean(axis=(1, 3))
+        cells = (
+            np.ones(lo.size, dtype=bool)
+            if bounds is None
+            else (hi >= bounds[2 * k]) & (lo <= bounds[2 * k + 1])
+        )
+        keep.append(cells)
+        sub.append(lo[cells, None] + (hi - lo)[cells, None] * frac[None, :])
+    xs, ys = sub  # (nx, n_sub), (ny, n_sub) of the sampled cells
+    cov = np.zeros(grid.shape)
+    if xs.size and ys.size:
+        X = np.broadcast_to(xs[None, None, :, :], (ys.shape[0], n_sub, *xs.shape))
+        Y = np.broadcast_to(ys[:, :, None, None], X.shape)
+        cov[np.ix_(keep[1], keep[0])] = inside(X, Y).mean(axis=(1, 3))
+    return cov
 
 
 def coverage_disc(
@@ -194,21 +213,46 @@ def coverage_disc(
         raise ValueError(f"disc diameter_nm = {diameter_nm} must be > 0")
     cx, cy = centre_nm
     r2 = (diameter_nm / 2) ** 2
-    return coverage_region(grid, lambda x, y: (x - cx) ** 2 + (y - cy) ** 2 < r2, n_sub=n_sub)
+    r = diameter_nm / 2
+    return coverage_region(
+        grid, lambda x, y: (x - cx) ** 2 + (y - cy) ** 2 < r2, n_sub=n_sub,
+        bounds=(cx - r, cx + r, cy - r, cy + r),
+    )
 
 
 def coverage_polygon(
     grid: LateralGrid, vertices_nm: Sequence[Sequence[float]], *, n_sub: int = 8
 ) -> np.ndarray:
     """Coverage of a simple polygon with vertices ``(x, y)`` in nm (supersampled)."""
-    verts = _simple_polygon(vertices_nm)
+    return coverage_outline(grid, _simple_polygon(vertices_nm), n_sub=n_sub)
+
+
+def coverage_outline(grid: LateralGrid, vertices_nm: np.ndarray, *, n_sub: int = 8) -> np.ndarray:
+    """Coverage of a closed outline ``(n, 2)`` in nm, not checked: exact for an axis-aligned
+    rectangle, else supersampled like :func:`coverage_polygon` (points inside by the winding
+    rule, so the keyhole outlines of polygons with holes are read right).
+
+    For outlines that are already valid (the merged polygons of a layout): checking an
+    outline of many vertices for self-intersection costs O(n^2).
+    """
+    verts = np.asarray(vertices_nm, dtype=float)
+    x0, y0 = verts.min(axis=0)
+    x1, y1 = verts.max(axis=0)
+    if len(verts) == 4 and _axis_aligned(verts):
+        return coverage_rectangle(grid, (x0, x1), (y0, y1))
     path = PolygonPath(verts)
 
     def inside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         pts = np.column_stack([x.ravel(), y.ravel()])
         return path.contains_points(pts).reshape(x.shape)
 
-    return coverage_region(grid, inside, n_sub=n_sub)
+    return coverage_region(grid, inside, n_sub=n_sub, bounds=(x0, x1, y0, y1))
+
+
+def _axis_aligned(verts: np.ndarray) -> bool:
+    """Whether every edge of the closed outline runs along x or along y."""
+    step = np.roll(verts, -1, axis=0) - verts
+    return bool(np.all((step[:, 0] == 0) | (step[:, 1] == 0)))
 
 
 def coverage_pixels(
@@ -364,13 +408,21 @@ def check_inside(grid: LateralGrid, footprints: Sequence[Footprint]) -> None:
 def check_separate(footprints: Sequence[Footprint]) -> None:
     """No two gates touching or overlapping (they would be one conductor).
 
+    Footprints of the same name are pieces of one gate and are not compared.
+
     Raises
     ------
     ValueError
         Naming the two gates (``gates 'X' and 'Y' touch ...``).
     """
+    boxes = [fp.bounds() for fp in footprints]
     for i, a in enumerate(footprints):
-        for b in footprints[i + 1 :]:
+        for j in range(i + 1, len(footprints)):
+            b, (ax0, ax1, ay0, ay1), (bx0, bx1, by0, by1) = footprints[j], boxes[i], boxes[j]
+            if a.name == b.name:
+                continue
+            if max(bx0 - ax1, ax0 - bx1, by0 - ay1, ay0 - by1) > TOUCH_NM:
+                continue  # their bounding boxes are apart
             if a.distance(b) <= TOUCH_NM:
                 raise ValueError(
                     f"gates {a.name!r} and {b.name!r} touch or overlap: gates must be separate "
@@ -389,6 +441,54 @@ def model_gate_names(n_dots: int) -> tuple[str, ...]:
     return (*names, f"B{n_dots}")
 
 
+def model_footprints(
+    *,
+    n_dots: int = 2,
+    pitch_nm: float = 105.0,
+    plunger_diameter_nm: float = 70.0,
+    barrier_width_nm: float = 15.0,
+    barrier_length_nm: float = 120.0,
+) -> tuple[list[Footprint], tuple[str, ...]]:
+    """Outlines and roles of the parametric chain's gates, in the order of
+    :func:`model_gate_names` (``tools/make_gds.py`` draws the same outlines into a layout).
+
+    Raises
+    ------
+    ValueError
+        For ``n_dots < 1`` or a pitch that leaves no gap between plungers and barriers.
+    """
+    if n_dots < 1:
+        raise ValueError(f"n_dots must be >= 1, got {n_dots}")
+    gap = pitch_nm / 2 - plunger_diameter_nm / 2 - barrier_width_nm / 2
+    if gap <= 0:
+        raise ValueError(
+            f"pitch_nm = {pitch_nm} leaves no gap between a plunger of diameter "
+            f"{plunger_diameter_nm} nm and a barrier of width {barrier_width_nm} nm"
+        )
+    dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
+    bars_x = (np.arange(n_dots + 1) - n_dots / 2) * pitch_nm
+    half_w, half_l = barrier_width_nm / 2, barrier_length_nm / 2
+    names = model_gate_names(n_dots)
+    outlines, roles = [], []
+    for k in range(n_dots + 1):
+        outlines.append(
+            Footprint.of_shape(
+                {"name": names[2 * k], "shape": "rectangle",
+                 "x_nm": (bars_x[k] - half_w, bars_x[k] + half_w), "y_nm": (-half_l, half_l)}
+            )
+        )
+        roles.append("barrier")
+        if k < n_dots:
+            outlines.append(
+                Footprint.of_shape(
+                    {"name": names[2 * k + 1], "shape": "disc", "centre_nm": (dots_x[k], 0.0),
+                     "diameter_nm": plunger_diameter_nm}
+                )
+            )
+            roles.append("plunger")
+    return outlines, tuple(roles)
+
+
 def model_design(
     grid: LateralGrid,
     *,
@@ -402,48 +502,28 @@ def model_design(
     """Parametric linear chain: plunger discs at ``x_j = (j - (N-1)/2) a`` on ``y = 0`` and
     barrier bars (``barrier_width_nm`` along x, ``barrier_length_nm`` along y) midway between
     and outside them, at ``x = (k - N/2) a``."""
-    if n_dots < 1:
-        raise ValueError(f"n_dots must be >= 1, got {n_dots}")
-    gap = pitch_nm / 2 - plunger_diameter_nm / 2 - barrier_width_nm / 2
-    if gap <= 0:
-        raise ValueError(
-            f"pitch_nm = {pitch_nm} leaves no gap between a plunger of diameter "
-            f"{plunger_diameter_nm} nm and a barrier of width {barrier_width_nm} nm"
-        )
-    dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
-    bars_x = (np.arange(n_dots + 1) - n_dots / 2) * pitch_nm
-    half_w, half_l = barrier_width_nm / 2, barrier_length_nm / 2
-    names = model_gate_names(n_dots)
-    outlines = [
-        Footprint.of_shape(
-            {"name": names[2 * k], "shape": "rectangle",
-             "x_nm": (bars_x[k] - half_w, bars_x[k] + half_w), "y_nm": (-half_l, half_l)}
-        )
-        for k in range(n_dots + 1)
-    ] + [
-        Footprint.of_shape(
-            {"name": names[2 * j + 1], "shape": "disc", "centre_nm": (dots_x[j], 0.0),
-             "diameter_nm": plunger_diameter_nm}
-        )
-        for j in range(n_dots)
-    ]
-    # Its gates are separate by the gap check above; a model cut by the box is never meant.
+    outlines, roles = model_footprints(
+        n_dots=n_dots,
+        pitch_nm=pitch_nm,
+        plunger_diameter_nm=plunger_diameter_nm,
+        barrier_width_nm=barrier_width_nm,
+        barrier_length_nm=barrier_length_nm,
+    )
+    # Its gates are separate by the gap check; a model cut by the box is never meant.
     check_inside(grid, outlines)
-    cov, roles = [], []
-    for k in range(n_dots + 1):
-        cov.append(
-            coverage_rectangle(grid, (bars_x[k] - half_w, bars_x[k] + half_w), (-half_l, half_l))
-        )
-        roles.append("barrier")
-        if k < n_dots:
-            cov.append(coverage_disc(grid, (dots_x[k], 0.0), plunger_diameter_nm, n_sub=n_sub))
-            roles.append("plunger")
-    centres = np.column_stack([dots_x, np.zeros(n_dots)])
+    cov = []
+    for fp in outlines:
+        if fp.vertices is None:
+            cov.append(coverage_disc(grid, fp.centre, 2 * fp.radius, n_sub=n_sub))
+        else:
+            (x0, y0), (x1, y1) = fp.vertices[0], fp.vertices[2]
+            cov.append(coverage_rectangle(grid, (x0, x1), (y0, y1)))
+    dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
     return GateDesign(
-        names=names,
-        roles=tuple(roles),
+        names=tuple(fp.name for fp in outlines),
+        roles=roles,
         coverage=np.asarray(cov),
-        dot_centres_nm=centres,
+        dot_centres_nm=np.column_stack([dots_x, np.zeros(n_dots)]),
         grid=grid,
     )
 
@@ -494,18 +574,20 @@ def shapes_design(
     coverage = np.asarray(cov)
     names = tuple(str(g["name"]) for g in gates)
     roles = tuple(str(g["role"]) for g in gates)
-    centres = _dot_centres(grid, coverage, roles, dot_centres_nm)
+    centres = dot_centres(grid, coverage, roles, dot_centres_nm)
     return GateDesign(
         names=names, roles=roles, coverage=coverage, dot_centres_nm=centres, grid=grid
     )
 
 
-def _dot_centres(
+def dot_centres(
     grid: LateralGrid,
     coverage: np.ndarray,
     roles: Sequence[str],
     given: Sequence[Sequence[float]] | None,
 ) -> np.ndarray:
+    """``(n_dots, 2)`` dot centres ordered along x: ``given`` (one to as many as plungers),
+    else the coverage centroid of each plunger."""
     n_plungers = sum(role == "plunger" for role in roles)
     if given is not None:
         centres = np.asarray(given, dtype=float).reshape(-1, 2)
@@ -698,7 +780,7 @@ def image_design(grid: LateralGrid, image: np.ndarray, legend: dict[str, Any]) -
     coverage = np.asarray(
         [coverage_pixels(grid, masks[n], pixel_nm=pixel_nm, centre_nm=centre) for n in names]
     )
-    centres = _dot_centres(grid, coverage, roles, legend.get("dot_centres_nm"))
+    centres = dot_centres(grid, coverage, roles, legend.get("dot_centres_nm"))
     return GateDesign(
         names=names, roles=tuple(roles), coverage=coverage, dot_centres_nm=centres, grid=grid
     )

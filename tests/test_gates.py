@@ -12,9 +12,12 @@ from qdlib.gates import (
     Footprint,
     LateralGrid,
     check_inside,
+    check_separate,
     coverage_disc,
+    coverage_outline,
     coverage_polygon,
     coverage_rectangle,
+    coverage_region,
     image_design,
     model_design,
     model_gate_names,
@@ -164,6 +167,40 @@ def test_coverage_functions_refuse_what_shapes_refuse():
         coverage_rectangle(GRID, (10.0, -10.0), (0.0, 5.0))
     with pytest.raises(ValueError, match="intersects itself"):
         coverage_polygon(GRID, [(0, 0), (40, 40), (40, 0), (0, 40)])
+
+
+def test_bounded_supersampling_is_the_whole_grid_sampling():
+    def inside(x, y):
+        return (x - 12.0) ** 2 + (y + 7.0) ** 2 < 35.0**2
+
+    whole = coverage_region(GRID, inside)
+    assert np.array_equal(coverage_region(GRID, inside, bounds=(-23.0, 47.0, -42.0, 28.0)), whole)
+    assert np.array_equal(coverage_disc(GRID, (12.0, -7.0), 70.0), whole)
+    # A region reaching past the box is sampled inside it only.
+    edge = coverage_disc(GRID, (150.0, 0.0), 40.0)
+    assert edge[:, -1].max() > 0.5 and np.all(edge[:, : GRID.x_nm.size - 6] == 0)
+
+
+def test_outlines_are_exact_rectangles_or_supersampled_polygons():
+    square = np.array([[-41.3, -12.2], [17.9, -12.2], [17.9, 33.3], [-41.3, 33.3]])
+    assert np.array_equal(
+        coverage_outline(GRID, square), coverage_rectangle(GRID, (-41.3, 17.9), (-12.2, 33.3))
+    )
+    tri = [(-50.0, -40.0), (60.0, -40.0), (0.0, 55.0)]
+    assert np.array_equal(coverage_outline(GRID, np.array(tri)), coverage_polygon(GRID, tri))
+    # A square ring drawn as one keyhole outline (a polygon with a hole, as gdstk writes it).
+    ring = np.array([[-40, -40], [40, -40], [40, 40], [0, 40], [0, 20], [20, 20], [20, -20],
+                     [-20, -20], [-20, 20], [0, 20], [0, 40], [-40, 40]], dtype=float)
+    cov = coverage_outline(GRID, ring)
+    assert_allclose(np.sum(cov * cell_areas(GRID)), 80.0**2 - 40.0**2, rtol=1e-12)
+    assert cov[GRID.y_nm.size // 2, GRID.x_nm.size // 2] == 0
+
+
+def test_pieces_of_one_gate_are_not_checked_against_each_other():
+    pieces = [Footprint.of_shape(dict(RECT, x_nm=[x, x + 10.0])) for x in (0.0, 10.0)]
+    check_separate(pieces)  # the same name: one conductor drawn in two pieces
+    with pytest.raises(ValueError, match="touch or overlap"):
+        check_separate([pieces[0], Footprint("other", vertices=pieces[1].vertices)])
 
 
 # ---------------------------------------------------------------- image designs
