@@ -175,6 +175,41 @@ $defs:
         $ref: "#/$defs/lateral_grid"
         description: Replaces the top-level grid for this design.
 
+  gds_design:
+    type: object
+    additionalProperties: false
+    required: [kind, gds, legend]
+    properties:
+      window_gates:
+        type: array
+        items: {type: string}
+        minItems: 5
+        maxItems: 5
+        description: >
+          The two-dot window B_k P_k B_k+1 P_k+1 B_k+2 that the training set samples, the SVM
+          classifies and BO tunes, in that order (default: the first five gates).
+      fixed_voltages_V:
+        type: object
+        additionalProperties: {type: number}
+        default: {}
+        description: Voltages (V) of the gates outside the window, held fixed (missing = 0 V).
+      tables:
+        $ref: "#/$defs/tables"
+      kind: {const: gds}
+      gds:
+        type: string
+        description: >
+          Path of the GDSII layout (.gds). Relative paths are looked up in the working
+          directory, then in the qdlib project folder (where the shipped designs live).
+      legend:
+        type: string
+        description: >
+          Path of the YAML legend of the layout (config/gds_legend_schema.yaml: gates by
+          layer, cell or label, and where the layout's origin lies; same lookup as gds).
+      grid:
+        $ref: "#/$defs/lateral_grid"
+        description: Replaces the top-level grid for this design.
+
   tables:
     type: object
     additionalProperties: false
@@ -230,8 +265,10 @@ $defs:
     required: [kind]
     properties:
       kind:
-        enum: [model, shapes, image]
-        description: model (parametric chain), shapes (listed in nm) or image (PNG + legend).
+        enum: [model, shapes, image, gds]
+        description: >
+          model (parametric chain), shapes (listed in nm), image (PNG + legend) or gds
+          (GDSII layout + legend).
     allOf:
       - if: {properties: {kind: {const: model}}}
         then: {$ref: "#/$defs/model_design"}
@@ -239,6 +276,8 @@ $defs:
         then: {$ref: "#/$defs/shapes_design"}
       - if: {properties: {kind: {const: image}}}
         then: {$ref: "#/$defs/image_design"}
+      - if: {properties: {kind: {const: gds}}}
+        then: {$ref: "#/$defs/gds_design"}
 
 properties:
   run:

@@ -8,7 +8,8 @@ Errors name the offending key as a dotted path and say how to fix it, before any
     config error at 'designs.model.window_gates': no gate named ['X9'] in this design; gates
       are ['B0', 'P0', 'B1', 'P1', 'B2']; fix: list five gates of the design, ...
 
-Image legends have their own schema, ``config/legend_schema.yaml`` (:func:`validate_legend`).
+Image legends have their own schema, ``config/legend_schema.yaml``, and GDSII legends
+theirs, ``config/gds_legend_schema.yaml`` (:func:`validate_legend`).
 
 A user config is read as "the default run, changed here" (:func:`overlay`): it is laid over
 ``config/config.yaml``, nested settings merging key by key, while the named maps
@@ -34,6 +35,7 @@ DEFAULT_CONFIG_PATH = PROJECT_ROOT / "config" / "config.yaml"
 # Maps of named items: a user config that gives one means exactly these items.
 REPLACED_MAPS: tuple[tuple[str, ...], ...] = (("designs",), ("bo", "studies"), ("chains",))
 LEGEND_SCHEMA_PATH = PROJECT_ROOT / "config" / "legend_schema.yaml"
+GDS_LEGEND_SCHEMA_PATH = PROJECT_ROOT / "config" / "gds_legend_schema.yaml"
 
 
 class ConfigError(ValueError):
@@ -139,15 +141,18 @@ def validate(config: dict, schema: dict | None = None) -> dict:
     return config
 
 
-def validate_legend(legend: Any, *, source: str | Path = "legend") -> dict:
-    """Check a parsed image legend against ``config/legend_schema.yaml``.
+def validate_legend(
+    legend: Any, *, source: str | Path = "legend", schema_path: Path = LEGEND_SCHEMA_PATH
+) -> dict:
+    """Check a parsed legend against its schema: ``config/legend_schema.yaml`` (an image's,
+    the default) or :data:`GDS_LEGEND_SCHEMA_PATH` (a GDSII layout's).
 
     Raises
     ------
     ConfigError
         Naming ``source`` and every offending key of the legend.
     """
-    messages = _schema_errors(legend, Draft202012Validator(load_schema(LEGEND_SCHEMA_PATH)))
+    messages = _schema_errors(legend, Draft202012Validator(load_schema(schema_path)))
     if messages:
         raise ConfigError(
             f"legend {source}: " + "; ".join(m.removeprefix("config error ") for m in messages)

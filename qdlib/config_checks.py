@@ -2,11 +2,12 @@
 
 The schema checks every key on its own. :func:`check` builds what the workflow will build from
 the config -- the lateral grids, the layer stack and its vertical grid, every design's gates
-(the image and legend of an image design are read), the designs derived for the tables, the
-chains' designs, the training-set shards and the BO search space -- with the workflow's own
-constructors, solving nothing, and turns each constructor's ``ValueError`` into an
-:class:`Issue` at the key that caused it. Only rules that no constructor checks (a study naming
-a missing design, a fixed gate that is also in the window, ...) are written out here.
+(the image or GDSII layout and the legend of an image or gds design are read), the designs
+derived for the tables, the chains' designs, the training-set shards and the BO search space --
+with the workflow's own constructors, solving nothing, and turns each constructor's
+``ValueError`` into an :class:`Issue` at the key that caused it. Only rules that no
+constructor checks (a study naming a missing design, a fixed gate that is also in the window,
+...) are written out here.
 
 :func:`qdlib.config.validate` runs these checks after the schema, so ``qdlib validate``,
 ``qdlib tune`` and the Snakefile (before any job) refuse the same configs.
@@ -21,7 +22,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, TypeVar
 
-from qdlib import io
+from qdlib import gds, io
 from qdlib.design import build_design, chain_design, derived_designs, lateral_grid, window_spec
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure
@@ -52,7 +53,8 @@ class Issue:
 def check(config: Mapping[str, Any]) -> list[Issue]:
     """Every semantic issue of a schema-valid ``config`` (defaults filled in).
 
-    Relative image and legend paths are looked up in the working directory, then the project.
+    Relative image, layout and legend paths are looked up in the working directory, then the
+    project.
     """
     issues: list[Issue] = []
     _check_stack(config["heterostructure"], issues)
@@ -171,8 +173,8 @@ def _check_design(
         lateral_grid, grid_cfg,
     ) is None:
         return None
-    if spec["kind"] == "image":
-        return _check_image_design(base, spec, grid_cfg, issues)
+    if spec["kind"] in FILE_DESIGNS:
+        return _check_file_design(base, spec, grid_cfg, issues)
     try:
         design = build_design(spec, grid_cfg)
         if spec["kind"] == "shapes":
@@ -206,17 +208,19 @@ def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: s
     return Issue(path, message, "fix the shape so that every gate is a separate conductor")
 
 
-def _check_image_design(
+def _check_file_design(
     base: str,
     spec: Mapping[str, Any],
     grid_cfg: Mapping[str, Any],
     issues: list[Issue],
 ) -> GateDesign | None:
-    """Find the image and legend, then rasterise the gates (see :func:`_image_gates`)."""
+    """Find the design's files (image or layout, and legend), then build its gates
+    (:func:`_image_gates`, :func:`_gds_gates`)."""
     from qdlib.config import resolve_path
 
+    keys, build = FILE_DESIGNS[spec["kind"]]
     paths = []
-    for key in ("image", "legend"):
+    for key in keys:
         paths.append(
             _attempt(
                 issues, f"{base}.{key}",
@@ -228,12 +232,28 @@ def _check_image_design(
         return None
     stamps = tuple(p.stat().st_mtime_ns for p in paths)
     grid_key = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in grid_cfg.items())
-    result = _image_gates(*paths, stamps, grid_key)
+    result = build(*paths, stamps, grid_key)
     if isinstance(result, GateDesign):
         return result
     key, message, fix = result
     issues.append(Issue(f"{base}.{key}", message, fix))
     return None
+
+
+def _read_legend(legend_path: Path, schema_path: Path) -> dict | tuple[str, str, str]:
+    """The legend, checked against its schema, or ``("legend", message, fix)``."""
+    from qdlib.config import ConfigError, validate_legend
+
+    try:
+        legend = io.read_yaml(legend_path)
+        validate_legend(legend, source=legend_path, schema_path=schema_path)
+    except ConfigError as err:
+        # The legend's own schema error already says how to fix it.
+        message, _, fix = str(err).rpartition("; fix: ")
+        return ("legend", message, fix)
+    except (ValueError, FileNotFoundError) as err:
+        return ("legend", str(err), "fix the YAML")
+    return legend
 
 
 # Validation runs once per workflow or CLI call, but tests and the fuzzer run it hundreds of
@@ -247,17 +267,11 @@ def _image_gates(
 
     Returns the design, or ``(key, message, fix)`` with the key under the design.
     """
-    from qdlib.config import ConfigError, validate_legend
+    from qdlib.config import LEGEND_SCHEMA_PATH
 
-    try:
-        legend = io.read_yaml(legend_path)
-        validate_legend(legend, source=legend_path)
-    except ConfigError as err:
-        # The legend's own schema error already says how to fix it.
-        message, _, fix = str(err).rpartition("; fix: ")
-        return ("legend", message, fix)
-    except (ValueError, FileNotFoundError) as err:
-        return ("legend", str(err), "fix the YAML")
+    legend = _read_legend(legend_path, LEGEND_SCHEMA_PATH)
+    if isinstance(legend, tuple):
+        return legend
     try:
         image = io.read_image(image_path)
     except (ValueError, FileNotFoundError) as err:
@@ -269,6 +283,34 @@ def _image_gates(
         key = _named_key(message, "", {"image": r"^gate image", "legend": r"legend|dot centre"},
                          "image")
         return (key[1:], f"{legend_path.name}: {message}", "fix the image or its legend")
+
+
+@lru_cache(maxsize=8)
+def _gds_gates(
+    gds_path: Path, legend_path: Path, stamps: tuple[int, int], grid_key: tuple
+) -> GateDesign | tuple[str, str, str]:
+    """Read the legend (checking its schema) and the GDSII layout, and build the gds design.
+
+    Returns the design, or ``(key, message, fix)`` with the key under the design: ``gds`` for
+    the layout, ``legend`` for the legend (:attr:`qdlib.gds.LayoutError.key`).
+    """
+    from qdlib.config import GDS_LEGEND_SCHEMA_PATH
+
+    legend = _read_legend(legend_path, GDS_LEGEND_SCHEMA_PATH)
+    if isinstance(legend, tuple):
+        return legend
+    try:
+        return gds.gds_design(lateral_grid(dict(grid_key)), gds.read_layout(gds_path), legend)
+    except gds.LayoutError as err:
+        where = "" if err.key == "gds" else f"{legend_path.name}: "
+        return (err.key, where + err.problem, err.fix)
+
+
+FILE_DESIGNS: dict[str, tuple[tuple[str, str], Callable[..., Any]]] = {
+    "image": (("image", "legend"), _image_gates),
+    "gds": (("gds", "legend"), _gds_gates),
+}
+"""Design kinds read from files: their file keys (the drawing, then its legend) and builder."""
 
 
 def _check_window(
@@ -314,7 +356,7 @@ def _check_window(
     if len(design.dot_centres_nm) < 2:
         issues.append(
             Issue(
-                f"{base}.legend" if spec["kind"] == "image" else f"{base}.dot_centres_nm",
+                f"{base}.legend" if spec["kind"] in FILE_DESIGNS else f"{base}.dot_centres_nm",
                 f"the design has {len(design.dot_centres_nm)} dot centre(s); the two-dot "
                 "window needs 2", "give (at least) two dot centres, one per window plunger",
             )

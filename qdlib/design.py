@@ -20,6 +20,7 @@ import numpy as np
 import xarray as xr
 
 from qdlib.gates import GateDesign, LateralGrid, image_design, model_design, shapes_design
+from qdlib.gds import Layout, gds_design
 from qdlib.heterostructure import Heterostructure, StackGrid
 from qdlib.io import Variable, build_dataset
 
@@ -37,11 +38,13 @@ def build_design(
     *,
     image: np.ndarray | None = None,
     legend: dict[str, Any] | None = None,
+    layout: Layout | None = None,
 ) -> GateDesign:
     """Gate design from one entry of the ``designs`` config block.
 
-    ``image`` (RGB array) and ``legend`` (parsed YAML) are required for ``kind: image``; the
-    caller reads them (no I/O here).
+    ``image`` (RGB array) and ``legend`` (parsed YAML) are required for ``kind: image``,
+    ``layout`` (:func:`qdlib.gds.read_layout`) and ``legend`` for ``kind: gds``; the caller
+    reads them (no I/O here).
     """
     grid = lateral_grid(spec.get("grid") or default_grid)
     kind = spec["kind"]
@@ -60,7 +63,11 @@ def build_design(
         if image is None or legend is None:
             raise ValueError("an image design needs the image array and its legend")
         return image_design(grid, image, legend)
-    raise ValueError(f"design kind {kind!r} is not model, shapes or image")
+    if kind == "gds":
+        if layout is None or legend is None:
+            raise ValueError("a gds design needs the layout and its legend")
+        return gds_design(grid, layout, legend)
+    raise ValueError(f"design kind {kind!r} is not model, shapes, image or gds")
 
 
 @dataclass(frozen=True, eq=False)

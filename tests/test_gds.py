@@ -1,11 +1,15 @@
 """GDSII designs (``kind: gds``): the shipped layout of the model design against the
 parametric model (coverage, unit potentials), the three ways a legend names gates, units and
-origin, and each bad layout or legend giving its error."""
+origin, and each bad layout or legend giving its error, through the API and the config."""
 
 from __future__ import annotations
 
 import copy
 import importlib.util
+import os
+import re
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -14,9 +18,12 @@ from typing import Any
 import gdstk
 import numpy as np
 import pytest
+import yaml
+from test_config_checks import TEST, run_snakemake
 
 from qdlib import io
-from qdlib.config import PROJECT_ROOT
+from qdlib.config import PROJECT_ROOT, ConfigError, validate
+from qdlib.design import build_design
 from qdlib.gates import LateralGrid, model_design
 from qdlib.gds import LayoutError, gds_design, read_layout
 from qdlib.heterostructure import Heterostructure
@@ -257,3 +264,103 @@ def test_unreadable_and_missing_files(tmp_path):
     with pytest.raises(LayoutError, match=r"2 top-level cells \['MODEL', 'OTHER'\].*top_cell"):
         _design(legend={k: v for k, v in LEGEND.items() if k != "top_cell"},
                 path=_write(tmp_path, two_tops))
+
+
+# ---------------------------------------------------------------- through the config
+
+
+def _config(tmp: Path, layout_edit=None, legend_edit=None) -> dict:
+    """test.yaml with the gds design ``g`` (files in ``tmp`` when edited)."""
+    config = copy.deepcopy(TEST)
+    spec = {"kind": "gds", "gds": "config/designs/model.gds",
+            "legend": "config/designs/model_gds.yaml"}
+    if layout_edit is not None or legend_edit is not None:
+        path, legend = _bad_files(tmp, layout_edit, legend_edit)
+        (tmp / "legend.yaml").write_text(yaml.safe_dump(legend, sort_keys=False))
+        spec |= {"gds": str(path), "legend": str(tmp / "legend.yaml")}
+    config["designs"]["g"] = spec
+    return config
+
+
+def test_the_shipped_layout_is_a_valid_design():
+    config = validate(_config(Path()))
+    design = build_design(config["designs"]["g"], config["grid"], layout=read_layout(GDS),
+                          legend=LEGEND)
+    assert np.abs(design.coverage - model_design(SMALL).coverage).max() <= 1e-3
+
+
+@pytest.mark.parametrize(("layout_edit", "legend_edit", "key", "words"),
+                         [c[1:] for c in BAD], ids=[c[0] for c in BAD])
+def test_config_checks_refuse_bad_layouts_at_their_key(tmp_path, layout_edit, legend_edit, key,
+                                                      words):
+    with pytest.raises(ConfigError) as info:
+        validate(_config(tmp_path, layout_edit, legend_edit))
+    line = next(m for m in str(info.value).splitlines() if "designs.g" in m)
+    assert line.startswith(f"config error at 'designs.g.{key}': "), line
+    assert re.search(words, line) and "; fix: " in line, line
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        (_gate("P0"), "a gate needs a layer, a cell or a label"),
+        (_gate("P0", cell="P0", label="P0"), "by a cell or by a label, not both"),
+        (_gate("P0", datatype=0), "'layer' is a dependency of 'datatype'"),
+        (_gate("P0", layer=-1), "gates.P0.layer"),
+        (lambda leg: leg.update(origin="centre"), "origin"),
+    ],
+    ids=["no selector", "cell and label", "datatype without layer", "negative layer", "typo"],
+)
+def test_bad_legend_names_the_legend_and_its_key(tmp_path, edit, words):
+    with pytest.raises(ConfigError) as info:
+        validate(_config(tmp_path, None, edit))
+    message = str(info.value)
+    assert "config error at 'designs.g.legend': legend " in message and "legend.yaml" in message
+    assert words in message, message
+
+
+def test_missing_files_name_their_key():
+    for key in ("gds", "legend"):
+        config = _config(Path())
+        config["designs"]["g"][key] = "nope"
+        with pytest.raises(ConfigError, match=rf"config error at 'designs\.g\.{key}': file 'nope'"):
+            validate(config)
+
+
+@pytest.mark.workflow
+def test_snakemake_plans_a_gds_design_with_its_files(tmp_path):
+    run = run_snakemake(_config(tmp_path), tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    block = run.stdout[run.stdout.index("output: results/g/design.nc") - 400 :]
+    assert "config/designs/model.gds" in block and "config/designs/model_gds.yaml" in block
+
+
+@pytest.mark.workflow
+def test_the_workflow_solves_the_gds_design_as_the_model(tmp_path):
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(_config(tmp_path)))
+    targets = [f"results/{d}/unit_potentials.nc" for d in ("g", "model")]
+    run = subprocess.run(
+        [sys.executable, "-m", "snakemake", *targets, "--cores", "1", "--snakefile",
+         str(PROJECT_ROOT / "Snakefile"), "--directory", str(tmp_path), "--configfile",
+         str(tmp_path / "config.yaml")],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(PROJECT_ROOT)},
+        timeout=600, check=False,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    layout, model = (io.load(tmp_path / t) for t in targets)
+    rtol = TEST.get("poisson", {}).get("rtol", RTOL)
+    diff = np.abs(layout["phi"].values - model["phi"].values).max()
+    assert diff <= 10 * rtol * np.abs(model["phi"].values).max()
+    designs = [io.load(tmp_path / f"results/{d}/design.nc") for d in ("g", "model")]
+    assert float(designs[0]["nominal_pitch"]) == pytest.approx(105.0)
+    assert np.abs(designs[0]["coverage"].values - designs[1]["coverage"].values).max() <= 1e-3
+
+
+@pytest.mark.workflow
+def test_snakemake_refuses_a_bad_layout_before_any_job(tmp_path):
+    case = next(c for c in BAD if c[0] == "overlapping gates")
+    config = _config(tmp_path, case[1], None)
+    run = run_snakemake(config, tmp_path)
+    assert run.returncode != 0
+    assert "config error at 'designs.g.gds'" in run.stdout + run.stderr
+    assert not (tmp_path / "results").exists()

@@ -58,15 +58,16 @@ wildcard_constraints:
     shard="[0-9]+",
 
 
+# The files a design kind is read from (keys of its config entry).
+DESIGN_FILE_KEYS = {"image": ("image", "legend"), "gds": ("gds", "legend")}
+
+
 def design_files(wildcards):
-    """The image and legend of an image design, so that editing them reruns the design."""
+    """The image or GDSII layout and the legend of an image or gds design, so that editing
+    them reruns the design."""
     spec = DESIGN_SPECS[wildcards.design]
-    if spec["kind"] != "image":
-        return {}
-    return {
-        "image": str(resolve_path(spec["image"])),
-        "legend": str(resolve_path(spec["legend"])),
-    }
+    keys = DESIGN_FILE_KEYS.get(spec["kind"], ())
+    return {key: str(resolve_path(spec[key])) for key in keys}
 
 
 def tables(design):

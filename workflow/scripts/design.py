@@ -2,16 +2,20 @@
 
 from qdlib import io, runlog
 from qdlib.design import build_design, design_dataset, resolve_record
+from qdlib.gds import read_layout
 from qdlib.heterostructure import Heterostructure
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 spec = sm.params.spec
-image = legend = None
+image = legend = layout = None
 if spec["kind"] == "image":
     image = io.read_image(sm.input.image)
+if spec["kind"] == "gds":
+    layout = read_layout(sm.input.gds)
+if spec["kind"] in ("image", "gds"):
     legend = io.read_yaml(sm.input.legend)
-design = build_design(spec, sm.params.grid, image=image, legend=legend)
+design = build_design(spec, sm.params.grid, image=image, legend=legend, layout=layout)
 stack = Heterostructure.from_config(sm.params.heterostructure)
 stack_grid = stack.grid(float(sm.params.heterostructure["dz_nm"]))
 log.info(
