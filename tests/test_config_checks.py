@@ -274,6 +274,23 @@ def test_exponent_without_a_point_is_a_float(tmp_path):
     assert _named(message, "poisson.rtol") and "no quotes" in message
 
 
+@pytest.mark.workflow
+def test_snakemake_reads_an_exponent_without_a_point_as_qdlib_does(tmp_path):
+    """Snakemake's own YAML 1.1 loader takes 1e-6 for a string; the Snakefile rereads the file
+    with qdlib's reader, so both tools accept it (and use the float)."""
+    path = tmp_path / "config.yaml"
+    path.write_text("poisson: {rtol: 1e-6}\nbo: {n_trials: 50}\n")
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
+    run = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-n", "--cores", "1", "--snakefile",
+         str(PROJECT_ROOT / "Snakefile"), "--directory", str(tmp_path), "--configfile",
+         str(path), "--config", "seed=4"],
+        capture_output=True, text=True, env=env, timeout=300, check=False,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert main(["validate", str(path)]) == 0
+
+
 def test_predict_before_fit_says_fit_first():
     for method in (VoltageFilter().predict, VoltageFilter().decision_function):
         with pytest.raises(NotFittedError, match="not fitted yet"):

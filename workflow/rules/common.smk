@@ -2,18 +2,22 @@
 import qdlib
 from qdlib.config import ConfigError, resolve_path, run_dir
 from qdlib.config import effective as effective_config
+from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
 from qdlib.design import all_designs, validation_designs, variant_designs
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
 try:
-    # Snakemake reads --configfile with its own YAML loader; qdlib's reader also refuses
-    # repeated keys and empty files, as `qdlib validate` does.
-    for _path in workflow.configfiles:
-        read_config(_path)
-    # The user's config is "the default run, changed here" (qdlib.config.overlay).
-    _effective = effective_config(config)
+    # Each --configfile read again by qdlib's reader, as `qdlib validate` reads it: Snakemake's
+    # YAML 1.1 loader takes 1e-6 for a string and lets repeated keys pass. Later files and
+    # --config values lay over earlier ones; the whole is "the default run, changed here"
+    # (qdlib.config.overlay).
+    _user = {}
+    for _path in workflow.overwrite_configfiles:
+        _user = overlay_config(_user, read_config(_path))
+    _user = overlay_config(_user, dict(workflow.config_settings.config))
+    _effective = effective_config(_user)
 except ConfigError as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
 config.clear()
