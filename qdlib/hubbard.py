@@ -67,6 +67,7 @@ __all__ = [
     "check_projection_weight",
     "hubbard_parameters",
     "lever_arms",
+    "n_site_model",
     "potential_at_pitch",
     "table_vs_barrier",
     "table_vs_pitch",
@@ -356,6 +357,52 @@ def hubbard_parameters(
         coulomb=coulomb,
         well_width_nm=float(well_width_nm),
     )
+
+
+def n_site_model(
+    potential: xr.DataArray,
+    centres_nm: ArrayLike,
+    *,
+    material: Material,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
+) -> DotHamiltonian:
+    """``e`` and ``t`` of the ``N``-site model of ``potential``, validity checked, no ``U``.
+
+    The single-particle part of :func:`hubbard_parameters` (what the BO computes before any
+    Coulomb integral): oscillators fitted to the wells, Wannier-like orbitals by
+    ``settings.method`` and ``settings.n_shell``, and the projection-weight check at
+    ``settings.min_projection_weight``. The training set's model label
+    (:func:`qdlib.labels.check_model`) calls it.
+
+    Parameters
+    ----------
+    potential, centres_nm, material
+        As in :func:`hubbard_parameters`: ``potential`` is the whole Schrodinger window.
+    settings
+        Its ``method``, ``n_shell`` and ``min_projection_weight``.
+
+    Returns
+    -------
+    qdlib.lcho.DotHamiltonian
+        ``h`` (``e_i``, ``t_ij``), the ``N`` lowest levels, the orbitals and every dot's
+        ``projection_weight``.
+
+    Raises
+    ------
+    WellError
+        As :func:`hubbard_parameters`: the potential holds no ``N``-site model of the dots.
+    ValueError
+        Malformed potential or centres.
+    """
+    _, dots = _dot_hamiltonian(
+        potential,
+        centres_nm,
+        material=material,
+        method=settings.method,
+        n_shell=settings.n_shell,
+        min_weight=settings.min_projection_weight,
+    )
+    return dots
 
 
 def check_projection_weight(weight: ArrayLike, minimum: float) -> None:
