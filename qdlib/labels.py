@@ -14,6 +14,17 @@ Two readings of "no well is empty" are kept side by side:
   rejects one merged well spanning two centres, which the paper label can accept, and a
   well whose bottom lies on or past the window edge (no interior minimum: the crop cut it).
 
+A third label needs the ``N``-site model itself:
+
+- ``label_model``: the strict label and a valid ``N``-site model (:func:`check_model`): the
+  construction of ``e`` and ``t`` that BO uses (:func:`qdlib.hubbard.n_site_model`) succeeds,
+  every dot's s-orbital keeping at least ``hubbard.min_projection_weight`` of its weight in
+  the span of the ``N`` lowest states. The strict label accepts potentials where the ``N``
+  lowest states are not the dots' s-orbitals (one dot detuned by about its orbital spacing):
+  wells, density and levels pass, but no ``N``-site model exists there. The check costs one
+  oscillator fit and LCHO solve (no Coulomb integral), so :mod:`qdlib.trainset` runs it only
+  on samples the strict label accepts.
+
 Every eigenvalue exceeds ``min V`` (the kinetic term is positive definite), so a potential
 with ``min V >= mu`` fails (b) exactly, and is labelled without an eigensolve.
 
@@ -35,10 +46,19 @@ from numpy.typing import ArrayLike
 from scipy import ndimage
 
 from qdlib._util import read_only as _read_only
+from qdlib.hubbard import DEFAULT_SETTINGS, HubbardSettings, WellError, n_site_model
 from qdlib.material import Material
 from qdlib.schrodinger import EIGSH_TOL, grid_spacing_nm, solve_states
 
-__all__ = ["LabelResult", "Wells", "find_wells", "label_potential", "labels_from_raw"]
+__all__ = [
+    "LabelResult",
+    "ModelCheck",
+    "Wells",
+    "check_model",
+    "find_wells",
+    "label_potential",
+    "labels_from_raw",
+]
 
 _DEFAULT_MATERIAL = Material()  # frozen, so one shared default instance is safe
 
@@ -118,6 +138,75 @@ class LabelResult:
     def label(self) -> bool:
         """The label selected by ``strict``."""
         return self.label_strict if self.strict else self.label_paper
+
+
+@dataclass(frozen=True, eq=False)
+class ModelCheck:
+    """Whether a potential holds the ``N``-site model of its dots (:func:`check_model`).
+
+    Attributes
+    ----------
+    valid
+        The model exists: the wells were fitted and every dot's projection weight is at
+        least the threshold.
+    projection_weight
+        ``(N,)`` weight of each dot's ``(0, 0)`` orbital in the span of the ``N`` lowest
+        states; all NaN when the construction stopped before computing it (a missing,
+        merged or edge well).
+    reason
+        Why the model is invalid (the :class:`qdlib.hubbard.WellError` message), ``""`` when
+        valid.
+    """
+
+    valid: bool
+    projection_weight: np.ndarray
+    reason: str
+
+    @property
+    def min_projection_weight(self) -> float:
+        """Smallest projection weight over the dots, NaN when not computed."""
+        w = self.projection_weight
+        return float(np.min(w)) if np.all(np.isfinite(w)) else float("nan")
+
+
+def check_model(
+    potential: xr.DataArray,
+    centres_nm: Sequence[Sequence[float]] | np.ndarray,
+    *,
+    material: Material = _DEFAULT_MATERIAL,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
+) -> ModelCheck:
+    """Check that ``potential`` holds the ``N``-site model of its dots, as BO builds it.
+
+    Parameters
+    ----------
+    potential
+        Carrier potential energy (meV), dims ``("y", "x")``, the whole Schrodinger window of
+        the model (BO's: :func:`qdlib.hubbard.potential_at_pitch` with
+        ``settings.margin_nm``).
+    centres_nm
+        ``(N, 2)`` dot centres ``(x, y)`` in nm.
+    material
+        Effective-mass material.
+    settings
+        The ``hubbard`` settings: ``method``, ``n_shell`` and ``min_projection_weight``.
+
+    Returns
+    -------
+    ModelCheck
+        Invalid exactly when :func:`qdlib.hubbard.n_site_model` raises
+        :class:`qdlib.hubbard.WellError`; any other error (bad input, a numerical failure)
+        propagates.
+    """
+    n = len(_centres(centres_nm))
+    try:
+        dots = n_site_model(potential, centres_nm, material=material, settings=settings)
+    except WellError as err:
+        w = err.projection_weight
+        weight = np.full(n, np.nan) if w is None else np.asarray(w, dtype=float)
+        return ModelCheck(valid=False, projection_weight=_read_only(weight), reason=str(err))
+    weight = np.asarray(dots.projection_weight, dtype=float)
+    return ModelCheck(valid=True, projection_weight=_read_only(weight), reason="")
 
 
 def labels_from_raw(

@@ -14,6 +14,14 @@ labelled by :func:`qdlib.labels.label_potential`, which keeps the raw quantities
 stored set for other thresholds. The window has the same shape for every sample, so the
 kinetic operator (:class:`qdlib.schrodinger.GridHamiltonian`, cached by
 :func:`qdlib.schrodinger.solve_states` per shape and spacing) is built once per process.
+
+Model label. A sample the strict label accepts is also checked for a valid ``N``-site model
+(:func:`qdlib.labels.check_model`) on the window BO evaluates it on: the nominal geometry
+cropped ``hubbard.margin_nm`` beyond the dots (:func:`qdlib.hubbard.potential_at_pitch` at the
+nominal pitch, which translation returns bit for bit), built here by the same
+:func:`potential_window` with that margin. Only strict-accepted samples are checked
+(``model_checked``); the others get ``model_valid = 0`` and ``min_projection_weight = NaN``,
+so ``label_model = label_strict & model_valid``.
 """
 
 from __future__ import annotations
@@ -29,8 +37,9 @@ from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from qdlib._util import read_only as _read_only
+from qdlib.hubbard import DEFAULT_SETTINGS, HubbardSettings
 from qdlib.io import Variable, build_dataset
-from qdlib.labels import label_potential
+from qdlib.labels import check_model, label_potential
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV
 from qdlib.schrodinger import EIGSH_TOL, crop_window
@@ -49,6 +58,8 @@ _DEFAULT_MATERIAL = Material()  # frozen, so one shared default instance is safe
 
 # Boolean results of a LabelResult, stored as int8 (NetCDF has no boolean type).
 _FLAGS = ("shortcut", "wells_separate", "label_strict", "label_paper")
+# Flags of the N-site model check (qdlib.labels.check_model), also int8.
+_MODEL_FLAGS = ("model_checked", "model_valid", "label_model")
 
 # The variables of a training set: evaluate_samples fills all but the box, which
 # compute_shard adds. Coordinates last, as in the files written so far.
@@ -86,6 +97,24 @@ _TRAINSET_VARIABLES = {
     "label_strict": Variable(("sample",), "1", "accepted: paper criteria and separate wells (0/1)"),
     "label_paper": Variable(
         ("sample",), "1", "accepted: paper criteria p > p0 and E_n0 <= mu (0/1)"
+    ),
+    "model_checked": Variable(
+        ("sample",), "1", "N-site model checked, exactly where label_strict is 1 (0/1)"
+    ),
+    "model_valid": Variable(
+        ("sample",),
+        "1",
+        "checked and the N-site model holds (wells fitted, projection weights at least "
+        "hubbard_min_projection_weight); 0 where not checked (0/1)",
+    ),
+    "min_projection_weight": Variable(
+        ("sample",),
+        "1",
+        "smallest weight of a dot's s-orbital in the span of the N lowest states "
+        "(NaN: not checked, or the wells failed first)",
+    ),
+    "label_model": Variable(
+        ("sample",), "1", "accepted: strict label and a valid N-site model (0/1)"
     ),
     "sample": Variable(("sample",), "1", "global sample index"),
     "gate": Variable(("gate",), "1", "sampled gate name"),
@@ -322,6 +351,7 @@ def evaluate_samples(
     mu_meV: float = -150.0,
     min_barrier_meV: float = 0.0,
     tol: float = EIGSH_TOL,
+    hubbard: HubbardSettings = DEFAULT_SETTINGS,
     sample_index: ArrayLike | None = None,
     progress: bool = False,
 ) -> xr.Dataset:
@@ -338,6 +368,10 @@ def evaluate_samples(
     n0, p0, radius_nm, mu_meV, min_barrier_meV, tol
         Label parameters, see :func:`qdlib.labels.label_potential` (``radius_nm`` and
         ``min_barrier_meV`` in nm and meV).
+    hubbard
+        How the ``N``-site model of a strict-accepted sample is checked
+        (:func:`qdlib.labels.check_model`): ``method``, ``n_shell``,
+        ``min_projection_weight``, and ``margin_nm``, the model's window.
     sample_index
         ``(n,)`` global indices of the rows (default ``0 ... n - 1``); the ``sample``
         coordinate, by which :func:`gather` orders shards.
@@ -350,10 +384,12 @@ def evaluate_samples(
         Dims ``sample``, ``gate``, ``level``, ``dot``, ``pair`` (consecutive dots):
         ``voltage`` (V), ``min_V``, ``levels`` (NaN when the shortcut settled the label),
         ``well_minimum``, ``saddle`` (meV), ``well_x``, ``well_y`` (nm), ``p_j``, and the
-        int8 flags ``shortcut``, ``wells_separate``, ``label_strict``, ``label_paper``;
-        the dot centres as coordinates ``dot_x``, ``dot_y`` (nm). Every variable and
-        coordinate has ``units`` and ``long_name``; the label parameters, the window and
-        the fixed voltages (JSON) are attributes.
+        int8 flags ``shortcut``, ``wells_separate``, ``label_strict``, ``label_paper``,
+        ``model_checked``, ``model_valid``, ``label_model`` and ``min_projection_weight``
+        (see the module docstring); the dot centres as coordinates ``dot_x``, ``dot_y``
+        (nm). Every variable and coordinate has ``units`` and ``long_name``; the label
+        parameters, the model settings (``hubbard_*``), the window and the fixed voltages
+        (JSON) are attributes.
     """
     window = potential_window(
         unit,
@@ -363,6 +399,18 @@ def evaluate_samples(
         fixed_voltages=fixed_voltages,
         material=material,
     )
+    margin = np.broadcast_to(np.asarray(window_margin_nm, dtype=float), (2,))
+    if np.all(margin == hubbard.margin_nm):
+        model_window = window
+    else:
+        model_window = potential_window(
+            unit,
+            window_gates=window_gates,
+            centres_nm=centres_nm,
+            window_margin_nm=hubbard.margin_nm,
+            fixed_voltages=fixed_voltages,
+            material=material,
+        )
     Z = np.asarray(voltages, dtype=float)
     if Z.ndim != 2 or Z.shape[1] != len(window.gates):
         raise ValueError(
@@ -391,6 +439,8 @@ def evaluate_samples(
     well_pos = np.empty((n, n_dots, 2))
     saddle = np.empty((n, n_dots - 1))
     flags = {name: np.empty(n, dtype=np.int8) for name in _FLAGS}
+    model = {name: np.zeros(n, dtype=np.int8) for name in _MODEL_FLAGS}
+    min_weight = np.full(n, np.nan)
     for i in tqdm(
         range(n),
         desc="trainset: labels",
@@ -418,6 +468,13 @@ def evaluate_samples(
         )
         for name in _FLAGS:
             flags[name][i] = getattr(r, name)
+        if r.label_strict:
+            check = check_model(
+                model_window.potential(Z[i]), centres, material=material, settings=hubbard
+            )
+            model["model_checked"][i] = 1
+            model["model_valid"][i] = model["label_model"][i] = check.valid
+            min_weight[i] = check.min_projection_weight
 
     data = {
         "voltage": Z,
@@ -429,6 +486,8 @@ def evaluate_samples(
         "well_y": well_pos[..., 1],
         "saddle": saddle,
         **flags,
+        **model,
+        "min_projection_weight": min_weight,
         "sample": index.astype(np.int64),
         "gate": list(window.gates),
         "level": np.arange(1, n0 + 1),
@@ -437,7 +496,6 @@ def evaluate_samples(
         "dot_x": centres[:, 0],
         "dot_y": centres[:, 1],
     }
-    margin = np.broadcast_to(np.asarray(window_margin_nm, dtype=float), (2,))
     attrs = {
         "n0": int(n0),
         "p0": float(p0),
@@ -445,6 +503,10 @@ def evaluate_samples(
         "mu_meV": float(mu_meV),
         "min_barrier_meV": float(min_barrier_meV),
         "eigsh_tol": float(tol),
+        "hubbard_method": hubbard.method,
+        "hubbard_n_shell": int(hubbard.n_shell),
+        "hubbard_margin_nm": float(hubbard.margin_nm),
+        "hubbard_min_projection_weight": float(hubbard.min_projection_weight),
         "window_margin_x_nm": float(margin[0]),
         "window_margin_y_nm": float(margin[1]),
         "window_x_nm": [float(window.x_nm[0]), float(window.x_nm[-1])],

@@ -7,7 +7,10 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose, assert_array_equal
 
-from qdlib.labels import find_wells, label_potential, labels_from_raw
+from qdlib import labels
+from qdlib.hubbard import HubbardSettings, WellError, n_site_model
+from qdlib.labels import check_model, find_wells, label_potential, labels_from_raw
+from qdlib.material import Material
 from qdlib.schrodinger import solve_states
 
 H_NM = 5.0
@@ -197,6 +200,66 @@ def test_three_dots_use_the_product_of_the_fractions():
     assert r.label_strict
     # Even a perfect chain has p = N^-N: 0.037 for N = 3, below the paper's p0 = 0.05.
     assert not label_potential(field(V, x=x), centres, n0=9).label_paper
+
+
+# ----------------------------------------------------------------- the N-site model label
+
+def test_symmetric_double_well_holds_the_two_site_model():
+    c = check_model(field(DOUBLE), CENTRES)
+    assert c.valid and c.reason == ""
+    assert c.projection_weight.shape == (2,) and np.all(c.projection_weight > 0.99)
+    assert c.min_projection_weight == c.projection_weight.min()
+
+
+def test_dot_detuned_past_its_orbital_spacing_passes_strict_but_holds_no_model():
+    """The right well 30 meV shallower, more than the 25 meV s-p spacing: the two lowest states
+    are the left dot's s- and p-orbitals. The wells are separate, the levels deep below mu and
+    the density shared (p = 0.83 x 0.17), so the strict label accepts; there is no two-site
+    model, and BO's construction refuses it."""
+    V = field(gauss(-50) + gauss(50, depth=370.0))
+    r = label_potential(V, CENTRES)
+    assert r.label_strict and r.label_paper
+    s_left, p_left, right = r.levels_meV[0], r.levels_meV[1], r.levels_meV[3]
+    assert right - s_left > p_left - s_left > 20.0  # the right s-level is above the left p
+    c = check_model(V, CENTRES)
+    assert not c.valid and "lowest states" in c.reason
+    assert c.projection_weight[0] > 0.99 and c.projection_weight[1] < 1e-6
+    assert c.min_projection_weight < 0.9
+    with pytest.raises(WellError):
+        n_site_model(V, CENTRES, material=Material())
+
+
+def test_detuning_below_the_orbital_spacing_keeps_the_model():
+    c = check_model(field(gauss(-50) + gauss(50, depth=380.0)), CENTRES)
+    assert c.valid and np.all(c.projection_weight > 0.99)
+
+
+def test_missing_well_is_an_invalid_model_without_weights():
+    c = check_model(field(gauss(-50)), CENTRES)
+    assert not c.valid and "no local minimum" in c.reason
+    assert np.all(np.isnan(c.projection_weight)) and np.isnan(c.min_projection_weight)
+
+
+def test_model_check_uses_the_settings_threshold():
+    """One flat-bottomed well under both centres: each centre's s-orbital keeps 0.66 of its
+    weight in the two lowest states."""
+    V = field(stadium())
+    assert not check_model(V, CENTRES).valid  # the default 0.9
+    c = check_model(V, CENTRES, settings=HubbardSettings(min_projection_weight=0.5))
+    assert c.valid and 0.5 < c.min_projection_weight < 0.9
+
+
+def test_model_check_propagates_numerical_and_input_errors(monkeypatch):
+    with pytest.raises(ValueError) as info:
+        check_model(field(np.where(XX > 140.0, np.nan, DOUBLE)), CENTRES)
+    assert not isinstance(info.value, WellError)
+
+    def fail(*args, **kwargs):
+        raise np.linalg.LinAlgError("eigh did not converge")
+
+    monkeypatch.setattr(labels, "n_site_model", fail)
+    with pytest.raises(np.linalg.LinAlgError):
+        check_model(field(DOUBLE), CENTRES)
 
 
 POTENTIALS = {

@@ -9,8 +9,10 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure
+from qdlib.hubbard import HubbardSettings, potential_at_pitch
 from qdlib.io import load, missing_attributes, save
-from qdlib.labels import label_potential, labels_from_raw
+from qdlib.labels import check_model, label_potential, labels_from_raw
+from qdlib.material import Material
 from qdlib.poisson import PoissonProblem, unit_potentials
 from qdlib.potential import potential_energy_meV
 from qdlib.schrodinger import crop_window
@@ -55,6 +57,10 @@ def synthetic_unit(gates: tuple[str, ...] = (*GATES, "A0"), h: float = 10.0) -> 
 
 
 CENTRES = np.array([[-52.5, 0.0], [52.5, 0.0]])
+# Deep, separate synthetic wells whose plungers differ by up to 0.4 V (~140 meV, several
+# orbital spacings): most samples pass the strict label, many of them detuned past the model.
+DETUNED_BOX = [(-1.5, -0.5), (1.2, 1.6), (-1.0, 0.0), (1.2, 1.6), (-1.5, -0.5)]
+MODEL_FLAGS = ("model_checked", "model_valid", "label_model")
 
 
 # ----------------------------------------------------------------------------- sampling
@@ -119,9 +125,13 @@ def test_dataset_contract(model_unit, tmp_path):
     assert ds["voltage"].dims == ("sample", "gate") and ds["voltage"].attrs["units"] == "V"
     assert ds["levels"].dims == ("sample", "level") and ds["levels"].attrs["units"] == "meV"
     assert ds["p_j"].dims == ("sample", "dot") and ds["saddle"].dims == ("sample", "pair")
-    for flag in ("shortcut", "wells_separate", "label_strict", "label_paper"):
+    for flag in ("shortcut", "wells_separate", "label_strict", "label_paper", *MODEL_FLAGS):
         assert ds[flag].dtype == np.int8 and set(np.unique(ds[flag])) <= {0, 1}
         assert ds[flag].attrs["units"] == "1"
+    assert ds["min_projection_weight"].dims == ("sample",)
+    assert ds["min_projection_weight"].attrs["units"] == "1"
+    assert ds.attrs["hubbard_min_projection_weight"] == 0.9
+    assert ds.attrs["hubbard_method"] == "lcho" and ds.attrs["hubbard_margin_nm"] == 120.0
     # Levels are NaN exactly where the min V shortcut settled the label, and that is
     # where min V >= mu.
     unsolved = np.isnan(ds["levels"]).all("level")
@@ -135,6 +145,56 @@ def test_dataset_contract(model_unit, tmp_path):
     # It survives a NetCDF round trip, and a reloaded shard gathers.
     save(ds, tmp_path / "shard.nc")
     xr.testing.assert_identical(gather([load(tmp_path / "shard.nc")]), load(tmp_path / "shard.nc"))
+
+
+def test_model_flags_and_their_contract():
+    """Only strict-accepted samples are checked; the model label is strict and valid; the
+    weight is NaN where unchecked and below the threshold where a weight made it invalid."""
+    ds = compute_shard(synthetic_unit(GATES), n_total=16, bounds_V=DETUNED_BOX, seed=2,
+                       window_gates=GATES, centres_nm=CENTRES)
+    assert missing_attributes(ds) == []
+    checked, valid = ds["model_checked"] == 1, ds["model_valid"] == 1
+    assert_array_equal(checked, ds["label_strict"] == 1)
+    assert_array_equal(ds["label_model"], ds["label_strict"] & ds["model_valid"])
+    assert not np.any(valid & ~checked)
+    weight = ds["min_projection_weight"]
+    assert np.all(np.isnan(weight[~checked]))
+    assert np.all(weight[valid] >= 0.9)
+    assert np.all(weight.where(checked & ~valid).fillna(0.0) < 0.9)
+    # Both outcomes occur among the strict-accepted samples.
+    assert 0 < int(ds["label_model"].sum()) < int(ds["label_strict"].sum())
+
+
+def test_model_label_is_the_check_on_the_window_bo_evaluates():
+    """Symmetric plungers: a two-site model; the right plunger 0.1 V lower (~36 meV, past the
+    ~29 meV orbital spacing): strict-accepted, no model. The check runs on the BO's window
+    (potential_at_pitch at the nominal pitch, hubbard.margin_nm), not the labelling window."""
+    unit = synthetic_unit(GATES)
+    Z = np.array([[-1.0, 1.5, -0.5, 1.5, -1.0], [-1.0, 1.5, -0.5, 1.4, -1.0]])
+    settings = HubbardSettings(margin_nm=110.0)
+    ds = evaluate_samples(unit, Z, window_gates=GATES, centres_nm=CENTRES, window_margin_nm=100,
+                          hubbard=settings)
+    assert_array_equal(ds["label_strict"], [1, 1])
+    assert_array_equal(ds["model_valid"], [1, 0])
+    assert_array_equal(ds["label_model"], [1, 0])
+    assert ds["min_projection_weight"][0] > 0.9 > ds["min_projection_weight"][1]
+    for i, z in enumerate(Z):
+        bo = potential_at_pitch(unit, z, centres_nm=CENTRES, material=Material(),
+                                pitch_nm=105.0, margin_nm=110.0)
+        assert bo.potential.shape == (1 + 2 * 110 // 10, 1 + (105 + 2 * 110) // 10)
+        c = check_model(bo.potential, bo.centres_nm, settings=settings)
+        assert ds["model_valid"][i] == c.valid
+        assert_allclose(ds["min_projection_weight"][i], c.min_projection_weight, rtol=1e-8,
+                        atol=1e-12)
+
+
+def test_model_flags_do_not_depend_on_the_sharding():
+    kw = dict(n_total=16, bounds_V=DETUNED_BOX, seed=2, window_gates=GATES, centres_nm=CENTRES)
+    unit = synthetic_unit(GATES)
+    whole = compute_shard(unit, **kw)
+    shards = [compute_shard(unit, **kw, shard=k, n_shards=3) for k in (2, 0, 1)]
+    xr.testing.assert_identical(gather(shards), whole)
+    assert 0 < int(whole["label_model"].sum()) < int(whole["label_strict"].sum())
 
 
 def test_labels_agree_with_label_potential_on_the_cropped_plane(model_unit):
@@ -163,6 +223,7 @@ def test_accepted_fraction_is_plausible_for_the_model_design(model_unit):
     assert 0.002 <= paper <= 0.06
     assert strict <= paper
     assert np.all(ds["label_paper"] >= ds["label_strict"])  # strict adds a condition
+    assert np.all(ds["label_strict"] >= ds["label_model"])  # and the model another
     solved = ds["levels"].isel(level=-1).dropna("sample")
     assert float((solved <= ds.attrs["mu_meV"]).mean()) > 0.8  # (b) rarely decides
 
