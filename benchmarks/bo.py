@@ -153,7 +153,7 @@ def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: in
     study, _, _ = tune_study(
         inputs, name=real.study, study=cfg["bo"]["studies"][real.study], bo=cfg["bo"],
         bounds_V=cfg["trainset"]["bounds_V"],
-        label="strict" if cfg["labels"]["strict"] else "paper",
+        label=cfg["labels"]["label"],
         hubbard=HubbardSettings.from_config(cfg["hubbard"]),
         material=Material.from_config(cfg["material"]), mode=mode, seed=seed,
         storage=optuna.storages.InMemoryStorage(),

@@ -34,7 +34,7 @@ labels:                       # tight-binding suitability of a sample (paper sec
   radius_nm: 50.0             # R
   mu_meV: -150.0              # chemical potential: E_N0 <= mu
   min_barrier_meV: 0.0        # strict label: saddle must exceed the higher minimum by this
-  strict: true                # train on the strict label (two separate wells); else paper's
+  label: model                # SVM label: model (strict + valid N-site model), strict, paper
 
 trainset:
   n_samples: 50000            # uniform samples of the window voltages (paper: 5e4)

@@ -21,6 +21,9 @@ grid:
 poisson:
   workers: 2
 
+labels:
+  label: paper                # train on the paper's criteria as printed (p and mu only)
+
 designs:
   model:
     kind: model

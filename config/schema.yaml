@@ -359,12 +359,14 @@ properties:
                description: Chemical potential; the N0-th level must lie at or below it (meV; paper -150).}
       min_barrier_meV: {type: number, minimum: 0, default: 0.0,
                         description: Strict label - smallest saddle above the higher well minimum (meV).}
-      strict:
-        type: boolean
-        default: true
+      label:
+        enum: [model, strict, paper]
+        default: model
         description: >
-          Train on the strict label (two separate wells required) rather than the paper's
-          literal one (p and mu only). Both are stored in the training set.
+          Label the SVM is trained on (all three are stored in the training set) - model:
+          strict and a valid N-site model (hubbard.method, n_shell, margin_nm,
+          min_projection_weight, as BO builds it); strict: the paper's criteria and two
+          separate wells; paper: the paper's criteria as printed (p and mu only).
 
   trainset:
     type: object

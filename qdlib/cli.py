@@ -75,7 +75,7 @@ def _tune(args: argparse.Namespace) -> int:
         study=study,
         bo=config["bo"],
         bounds_V=config["trainset"]["bounds_V"],
-        label="strict" if config["labels"]["strict"] else "paper",
+        label=config["labels"]["label"],
         hubbard=HubbardSettings.from_config(config["hubbard"]),
         material=Material.from_config(config["material"]),
         mode=args.mode,

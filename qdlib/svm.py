@@ -53,7 +53,8 @@ __all__ = [
     "train_test_rows",
 ]
 
-Label = Literal["strict", "paper"]
+Label = Literal["model", "strict", "paper"]
+_LABELS = ("model", "strict", "paper")
 
 # Scores of evaluate() that the learning curve tabulates (all dimensionless fractions).
 _SCORES = {
@@ -323,9 +324,10 @@ def train_and_evaluate(
     ----------
     trainset
         As gathered by :func:`qdlib.trainset.gather`: ``voltage`` (sample, gate) in V and
-        the 0/1 labels ``label_strict``, ``label_paper`` (sample).
+        the 0/1 labels ``label_model``, ``label_strict``, ``label_paper`` (sample).
     label
-        ``"strict"`` (separate wells required) or ``"paper"``.
+        ``"model"`` (strict and a valid N-site model), ``"strict"`` (separate wells
+        required) or ``"paper"``: trains on ``label_{label}``.
     test_fraction
         Held-out share, in (0, 1); the split is stratified by the label.
     seed
@@ -502,8 +504,13 @@ def _as_labels(y: ArrayLike, n: int | None) -> np.ndarray:
 
 
 def _xy(trainset: xr.Dataset, label: str) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    if label not in ("strict", "paper"):
-        raise ValueError(f"label must be 'strict' or 'paper', got {label!r}")
+    if label not in _LABELS:
+        raise ValueError(f"label must be one of {_LABELS}, got {label!r}")
+    if f"label_{label}" not in trainset:
+        raise ValueError(
+            f"the training set has no label_{label} (written before that label existed?): "
+            "rebuild it, or train on another label"
+        )
     gates = tuple(str(g) for g in trainset["gate"].values)
     X, _ = _as_matrix(trainset["voltage"].transpose("sample", "gate"), gates)
     return X, _as_labels(trainset[f"label_{label}"].values, len(X)), gates

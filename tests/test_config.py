@@ -46,6 +46,17 @@ def test_bad_configs_name_the_key(config, key):
         validate(copy.deepcopy(config))
 
 
+def test_svm_label_defaults_to_the_model_label_and_paper_config_keeps_the_paper_label():
+    assert load()["labels"]["label"] == "model"
+    assert load(PROJECT_ROOT / "config" / "test.yaml")["labels"]["label"] == "model"
+    assert load(PROJECT_ROOT / "config" / "paper.yaml")["labels"]["label"] == "paper"
+    with pytest.raises(ConfigError, match=r"config error at 'labels.label'"):
+        validate({"labels": {"label": "loose"}})
+    # The boolean it replaced is refused, the message naming its successor.
+    with pytest.raises(ConfigError, match=r"'labels'.*'strict'.*allowed keys.*'label'"):
+        validate({"labels": {"strict": True}})
+
+
 def test_resolve_path_prefers_workdir_then_project(tmp_path):
     assert resolve_path("config/designs/experimental.png", workdir=tmp_path).is_file()
     (tmp_path / "mine.png").write_bytes(b"x")

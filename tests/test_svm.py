@@ -171,6 +171,18 @@ def test_train_and_evaluate_reports_sizes_and_hyperparameters():
         train_and_evaluate(as_trainset(X, y), label="loose")
 
 
+def test_the_label_names_the_variable_trained_on():
+    """label="model" trains on label_model; a training set without it is refused clearly."""
+    X, y = ball(1000, seed=4)
+    fewer = y * (X[:, 1] > CENTRE[1])  # a subset of the accepted samples
+    trainset = as_trainset(X, y).assign(label_model=("sample", fewer))
+    _, m = train_and_evaluate(trainset, label="model", test_fraction=0.2, seed=0, **FAST)
+    assert m["label"] == "model"
+    assert m["n_train_accepted"] + m["n_test_accepted"] == fewer.sum() < y.sum()
+    with pytest.raises(ValueError, match="no label_model"):
+        train_and_evaluate(as_trainset(X, y), label="model", **FAST)
+
+
 def test_learning_curve_dataset():
     X, y = ball(2500, seed=9)
     curve = learning_curve(as_trainset(X, y), [250, 2000], test_fraction=0.2, seed=0, **FAST)

@@ -117,16 +117,23 @@ def test_trainset_and_svm(workdir, design):
     ts = io.load(workdir / "results" / design / "trainset.nc")
     assert ts.sizes["sample"] == cfg["trainset"]["n_samples"]
     assert list(ts["gate"].values) == ["B0", "P0", "B1", "P1", "B2"]
-    assert {"levels", "p_j", "min_V", "label_strict", "label_paper"} <= set(ts.data_vars)
+    assert {"levels", "p_j", "min_V", "label_strict", "label_paper", "label_model",
+            "model_checked", "model_valid", "min_projection_weight"} <= set(ts.data_vars)
     v = ts["voltage"].values
     assert v.min() >= cfg["trainset"]["bounds_V"][0] and v.max() <= cfg["trainset"]["bounds_V"][1]
     # The strict label implies the paper's; the shortcut never accepts.
     assert np.all(ts["label_paper"].values >= ts["label_strict"].values)
     assert not np.any(ts["label_paper"].values[ts["shortcut"].values == 1])
+    # The model label adds the N-site model, checked on exactly the strict-accepted samples.
+    assert np.array_equal(ts["model_checked"].values, ts["label_strict"].values)
+    assert np.all(ts["label_strict"].values >= ts["label_model"].values)
     metrics = json.loads((workdir / "results" / design / "svm_metrics.json").read_text())
     (tn, fp), (fn, tp) = metrics["confusion_matrix"]
     assert tn + fp + fn + tp == metrics["n_test"]
     assert metrics["accuracy"] == pytest.approx((tp + tn) / metrics["n_test"])
+    assert metrics["label"] == "model"  # the default labels.label
+    # the stratified test split (test_fraction 0.2) holds its share of the model label's 1s
+    assert abs(tp + fn - 0.2 * int(ts["label_model"].sum())) <= 1
     model = svm.load_model(workdir / "results" / design / "svm.joblib")
     with pytest.raises(ValueError, match="gate"):
         model.predict(v[:3], gates=["P0", "B0", "B1", "P1", "B2"])

@@ -47,7 +47,16 @@ QDLIB_VERSION = qdlib.__version__
 # What every study and chain reads of the bo block: all but the studies themselves, so that
 # changing one study does not rerun the others.
 BO_SETTINGS = {k: v for k, v in config["bo"].items() if k != "studies"}
-SVM_LABEL = "strict" if config["labels"]["strict"] else "paper"
+SVM_LABEL = config["labels"]["label"]
+# The label criteria without the choice of SVM label: every label is stored in the training
+# set, so choosing another one retrains the SVM but does not relabel the samples.
+LABEL_CRITERIA = {k: v for k, v in config["labels"].items() if k != "label"}
+# What the training set's model label reads of the hubbard block (qdlib.labels.check_model):
+# the settings of U (coulomb, neval, well_width_nm) do not relabel the training set.
+MODEL_CHECK = {
+    k: config["hubbard"][k]
+    for k in ("method", "n_shell", "margin_nm", "min_projection_weight")
+}
 
 
 wildcard_constraints:

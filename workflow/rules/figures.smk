@@ -32,7 +32,7 @@ rule fig1:
         names=DESIGNS,
         table_V=[tables(d).get("voltages_V") for d in DESIGNS],
         material=config["material"],
-        label="strict" if config["labels"]["strict"] else "paper",
+        label=SVM_LABEL,
         radius_nm=config["labels"]["radius_nm"],
         caption={
             "designs": ", ".join(DESIGNS),
@@ -72,7 +72,7 @@ rule fig2:
         name=lambda wc: figure_svm_design(),
         svm=config["svm"],
         trainset=config["trainset"],
-        label="strict" if config["labels"]["strict"] else "paper",
+        label=SVM_LABEL,
         labels=config["labels"],
         material=config["material"],
         seed=config["seed"],

@@ -17,7 +17,7 @@ rule svm:
         runtime=60,
     params:
         svm=config["svm"],
-        label="strict" if config["labels"]["strict"] else "paper",
+        label=SVM_LABEL,
         seed=config["seed"],
         version=QDLIB_VERSION,
     script:
@@ -42,7 +42,7 @@ rule learning_curve:
         runtime=60,
     params:
         svm=config["svm"],
-        label="strict" if config["labels"]["strict"] else "paper",
+        label=SVM_LABEL,
         seed=config["seed"],
         version=QDLIB_VERSION,
     script:

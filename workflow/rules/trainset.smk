@@ -17,7 +17,8 @@ rule trainset_shard:
         runtime=60,
     params:
         trainset=config["trainset"],
-        labels=config["labels"],
+        labels=LABEL_CRITERIA,
+        hubbard=MODEL_CHECK,
         material=config["material"],
         seed=config["seed"],
         version=QDLIB_VERSION,

@@ -2,6 +2,7 @@
 
 from qdlib import io, runlog
 from qdlib.design import design_record
+from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
 from qdlib.trainset import compute_shard
 
@@ -39,16 +40,23 @@ ds = compute_shard(
     radius_nm=float(labels["radius_nm"]),
     mu_meV=float(labels["mu_meV"]),
     min_barrier_meV=float(labels["min_barrier_meV"]),
+    hubbard=HubbardSettings.from_config(sm.params.hubbard),
     progress=True,
 )
 log.info(
-    "shortcut %.1f %%, accepted strict %.2f %%, paper %.2f %%",
+    "shortcut %.1f %%, accepted strict %.2f %%, paper %.2f %%, model %.2f %% "
+    "(%d of %d strict-accepted samples hold no N-site model)",
     100 * float(ds["shortcut"].mean()),
     100 * float(ds["label_strict"].mean()),
     100 * float(ds["label_paper"].mean()),
+    100 * float(ds["label_model"].mean()),
+    int((ds["model_checked"] - ds["model_valid"]).sum()),
+    int(ds["model_checked"].sum()),
 )
 io.save(
     ds,
     sm.output[0],
-    provenance_json=io.provenance(trainset=cfg, labels=labels, seed=sm.params.seed),
+    provenance_json=io.provenance(
+        trainset=cfg, labels=labels, hubbard=sm.params.hubbard, seed=sm.params.seed
+    ),
 )
