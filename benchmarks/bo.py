@@ -199,12 +199,12 @@ def time_bins(max_trials: int) -> list[tuple[int, int]]:
     return [(lo + 1, hi) for lo, hi in itertools.pairwise(edges)]
 
 
-def report(results: list[dict], configs: list[str], max_trials: int, tolerance: float) -> None:
+def report(runs: list[dict], configs: list[str], max_trials: int, tolerance: float) -> None:
     print(f"\ntrials to | |t|/t~ - 1 | <= {tolerance:g} (max {max_trials} trials a study)")
     print(f"{'config':15s} {'reached':>8s} {'median':>8s} {'min-max':>11s} {'accepted':>9s}"
           f" {'best err':>9s} {'wall s':>7s}   trials of each seed")
     for config in configs:
-        rows = sorted((r for r in results if r["config"] == config), key=lambda r: r["seed"])
+        rows = sorted((r for r in runs if r["config"] == config), key=lambda r: r["seed"])
         n = [r["trials_to_target"] for r in rows]
         censored = np.array([max_trials + 1 if k is None else k for k in n], dtype=float)
 
@@ -225,7 +225,7 @@ def report(results: list[dict], configs: list[str], max_trials: int, tolerance: 
     print("\nsampler time per trial (s), median over the seeds' trials in each range")
     print(f"{'config':15s} " + " ".join(f"{f'{a}-{b}':>10s}" for a, b in bins))
     for config in configs:
-        times = [r["sample_time_s"] for r in results if r["config"] == config]
+        times = [r["sample_time_s"] for r in runs if r["config"] == config]
         cells = []
         for a, b in bins:
             pooled = np.concatenate([t[a - 1 : b] for t in times])
