@@ -5,7 +5,10 @@ dz = 2 nm), samples uniform in [-2, 2]^5 V, the paper's label parameters. The sa
 split into one shard per worker process, as Snakemake runs shards, each process with one
 BLAS thread.
 
-Run: ``.venv/bin/python benchmarks/trainset.py [--samples 2000] [--workers 2]``.
+Run: ``.venv/bin/python benchmarks/trainset.py [--samples 2000] [--workers 2]
+[--unit results/model/unit_potentials.nc]`` (``--unit``: the default run's unit potentials
+instead of a new Poisson solve). The samples are the first ``--samples`` rows of the seeded
+stream, so with ``--seed 0`` the default run's first samples.
 """
 
 from __future__ import annotations
@@ -25,16 +28,23 @@ import xarray as xr  # noqa: E402
 
 from qdlib.gates import LateralGrid, model_design  # noqa: E402
 from qdlib.heterostructure import Heterostructure, Layer  # noqa: E402
+from qdlib.io import load  # noqa: E402
 from qdlib.poisson import PoissonProblem, unit_potentials  # noqa: E402
 from qdlib.trainset import compute_shard, gather  # noqa: E402
 
 GATES = ("B0", "P0", "B1", "P1", "B2")
 
 
-def default_unit_potentials() -> tuple[xr.Dataset, np.ndarray]:
-    """Unit potentials and dot centres (nm) of the paper-like default model design."""
+def default_unit_potentials(path: str | None = None) -> tuple[xr.Dataset, np.ndarray]:
+    """Unit potentials and dot centres (nm) of the paper-like default model design, solved,
+    or read from ``path`` (a default run's ``results/model/unit_potentials.nc``)."""
     grid = LateralGrid.from_size(5.0, (600.0, 400.0))
     design = model_design(grid)
+    if path is not None:
+        unit = load(path)
+        if list(unit["gate"].values) != list(GATES) or unit.sizes["x"] != grid.x_nm.size:
+            raise ValueError(f"{path} is not the default model design's unit potentials")
+        return unit, design.dot_centres_nm
     stack = Heterostructure(
         (Layer("vacuum", 30, 1), Layer("gates", 10, 10), Layer("spacer", 30, 10),
          Layer("well", 130, 16)),
@@ -66,10 +76,11 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=2000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--unit", help="unit_potentials.nc of the default model design")
     args = parser.parse_args()
 
     start = time.perf_counter()
-    unit, centres = default_unit_potentials()
+    unit, centres = default_unit_potentials(args.unit)
     print(f"unit potentials: {time.perf_counter() - start:.1f} s")
 
     start = time.perf_counter()
@@ -98,6 +109,11 @@ def main() -> None:
     print(f"settled by the min V shortcut: {share(ds['shortcut'])}")
     print(f"accepted, strict label: {share(ds['label_strict'])}")
     print(f"accepted, paper label:  {share(ds['label_paper'])}")
+    print(f"accepted, model label:  {share(ds['label_model'])}")
+    checked = ds.where(ds["model_checked"] == 1, drop=True)
+    if checked.sizes["sample"]:
+        print(f"strict-accepted samples without an N-site model: "
+              f"{share(1 - checked['model_valid'])} of {checked.sizes['sample']}")
     solved = ds.where(ds["shortcut"] == 0, drop=True)
     print(f"E_n0 <= mu among solved samples: "
           f"{share(solved['levels'].isel(level=-1) <= ds.attrs['mu_meV'])}")
