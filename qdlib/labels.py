@@ -9,8 +9,9 @@ A potential with dots at given centres is accepted when
 Two readings of "no well is empty" are kept side by side:
 
 - ``label_paper``: the paper's criteria as printed, (a) on ``p`` alone and (b).
-- ``label_strict`` (default): also requires separate wells: a local minimum of ``V`` within
-  ``R`` of every centre, and between consecutive dots a saddle above both minima. It
+- ``label_strict`` (:attr:`LabelResult.label` by default): also requires separate wells: a
+  local minimum of ``V`` within ``R`` of every centre, and between consecutive dots a saddle
+  above both minima. It
   rejects one merged well spanning two centres, which the paper label can accept, and a
   well whose bottom lies on or past the window edge (no interior minimum: the crop cut it).
 
@@ -31,8 +32,11 @@ with ``min V >= mu`` fails (b) exactly, and is labelled without an eigensolve.
 For ``N`` dots sharing the density equally ``p = N^-N`` (0.25, 0.037, 0.004 for
 ``N = 2, 3, 4``), so the paper's ``p0 = 0.05`` is a two-dot threshold: scale it for chains.
 
-All raw quantities are returned, and :func:`labels_from_raw` recomputes both labels from
-them for other thresholds ``p0`` and ``mu`` without a new solve.
+All raw quantities are returned, and :func:`labels_from_raw` recomputes the strict and paper
+labels from them for other thresholds ``p0`` and ``mu`` without a new solve. The model label
+is not recomputed: a sample that a looser threshold newly accepts was never checked, and a
+failed check is not always a matter of the weight threshold (a missing well, or the dots'
+orbitals linearly dependent in the span).
 """
 
 from __future__ import annotations
