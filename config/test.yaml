@@ -23,6 +23,9 @@ trainset:
   n_shards: 3
   bounds_V: [-1.0, 2.0]       # narrower than the paper's box: enough accepted samples
 
+labels:
+  label: model                # the workflow test trains on the model label (default: strict)
+
 svm:
   C_grid: [100.0, 10000.0]
   gamma_grid: [0.1, 0.3]

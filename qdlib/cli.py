@@ -180,7 +180,7 @@ def _tune(args: argparse.Namespace) -> int:
         "study": study,
         "bo": config["bo"],
         "bounds_V": config["trainset"]["bounds_V"],
-        "label": "strict" if config["labels"]["strict"] else "paper",
+        "label": config["labels"]["label"],
         "mode": args.mode,
         "seed": args.seed,
     }

@@ -72,6 +72,7 @@ def tiny_config(tmp_path, **bo) -> str:
     config = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
     del config["designs"]["experimental"]
     config["hubbard"] = {"coulomb": "fourier", "margin_nm": 80.0}
+    config["labels"] = {"label": "strict"}  # the tiny synthetic training set has no model label
     config["bo"] |= {"n_trials": 3, "n_startup_trials": 2, "warm_start_trials": 1, **bo}
     config["bo"]["studies"]["tiny"] |= {"n_trials": 3, "sampler": "random"}
     path = tmp_path / "tiny.yaml"
