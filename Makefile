@@ -1,12 +1,14 @@
 # Two commands do all the set-up on a fresh machine:
 #   make run    the default workflow (config/config.yaml), then report.html
 #   make test   the whole test suite
-# Both create .venv when missing and install qdlib into it (versions from requirements.lock).
+# Both create .venv when missing and install qdlib into it (versions from requirements.lock);
+# make test adds the `slurm` extra (Snakemake's SLURM executor, for tests/test_slurm.py).
 
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+SLURM_STAMP := $(VENV)/.installed-slurm
 CORES ?= 2
 CONFIG ?=
 
@@ -18,11 +20,15 @@ $(STAMP): pyproject.toml requirements.lock
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[test]'
 	touch $(STAMP)
 
+$(SLURM_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[test,slurm]'
+	touch $(SLURM_STAMP)
+
 run: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) $(if $(CONFIG),--configfile $(CONFIG),)
 	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)
 
-test: $(STAMP)
+test: $(SLURM_STAMP)
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)
