@@ -1,6 +1,7 @@
 # Snakemake profile for a SLURM cluster (snakemake-executor-plugin-slurm 2.8.0, the `slurm`
-# extra: `.venv/bin/pip install -c requirements.lock -e '.[slurm]'`). Run it on the login node,
-# from the project folder, on a file system that the compute nodes share:
+# extra, which make test installs: `.venv/bin/python -m pip install -c requirements.lock -e
+# '.[test,slurm]'`). Run it on the login node, from the project folder, on a file system that
+# the compute nodes share (README, "Rerun, resume, scale out", has the tested commands):
 #   .venv/bin/snakemake --profile workflow/profiles/slurm
 #   .venv/bin/snakemake --profile workflow/profiles/slurm --default-resources slurm_partition=debug
 # tests/test_slurm.py runs it on a one-node cluster (tools/slurm_cluster.sh) and checks that
@@ -23,7 +24,8 @@ rerun-incomplete: true
 # Job states from squeue, not sacct: on a cluster without accounting (no slurmdbd) sacct
 # fails, the plugin logs that at debug level only and Snakemake waits forever on jobs that
 # have ended. squeue works with or without accounting while finished jobs stay listed
-# (MinJobAge, 300 s by default); where MinJobAge is below 120 s and sacct exists, the plugin
+# (MinJobAge, 300 s by default); where MinJobAge is below 3 x
+# slurm-init-seconds-before-status-checks (40 s by default) and sacct exists, the plugin
 # itself switches to sacct.
 slurm-status-command: squeue
 # Keep every job's SLURM log (.snakemake/slurm_logs/rule_*/.../JOBID.log), not only the
