@@ -41,7 +41,7 @@ CLUSTER = PROJECT_ROOT / "tools" / "slurm_cluster.sh"
 PROFILE = PROJECT_ROOT / "workflow" / "profiles" / "slurm"
 TEST_CONFIG = PROJECT_ROOT / "config" / "test.yaml"
 # The hard limit on the two runs: past it the SLURM run is stopped and the test fails. The
-# whole test took 564 s on 2 cores that other work kept busy too (load average 5-6).
+# whole test took 333 s on an idle 2-core machine, 552 s with both cores busy with other work.
 TIMEOUT_S = 1800
 # Wall-clock durations that the solvers and studies record (seconds): equal only by chance.
 TIMINGS = {"solve_seconds", "fit_seconds", "sample_time", "eval_time", "wall_time"}
@@ -138,6 +138,7 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path):
             timeout=TIMEOUT_S,
         )  # fmt: skip
         assert local.returncode == 0, local.stderr[-5000:]
+        local_s = time.monotonic() - started
         try:
             slurm.wait(timeout=max(1.0, TIMEOUT_S - (time.monotonic() - started)))
         except subprocess.TimeoutExpired:
@@ -153,7 +154,7 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(slurm.pid, signal.SIGKILL)
                 slurm.wait()
-    print(f"SLURM run: {time.monotonic() - started:.0f} s")
+    print(f"local run {local_s:.0f} s, SLURM run {time.monotonic() - started:.0f} s (both at once)")
     text = slurm_log.read_text()
     assert slurm.returncode == 0, text[-5000:]
     assert "Error in rule" not in text, text[-5000:]
