@@ -117,6 +117,11 @@ def test_virtual_gate_matrix_predicts_the_full_pipeline():
         # detuning, where it is largest); t and U: central differences.
         np.testing.assert_allclose(predicted[:2], moved[:2], rtol=1e-2)
         np.testing.assert_allclose(predicted[2:], moved[2:], rtol=0.05)
+    # A pick on the edge of the box: one-sided differences there, the same matrix to O(step)
+    # (t is quadratic in the detuning here: 9 % off at 1 mV one-sided, 2 % at 0.2 mV).
+    edge = replace(dots, bounds_V=(-2.0, float(v.max())))  # the plungers on the upper bound
+    np.testing.assert_allclose(virtual_gate_matrix(edge, v, PITCH, step_V=2e-4), J, rtol=0.05,
+                               atol=1e-3)
     # Each plunger lowers its own dot's level most.
     assert J[0, 1] < J[0, 3] < 0 and J[1, 3] < J[1, 1] < 0
     card, ds = simulator_card(dots, v, PITCH, targets=Targets(t_meV=1.0))

@@ -11,7 +11,8 @@ parameters in the tuned gate voltages (:func:`virtual_gate_matrix`).
 
 Jacobian. ``d e_i / d V_g`` are the first-order lever arms ``<w_i| q phi_g |w_i>``
 (:func:`qdlib.hubbard.onsite_levels`); ``d t_ij / d V_g`` and ``d U_i / d V_g`` are central
-differences of the full pipeline with a step of ``step_V``, ``U`` from the deterministic Fourier
+differences of the full pipeline with a step of ``step_V`` (one-sided at the edge of the
+voltage box), ``U`` from the deterministic Fourier
 quadrature (a vegas estimate's noise, ~0.3 % of ``U``, would swamp a millivolt difference).
 Inverting its plunger-barrier block gives the virtual gates that move one parameter at a time.
 """
@@ -63,14 +64,17 @@ def virtual_gate_matrix(
     deterministic = _exact(dots)
     jac = np.empty((3 * n - 1, len(dots.tuned)))
     jac[:n] = deterministic.onsite_at(v, pitch_nm, n_dots=n, gates=dots.tuned).arms_meV_per_V
+    low, high = dots.bounds_V
     for g in range(len(dots.tuned)):
+        # Central where the box allows, one-sided at its edge (a pick may sit on a bound).
+        ends = (min(v[g] + step_V, high), max(v[g] - step_V, low))
         rows = []
-        for sign in (1.0, -1.0):
+        for end in ends:
             w = v.copy()
-            w[g] += sign * step_V
+            w[g] = end
             hp = deterministic.hubbard_at(w, pitch_nm, n_dots=n)
             rows.append(np.concatenate([np.diag(hp.t_meV, 1), hp.U_meV]))
-        jac[n:, g] = (rows[0] - rows[1]) / (2 * step_V)
+        jac[n:, g] = (rows[0] - rows[1]) / (ends[0] - ends[1])
     return jac
 
 
