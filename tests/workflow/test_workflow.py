@@ -273,7 +273,13 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
     run it again (rerun-incomplete in profiles/default) rather than refuse."""
     work = tmp_path / "work"
     shutil.copytree(upstream, work)
-    cmd = snakemake_cmd(work, TEST_CONFIG, SHARD, cores=1)
+    # A shard long enough (2000 samples, ~20 s) that the signal always lands mid-job, even
+    # on a loaded machine; the unit potentials upstream do not depend on it.
+    config = yaml.safe_load(TEST_CONFIG.read_text())
+    config["trainset"] |= {"n_samples": 6000, "n_shards": 3}
+    configfile = tmp_path / "long_shard.yaml"
+    configfile.write_text(yaml.safe_dump(config))
+    cmd = snakemake_cmd(work, configfile, SHARD, cores=1)
     job_log = work / "logs" / "model" / "trainset_shard_0.log"
     # stdout is a pipe the job inherits: reading it to the end waits for the job too.
     first = subprocess.Popen(
@@ -295,7 +301,7 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
         # A killed Snakemake leaves its lock: the rerun says to run --unlock once.
         locked = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         assert locked.returncode != 0 and "--unlock" in locked.stderr
-        assert snakemake(work, TEST_CONFIG, SHARD, "--unlock").returncode == 0
+        assert snakemake(work, configfile, SHARD, "--unlock").returncode == 0
     rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert "IncompleteFilesException" not in rerun.stderr
