@@ -282,8 +282,11 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
     cmd = snakemake_cmd(work, configfile, SHARD, cores=1)
     job_log = work / "logs" / "model" / "trainset_shard_0.log"
     # stdout is a pipe the job inherits: reading it to the end waits for the job too.
+    # SIGINT as a terminal's Ctrl-C finds it: a shell's background job (CI scripts run so)
+    # inherits SIGINT ignored, and Python then never raises KeyboardInterrupt.
     first = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while not (job_log.exists() and job_log.stat().st_size > 0):
