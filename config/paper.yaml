@@ -43,6 +43,7 @@ bo:                           # the paper's BO: constant penalty, uniform start,
   warm_start_trials: 0
   loss: paper
   equalise_tol_meV: null
+  refine: null               # no Newton refinement (the paper)
   studies:
     model: {design: model, t_target_meV: 0.8, modes: [penalty], seeds: [0]}
     experimental: {design: experimental, t_target_meV: 0.2, modes: [penalty], seeds: [0]}

@@ -551,6 +551,25 @@ properties:
         description: >
           Inside every trial, the plungers are corrected (virtual gates from the layout) until
           the on-site energies agree within this (meV); null: no correction (the paper).
+      refine:
+        type: [object, "null"]
+        additionalProperties: false
+        default: {}
+        description: >
+          Newton refinement with the virtual gates (qdlib.tuning.refine): from the best valid
+          trial with every target within basin, Newton trials on the Jacobian of ln t and
+          ln U in the search parameters; null: the sampler alone (the paper).
+        properties:
+          basin: {type: number, exclusiveMinimum: 0, default: 1.0,
+                  description: Largest relative error of every target at a base trial.}
+          max_tries: {type: integer, minimum: 1, default: 3,
+                      description: Newton trials from one base (damped 2^-k) before the sampler goes on.}
+          trust: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1,
+                  description: Largest step per parameter, as a fraction of its range.}
+          step: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 0.005,
+                 description: Forward-difference step, as a fraction of each parameter's range.}
+          margin: {type: number, minimum: 0, maximum: 1, default: 0.5,
+                   description: "A step keeps the SVM decision, to first order, at least this fraction of the base's."}
       storage:
         type: [string, "null"]
         default: null

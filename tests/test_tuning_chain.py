@@ -11,6 +11,7 @@ import pytest
 
 from qdlib.io import missing_attributes
 from qdlib.tuning import chain, results, space
+from qdlib.tuning.refine import Refinement
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)  # GP "converged" notes on flat steps
 
@@ -158,6 +159,21 @@ def test_four_dots():
     t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
     assert np.all(np.abs(t / T - 1) <= 0.1)
     assert chain.chain_dataset(result).sizes["gate"] == 9
+
+
+def test_newton_refinement_tightens_every_step_of_a_chain():
+    """At 0.5 % on every bond the sampler alone runs out of trials; with the refinement each
+    step's Newton trials (on every bond so far, the earlier ones moved by crosstalk) land."""
+    tight = {"n_trials": 30, "tolerance": 0.005}
+    plain = run(4, **tight)
+    refined = run(4, refine=Refinement(), **tight)
+    assert not plain.within_tolerance
+    assert refined.within_tolerance
+    t = chain_evaluate(refined.voltages_V, refined.pitch_nm).t_meV
+    assert np.all(np.abs(t / T - 1) <= 0.005)
+    for step in refined.steps:
+        pick = step.study.trials[step.selection.number]
+        assert step.selection.meets_targets and "newton_from" in pick.user_attrs
 
 
 def test_two_dots_is_one_study():

@@ -20,7 +20,6 @@ Inverting its plunger-barrier block gives the virtual gates that move one parame
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -61,7 +60,7 @@ def virtual_gate_matrix(
     :func:`parameter_names`, columns ``dots.tuned`` (module docstring)."""
     v = np.asarray(tuned_V, dtype=float)
     n = len(dots.centres_nm) if n_dots is None else int(n_dots)
-    deterministic = _exact(dots)
+    deterministic = dots.deterministic()
     jac = np.empty((3 * n - 1, len(dots.tuned)))
     jac[:n] = deterministic.onsite_at(v, pitch_nm, n_dots=n, gates=dots.tuned).arms_meV_per_V
     low, high = dots.bounds_V
@@ -171,8 +170,3 @@ def card_dataset(
         "gate": gates,
     }
     return io.build_dataset(_CARD_VARIABLES, data)
-
-
-def _exact(dots: DotArray) -> DotArray:
-    """The same dots with the deterministic Coulomb quadrature."""
-    return replace(dots, hubbard=replace(dots.hubbard, coulomb="fourier"))

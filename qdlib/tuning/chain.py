@@ -62,6 +62,7 @@ from qdlib.tuning.engine import (
     run_study,
 )
 from qdlib.tuning.loss import Evaluation, Evaluator, Mode
+from qdlib.tuning.refine import Refinement
 from qdlib.tuning.results import Selection, select_trial, study_summary, trial_table
 from qdlib.tuning.space import SearchSpace
 
@@ -268,6 +269,8 @@ def run_chain(
     progress: bool = False,
     inputs: Mapping[str, Any] | None = None,
     on_mismatch: MismatchPolicy = "raise",
+    refine: Refinement | None = None,
+    chain_probe: ChainEvaluator | None = None,
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
 
@@ -316,6 +319,11 @@ def run_chain(
         configuration it was tuned in: with ``P1`` frozen, the crosstalk of a later ``P2``
         otherwise left dot 1 4 meV below the end dots (measured, 3-dot model chain). The SVM
         still judges only the windows of bonds ``<= k``.
+    refine, chain_probe
+        Newton refinement in every step (:mod:`qdlib.tuning.refine`; it moves the step's
+        free gates and pitch to put every bond up to the step on target) and the
+        deterministic twin of ``chain_evaluate`` it differentiates (default:
+        ``chain_evaluate``).
     study_name
         Prefix of the step studies ``{study_name}.step{k}``.
     tolerance
@@ -380,11 +388,13 @@ def run_chain(
             tuple(pitch_bounds[k]),
         )
         starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
+        step_args = {"step": k, "free": free, "ties": ties + mirror, "tied_pitch": mirror_pitch,
+                "n_model_dots": n_model}
         study = run_study(
-            _step_evaluator(
-                classify, chain_evaluate, voltages, pitches, step=k, free=free,
-                ties=ties + mirror, tied_pitch=mirror_pitch, n_model_dots=n_model,
-            ),
+            _step_evaluator(classify, chain_evaluate, voltages, pitches, **step_args),
+            refine=refine,
+            probe=_step_evaluator(classify, chain_probe or chain_evaluate, voltages, pitches,
+                                  **step_args),
             space=space,
             t_target_meV=np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan),
             bond=k,

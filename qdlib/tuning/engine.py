@@ -86,8 +86,10 @@ from qdlib.tuning.loss import (
     Targets,
     check_evaluation,
     check_mode,
+    hits_target,
     penalty,
 )
+from qdlib.tuning.refine import NewtonRefiner, Refinement
 from qdlib.tuning.space import PITCH, SearchSpace
 
 __all__ = [
@@ -282,6 +284,8 @@ def run_study(
     inputs: Mapping[str, Any] | None = None,
     on_mismatch: MismatchPolicy = "raise",
     keep_on_set_aside: Sequence[str] = (),
+    refine: Refinement | None = None,
+    probe: Evaluator | None = None,
 ) -> optuna.Study:
     """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
 
@@ -394,6 +398,7 @@ def run_study(
             "loss": targets.loss,
             "U_target_meV": targets.U_meV,
             "inputs": None if inputs is None else dict(inputs),
+            "refine": None if refine is None else refine.as_dict(),
         }
     )
     study = _open_study(
@@ -423,6 +428,10 @@ def run_study(
     callbacks: list[Callable[[optuna.Study, FrozenTrial], None]] = []
     if stop:
         callbacks.append(_stop_on_target(targets))
+    if refine is not None:
+        refiner = NewtonRefiner(probe or evaluate, space, targets, int(n_trials), settings=refine)
+        refiner.enqueue_next(study)
+        callbacks.append(refiner)
     pin = _torch_threads(int(threads)) if sampler == "gp" and threads is not None else nullcontext()
     with pin, _progress(progress, total=int(n_trials), initial=len(complete)) as bar:
         if bar is not None:
@@ -509,24 +518,6 @@ def _load_or_create(storage: optuna.storages.BaseStorage, study_name: str) -> op
             sampler=placeholder,
         )
     return optuna.load_study(study_name=study_name, storage=storage, sampler=placeholder)
-
-
-def hits_target(user_attrs: Mapping[str, Any], targets: Targets) -> bool:
-    """Whether a recorded trial meets ``targets`` (from its stored errors)."""
-    t_rel = np.array([_nan(e) for e in user_attrs.get("t_rel_error", [])], dtype=float)
-    if t_rel.size != targets.t_meV.size:
-        return False
-    met = targets.met(
-        np.array([bool(user_attrs.get("accepted"))]),
-        t_rel[None, :],
-        np.array([_nan(user_attrs.get("U_rel_error"))]),
-        np.array([_nan(user_attrs.get("detuning_meV"))]),
-    )
-    return bool(met[0])
-
-
-def _nan(x: Any) -> float:
-    return math.nan if x is None else float(x)
 
 
 def _stop_on_target(targets: Targets) -> Callable[[optuna.Study, FrozenTrial], None]:

@@ -42,9 +42,9 @@ Modes.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -66,6 +66,7 @@ __all__ = [
     "check_mode",
     "check_tolerance",
     "detuning_meV",
+    "hits_target",
     "loss",
     "parse_U_targets",
     "parse_t_targets",
@@ -405,3 +406,21 @@ def check_mode(mode: str) -> None:
 def check_tolerance(tol: float) -> None:
     if not (math.isfinite(tol) and tol > 0):
         raise ValueError(f"tolerance must be finite and > 0, got {tol!r}")
+
+
+def hits_target(user_attrs: Mapping[str, Any], targets: Targets) -> bool:
+    """Whether a recorded trial meets ``targets`` (from its stored errors)."""
+    t_rel = np.array([_nan(e) for e in user_attrs.get("t_rel_error", [])], dtype=float)
+    if t_rel.size != targets.t_meV.size:
+        return False
+    met = targets.met(
+        np.array([bool(user_attrs.get("accepted"))]),
+        t_rel[None, :],
+        np.array([_nan(user_attrs.get("U_rel_error"))]),
+        np.array([_nan(user_attrs.get("detuning_meV"))]),
+    )
+    return bool(met[0])
+
+
+def _nan(x: Any) -> float:
+    return math.nan if x is None else float(x)

@@ -15,7 +15,7 @@ to equal on-site energies (virtual gates, :mod:`qdlib.virtual_gates`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import xarray as xr
@@ -111,6 +111,10 @@ class DotArray:
             seed=self.seed,
         )
 
+    def deterministic(self) -> DotArray:
+        """The same dots with the deterministic Fourier ``U`` quadrature: for differences of
+        ``U`` (a vegas estimate's noise, ~0.3 % of ``U``, would swamp them)."""
+        return replace(self, hubbard=replace(self.hubbard, coulomb="fourier"))
 
     def window_at(
         self,

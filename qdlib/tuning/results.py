@@ -58,6 +58,7 @@ _STUDY_VARIABLES = {
     "sample_time": Variable(_T, "s", "time the sampler took"),
     "eval_time": Variable(_T, "s", "time evaluate took"),
     "wall_time": Variable(_T, "s", "wall time of the trial"),
+    "newton_from": Variable(_T, "1", "base trial of a Newton trial (-1: the sampler chose it)"),
     "t_target": Variable(("bond",), "meV", "target |t| (NaN: no target)"),
     "voltage_low": Variable(("gate",), "V", "lower voltage bound"),
     "voltage_high": Variable(("gate",), "V", "upper voltage bound"),
@@ -75,7 +76,9 @@ class TrialTable:
     ``number`` is Optuna's trial number (FAIL trials leave gaps); rows of rejected trials hold
     whatever ``evaluate`` returned (NaN where it returned nothing). ``constraint`` is NaN in
     penalty mode. ``invalid_reason`` is empty for every trial the physics did not refuse;
-    ``suggested_V`` equals ``voltages_V`` unless the plungers were corrected.
+    ``suggested_V`` equals ``voltages_V`` unless the plungers were corrected. ``newton_from``
+    is the base trial of a Newton trial (:mod:`qdlib.tuning.refine`), -1 for the sampler's;
+    ``newton_probes`` the evaluations its Jacobian took (0 for the sampler's).
     """
 
     number: np.ndarray
@@ -95,6 +98,8 @@ class TrialTable:
     sample_time_s: np.ndarray
     eval_time_s: np.ndarray
     wall_time_s: np.ndarray
+    newton_from: np.ndarray
+    newton_probes: np.ndarray
 
     def __len__(self) -> int:
         return len(self.number)
@@ -185,6 +190,9 @@ def trial_table(study: optuna.Study) -> TrialTable:
         sample_time_s=column("sample_time_s"),
         eval_time_s=column("eval_time_s"),
         wall_time_s=column("wall_time_s"),
+        newton_from=np.array([t.user_attrs.get("newton_from", -1) for t in trials], dtype=np.int64),
+        newton_probes=np.array([t.user_attrs.get("newton_probes", 0) for t in trials],
+                               dtype=np.int64),
     )
 
 
@@ -291,6 +299,7 @@ def study_dataset(
         "sample_time": table.sample_time_s,
         "eval_time": table.eval_time_s,
         "wall_time": table.wall_time_s,
+        "newton_from": table.newton_from,
         "t_target": targets.t_meV,
         "voltage_low": np.array(space["low_V"]),
         "voltage_high": np.array(space["high_V"]),
@@ -330,7 +339,9 @@ def study_summary(
 
     ``trials_to_target`` is the number of COMPLETE trials up to the first one that meets the
     targets (None if none does); ``trials_invalid`` counts those the SVM accepted but whose
-    point has no valid ``N``-site model, ``trials_svm_rejected`` those the SVM rejected.
+    point has no valid ``N``-site model, ``trials_svm_rejected`` those the SVM rejected;
+    ``trials_newton`` counts the Newton trials and ``newton_probes`` the extra evaluations
+    their Jacobians took.
     """
     settings = stored_settings(study)
     targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
@@ -357,6 +368,8 @@ def study_summary(
         "trials_svm_rejected": int((~table.accepted & ~invalid).sum()),
         "accepted_fraction": float(table.accepted.mean()) if len(table) else None,
         "trials_to_target": int(np.argmax(met)) + 1 if met.any() else None,
+        "trials_newton": int((table.newton_from >= 0).sum()),
+        "newton_probes": int(table.newton_probes.sum()),
         "selected": None,
     }
     if len(table):

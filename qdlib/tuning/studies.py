@@ -40,6 +40,7 @@ from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_ch
 from qdlib.tuning.engine import MismatchPolicy, run_study, stored_targets
 from qdlib.tuning.loss import Targets
 from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
+from qdlib.tuning.refine import Refinement
 from qdlib.tuning.results import select_trial, study_dataset, study_summary
 from qdlib.tuning.space import SearchSpace
 from qdlib.tuning.warm_start import chain_warm_start, start_pitch_nm, warm_start_points
@@ -181,6 +182,11 @@ def study_stem(results: str | os.PathLike, design: str, study: str, mode: str, s
     return Path(results) / design / "bo" / f"{study}-{mode}-s{seed}"
 
 
+def refinement(bo: Mapping[str, Any]) -> Refinement | None:
+    """``bo.refine`` as :class:`~qdlib.tuning.refine.Refinement` (``None``: off)."""
+    return None if bo["refine"] is None else Refinement(**bo["refine"])
+
+
 def tune_study(
     inputs: StudyInputs,
     *,
@@ -235,9 +241,10 @@ def tune_study(
     tolerance = float(study["tolerance"] or bo["tolerance"])
     n_trials = study["n_trials"] if study["n_trials"] is not None else bo["n_trials"]
     record = inputs_digest(inputs.file_digests, hubbard=hubbard, material=material)
+    equalise = bo["equalise_tol_meV"]
     with threadpool_limits(limits=1):
         result = run_study(
-            TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=bo["equalise_tol_meV"]),
+            TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise),
             space=SearchSpace.box(
                 window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
             ),
@@ -259,6 +266,9 @@ def tune_study(
             progress=progress,
             inputs=record,
             on_mismatch=on_mismatch,
+            refine=refinement(bo),
+            probe=TwoDotObjective(dots=dots.deterministic(), svm=inputs.model,
+                                  equalise_tol_meV=equalise),
         )
     dataset = study_dataset(result, tolerance=tolerance, U_target_meV=U_target)
     summary = study_summary(result, tolerance=tolerance, U_target_meV=U_target)
@@ -310,6 +320,8 @@ def tune_chain(
         seed=seed,
     )
     physics = ChainPhysics(dots=dots, svm=inputs.model, equalise_tol_meV=bo["equalise_tol_meV"])
+    probe = ChainPhysics(dots=dots.deterministic(), svm=inputs.model,
+                         equalise_tol_meV=bo["equalise_tol_meV"])
     start = chain_warm_start(
         inputs.trainset,
         physics.svm,
@@ -344,6 +356,8 @@ def tune_chain(
             progress=progress,
             inputs=record,
             on_mismatch=on_mismatch,
+            refine=refinement(bo),
+            chain_probe=probe.evaluate,
         )
     dataset = chain_dataset(result)
     summary = chain_summary(result)
