@@ -168,3 +168,16 @@ def test_a_step_towards_the_svm_boundary_keeps_its_margin():
     # Without the boundary the same step would have crossed it.
     free, _ = newton_point(log_linear, SPACE, TARGETS, x0, rho0, settings=Refinement(trust=1.0))
     assert free[2] > 0.3
+
+
+def test_a_parameter_on_its_bound_stays_there_and_the_others_make_up_for_it():
+    x0 = np.array([0.0, -0.5, -1.0, 90.0])  # U on target, t low: the plain step shortens a
+    rho0 = _rho(x0)
+    x, _ = newton_point(log_linear, SPACE, TARGETS, x0, rho0, settings=Refinement(trust=1.0))
+    assert x[-1] == 90.0
+    np.testing.assert_allclose(_rho(x), 0.0, atol=0.06)
+    # Nothing left to move: no step, not a repeat of the base.
+    only_pitch = SearchSpace.box(("B0", "P0", "B1"), voltage_bounds_V=(-2.0, 2.0),
+                                 pitch_bounds_nm=(90.0, 130.0))
+    frozen = lambda v, a: log_linear(np.array([0.0, -0.5, -1.0]), a)  # noqa: E731
+    assert newton_point(frozen, only_pitch, TARGETS, x0, rho0) is None

@@ -23,7 +23,8 @@ a vegas estimate's noise would swamp the differences. The step is the minimum-no
 ``J dz = -rho``: there are more parameters than targets, the solution manifold is a surface,
 and the smallest move onto it is the one to take (the SVD is truncated at :data:`RCOND`). It
 is damped by ``2^-k`` on the ``k``-th try from the same base, capped at ``trust`` of the box
-per parameter, and clipped to the box. The targets often lie near the SVM's boundary (large
+per parameter, and clipped to the box; a parameter on its bound that the step pushes outward
+stays there while the others solve without it. The targets often lie near the SVM's boundary (large
 ``t`` means low barriers, close to merged wells): when the first-order SVM decision ``d_0 + g
 . dz`` of the step falls below :attr:`Refinement.margin` ``d_0``, the step is the smallest that
 meets the targets with the decision held there.
@@ -42,7 +43,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -145,7 +146,8 @@ def newton_point(
 ) -> tuple[np.ndarray, int] | None:
     """The Newton point from ``x0`` (gate voltages then pitch, as :attr:`SearchSpace.names`)
     whose residuals are ``rho0``, and the probe evaluations spent; ``None`` when the probe
-    holds no valid model at ``x0`` or no parameter moves the residuals.
+    holds no valid model at ``x0``, no parameter moves the residuals, or the step does not
+    move (every useful parameter on its bound).
 
     A parameter whose forward and backward probes both leave the valid region keeps its
     value (its column of the Jacobian is zero).
@@ -177,17 +179,28 @@ def newton_point(
     if not np.any(jac):
         return None
     rho0 = np.asarray(rho0, dtype=float)
-    dz = _min_norm(jac, -rho0)
+    z0 = (x0 - low) / span
+    free = np.ones(x0.size, dtype=bool)
     margin = settings.margin * start.decision
-    if start.decision + grad @ dz < margin:
-        # The step would leave the SVM's accepted region: take the smallest step that meets
-        # the targets with the decision kept at the margin (one active linear constraint).
-        dz = _min_norm(np.vstack([jac, grad]), np.append(-rho0, margin - start.decision))
+    while True:
+        a, g = jac * free, grad * free
+        dz = _min_norm(a, -rho0)
+        if start.decision + g @ dz < margin:
+            # The step would leave the SVM's accepted region: take the smallest step that
+            # meets the targets with the decision kept at the margin (one active constraint).
+            dz = _min_norm(np.vstack([a, g]), np.append(-rho0, margin - start.decision))
+        # A parameter on its bound that the step pushes outward stays there, and the others
+        # solve without it (an active set: clipping alone would lose what they can do).
+        pushed = free & (((z0 <= 0) & (dz < 0)) | ((z0 >= 1) & (dz > 0)))
+        if not pushed.any():
+            break
+        free &= ~pushed
     dz *= damping
     largest = np.max(np.abs(dz))
     if largest > settings.trust:
         dz *= settings.trust / largest
-    return np.clip(x0 + dz * span, low, high), n_probe
+    x = np.clip(x0 + dz * span, low, high)
+    return (x, n_probe) if np.any(x != x0) else None
 
 
 def _min_norm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -219,6 +232,8 @@ class NewtonRefiner:
     targets: Targets
     n_trials: int
     settings: Refinement = Refinement()
+    _stuck: set[int] = field(default_factory=set, init=False, repr=False)
+    """Bases from which no step moves (recomputed after a restart, at one Jacobian each)."""
 
     def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
         self.enqueue_next(study, finished=trial.number)
@@ -243,6 +258,7 @@ class NewtonRefiner:
         found = newton_point(self.probe, self.space, self.targets, x0, rho0,
                              damping=0.5**tries, settings=self.settings)
         if found is None:
+            self._stuck.add(base.number)
             return
         x, n_probe = found
         study.enqueue_trial(
@@ -268,7 +284,7 @@ class NewtonRefiner:
             if not (rho.size and np.all(np.isfinite(rho))):
                 continue
             score = float(np.max(np.abs(rho * _tolerances(self.targets, rho.size))))
-            if score <= limit and score < best_score and (
+            if score <= limit and score < best_score and t.number not in self._stuck and (
                 _tries(trials, t.number) < self.settings.max_tries
             ):
                 best, best_score = t, score
