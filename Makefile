@@ -2,13 +2,14 @@
 #   make run    the default workflow (config/config.yaml), then report.html
 #   make test   the whole test suite
 # Both create .venv when missing and install qdlib into it (versions from requirements.lock);
-# make test adds the `slurm` extra (Snakemake's SLURM executor, for tests/test_slurm.py).
+# make test adds the `slurm` extra (Snakemake's SLURM executor, for tests/test_slurm.py) and
+# the `postgres` one (the PostgreSQL driver, for tests/test_shared_storage.py).
 
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-SLURM_STAMP := $(VENV)/.installed-slurm
+EXTRAS_STAMP := $(VENV)/.installed-extras
 CORES ?= 2
 CONFIG ?=
 
@@ -20,15 +21,15 @@ $(STAMP): pyproject.toml requirements.lock
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[test]'
 	touch $(STAMP)
 
-$(SLURM_STAMP): $(STAMP)
-	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[test,slurm]'
-	touch $(SLURM_STAMP)
+$(EXTRAS_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e '.[test,slurm,postgres]'
+	touch $(EXTRAS_STAMP)
 
 run: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) $(if $(CONFIG),--configfile $(CONFIG),)
 	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)
 
-test: $(SLURM_STAMP)
+test: $(EXTRAS_STAMP)
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)

@@ -574,8 +574,17 @@ properties:
         type: [string, "null"]
         default: null
         description: >
-          Optuna storage URL for every study (e.g. postgresql://... for many workers); null
-          keeps one SQLite file per study at results/{design}/bo/{study}-{mode}-s{seed}.db.
+          Optuna storage for every study, shared by several workers: a server URL
+          (postgresql+psycopg://user@host:port/db; trials beat every heartbeat_s) or
+          journal:PATH (Optuna's journal file); null keeps one SQLite file per study at
+          results/{design}/bo/{study}-{mode}-s{seed}.db.
+      heartbeat_s:
+        type: number
+        exclusiveMinimum: 0
+        default: 60.0
+        description: >
+          Heartbeat of every RUNNING trial in a server storage (s); a trial silent for three
+          intervals is taken for a killed worker's and marked FAIL by the next worker.
       studies:
         type: object
         default: {}

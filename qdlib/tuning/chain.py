@@ -57,6 +57,7 @@ from qdlib.gates import model_gate_names
 from qdlib.io import Variable
 from qdlib.tuning.engine import (
     DEFAULT_N_STARTUP_TRIALS,
+    HEARTBEAT_S,
     MismatchPolicy,
     SamplerName,
     run_study,
@@ -271,6 +272,7 @@ def run_chain(
     on_mismatch: MismatchPolicy = "raise",
     refine: Refinement | None = None,
     chain_probe: ChainEvaluator | None = None,
+    heartbeat_s: float | None = HEARTBEAT_S,
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
 
@@ -292,7 +294,7 @@ def run_chain(
         Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
     storage, mode, sampler, n_startup_trials, stop_on_target, threads, penalty_slope, progress
         As :func:`qdlib.run_study`, for every step.
-    inputs, on_mismatch
+    inputs, on_mismatch, heartbeat_s
         As :func:`qdlib.run_study`, for every step. When step ``k``'s stored study is set
         aside, a SQLite file goes aside whole and steps ``0 .. k-1`` (checked and resumed
         just before) are copied back into the fresh one.
@@ -375,6 +377,7 @@ def run_chain(
         "progress": progress,
         "inputs": inputs,
         "on_mismatch": on_mismatch,
+        "heartbeat_s": heartbeat_s,
     }
     steps: list[ChainStep] = []
     for k in range(n_bond):

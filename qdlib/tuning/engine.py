@@ -12,8 +12,24 @@ decisions:
   that crashed the physics would crash it again); FAIL trials never count towards
   ``n_trials`` and no sampler learns from them. Leaving them RUNNING would be worse:
   ``GPSampler`` treats RUNNING trials as pending points and would steer away from them for
-  ever. With several workers on one study pass ``fail_running=False``, or the workers fail
-  each other's live trials.
+  ever.
+- Several workers on one study (:func:`open_storage`: a server database such as
+  ``postgresql://...``, or ``journal:PATH``). A server storage records a heartbeat of every
+  RUNNING trial (every ``heartbeat_s``); a trial whose heartbeat is older than three
+  intervals is failed by the next worker to start a trial (Optuna's ``fail_stale_trials``),
+  so a killed worker's trial is marked FAIL while the live workers' trials are left alone.
+  Each trial then waits, before its physics, until the COMPLETE trials plus the RUNNING ones
+  numbered before it leave it a place among ``n_trials`` (failing stale trials as it waits);
+  once the study holds ``n_trials`` COMPLETE trials or one on target, the waiting trial is
+  PRUNED without being evaluated and its worker stops (the worker that completes the last
+  trial stops without asking for another). The study so ends with exactly
+  ``n_trials`` COMPLETE trials (or at the first on target, plus at most one finishing in each
+  other worker), none repeated. Each worker seeds its sampler from ``(seed, stored trials,
+  process id)``: a shared study is not reproducible (its order depends on timing), and
+  workers started together must not draw the same points. The journal file storage has no
+  heartbeat: a killed worker's trial stays RUNNING and the others wait for it, so use it for
+  workers that are not killed, or fail the trial by hand. Every trial records its ``worker``
+  (host:pid).
 - An exception inside ``evaluate`` marks that trial FAIL (Optuna's rule) and propagates;
   rerunning resumes. Physics that can fail for a valid ``X`` should report a rejected
   :class:`~qdlib.tuning.loss.Evaluation` instead of raising.
@@ -52,7 +68,7 @@ physics inside ``evaluate`` are the caller's affair (``OMP_NUM_THREADS`` before 
 
 Every COMPLETE trial carries user attributes ``voltages_V`` (as evaluated: with the plungers
 corrected, :mod:`qdlib.virtual_gates`), ``suggested_V`` (the sampler's), ``pitch_nm``,
-``accepted``, ``invalid_reason`` (why the physics refused an SVM-accepted ``X``; empty
+``worker``, ``accepted``, ``invalid_reason`` (why the physics refused an SVM-accepted ``X``; empty
 otherwise), ``decision``, ``t_meV``, ``U_meV``, ``e_meV``, ``J_meV``, ``projection_weight``
 (per bond/dot lists), ``loss``, ``t_rel_error``, ``U_rel_error``, ``detuning_meV`` and the
 times ``sample_time_s`` (the sampler's), ``eval_time_s`` and ``wall_time_s``;
@@ -64,6 +80,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import socket
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -125,6 +142,13 @@ class StorageError(ValueError):
 
 DEFAULT_N_STARTUP_TRIALS = 10
 """Random trials before the model-based sampler takes over (Optuna's default)."""
+
+HEARTBEAT_S = 60.0
+"""Heartbeat interval of trials in a shared server storage (s); a trial silent for three
+intervals is taken for a killed worker's."""
+
+JOURNAL_PREFIX = "journal:"
+"""``bo.storage`` prefix of Optuna's journal file storage (``journal:PATH``)."""
 
 
 SAMPLERS: tuple[str, ...] = ("gp", "tpe", "random")
@@ -204,6 +228,8 @@ def trial_objective(
 
     def objective(trial: optuna.Trial) -> float:
         start = time.perf_counter()
+        # First, so that a RUNNING trial says whose it is (at call time: forks differ).
+        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
         voltages, pitch = space.suggest(trial)
         sampled = time.perf_counter()
         ev = evaluate(voltages, pitch)
@@ -286,6 +312,7 @@ def run_study(
     keep_on_set_aside: Sequence[str] = (),
     refine: Refinement | None = None,
     probe: Evaluator | None = None,
+    heartbeat_s: float | None = HEARTBEAT_S,
 ) -> optuna.Study:
     """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
 
@@ -330,8 +357,8 @@ def run_study(
         Stop at the first trial that meets the targets (:meth:`Targets.met`; not when ``U``
         only ranks); a resumed study that already holds one runs no further trials.
     fail_running
-        Mark trials left RUNNING (by a killed process) FAIL before continuing. Pass
-        ``False`` when several workers share the study.
+        Mark trials left RUNNING (by a killed process) FAIL before continuing; ignored for
+        a shared storage, where the heartbeat finds killed trials (module docstring).
     threads
         PyTorch intra-op threads during a GP study (restored afterwards); ``None`` leaves
         them alone, for callers that pin threads themselves.
@@ -401,7 +428,7 @@ def run_study(
             "refine": None if refine is None else refine.as_dict(),
         }
     )
-    study = _open_study(
+    study, several = _open_study(
         storage,
         study_name,
         settings,
@@ -410,6 +437,7 @@ def run_study(
         initial_points=initial_points,
         on_mismatch=on_mismatch,
         keep_on_set_aside=keep_on_set_aside,
+        heartbeat_s=heartbeat_s,
     )
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     stop = stop_on_target and targets.stops
@@ -417,10 +445,11 @@ def run_study(
     remaining = 0 if hit else int(n_trials) - len(complete)
     if remaining <= 0:
         return study
+    sampler_seed = _run_seed(int(seed), len(study.get_trials(deepcopy=False)))
+    if several:  # workers started together would otherwise draw the same points
+        sampler_seed = (sampler_seed + os.getpid()) % 2**32
     study.sampler = make_sampler(
-        sampler,
-        seed=_run_seed(int(seed), len(study.get_trials(deepcopy=False))),
-        n_startup_trials=int(n_startup_trials),
+        sampler, seed=sampler_seed, n_startup_trials=int(n_startup_trials)
     )
     objective = trial_objective(
         evaluate, space=space, targets=targets, mode=mode, penalty_slope=penalty_slope
@@ -436,7 +465,17 @@ def run_study(
     with pin, _progress(progress, total=int(n_trials), initial=len(complete)) as bar:
         if bar is not None:
             callbacks.append(_count_complete(bar))
-        study.optimize(objective, n_trials=remaining, callbacks=callbacks, catch=())
+        if several:
+            gate = _budget_gate(int(n_trials), targets, stop)
+            callbacks.append(_stop_when_full(int(n_trials)))
+
+            def gated(trial: optuna.Trial) -> float:
+                gate(study, trial)
+                return objective(trial)
+
+            study.optimize(gated, n_trials=None, callbacks=callbacks, catch=())
+        else:
+            study.optimize(objective, n_trials=remaining, callbacks=callbacks, catch=())
     return study
 
 
@@ -477,10 +516,11 @@ def _open_study(
     initial_points: Sequence[Mapping[str, float]] | None,
     on_mismatch: MismatchPolicy,
     keep_on_set_aside: Sequence[str],
-) -> optuna.Study:
+    heartbeat_s: float | None,
+) -> tuple[optuna.Study, bool]:
     """Create or load the study, check its stored settings (raise, or set the study aside),
-    and enqueue a new one's start."""
-    opened = open_storage(storage)
+    and enqueue a new one's start; also whether its storage is shared by workers."""
+    opened = open_storage(storage, heartbeat_s=heartbeat_s)
     study = _load_or_create(opened, study_name)
     diff = _settings_differences(study, settings)
     if diff and on_mismatch == "raise":
@@ -495,12 +535,13 @@ def _open_study(
     if _SETTINGS_ATTR not in study.user_attrs:
         study.set_user_attr(_SETTINGS_ATTR, settings)
     study.set_user_attr(SELECTION_ATTR, io.jsonable(selection))
-    if fail_running:
+    several = shared(opened)
+    if fail_running and not several:  # shared: the heartbeat tells killed trials from live
         _fail_running(study)
     if initial_points and not study.get_trials(deepcopy=False):
         for point in initial_points:
-            study.enqueue_trial(dict(point))
-    return study
+            study.enqueue_trial(dict(point), skip_if_exists=True)  # another worker's too
+    return study, several
 
 
 def _load_or_create(storage: optuna.storages.BaseStorage, study_name: str) -> optuna.Study:
@@ -577,12 +618,17 @@ def _progress(enabled: bool, *, total: int, initial: int) -> Iterator[Any]:
 
 def open_storage(
     storage: str | os.PathLike | optuna.storages.BaseStorage | None,
+    *,
+    heartbeat_s: float | None = HEARTBEAT_S,
 ) -> optuna.storages.BaseStorage:
     """The Optuna storage ``storage`` names, opened (tables created if new).
 
-    A path becomes ``sqlite:///<absolute path>`` (parent folders created), a string with
-    ``://`` is an RDB URL, an Optuna storage is returned as it is and ``None`` is a new
-    in-memory storage.
+    A path becomes ``sqlite:///<absolute path>`` (parent folders created), ``journal:PATH``
+    Optuna's journal file storage at ``PATH`` (parent folders created), a string with ``://``
+    an RDB URL, an Optuna storage is returned as it is and ``None`` is a new in-memory
+    storage. RDB URLs other than SQLite (a server that several workers share) record trial
+    heartbeats every ``heartbeat_s`` seconds (``None``: none), with a grace period of three
+    intervals (module docstring).
 
     Raises
     ------
@@ -593,19 +639,85 @@ def open_storage(
         return optuna.storages.InMemoryStorage()
     if isinstance(storage, optuna.storages.BaseStorage):
         return storage
+    if isinstance(storage, str) and storage.startswith(JOURNAL_PREFIX):
+        path = Path(storage[len(JOURNAL_PREFIX):]).absolute()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        backend = optuna.storages.journal.JournalFileBackend(str(path))
+        return optuna.storages.JournalStorage(backend)
     if isinstance(storage, str) and "://" in storage:
         url = storage
     else:
         path = Path(storage).absolute()
         path.parent.mkdir(parents=True, exist_ok=True)
         url = f"sqlite:///{path}"
+    beat: dict[str, Any] = {}
+    if heartbeat_s is not None and not url.startswith("sqlite"):
+        if not heartbeat_s > 0:
+            raise ValueError(f"heartbeat_s must be > 0 or None, got {heartbeat_s!r}")
+        interval = max(1, round(heartbeat_s))
+        beat = {"heartbeat_interval": interval, "grace_period": 3 * interval,
+                "heartbeat_stale_trial_callback": _log_stale}
     try:
-        return optuna.storages.RDBStorage(url)
+        with warnings.catch_warnings():  # the heartbeat is "experimental" in Optuna 5.1
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return optuna.storages.RDBStorage(url, **beat)
     except Exception as err:  # SQLAlchemy and driver errors have no common base class
         reason = _first_line(err)
         if isinstance(err, ImportError) and err.__cause__ is not None:  # Optuna's "install it"
             reason = f"its driver is not installed ({_first_line(err.__cause__)})"
         raise StorageError(_hide_password(url), reason) from err
+
+
+def _log_stale(study: optuna.Study, trial: FrozenTrial) -> None:
+    _log.warning(
+        "study %r: trial %d of worker %s stopped beating (killed?); marked FAIL",
+        study.study_name, trial.number, trial.user_attrs.get("worker", "?"),
+    )
+
+
+def shared(storage: optuna.storages.BaseStorage) -> bool:
+    """Whether ``storage`` is one that several workers share (module docstring)."""
+    if isinstance(storage, optuna.storages.JournalStorage):
+        return True
+    return (isinstance(storage, optuna.storages.RDBStorage)
+            and storage.get_heartbeat_interval() is not None)
+
+
+def _stop_when_full(n_trials: int) -> Callable[[optuna.Study, FrozenTrial], None]:
+    """Stop this worker once the study holds ``n_trials`` COMPLETE trials (rather than ask
+    for a trial the gate would prune)."""
+
+    def callback(study: optuna.Study, trial: FrozenTrial) -> None:
+        if len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))) >= n_trials:
+            study.stop()
+
+    return callback
+
+
+def _budget_gate(
+    n_trials: int, targets: Targets, stop: bool, poll_s: float = 1.0
+) -> Callable[[optuna.Study, optuna.Trial], None]:
+    """Wait until ``trial`` has a place among ``n_trials`` (module docstring); prune it and
+    stop the worker when the study is full or on target."""
+
+    def gate(study: optuna.Study, trial: optuna.Trial) -> None:
+        while True:
+            live = study.get_trials(deepcopy=False,
+                                    states=(TrialState.COMPLETE, TrialState.RUNNING))
+            complete = [t for t in live if t.state == TrialState.COMPLETE]
+            on_target = stop and any(hits_target(t.user_attrs, targets) for t in complete)
+            if len(complete) >= n_trials or on_target:
+                study.stop()
+                raise optuna.TrialPruned("the study is full or on target; not evaluated")
+            before = sum(t.state == TrialState.RUNNING and t.number < trial.number for t in live)
+            if len(complete) + before < n_trials:
+                return
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                optuna.storages.fail_stale_trials(study)
+            time.sleep(poll_s)
+
+    return gate
 
 
 def _first_line(err: BaseException) -> str:
@@ -627,6 +739,8 @@ def _hide_password(url: str) -> str:
 def _sqlite_file(storage: str | os.PathLike | optuna.storages.BaseStorage | None) -> Path | None:
     """The SQLite file a path or ``sqlite:///`` URL names (None for anything else)."""
     if storage is None or isinstance(storage, optuna.storages.BaseStorage):
+        return None
+    if isinstance(storage, str) and storage.startswith(JOURNAL_PREFIX):
         return None
     if not (isinstance(storage, str) and "://" in storage):
         return Path(storage).absolute()

@@ -242,8 +242,10 @@ class NewtonRefiner:
         """Enqueue the Newton trial the stored trials call for, if any (``finished``: the
         trial whose callback this is, still RUNNING in the storage)."""
         trials = study.get_trials(deepcopy=False)
-        if any(t.state in (TrialState.WAITING, TrialState.RUNNING) for t in trials
-               if t.number != finished):
+        # One Newton trial at a time; other workers' sampler trials may run meanwhile.
+        if any(t.state == TrialState.WAITING or (
+                t.state == TrialState.RUNNING and "newton_from" in t.user_attrs)
+               for t in trials if t.number != finished):
             return
         complete = [t for t in trials if t.state == TrialState.COMPLETE]
         if len(complete) >= self.n_trials:
@@ -265,6 +267,7 @@ class NewtonRefiner:
             dict(zip(self.space.names, x.tolist(), strict=True)),
             user_attrs={"newton_from": base.number, "newton_try": tries + 1,
                         "newton_probes": n_probe},
+            skip_if_exists=True,  # another worker may have enqueued the same step
         )
 
     def _base(
