@@ -51,6 +51,7 @@ __all__ = [
 
 TARGET_COLOUR = "tab:red"
 CHOSEN_COLOUR = "tab:green"
+NEWTON_COLOUR = "tab:orange"
 LEVEL_COLOUR = "tab:red"
 # SVM maps: rejected purple, accepted yellow (the paper's convention).
 REJECTED_COLOUR = "#440154"
@@ -636,15 +637,16 @@ def plot_fig6(
         (``None``: not computable; said in the panel).
     """
     names = list(studies)
-    fig = _figure(max(7 * len(names), 10), 9.5)
+    fig = _figure(max(7 * len(names), 10), 13.5)
     if not names:
         _empty(fig.add_subplot(), "no BO study configured", blank=True)
         return fig
-    gs = fig.add_gridspec(2, len(names))
+    gs = fig.add_gridspec(3, len(names), height_ratios=(1.0, 0.8, 1.0))
     for k, name in enumerate(names):
         ds = studies[name]
         _t_vs_iteration(fig.add_subplot(gs[0, k]), ds, bond=0, name=name)
-        ax = fig.add_subplot(gs[1, k])
+        _errors_vs_iteration(fig.add_subplot(gs[1, k]), ds, name=name)
+        ax = fig.add_subplot(gs[2, k])
         sel = _selected(ds)
         what = ("no trial" if sel is None else
                 f"trial {int(ds['trial'][sel])}, a = {float(ds['pitch'][sel]):.1f} nm"
@@ -656,8 +658,8 @@ def plot_fig6(
         else:
             where = f"y = {levels.attrs['y_nm']:g} nm"
             plot_levels(ax, levels, title=f"{name}: chosen potential at {where}\n{what}")
-    fig.suptitle("Fig. 6  BO: |t| of the accepted trials vs iteration,\n"
-                 "and the chosen potential with its single-particle levels")
+    fig.suptitle("Fig. 6  BO: |t| of the accepted trials vs iteration, their errors against\n"
+                 "every target, and the chosen potential with its single-particle levels")
     return fig
 
 
@@ -668,14 +670,57 @@ def _selected(ds: xr.Dataset) -> int | None:
     return int(np.flatnonzero(ds["trial"].values == int(ds.attrs["selected_trial"]))[0])
 
 
+def _errors_vs_iteration(ax: Axes, ds: xr.Dataset, *, name: str) -> None:
+    """Relative errors of ``t`` (loss bond) and ``U`` of the accepted trials, each with its
+    tolerance: the approach to the whole model's targets, sampler and Newton trials apart."""
+    it = ds["iteration"].values
+    ok = ds["accepted"].values == 1
+    newton = (ds["newton_from"].values >= 0 if "newton_from" in ds
+              else np.zeros(len(it), dtype=bool))
+    bond = int(ds.attrs.get("loss_bond", 0))
+    t_err = np.abs(np.abs(ds["t"].isel(bond=bond).values)
+                   / float(ds["t_target"].isel(bond=bond)) - 1)
+    series = [("t", t_err, ds.attrs.get("tolerance"), "k")]
+    if "U_tolerance" in ds.attrs and "U_rel_error" in ds:
+        series.append(("U", ds["U_rel_error"].values, ds.attrs["U_tolerance"], "tab:blue"))
+    shown = False
+    for label, err, tol, colour in series:
+        good = ok & np.isfinite(err) & (err > 0)
+        shown |= bool(good.any())
+        ax.plot(it[good & ~newton], err[good & ~newton], "o", color=colour, ms=3,
+                label=f"|{label}/{label}~ - 1|, sampler")
+        ax.plot(it[good & newton], err[good & newton], "^", color=colour, ms=5, mfc="none",
+                label=f"|{label}/{label}~ - 1|, Newton")
+        if tol is not None:
+            ax.axhline(tol, color=colour, ls="--", lw=1, label=f"{label} tolerance {100 * tol:g} %")
+    if not shown:
+        _empty(ax, "no accepted trial")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-4, 10)
+    ax.set(xlabel="iteration", ylabel="relative error", xlim=(0, max(len(it), 1) + 1),
+           title=f"{name}: errors against the targets")
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    ax.grid(alpha=0.3, which="both")
+
+
 def _t_vs_iteration(ax: Axes, ds: xr.Dataset, *, bond: int, name: str) -> None:
     it = ds["iteration"].values
     ok = ds["accepted"].values == 1
     t = np.abs(ds["t"].isel(bond=bond).values)
     target = float(ds["t_target"].isel(bond=bond))
     good = ok & np.isfinite(t) & (t > 0)
-    ax.plot(it[good], t[good], "o", color="k", ms=4, label="accepted trial")
+    newton = (ds["newton_from"].values >= 0 if "newton_from" in ds
+              else np.zeros(len(it), dtype=bool))
+    ax.plot(it[good & ~newton], t[good & ~newton], "o", color="k", ms=4,
+            label="accepted trial (sampler)")
+    if newton.any():
+        ax.plot(it[good & newton], t[good & newton], "^", color=NEWTON_COLOUR, ms=6,
+                mfc="none", label="accepted trial (Newton, virtual gates)")
     ax.axhline(target, color=TARGET_COLOUR, label=f"target t~ = {target:g} meV")
+    tol = ds.attrs.get("tolerance")
+    if tol is not None:
+        ax.axhspan(target * (1 - tol), target * (1 + tol), color=TARGET_COLOUR, alpha=0.2,
+                   label=f"tolerance {100 * tol:g} %")
     sel = _selected(ds)
     if sel is not None and good[sel]:
         ax.plot(it[sel], t[sel], "o", color=CHOSEN_COLOUR, ms=10, mec="k", label="chosen")
