@@ -557,11 +557,11 @@ properties:
         default: {}
         description: >
           Newton refinement with the virtual gates (qdlib.tuning.refine): from the best valid
-          trial with every target within basin, Newton trials on the Jacobian of ln t and
+          trial with every target within a factor 1 + basin, Newton trials on the Jacobian of ln t and
           ln U in the search parameters; null: the sampler alone (the paper).
         properties:
           basin: {type: number, exclusiveMinimum: 0, default: 1.0,
-                  description: Largest relative error of every target at a base trial.}
+                  description: "A base trial has every target within a factor 1 + basin."}
           max_tries: {type: integer, minimum: 1, default: 3,
                       description: Newton trials from one base (damped 2^-k) before the sampler goes on.}
           trust: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1,
@@ -579,9 +579,9 @@ properties:
           journal:PATH (Optuna's journal file); null keeps one SQLite file per study at
           results/{design}/bo/{study}-{mode}-s{seed}.db.
       heartbeat_s:
-        type: number
-        exclusiveMinimum: 0
-        default: 60.0
+        type: integer
+        minimum: 1
+        default: 60
         description: >
           Heartbeat of every RUNNING trial in a server storage (s); a trial silent for three
           intervals is taken for a killed worker's and marked FAIL by the next worker.

@@ -77,8 +77,9 @@ def test_the_step_is_capped_damped_and_kept_in_the_box():
                          for d in (1.0, 0.5))
     span = SPACE.high - SPACE.low
     assert np.max(np.abs(x - x0) / span) == pytest.approx(0.1)  # the trust cap
-    assert np.all((SPACE.low <= half) & (half <= SPACE.high))
-    assert np.max(np.abs(half - x0) / span) <= 0.1 + 1e-12
+    assert np.all((SPACE.low <= x) & (x <= SPACE.high))
+    # Damped after the cap: a retry is half the capped step, not the cap again.
+    np.testing.assert_allclose(half, x0 + (x - x0) / 2, rtol=1e-9)
 
 
 def test_no_step_where_the_probe_holds_no_model():
@@ -131,12 +132,15 @@ def test_refinement_is_part_of_the_stored_settings_and_resumes(tmp_path):
 
 def test_no_newton_trial_past_the_budget_or_after_a_hit():
     study = _run(Refinement(), n_trials=40)
+    assert _first_hit(study) is not None and len(study.trials) < 40
     assert not study.get_trials(states=(TrialState.WAITING,))
     refiner = NewtonRefiner(log_linear, SPACE, TARGETS, n_trials=40)
-    refiner(study, study.trials[-1])  # on target: nothing to refine
+    refiner(study, study.trials[-1])  # budget left, but on target: nothing to refine
     assert not study.get_trials(states=(TrialState.WAITING,))
     short = _run(Refinement(), n_trials=1)  # Newton would go next (test above): not past 1
     assert len(short.trials) == 1 and not short.get_trials(states=(TrialState.WAITING,))
+    refiner(short, short.trials[-1])  # with budget left and no hit, it would
+    assert len(short.get_trials(states=(TrialState.WAITING,))) == 1
 
 
 @pytest.mark.parametrize(
@@ -176,8 +180,7 @@ def test_a_parameter_on_its_bound_stays_there_and_the_others_make_up_for_it():
     x, _ = newton_point(log_linear, SPACE, TARGETS, x0, rho0, settings=Refinement(trust=1.0))
     assert x[-1] == 90.0
     np.testing.assert_allclose(_rho(x), 0.0, atol=0.06)
-    # Nothing left to move: no step, not a repeat of the base.
-    only_pitch = SearchSpace.box(("B0", "P0", "B1"), voltage_bounds_V=(-2.0, 2.0),
-                                 pitch_bounds_nm=(90.0, 130.0))
-    frozen = lambda v, a: log_linear(np.array([0.0, -0.5, -1.0]), a)  # noqa: E731
-    assert newton_point(frozen, only_pitch, TARGETS, x0, rho0) is None
+    # Physics that only the pitch moves, with the pitch on its bound: no step at all (rather
+    # than a repeat of the base).
+    pitch_only = lambda v, a: log_linear(np.array([0.0, -0.5, -1.0]), a)  # noqa: E731
+    assert newton_point(pitch_only, SPACE, TARGETS, x0, rho0) is None

@@ -93,14 +93,14 @@ def _check_exact(trials: list[optuna.trial.FrozenTrial]) -> list[optuna.trial.Fr
 def test_two_workers_share_a_postgres_study(postgres):
     storage = optuna.storages.RDBStorage(postgres)
     assert not shared(storage) and shared(open_storage(postgres))  # heartbeat: qdlib's
-    started = time.perf_counter()
     _finish(_workers(postgres, "two"))
-    wall = time.perf_counter() - started
     complete = _check_exact(_trials(postgres, "two"))
     workers = collections.Counter(t.user_attrs["worker"] for t in complete)
     assert len(workers) == 2 and min(workers.values()) >= N_TRIALS // 4, workers
-    # They ran side by side: well under the serial time of the trials' physics alone.
-    assert wall < N_TRIALS * SLEEP_S + 30
+    # Side by side: trials of the two workers overlap in time.
+    a, b = ([t for t in complete if t.user_attrs["worker"] == w] for w in workers)
+    assert any(s.datetime_start < t.datetime_complete and t.datetime_start < s.datetime_complete
+               for s in a for t in b)
 
 
 def test_a_killed_worker_leaves_its_trial_failed_and_the_other_finishes(postgres):
@@ -125,9 +125,12 @@ def test_a_killed_worker_leaves_its_trial_failed_and_the_other_finishes(postgres
                    and t.user_attrs.get("worker") == victim_name]
         if not running:
             time.sleep(0.05)
+    assert running, "the victim never ran a trial to kill"
+    time.sleep(SLEEP_S / 4)  # inside its physics (0.4 s), past the trial's first heartbeat
     victim.send_signal(signal.SIGKILL)
     victim.wait()
-    _finish([survivor])
+    (log,) = _finish([survivor])
+    assert f"trial {running[0].number} of worker {victim_name} stopped beating" in log
     trials = _trials(postgres, "kill")
     _check_exact(trials)
     failed = [t for t in trials if t.state == TrialState.FAIL]

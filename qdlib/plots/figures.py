@@ -658,8 +658,8 @@ def plot_fig6(
         else:
             where = f"y = {levels.attrs['y_nm']:g} nm"
             plot_levels(ax, levels, title=f"{name}: chosen potential at {where}\n{what}")
-    fig.suptitle("Fig. 6  BO: |t| of the accepted trials vs iteration, their errors against\n"
-                 "every target, and the chosen potential with its single-particle levels")
+    fig.suptitle("Fig. 6  BO: |t| of the accepted trials vs iteration, their t and U errors,\n"
+                 "and the chosen potential with its single-particle levels")
     return fig
 
 
@@ -689,8 +689,9 @@ def _errors_vs_iteration(ax: Axes, ds: xr.Dataset, *, name: str) -> None:
         shown |= bool(good.any())
         ax.plot(it[good & ~newton], err[good & ~newton], "o", color=colour, ms=3,
                 label=f"|{label}/{label}~ - 1|, sampler")
-        ax.plot(it[good & newton], err[good & newton], "^", color=colour, ms=5, mfc="none",
-                label=f"|{label}/{label}~ - 1|, Newton")
+        if (good & newton).any():
+            ax.plot(it[good & newton], err[good & newton], "^", color=colour, ms=5,
+                    mfc="none", label=f"|{label}/{label}~ - 1|, Newton")
         if tol is not None:
             ax.axhline(tol, color=colour, ls="--", lw=1, label=f"{label} tolerance {100 * tol:g} %")
     if not shown:
@@ -698,7 +699,7 @@ def _errors_vs_iteration(ax: Axes, ds: xr.Dataset, *, name: str) -> None:
     ax.set_yscale("log")
     ax.set_ylim(1e-4, 10)
     ax.set(xlabel="iteration", ylabel="relative error", xlim=(0, max(len(it), 1) + 1),
-           title=f"{name}: errors against the targets")
+           title=f"{name}: errors against the t and U targets")
     ax.legend(fontsize=7, loc="upper right", ncol=2)
     ax.grid(alpha=0.3, which="both")
 

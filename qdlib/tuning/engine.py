@@ -15,21 +15,23 @@ decisions:
   ever.
 - Several workers on one study (:func:`open_storage`: a server database such as
   ``postgresql://...``, or ``journal:PATH``). A server storage records a heartbeat of every
-  RUNNING trial (every ``heartbeat_s``); a trial whose heartbeat is older than three
-  intervals is failed by the next worker to start a trial (Optuna's ``fail_stale_trials``),
-  so a killed worker's trial is marked FAIL while the live workers' trials are left alone.
-  Each trial then waits, before its physics, until the COMPLETE trials plus the RUNNING ones
-  numbered before it leave it a place among ``n_trials`` (failing stale trials as it waits);
-  once the study holds ``n_trials`` COMPLETE trials or one on target, the waiting trial is
-  PRUNED without being evaluated and its worker stops (the worker that completes the last
-  trial stops without asking for another). The study so ends with exactly
-  ``n_trials`` COMPLETE trials (or at the first on target, plus at most one finishing in each
-  other worker), none repeated. Each worker seeds its sampler from ``(seed, stored trials,
-  process id)``: a shared study is not reproducible (its order depends on timing), and
-  workers started together must not draw the same points. The journal file storage has no
-  heartbeat: a killed worker's trial stays RUNNING and the others wait for it, so use it for
-  workers that are not killed, or fail the trial by hand. Every trial records its ``worker``
-  (host:pid).
+  RUNNING trial (every ``heartbeat_s``); a trial whose heartbeat is older than three intervals
+  is failed by the next worker to start a trial (Optuna's ``fail_stale_trials``), so a killed
+  worker's trial is marked FAIL while the live workers' trials are left alone. Each trial then
+  waits, before its physics, until the COMPLETE trials plus the RUNNING ones started before it
+  leave it a place among ``n_trials`` (failing stale trials as it waits); once the study holds
+  ``n_trials`` COMPLETE trials or one on target, the waiting trial is PRUNED without being
+  evaluated and its worker stops (the worker that completes the last trial stops without asking
+  for another). The study so ends with exactly ``n_trials`` COMPLETE trials (or at the first on
+  target, plus at most one finishing in each other worker), none repeated (but for a race of two
+  workers enqueueing the same start or Newton point at once). Each worker seeds its sampler from
+  ``(seed, stored trials, host:pid)``: a shared study is not reproducible (its order depends on
+  timing), and workers started together must not draw the same points. Every trial records its
+  ``worker`` (host:pid) first thing, and a RUNNING trial of a worker on this host whose process
+  is gone is marked FAIL too: the journal file storage has no heartbeat, and a worker killed
+  during its sampler's proposal dies before its trial's first beat. A trial of a killed worker
+  on another host that never beat (in a journal: any such trial) stays RUNNING, and the others
+  wait for it at the end of the budget: fail it by hand.
 - An exception inside ``evaluate`` marks that trial FAIL (Optuna's rule) and propagates;
   rerunning resumes. Physics that can fail for a valid ``X`` should report a rejected
   :class:`~qdlib.tuning.loss.Evaluation` instead of raising.
@@ -83,6 +85,7 @@ import os
 import socket
 import time
 import warnings
+import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, nullcontext
 from datetime import UTC, datetime
@@ -229,7 +232,7 @@ def trial_objective(
     def objective(trial: optuna.Trial) -> float:
         start = time.perf_counter()
         # First, so that a RUNNING trial says whose it is (at call time: forks differ).
-        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
+        trial.set_user_attr("worker", _worker())
         voltages, pitch = space.suggest(trial)
         sampled = time.perf_counter()
         ev = evaluate(voltages, pitch)
@@ -447,7 +450,7 @@ def run_study(
         return study
     sampler_seed = _run_seed(int(seed), len(study.get_trials(deepcopy=False)))
     if several:  # workers started together would otherwise draw the same points
-        sampler_seed = (sampler_seed + os.getpid()) % 2**32
+        sampler_seed = (sampler_seed + zlib.crc32(_worker().encode())) % 2**32
     study.sampler = make_sampler(
         sampler, seed=sampler_seed, n_startup_trials=int(n_startup_trials)
     )
@@ -538,6 +541,8 @@ def _open_study(
     several = shared(opened)
     if fail_running and not several:  # shared: the heartbeat tells killed trials from live
         _fail_running(study)
+    if several:
+        _fail_dead_local(study)
     if initial_points and not study.get_trials(deepcopy=False):
         for point in initial_points:
             study.enqueue_trial(dict(point), skip_if_exists=True)  # another worker's too
@@ -652,9 +657,10 @@ def open_storage(
         url = f"sqlite:///{path}"
     beat: dict[str, Any] = {}
     if heartbeat_s is not None and not url.startswith("sqlite"):
-        if not heartbeat_s > 0:
-            raise ValueError(f"heartbeat_s must be > 0 or None, got {heartbeat_s!r}")
-        interval = max(1, round(heartbeat_s))
+        if not (heartbeat_s >= 1 and float(heartbeat_s).is_integer()):
+            raise ValueError(f"heartbeat_s must be a whole number of seconds >= 1 or None, "
+                             f"got {heartbeat_s!r}")
+        interval = int(heartbeat_s)
         beat = {"heartbeat_interval": interval, "grace_period": 3 * interval,
                 "heartbeat_stale_trial_callback": _log_stale}
     try:
@@ -683,6 +689,37 @@ def shared(storage: optuna.storages.BaseStorage) -> bool:
             and storage.get_heartbeat_interval() is not None)
 
 
+def _worker() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _fail_dead_local(study: optuna.Study) -> None:
+    """Mark FAIL the RUNNING trials of workers on this host whose process is gone: what a
+    heartbeat would find, for the journal storage (which has none) and for a worker killed
+    before its trial's first beat."""
+    host = socket.gethostname()
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        where, _, pid = str(t.user_attrs.get("worker", "")).rpartition(":")
+        if where != host or not pid.isdigit() or _alive(int(pid)):
+            continue
+        _log.warning("study %r: trial %d of worker %s, which is gone; marking it FAIL",
+                     study.study_name, t.number, t.user_attrs["worker"])
+        try:
+            study.tell(t.number, state=TrialState.FAIL)
+        except (ValueError, RuntimeError):  # another worker was first
+            pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
 def _stop_when_full(n_trials: int) -> Callable[[optuna.Study, FrozenTrial], None]:
     """Stop this worker once the study holds ``n_trials`` COMPLETE trials (rather than ask
     for a trial the gate would prune)."""
@@ -709,12 +746,17 @@ def _budget_gate(
             if len(complete) >= n_trials or on_target:
                 study.stop()
                 raise optuna.TrialPruned("the study is full or on target; not evaluated")
-            before = sum(t.state == TrialState.RUNNING and t.number < trial.number for t in live)
+            # Ordered by start, not number: an enqueued trial keeps the number it was queued
+            # with and may start after a higher-numbered one.
+            mine = (trial.datetime_start, trial.number)
+            before = sum(t.state == TrialState.RUNNING and t.number != trial.number
+                         and (t.datetime_start, t.number) < mine for t in live)
             if len(complete) + before < n_trials:
                 return
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 optuna.storages.fail_stale_trials(study)
+            _fail_dead_local(study)
             time.sleep(poll_s)
 
     return gate

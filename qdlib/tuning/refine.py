@@ -2,9 +2,9 @@
 
 The Gaussian process finds the basin of the targets quickly (a few tens of trials put ``t`` and
 ``U`` within tens of per cent) but then refines a 1 % tolerance slowly: the loss is a narrow dip
-in a five-dimensional box. Near a good trial the model is smooth in the gate voltages, so a
-Newton step on the Jacobian (the virtual-gate matrix of the search parameters) lands on target
-in one to three steps.
+in the search box (six parameters, five once the plungers are equalised). Near a good trial the
+model is smooth in the gate voltages, so a Newton step on the Jacobian (the virtual-gate matrix
+of the search parameters) lands on target in one to three steps.
 
 Residuals (:func:`residuals`). With ``r_b = |t_b|/t~_b`` on every targeted bond and, with a
 ``U`` tolerance, ``u_i = U_i/U~_i`` on every dot,
@@ -30,7 +30,7 @@ stays there while the others solve without it. The targets often lie near the SV
 meets the targets with the decision held there.
 
 Driving (:class:`NewtonRefiner`). An Optuna callback: after every trial it takes the best
-valid trial whose every target error is within ``basin`` (relative) and which has had fewer
+valid trial with every target within a factor ``1 + basin`` and which has had fewer
 than ``max_tries`` Newton tries, and, unless the study is on target, enqueues the Newton point
 as the next trial (Optuna's ``enqueue_trial``), tagged ``newton_from`` (the base's number),
 ``newton_try`` and ``newton_probes`` (evaluations spent on the Jacobian). A Newton trial is a
@@ -62,7 +62,7 @@ __all__ = [
 ]
 
 DEFAULT_BASIN = 1.0
-"""Largest relative error of every target at a trial Newton starts from."""
+"""A trial Newton starts from has every target within a factor ``1 + basin``."""
 
 RCOND = 1e-2
 """Singular values of the Jacobian below this fraction of the largest are dropped: two
@@ -77,8 +77,8 @@ class Refinement:
     Attributes
     ----------
     basin
-        Largest relative error of ``t`` (every targeted bond) and ``U`` (with a tolerance)
-        of a base trial, > 0.
+        A base trial has ``t`` (every targeted bond) and ``U`` (with a tolerance) within a
+        factor ``1 + basin`` of their targets, > 0.
     max_tries
         Newton trials from one base before the sampler alone goes on, >= 1.
     trust
@@ -195,10 +195,10 @@ def newton_point(
         if not pushed.any():
             break
         free &= ~pushed
-    dz *= damping
     largest = np.max(np.abs(dz))
-    if largest > settings.trust:
-        dz *= settings.trust / largest
+    if largest == 0:
+        return None
+    dz *= min(1.0, settings.trust / largest) * damping  # damped after the cap: retries shrink
     x = np.clip(x0 + dz * span, low, high)
     return (x, n_probe) if np.any(x != x0) else None
 
@@ -236,16 +236,15 @@ class NewtonRefiner:
     """Bases from which no step moves (recomputed after a restart, at one Jacobian each)."""
 
     def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
-        self.enqueue_next(study, finished=trial.number)
+        self.enqueue_next(study)
 
-    def enqueue_next(self, study: optuna.Study, finished: int | None = None) -> None:
-        """Enqueue the Newton trial the stored trials call for, if any (``finished``: the
-        trial whose callback this is, still RUNNING in the storage)."""
+    def enqueue_next(self, study: optuna.Study) -> None:
+        """Enqueue the Newton trial the stored trials call for, if any."""
         trials = study.get_trials(deepcopy=False)
         # One Newton trial at a time; other workers' sampler trials may run meanwhile.
         if any(t.state == TrialState.WAITING or (
                 t.state == TrialState.RUNNING and "newton_from" in t.user_attrs)
-               for t in trials if t.number != finished):
+               for t in trials):
             return
         complete = [t for t in trials if t.state == TrialState.COMPLETE]
         if len(complete) >= self.n_trials:
@@ -263,6 +262,9 @@ class NewtonRefiner:
             self._stuck.add(base.number)
             return
         x, n_probe = found
+        if any(_same_point(t, self.space.names, x) for t in trials):
+            self._stuck.add(base.number)  # a step back to a point already tried
+            return
         study.enqueue_trial(
             dict(zip(self.space.names, x.tolist(), strict=True)),
             user_attrs={"newton_from": base.number, "newton_try": tries + 1,
@@ -292,6 +294,12 @@ class NewtonRefiner:
             ):
                 best, best_score = t, score
         return best
+
+
+def _same_point(trial: FrozenTrial, names: Sequence[str], x: np.ndarray) -> bool:
+    if set(trial.params) != set(names):
+        return False
+    return bool(np.allclose([trial.params[n] for n in names], x, rtol=1e-9, atol=1e-12))
 
 
 def _tries(trials: Sequence[FrozenTrial], base: int) -> int:

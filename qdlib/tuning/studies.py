@@ -267,7 +267,7 @@ def tune_study(
             inputs=record,
             on_mismatch=on_mismatch,
             refine=refinement(bo),
-            heartbeat_s=float(bo["heartbeat_s"]),
+            heartbeat_s=int(bo["heartbeat_s"]),
             probe=TwoDotObjective(dots=dots.deterministic(), svm=inputs.model,
                                   equalise_tol_meV=equalise),
         )
@@ -359,7 +359,7 @@ def tune_chain(
             on_mismatch=on_mismatch,
             refine=refinement(bo),
             chain_probe=probe.evaluate,
-            heartbeat_s=float(bo["heartbeat_s"]),
+            heartbeat_s=int(bo["heartbeat_s"]),
         )
     dataset = chain_dataset(result)
     summary = chain_summary(result)
