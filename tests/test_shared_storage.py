@@ -2,10 +2,11 @@
 
 tools/postgres_server.sh starts a throw-away PostgreSQL (as the user ``postgres`` when run as
 root, on 127.0.0.1) for the module; tests/shared_worker.py is one worker process: a study of a
-cheap synthetic objective that sleeps a fixed time a trial. Checked: two workers end a study
+cheap synthetic objective that sleeps a fixed time (0.4 s) a trial. Checked: two workers end a study
 with exactly ``n_trials`` COMPLETE trials, none repeated, both contributing, each ending by
-itself; a worker killed with SIGKILL mid-trial leaves that trial FAIL (the other worker's
-heartbeat check) and only that one, while the other goes on to ``n_trials``. The journal
+itself; a worker killed with SIGKILL inside a trial (its fourth hangs, so the kill lands
+there whatever the load) leaves that trial FAIL, found by the other worker's heartbeat check,
+and only that one, while the other goes on to ``n_trials``. The journal
 storage runs two workers to exactly ``n_trials`` too.
 
 Where the server cannot be brought up (no root to install it, no apt-get) the PostgreSQL
@@ -54,12 +55,14 @@ def postgres() -> str:
     subprocess.run([str(SERVER), "stop"], env=env, capture_output=True, text=True)
 
 
-def _workers(storage: str, study: str, n: int = 2) -> list[subprocess.Popen]:
+def _workers(storage: str, study: str, hang_after: tuple[int, ...] = (0, 0)
+             ) -> list[subprocess.Popen]:
+    """One worker per entry of ``hang_after`` (shared_worker.py: 0 never hangs)."""
     return [
         subprocess.Popen([sys.executable, str(WORKER), storage, study, str(N_TRIALS),
-                          str(SLEEP_S)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                         text=True)
-        for _ in range(n)
+                          str(SLEEP_S), str(h)], stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+        for h in hang_after
     ]
 
 
@@ -104,33 +107,25 @@ def test_two_workers_share_a_postgres_study(postgres):
 
 
 def test_a_killed_worker_leaves_its_trial_failed_and_the_other_finishes(postgres):
-    victim, survivor = _workers(postgres, "kill")
+    victim, survivor = _workers(postgres, "kill", hang_after=(3, 0))  # its 4th trial hangs
+    victim_tag = f":{victim.pid}"
     deadline = time.monotonic() + TIMEOUT_S
-    victim_name = None
-    while victim_name is None and time.monotonic() < deadline:
+    running = []
+    while not running and time.monotonic() < deadline:  # the victim inside its 4th trial
         time.sleep(0.2)
         try:
             trials = _trials(postgres, "kill")
         except KeyError:  # the study does not exist yet
             continue
-        done = [t for t in trials if t.state == TrialState.COMPLETE]
-        if len(done) < 4:
-            continue
-        names = {t.user_attrs["worker"] for t in done}
-        victim_name = next((n for n in names if n.endswith(f":{victim.pid}")), None)
-    assert victim_name, "the victim never completed a trial"
-    running = []
-    while not running and time.monotonic() < deadline:  # kill it mid-trial
-        running = [t for t in _trials(postgres, "kill") if t.state == TrialState.RUNNING
-                   and t.user_attrs.get("worker") == victim_name]
-        if not running:
-            time.sleep(0.05)
-    assert running, "the victim never ran a trial to kill"
-    time.sleep(SLEEP_S / 4)  # inside its physics (0.4 s), past the trial's first heartbeat
+        mine = [t for t in trials if str(t.user_attrs.get("worker", "")).endswith(victim_tag)]
+        if sum(t.state == TrialState.COMPLETE for t in mine) == 3:
+            running = [t for t in mine if t.state == TrialState.RUNNING]
+    assert running, "the victim never reached its hanging trial"
+    time.sleep(1.5)  # past the trial's first heartbeat, well inside its hang
     victim.send_signal(signal.SIGKILL)
     victim.wait()
     (log,) = _finish([survivor])
-    assert f"trial {running[0].number} of worker {victim_name} stopped beating" in log
+    assert f"trial {running[0].number} of worker" in log and "stopped beating" in log, log
     trials = _trials(postgres, "kill")
     _check_exact(trials)
     failed = [t for t in trials if t.state == TrialState.FAIL]

@@ -28,10 +28,11 @@ decisions:
   ``(seed, stored trials, host:pid)``: a shared study is not reproducible (its order depends on
   timing), and workers started together must not draw the same points. Every trial records its
   ``worker`` (host:pid) first thing, and a RUNNING trial of a worker on this host whose process
-  is gone is marked FAIL too: the journal file storage has no heartbeat, and a worker killed
-  during its sampler's proposal dies before its trial's first beat. A trial of a killed worker
-  on another host that never beat (in a journal: any such trial) stays RUNNING, and the others
-  wait for it at the end of the budget: fail it by hand.
+  is gone is marked FAIL too (with a heartbeat only once it is two grace periods old, so that
+  the heartbeat goes first): the journal file storage has no heartbeat. A worker killed inside
+  its sampler's proposal (before its trial records the worker and its first beat) leaves a
+  RUNNING trial that neither finds, as does one killed on another host before its first beat or
+  any on a journal; the others then wait for it at the end of the budget: fail it by hand.
 - An exception inside ``evaluate`` marks that trial FAIL (Optuna's rule) and propagates;
   rerunning resumes. Physics that can fail for a valid ``X`` should report a rejected
   :class:`~qdlib.tuning.loss.Evaluation` instead of raising.
@@ -431,7 +432,7 @@ def run_study(
             "refine": None if refine is None else refine.as_dict(),
         }
     )
-    study, several = _open_study(
+    study, local_age_s = _open_study(
         storage,
         study_name,
         settings,
@@ -449,6 +450,7 @@ def run_study(
     if remaining <= 0:
         return study
     sampler_seed = _run_seed(int(seed), len(study.get_trials(deepcopy=False)))
+    several = local_age_s is not None
     if several:  # workers started together would otherwise draw the same points
         sampler_seed = (sampler_seed + zlib.crc32(_worker().encode())) % 2**32
     study.sampler = make_sampler(
@@ -469,7 +471,7 @@ def run_study(
         if bar is not None:
             callbacks.append(_count_complete(bar))
         if several:
-            gate = _budget_gate(int(n_trials), targets, stop)
+            gate = _budget_gate(int(n_trials), targets, stop, local_age_s)
             callbacks.append(_stop_when_full(int(n_trials)))
 
             def gated(trial: optuna.Trial) -> float:
@@ -520,9 +522,10 @@ def _open_study(
     on_mismatch: MismatchPolicy,
     keep_on_set_aside: Sequence[str],
     heartbeat_s: float | None,
-) -> tuple[optuna.Study, bool]:
+) -> tuple[optuna.Study, float | None]:
     """Create or load the study, check its stored settings (raise, or set the study aside),
-    and enqueue a new one's start; also whether its storage is shared by workers."""
+    and enqueue a new one's start; also, for a storage that workers share, the age from which
+    :func:`_fail_dead_local` may fail a trial (``None``: not shared)."""
     opened = open_storage(storage, heartbeat_s=heartbeat_s)
     study = _load_or_create(opened, study_name)
     diff = _settings_differences(study, settings)
@@ -541,12 +544,13 @@ def _open_study(
     several = shared(opened)
     if fail_running and not several:  # shared: the heartbeat tells killed trials from live
         _fail_running(study)
-    if several:
-        _fail_dead_local(study)
+    local_age_s = _local_check_age_s(opened) if several else None
+    if local_age_s is not None:
+        _fail_dead_local(study, local_age_s)
     if initial_points and not study.get_trials(deepcopy=False):
         for point in initial_points:
             study.enqueue_trial(dict(point), skip_if_exists=True)  # another worker's too
-    return study, several
+    return study, local_age_s
 
 
 def _load_or_create(storage: optuna.storages.BaseStorage, study_name: str) -> optuna.Study:
@@ -693,15 +697,30 @@ def _worker() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def _fail_dead_local(study: optuna.Study) -> None:
-    """Mark FAIL the RUNNING trials of workers on this host whose process is gone: what a
-    heartbeat would find, for the journal storage (which has none) and for a worker killed
-    before its trial's first beat."""
+def _local_check_age_s(storage: optuna.storages.BaseStorage) -> float:
+    """Age of a RUNNING trial before :func:`_fail_dead_local` may fail it: none for the
+    journal (no heartbeat), twice the grace period with a heartbeat, which goes first."""
+    if isinstance(storage, optuna.storages.RDBStorage):
+        interval = storage.get_heartbeat_interval()
+        if interval is not None:
+            return 6.0 * interval
+    return 0.0
+
+
+def _fail_dead_local(study: optuna.Study, min_age_s: float) -> None:
+    """Mark FAIL the RUNNING trials (started at least ``min_age_s`` ago) of workers on this
+    host whose process is gone: what a heartbeat would find, for the journal storage (which
+    has none) and for a worker killed before its trial's first beat."""
     host = socket.gethostname()
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         where, _, pid = str(t.user_attrs.get("worker", "")).rpartition(":")
         if where != host or not pid.isdigit() or _alive(int(pid)):
             continue
+        start = t.datetime_start
+        if start is not None:  # naive local time (RDB) or aware UTC (journal)
+            age = datetime.now(start.tzinfo) - start
+            if age.total_seconds() < min_age_s:
+                continue
         _log.warning("study %r: trial %d of worker %s, which is gone; marking it FAIL",
                      study.study_name, t.number, t.user_attrs["worker"])
         try:
@@ -732,7 +751,7 @@ def _stop_when_full(n_trials: int) -> Callable[[optuna.Study, FrozenTrial], None
 
 
 def _budget_gate(
-    n_trials: int, targets: Targets, stop: bool, poll_s: float = 1.0
+    n_trials: int, targets: Targets, stop: bool, local_age_s: float, poll_s: float = 1.0
 ) -> Callable[[optuna.Study, optuna.Trial], None]:
     """Wait until ``trial`` has a place among ``n_trials`` (module docstring); prune it and
     stop the worker when the study is full or on target."""
@@ -756,7 +775,7 @@ def _budget_gate(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 optuna.storages.fail_stale_trials(study)
-            _fail_dead_local(study)
+            _fail_dead_local(study, local_age_s)
             time.sleep(poll_s)
 
     return gate
