@@ -132,3 +132,32 @@ def test_virtual_gate_matrix_predicts_the_full_pipeline():
         np.linalg.eigvalsh(np.diag(card["e_meV"]) + np.array(
             [[0, card["t_meV"][0]], [card["t_meV"][0], 0]]))), rtol=0, atol=0.01)  # LCHO basis
     assert ds["pick_potential"].dims == ("y", "x") and ds["virtual_gates"].attrs["units"]
+
+
+def test_virtual_gate_matrix_at_the_edge_of_the_valid_region(monkeypatch):
+    """A pick whose neighbour on one side has no valid model (a weight just below the
+    threshold) gets the one-sided difference on the other; with neither, NaN, not a crash."""
+    from dataclasses import replace
+
+    from qdlib.hubbard import WellError
+    from qdlib.tuning.card import virtual_gate_matrix
+    from qdlib.tuning.physics import DotArray
+
+    dots = chain_dots(2)
+    dots = replace(dots, hubbard=replace(dots.hubbard, coulomb="fourier"))
+    v = dots.equalised(np.array([-0.05, 0.09, 0.0, 0.12, -0.05]), PITCH, 1e-4).voltages_V
+    step = 2e-4
+    full = virtual_gate_matrix(dots, v, PITCH, step_V=step)
+    exact = DotArray.hubbard_at
+
+    def edged(self, w, pitch_nm, n_dots=None):
+        if w[0] > v[0] or w[2] != v[2]:  # B0 raised, or B1 moved either way: no model
+            raise WellError("no model here (test)")
+        return exact(self, w, pitch_nm, n_dots)
+
+    monkeypatch.setattr(DotArray, "hubbard_at", edged)
+    J = virtual_gate_matrix(dots, v, PITCH, step_V=step)
+    assert np.all(np.isnan(J[2:, 2])) and np.all(np.isfinite(np.delete(J, 2, axis=1)))
+    np.testing.assert_allclose(J[2:, 0], full[2:, 0], rtol=0.05, atol=1e-3)  # one-sided
+    np.testing.assert_array_equal(J[2:, [1, 3, 4]], full[2:, [1, 3, 4]])  # central, as before
+    np.testing.assert_array_equal(J[:2], full[:2])  # lever arms need no neighbours

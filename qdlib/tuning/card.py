@@ -12,7 +12,8 @@ parameters in the tuned gate voltages (:func:`virtual_gate_matrix`).
 Jacobian. ``d e_i / d V_g`` are the first-order lever arms ``<w_i| q phi_g |w_i>``
 (:func:`qdlib.hubbard.onsite_levels`); ``d t_ij / d V_g`` and ``d U_i / d V_g`` are central
 differences of the full pipeline with a step of ``step_V`` (one-sided at the edge of the
-voltage box), ``U`` from the deterministic Fourier
+voltage box or of the region with a valid model, NaN where neither neighbour has one), ``U``
+from the deterministic Fourier
 quadrature (a vegas estimate's noise, ~0.3 % of ``U``, would swamp a millivolt difference).
 Inverting its plunger-barrier block gives the virtual gates that move one parameter at a time.
 """
@@ -26,6 +27,7 @@ import numpy as np
 import xarray as xr
 
 from qdlib import io
+from qdlib.hubbard import WellError
 from qdlib.io import Variable
 from qdlib.schrodinger import solve_states
 from qdlib.tuning.loss import Targets
@@ -64,16 +66,30 @@ def virtual_gate_matrix(
     jac = np.empty((3 * n - 1, len(dots.tuned)))
     jac[:n] = deterministic.onsite_at(v, pitch_nm, n_dots=n, gates=dots.tuned).arms_meV_per_V
     low, high = dots.bounds_V
+
+    def model_row(w: np.ndarray) -> np.ndarray | None:
+        try:
+            hp = deterministic.hubbard_at(w, pitch_nm, n_dots=n)
+        except WellError:  # a pick at the edge of the valid region: that side has no model
+            return None
+        return np.concatenate([np.diag(hp.t_meV, 1), hp.U_meV])
+
+    centre = model_row(v)
     for g in range(len(dots.tuned)):
-        # Central where the box allows, one-sided at its edge (a pick may sit on a bound).
-        ends = (min(v[g] + step_V, high), max(v[g] - step_V, low))
-        rows = []
-        for end in ends:
+        # Central where the box and the model allow, one-sided at a bound of the box or of
+        # the valid region; NaN where neither neighbour holds a model.
+        points = [(v[g], centre)]
+        for end in (min(v[g] + step_V, high), max(v[g] - step_V, low)):
             w = v.copy()
             w[g] = end
-            hp = deterministic.hubbard_at(w, pitch_nm, n_dots=n)
-            rows.append(np.concatenate([np.diag(hp.t_meV, 1), hp.U_meV]))
-        jac[n:, g] = (rows[0] - rows[1]) / (ends[0] - ends[1])
+            points.append((end, model_row(w)))
+        valid = [(x, row) for x, row in points if row is not None]
+        sides = valid[1:] if len(valid) == 3 else valid
+        if len(sides) < 2 or sides[0][0] == sides[1][0]:
+            jac[n:, g] = np.nan
+            continue
+        (x0, r0), (x1, r1) = sides[:2]
+        jac[n:, g] = (r0 - r1) / (x0 - x1)
     return jac
 
 

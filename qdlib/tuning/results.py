@@ -470,8 +470,8 @@ def _select(table: TrialTable, targets: Targets) -> tuple[int, np.ndarray]:
     t = table.t_meV[:, targeted]
     total = np.sum(np.abs(np.log10((np.abs(t) / targets.t_meV[targeted] + 1.0) / 2.0)), axis=1)
     if targets.U_meV is not None:
-        with np.errstate(invalid="ignore"):
-            total = total + np.nanmax(
+        with np.errstate(invalid="ignore"):  # fmax: NaN rows (rejected) without a warning
+            total = total + np.fmax.reduce(
                 np.abs(np.log10((table.U_meV / targets.U_meV + 1.0) / 2.0)), axis=1
             )
     # Rejected rows (NaN t) all score the penalty in the study; none beats an accepted row.
