@@ -8,7 +8,9 @@ layer's permittivity exactly, with no averaging across an interface.
 
 The gates fill the layer named ``gate_layer`` (a layer of zero thickness is a plane of gates,
 e.g. the pinned surface of the Davies-Larkin-Sukhorukov model). The 2DEG is the grid plane at
-``two_deg_depth_nm``, which must lie on a node.
+``two_deg_depth_nm``, which must lie on a node. The carrier's own ``z`` extent (for the
+screened ``U``, :mod:`qdlib.screening`) is a slab of width ``W`` just below that plane,
+:func:`carrier_slab`.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -163,3 +166,49 @@ def _node_index(z_nm: np.ndarray, depth_nm: float, what: str) -> int:
             "place it on a layer interface or choose dz_nm so it falls on a node"
         )
     return k
+
+
+@dataclass(frozen=True)
+class CarrierSlab:
+    """Where the carrier sits: ``z_top_nm`` (the 2DEG plane), ``width_nm`` (``W``) and the
+    permittivity ``eps_r`` of the layer holding it."""
+
+    z_top_nm: float
+    width_nm: float
+    eps_r: float
+
+    def density(self, z_nm: ArrayLike) -> np.ndarray:
+        """``xi^2(z)`` (nm^-1), zero outside the slab."""
+        u = (np.asarray(z_nm, dtype=float) - self.z_top_nm) / self.width_nm
+        return np.where((u >= 0) & (u <= 1), 2 / self.width_nm * np.sin(np.pi * u) ** 2, 0.0)
+
+
+def carrier_slab(stack: StackGrid, well_width_nm: float) -> CarrierSlab:
+    """The carrier's slab below the 2DEG plane of ``stack`` (module docstring).
+
+    Raises
+    ------
+    ValueError
+        ``W <= 0`` (a strictly 2D carrier on an interface has no finite self-image), or a
+        slab that leaves the box or crosses a dielectric interface.
+    """
+    width = float(well_width_nm)
+    if not (np.isfinite(width) and width > 0):
+        raise ValueError(
+            f"hubbard.well_width_nm must be > 0 for the screened U, got {well_width_nm!r}"
+        )
+    z, k2 = stack.z_nm, stack.k_2deg
+    top, bottom = float(z[k2]), float(z[k2]) + width
+    if bottom > z[-1] + 1e-9:
+        raise ValueError(
+            f"the carrier's slab [{top}, {bottom}] nm leaves the box (bottom at {z[-1]} nm): "
+            "deepen the last layer or reduce hubbard.well_width_nm"
+        )
+    inside = (z[:-1] < bottom - 1e-9) & (z[1:] > top + 1e-9)
+    eps = np.unique(stack.eps_segment[inside])
+    if eps.size != 1:
+        raise ValueError(
+            f"the carrier's slab [{top}, {bottom}] nm crosses a dielectric interface "
+            f"(permittivities {eps.tolist()}): reduce hubbard.well_width_nm"
+        )
+    return CarrierSlab(top, width, float(eps[0]))

@@ -318,9 +318,36 @@ class PoissonProblem:
                 results += self._solve_gmg(V[s : s + batch], rtol, max_iter or 200)
         return results
 
+    def solve_dirichlet(
+        self, values: np.ndarray, *, rtol: float = 1e-8, max_iter: int = 200
+    ) -> list[PoissonResult]:
+        """Fields for arbitrary Dirichlet data: ``values`` is ``(n_rhs, n_fixed)``, the value
+        at every node of :attr:`fixed` (gate nodes and the top and bottom faces), in any
+        unit; the field comes back in the same unit. The carrier's image charges
+        (:mod:`qdlib.screening`) need it: their Dirichlet data vary from node to node.
+
+        Raises
+        ------
+        PoissonConvergenceError
+            As :meth:`solve` (``gmg``).
+        """
+        U = np.asarray(values, dtype=float)
+        if U.ndim != 2 or U.shape[1] != self.fixed.size:
+            raise ValueError(
+                f"expected Dirichlet values of shape (n_rhs, {self.fixed.size}), got {U.shape}"
+            )
+        results: list[PoissonResult] = []
+        for s in range(0, U.shape[0], 8):
+            results += self._solve_gmg_fixed(U[s : s + 8], rtol, max_iter)
+        return results
+
     def _solve_gmg(self, V: np.ndarray, rtol: float, max_iter: int) -> list[PoissonResult]:
+        return self._solve_gmg_fixed(V @ self.unit_dirichlet, rtol, max_iter)
+
+    def _solve_gmg_fixed(
+        self, U_fixed: np.ndarray, rtol: float, max_iter: int
+    ) -> list[PoissonResult]:
         mg = self.gmg
-        U_fixed = V @ self.unit_dirichlet
         Bf = np.asarray(-(self.A_fd @ U_fixed.T)).reshape(self.free.size, -1)  # (n_free, m)
         m = Bf.shape[1]
         start = time.perf_counter()

@@ -268,3 +268,14 @@ def test_vcycle_is_a_symmetric_positive_definite_preconditioner(model_problem):
     G = U.T @ (M @ U)
     assert_allclose(G, G.T, rtol=1e-12, atol=1e-12 * np.abs(G).max())
     assert np.linalg.eigvalsh((G + G.T) / 2).min() > 0
+
+
+def test_solve_dirichlet_with_gate_data_is_the_gate_solve(model_problem):
+    """Arbitrary Dirichlet data (the screened U's metal part) through the same solver: the
+    unit-voltage data of some voltages give those voltages' field."""
+    V = np.array([[0.3, -1.0, 0.5, 0.2, -0.4]])
+    direct = model_problem.solve_many(V)[0]
+    via = model_problem.solve_dirichlet(V @ model_problem.unit_dirichlet)[0]
+    np.testing.assert_allclose(via.phi, direct.phi, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="Dirichlet values of shape"):
+        model_problem.solve_dirichlet(np.zeros((1, 3)))

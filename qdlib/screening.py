@@ -1,0 +1,324 @@
+"""On-site U in the device's own electrostatics: the carrier's image charges.
+
+The bare ``U`` of :mod:`qdlib.coulomb` puts the carrier in one infinite medium. In the device
+it sits in the Poisson box of the unit potentials: below a layered dielectric (vacuum, eps 10,
+eps 16 by default), under metal gates (at fixed voltages, so for the carrier's own field they
+are grounded), between the box's grounded top and bottom faces, inside its Neumann sides. Its
+own field is split as
+
+.. math::
+
+    \\phi = \\phi_{stack} + \\phi_{metal}, \\qquad U = k \\int \\rho\\, \\phi,
+    \\qquad k = e^2/(4\\pi\\epsilon_0) = 2\\,Ry^* a_B^* \\epsilon_r,
+
+with ``rho(r) = |w(x, y)|^2 xi^2(z)`` the carrier's density:
+
+1. ``phi_stack``: the box without metal (layers, faces, sides). The sides make it a cosine
+   series in ``x`` and ``y`` (modes ``q_mn = pi (m/L_x, n/L_y)``, a DCT-I of the density on
+   the lateral grid), and per mode the 1D problem
+
+   .. math:: -(\\epsilon \\phi')' + \\epsilon q^2 \\phi = 4 \\pi \\xi^2(z),
+             \\qquad \\phi = 0 \\text{ on both faces},
+
+   solved by finite volumes on a fine ``z`` grid (cells of 0.25 nm at the carrier) and
+   splined in ``q``. ``U_stack = k sum_mn (w_m w_n / (L_x L_y)) rho_mn^2 G(q_mn)``,
+   ``G(q) = int xi^2 phi``, ``w = 1`` for the first and last mode, 2 between.
+2. ``phi_metal``: harmonic in the box (the layered operator of
+   :class:`qdlib.poisson.PoissonProblem`), ``-phi_stack`` on the gate nodes (the total is zero
+   on metal), zero on the faces, Neumann on the sides: both parts meet the same boundary
+   conditions, so the split is exact. Its sources lie on the gates, a spacer away from the
+   carrier, so the lateral grid resolves it.
+
+The report splits ``U = bare + stack image + metal``: ``bare`` is the free-space ``U`` in the
+carrier layer's permittivity (:func:`qdlib.coulomb.coulomb_fourier`), the stack image is
+``U_stack - bare``.
+
+The box's grounded bottom face (130 nm below the 2DEG by default) is a truncation, not a back
+gate: ``depth_nm`` deepens the box below the carrier (the bottom layer continued, cells
+growing geometrically) for this calculation, faces and sides staying grounded and Neumann, so
+``U`` rises monotonically with the depth (fewer conductors, higher self-energy: Thomson's
+theorem) towards the value of a deep box with these Neumann sides; ``docs/design.md`` measures
+how far it moves.
+
+The carrier's ``z`` profile is the lowest state of an infinite square well of width ``W``,
+``xi^2(z) = (2/W) sin^2(pi (z - z_2DEG)/W)`` on ``[z_2DEG, z_2DEG + W]``: just below the 2DEG
+plane, in the layer beneath it (a heterointerface 2DEG lies on its high-permittivity side).
+The slab must lie inside that one layer.
+
+References: the image charges of a grounded plane and of a dielectric interface, Jackson,
+*Classical Electrodynamics*, 3rd ed., sections 2.1 and 4.4 (the tests' closed forms).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike
+from scipy import linalg, ndimage
+from scipy.fft import dctn
+from scipy.interpolate import CubicSpline
+
+from qdlib.coulomb import coulomb_fourier
+from qdlib.design import from_dataset
+from qdlib.gates import GateDesign
+from qdlib.heterostructure import CarrierSlab, StackGrid, carrier_slab
+from qdlib.material import Material
+from qdlib.poisson import PoissonProblem
+
+__all__ = ["DeviceElectrostatics", "ScreenedU", "deepened", "device_electrostatics"]
+
+DZ_FINE_NM = 0.25
+"""Largest cell of the 1D ``z`` grid in and next to the carrier's slab (nm)."""
+
+DZ_GROWTH = 0.05
+"""Away from the slab a cell may be this fraction of its distance from it (the fields there
+are smooth exponentials)."""
+
+DEEP_RATIO = 1.25
+"""Growth of the cells :func:`deepened` adds below the box."""
+
+_Q_TABLE = 1025
+"""Nodes of the uniform ``q`` table the 1D solutions are splined on."""
+
+
+def deepened(stack: StackGrid, depth_nm: float) -> StackGrid:
+    """``stack`` with cells of the bottom layer's permittivity added below it, growing by
+    :data:`DEEP_RATIO` from its last spacing, until the bottom lies ``depth_nm`` below the
+    2DEG (unchanged if it already does)."""
+    z = list(stack.z_nm)
+    step = z[-1] - z[-2]
+    target = stack.z_nm[stack.k_2deg] + float(depth_nm)
+    while z[-1] < target - 1e-9:
+        step *= DEEP_RATIO
+        z.append(z[-1] + step)
+    added = len(z) - stack.nz
+    eps = np.concatenate([stack.eps_segment, np.full(added, stack.eps_segment[-1])])
+    return replace(stack, z_nm=np.asarray(z), eps_segment=eps)
+
+
+@dataclass(frozen=True)
+class ScreenedU:
+    """On-site ``U`` per dot in the device's electrostatics (meV, module docstring).
+
+    ``U_meV = bare_meV + stack_meV + metal_meV``: the free-space ``U`` in the carrier layer's
+    permittivity, the image part of the box without metal (dielectric interfaces, faces,
+    sides), and the gates' part.
+    """
+
+    U_meV: np.ndarray
+    bare_meV: np.ndarray
+    stack_meV: np.ndarray
+    metal_meV: np.ndarray
+
+
+class _LayeredKernel:
+    """The per-mode 1D problem of the box without metal (module docstring, item 1)."""
+
+    def __init__(self, stack: StackGrid, slab: CarrierSlab) -> None:
+        self.z, self.eps = _fine_grid(stack, slab)
+        self.dz = np.diff(self.z)
+        # The source: xi^2 at the nodes times the dual width, renormalised to 1.
+        dual = np.zeros(self.z.size)
+        dual[:-1] += self.dz / 2
+        dual[1:] += self.dz / 2
+        source = slab.density(self.z) * dual
+        self.source = source / source.sum()
+        # Where the stack's own nodes sit on the fine grid (for the field at the gates).
+        self.stack_nodes = np.searchsorted(self.z, stack.z_nm - 1e-9)
+
+    def field(self, q: float) -> np.ndarray:
+        """``phi(q; z)`` (nm) on the fine nodes, zero on both faces, for ``q`` (nm^-1)."""
+        g = self.eps / self.dz
+        mass = self.eps * self.dz / 2 * q * q
+        diag = np.zeros(self.z.size)
+        diag[:-1] += g + mass
+        diag[1:] += g + mass
+        ab = np.zeros((2, self.z.size - 2))
+        ab[0, 1:] = -g[1:-1]
+        ab[1] = diag[1:-1]
+        phi = np.zeros(self.z.size)
+        phi[1:-1] = linalg.solveh_banded(ab, 4 * np.pi * self.source[1:-1], check_finite=False)
+        return phi
+
+    def splines(self, q_max: float, nodes: np.ndarray) -> tuple[CubicSpline, CubicSpline]:
+        """``G(q) = int xi^2 phi`` and ``phi(q; z_nodes)``, cubic splines on ``[0, q_max]``."""
+        q = np.linspace(0.0, q_max, _Q_TABLE)
+        fields = np.array([self.field(qi) for qi in q])
+        return CubicSpline(q, fields @ self.source), CubicSpline(q, fields[:, nodes], axis=0)
+
+
+def _fine_grid(stack: StackGrid, slab: CarrierSlab) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes (nm) and segment permittivities of the 1D grid: the stack's nodes and the slab's
+    bottom, each segment split into cells of at most ``max(DZ_FINE_NM, DZ_GROWTH d)``, ``d``
+    its distance from the slab."""
+    top, bottom = slab.z_top_nm, slab.z_top_nm + slab.width_nm
+    base = np.union1d(stack.z_nm, [bottom])
+    # the permittivity of each base segment: that of the stack segment holding its midpoint
+    mid = 0.5 * (base[:-1] + base[1:])
+    eps_base = stack.eps_segment[np.searchsorted(stack.z_nm, mid) - 1]
+    nodes, eps = [base[:1]], []
+    for a, b, e in zip(base[:-1], base[1:], eps_base, strict=True):
+        d = max(0.0, a - bottom, top - b)
+        n = int(np.ceil((b - a) / max(DZ_FINE_NM, DZ_GROWTH * d) - 1e-9))
+        nodes.append(np.linspace(a, b, n + 1)[1:])
+        eps.append(np.full(n, e))
+    return np.concatenate(nodes), np.concatenate(eps)
+
+
+class DeviceElectrostatics:
+    """The carrier's image charges in one design (gates, stack, lateral grid).
+
+    Parameters
+    ----------
+    design, stack
+        The gates and the vertical grid of the unit potentials (``design.nc``,
+        :func:`qdlib.design.from_dataset`).
+    well_width_nm
+        The carrier's ``W`` (``hubbard.well_width_nm``), > 0.
+    depth_nm
+        Bottom face this far below the 2DEG (:func:`deepened`); ``None``: the box's own.
+    rtol
+        Relative residual of the metal part's Poisson solve.
+    """
+
+    def __init__(
+        self,
+        design: GateDesign,
+        stack: StackGrid,
+        *,
+        well_width_nm: float,
+        depth_nm: float | None = None,
+        rtol: float = 1e-8,
+    ) -> None:
+        self.design = design
+        self.slab = carrier_slab(stack, well_width_nm)
+        self.stack = stack if depth_nm is None else deepened(stack, depth_nm)
+        self.rtol = float(rtol)
+        grid = design.grid
+        ny, nx = grid.shape
+        h = grid.spacing_nm
+        qx = np.pi * np.arange(nx) / ((nx - 1) * h)
+        qy = np.pi * np.arange(ny) / ((ny - 1) * h)
+        self._q = np.hypot(qy[:, None], qx[None, :])
+        wx, wy = (np.where(np.arange(m) % (m - 1) == 0, 1.0, 2.0) for m in (nx, ny))
+        self._area = (nx - 1) * h * (ny - 1) * h
+        self._mode_weight = np.outer(wy, wx) / self._area
+        k0, k1 = self.stack.gate_k
+        self._planes = np.arange(max(k0, 1), min(k1, self.stack.nz - 2) + 1)
+        kernel = _LayeredKernel(self.stack, self.slab)
+        G, at_planes = kernel.splines(float(self._q.max()), kernel.stack_nodes[self._planes])
+        self._G = G(self._q)  # (ny, nx)
+        self._G_planes = at_planes(self._q)  # (ny, nx, plane)
+        self._problem: PoissonProblem | None = None
+
+    @property
+    def problem(self) -> PoissonProblem:
+        """The design's Poisson operator on this box (built on first use)."""
+        if self._problem is None:
+            self._problem = PoissonProblem(self.design, self.stack)
+        return self._problem
+
+    def screened_U(
+        self,
+        orbitals: ArrayLike,
+        x_nm: ArrayLike,
+        y_nm: ArrayLike,
+        *,
+        material: Material,
+        shift_nm: ArrayLike | None = None,
+    ) -> ScreenedU:
+        """``U`` of each orbital in this device (module docstring).
+
+        Parameters
+        ----------
+        orbitals
+            ``(N, ny, nx)`` dot orbitals (nm^-1) on the uniform window grid ``x_nm``,
+            ``y_nm`` (each normalised, as :class:`qdlib.hubbard.HubbardParameters` gives).
+        material
+            Gives ``k = e^2/(4 pi eps0)`` (its ``eps_r`` cancels).
+        shift_nm
+            ``(N, 2)`` displacement that puts each orbital under its own gates: for a pitch
+            by translation, nominal minus translated dot centre. Default: none.
+        """
+        w = np.asarray(orbitals, dtype=float)
+        if w.ndim != 3:
+            raise ValueError(f"orbitals must be (N, ny, nx), got shape {w.shape}")
+        n = w.shape[0]
+        x, y = np.asarray(x_nm, dtype=float), np.asarray(y_nm, dtype=float)
+        h = float(x[1] - x[0])
+        shifts = np.zeros((n, 2)) if shift_nm is None else np.asarray(shift_nm, dtype=float)
+        k_coulomb = 2 * material.rydberg_meV * material.bohr_radius_nm * material.eps_r
+        in_slab = replace(material, eps_r=self.slab.eps_r)
+        bare = np.array([coulomb_fourier(wi, h, self.slab.width_nm, in_slab) for wi in w])
+        densities = [self._on_poisson_grid(wi, x, y, s) for wi, s in zip(w, shifts, strict=True)]
+        # rho_mn = int rho cos(q_m x) cos(q_n y): the DCT-I is twice the trapezoid per axis
+        spectra = [dctn(rho, type=1) * (self.design.grid.spacing_nm**2 / 4) for rho in densities]
+        layered = np.array([np.sum(self._mode_weight * r * r * self._G) for r in spectra])
+        metal = self._metal(densities, spectra)
+        stack = k_coulomb * layered - bare
+        return ScreenedU(bare + stack + k_coulomb * metal, bare, stack, k_coulomb * metal)
+
+    def _on_poisson_grid(
+        self, orbital: np.ndarray, x_nm: np.ndarray, y_nm: np.ndarray, shift: np.ndarray
+    ) -> np.ndarray:
+        """The density ``|w|^2`` moved by ``shift`` onto the Poisson lateral grid (cubic
+        spline, clipped at zero and renormalised; nm^-2).
+
+        Raises
+        ------
+        ValueError
+            More than 1e-3 of the density would land outside the Poisson box.
+        """
+        grid = self.design.grid
+        h_w = float(x_nm[1] - x_nm[0])
+        density = orbital**2
+        inside_x = (x_nm + shift[0] >= grid.x_nm[0]) & (x_nm + shift[0] <= grid.x_nm[-1])
+        inside_y = (y_nm + shift[1] >= grid.y_nm[0]) & (y_nm + shift[1] <= grid.y_nm[-1])
+        outside = 1.0 - float(density[np.ix_(inside_y, inside_x)].sum() / density.sum())
+        if outside > 1e-3:
+            raise ValueError(
+                f"{outside:.3f} of a dot's density lies outside the Poisson box once moved "
+                f"under its gates (shift {np.round(shift, 1).tolist()} nm): enlarge grid.size_nm "
+                "or reduce hubbard.margin_nm"
+            )
+        cols = (grid.x_nm - shift[0] - x_nm[0]) / h_w
+        rows = (grid.y_nm - shift[1] - y_nm[0]) / float(y_nm[1] - y_nm[0])
+        rho = ndimage.map_coordinates(
+            density, np.meshgrid(rows, cols, indexing="ij"), order=3, mode="constant"
+        )
+        rho = np.clip(rho, 0.0, None)
+        return rho / (float(rho.sum()) * grid.spacing_nm**2)
+
+    def _metal(self, densities: list[np.ndarray], spectra: list[np.ndarray]) -> np.ndarray:
+        """``U_metal / k`` (nm^-1) of each density: one Poisson solve each."""
+        problem, grid = self.problem, self.design.grid
+        z_idx, j_idx, i_idx = np.unravel_index(problem.fixed, problem.shape)
+        on_gate = np.isin(z_idx, self._planes)
+        plane_of = np.searchsorted(self._planes, z_idx[on_gate])
+        values = np.zeros((len(densities), problem.fixed.size))
+        for d, spectrum in enumerate(spectra):
+            # phi_j = sum_m (w_m / L) rho_m G_m cos(q_m x_j): a DCT-I weighs its terms w_m
+            field = dctn(spectrum[:, :, None] * self._G_planes, type=1, axes=(0, 1)) / self._area
+            values[d, on_gate] = -field[j_idx[on_gate], i_idx[on_gate], plane_of]
+        solutions = problem.solve_dirichlet(values, rtol=self.rtol)
+        # int xi^2(z) sum_xy rho h^2 phi_metal(x, y, z) dz, phi linear between the planes
+        z_q = np.linspace(self.slab.z_top_nm, self.slab.z_top_nm + self.slab.width_nm, 257)
+        xi2 = self.slab.density(z_q)
+        h = grid.spacing_nm
+        out = np.empty(len(densities))
+        for d, (rho, sol) in enumerate(zip(densities, solutions, strict=True)):
+            column = np.einsum("kji,ji->k", sol.phi, rho) * h * h
+            out[d] = np.trapezoid(xi2 * np.interp(z_q, self.stack.z_nm, column), z_q)
+        return out
+
+
+def device_electrostatics(design: xr.Dataset, well_width_nm: float) -> DeviceElectrostatics | None:
+    """The image charges of the design stored in ``design`` (a ``design.nc``), or ``None``
+    for a strictly 2D carrier (``well_width_nm = 0``: no finite self-image at an interface)
+    or a record written without its gates."""
+    if float(well_width_nm) == 0 or "coverage" not in design:
+        return None
+    gates, stack = from_dataset(design)
+    return DeviceElectrostatics(gates, stack, well_width_nm=well_width_nm)

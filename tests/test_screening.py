@@ -1,0 +1,183 @@
+"""The screened U against image-charge closed forms, and Thomson's theorem."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy import integrate
+
+from qdlib.coulomb import z_form_factor
+from qdlib.gates import GateDesign, LateralGrid
+from qdlib.heterostructure import StackGrid, carrier_slab
+from qdlib.material import Material
+from qdlib.screening import DeviceElectrostatics, _LayeredKernel, deepened
+
+MAT = Material()
+K_MEV_NM = 2 * MAT.rydberg_meV * MAT.bohr_radius_nm * MAT.eps_r  # e^2 / (4 pi eps0)
+W = 10.0  # slab width (nm)
+
+
+def slab_transform(b: np.ndarray) -> np.ndarray:
+    """``L(b) = int_0^1 2 sin^2(pi u) exp(-b u) du``, the slab's one-sided transform."""
+    b = np.asarray(b, dtype=float)
+    return -np.expm1(-b) * 4 * np.pi**2 / (b * (b * b + 4 * np.pi**2))
+
+
+def stack(z_nm: np.ndarray, eps: np.ndarray, z_2deg: float, gate_nm=(0.0, 0.0)) -> StackGrid:
+    k = [int(np.argmin(np.abs(z_nm - v))) for v in (*gate_nm, z_2deg)]
+    return StackGrid(z_nm=z_nm, eps_segment=eps, gate_k=(k[0], k[1]), k_2deg=k[2])
+
+
+@pytest.mark.parametrize(("eps_above", "c_nm", "d_nm"), [(16.0, 0.0, 15.0), (10.0, 30.0, 0.0),
+                                                         (1.0, 40.0, 3.0)])
+def test_layer_kernel_matches_the_reflection_of_a_grounded_dielectric_layer(eps_above, c_nm, d_nm):
+    """Slab ``d`` below an interface to ``eps_above`` of thickness ``c`` on a grounded plane
+    (``c = 0``: the plane itself), in eps 16 down to a far grounded bottom:
+    ``G = 2 pi/(eps q) [F(qW) + R(q) exp(-2 q d) L(qW)^2]``,
+    ``R = (eps - eps_a coth(q c)) / (eps + eps_a coth(q c))`` (Jackson 4.4, summed)."""
+    eps = 16.0
+    top = np.linspace(0.0, c_nm, int(c_nm) + 1) if c_nm else np.array([0.0])
+    below = c_nm + np.concatenate([np.arange(1.0, 101.0), 100.0 + np.geomspace(1.0, 1e5, 60)])
+    z = np.concatenate([top, below])
+    eps_seg = np.where(z[1:] <= c_nm + 1e-9, eps_above, eps)
+    grid = stack(z, eps_seg, c_nm + d_nm)
+    slab = carrier_slab(grid, W)
+    kernel = _LayeredKernel(grid, slab)
+    q = np.array([0.005, 0.02, 0.05, 0.1, 0.2, 0.4])
+    G = np.array([kernel.source @ kernel.field(qi) for qi in q])
+    coth = 1 / np.tanh(q * c_nm) if c_nm else np.inf
+    R = np.where(np.isinf(coth), -1.0, (eps - eps_above * coth) / (eps + eps_above * coth))
+    bare = 2 * np.pi / (eps * q) * z_form_factor(q * W)
+    image = 2 * np.pi / (eps * q) * R * np.exp(-2 * q * d_nm) * slab_transform(q * W) ** 2
+    # the whole kernel to 0.1 % at every q (the near field's O((q dz)^2) included) ...
+    assert np.all(np.abs(G - bare - image) <= 1e-3 * bare)
+    # ... and the image part to 0.5 % wherever it is more than 5 % of the kernel
+    big = np.abs(image) > 0.05 * bare
+    assert big.sum() >= 3
+    assert_allclose((G - bare)[big], image[big], rtol=5e-3)
+    if c_nm == 0:  # the field above the slab, where the gates would be: a slab and its image
+        k = int(np.argmin(np.abs(kernel.z - d_nm / 2)))
+        z_k = kernel.z[k]
+        above = np.array([kernel.field(qi)[k] for qi in q])
+        exact = (2 * np.pi / (eps * q) * (np.exp(-q * (d_nm - z_k)) - np.exp(-q * (d_nm + z_k)))
+                 * slab_transform(q * W))
+        assert_allclose(above, exact, rtol=2e-3)
+
+
+def plane_image_meV(l_nm: float, d_nm: float, eps: float) -> float:
+    """Image part of U of a Gaussian orbital ``exp(-r^2/2l^2)`` in a slab ``d`` below a
+    grounded plane, uniform ``eps``: ``-(k/eps) int_0^inf exp(-q^2 l^2/2 - 2 q d) L(qW)^2 dq``."""
+
+    def f(q: float) -> float:
+        return np.exp(-0.5 * (q * l_nm) ** 2 - 2 * q * d_nm) * slab_transform(q * W) ** 2
+
+    value, _ = integrate.quad(f, 0, np.inf, epsabs=1e-13, epsrel=1e-11, limit=400)
+    return -K_MEV_NM / eps * value
+
+
+def gaussian(grid: LateralGrid, l_nm: float) -> np.ndarray:
+    X, Y = np.meshgrid(grid.x_nm, grid.y_nm)
+    w = np.exp(-(X**2 + Y**2) / (2 * l_nm**2))
+    return w / np.sqrt(np.sum(w**2) * grid.spacing_nm**2)
+
+
+def plane_device(size_nm: float, h_nm: float, coverage: float = 1.0):
+    """A gate over the whole box (``coverage`` of its side) 20 nm above the slab, eps 16."""
+    grid = LateralGrid.from_size(h_nm, (size_nm, size_nm))
+    X, Y = np.meshgrid(grid.x_nm, grid.y_nm)
+    half = coverage * size_nm / 2 + 1e-9
+    cov = ((np.abs(X) <= half) & (np.abs(Y) <= half)).astype(float)[None]
+    design = GateDesign(names=("G",), roles=("screening",), coverage=cov,
+                        dot_centres_nm=np.zeros((1, 2)), grid=grid)
+    z = np.arange(0.0, 61.0, 2.0)
+    return design, stack(z, np.full(z.size - 1, 16.0), 40.0, gate_nm=(10.0, 20.0)), grid
+
+
+def test_a_gate_over_the_whole_box_is_a_grounded_plane():
+    """The metal part on the 3D grid plus the box modes: a plane 20 nm above the slab."""
+    design, grid_z, grid = plane_device(500.0, 5.0)
+    device = DeviceElectrostatics(design, grid_z, well_width_nm=W, depth_nm=3000.0)
+    w = gaussian(grid, 10.0)
+    s = device.screened_U(w[None], grid.x_nm, grid.y_nm, material=MAT)
+    assert_allclose(s.U_meV, s.bare_meV + s.stack_meV + s.metal_meV)
+    exact = plane_image_meV(10.0, 20.0, 16.0)
+    assert_allclose(s.U_meV - s.bare_meV, exact, rtol=0.01)
+    # the metal carries what the top face 40 nm up does not: both parts matter
+    assert s.metal_meV[0] < 0.3 * exact
+
+
+def test_the_metal_part_converges_at_off_node_gate_edges():
+    """A 46 x 62 nm gate whose edges miss the nodes: the metal part at h = 5 nm is within
+    1 % of h = 2.5 nm (measured 0.23 %; 0.26 % from h = 1.25 nm)."""
+    from qdlib.gates import coverage_rectangle
+
+    metal = []
+    for h in (5.0, 2.5):
+        grid = LateralGrid.from_size(h, (200.0, 200.0))
+        cov = coverage_rectangle(grid, (-23.0, 23.0), (-31.0, 31.0))[None]
+        design = GateDesign(names=("G",), roles=("plunger",), coverage=cov,
+                            dot_centres_nm=np.zeros((1, 2)), grid=grid)
+        z = np.arange(0.0, 61.0, 2.0)
+        device = DeviceElectrostatics(design, stack(z, np.full(z.size - 1, 16.0), 40.0,
+                                                    gate_nm=(10.0, 20.0)), well_width_nm=W)
+        w = gaussian(grid, 10.0)[None]
+        metal.append(device.screened_U(w, grid.x_nm, grid.y_nm, material=MAT).metal_meV[0])
+    assert metal[1] < -0.1
+    assert_allclose(metal[0], metal[1], rtol=0.01)
+
+
+def test_thomson_fewer_conductors_raise_U():
+    """Electrostatic self-energy falls with every conductor added (Thomson's theorem): a
+    deeper bottom face raises U, a larger gate lowers it."""
+    values = {}
+    for coverage in (0.3, 1.0):
+        design, grid_z, grid = plane_device(200.0, 5.0, coverage)
+        w = gaussian(grid, 10.0)[None]
+        for depth in (None, 100.0):
+            device = DeviceElectrostatics(design, grid_z, well_width_nm=W, depth_nm=depth)
+            values[coverage, depth] = device.screened_U(
+                w, grid.x_nm, grid.y_nm, material=MAT
+            ).U_meV[0]
+    assert values[0.3, None] < values[0.3, 100.0]
+    assert values[1.0, None] < values[1.0, 100.0]
+    assert values[1.0, None] < values[0.3, None]
+    assert values[1.0, 100.0] < values[0.3, 100.0]
+
+
+def test_shift_moves_the_density_under_its_gates():
+    design, grid_z, grid = plane_device(200.0, 5.0, 0.3)
+    device = DeviceElectrostatics(design, grid_z, well_width_nm=W)
+    x, y = grid.x_nm, grid.y_nm
+    X, Y = np.meshgrid(x, y)
+    w = np.exp(-((X - 12.5) ** 2 + Y**2) / 200.0)
+    w /= np.sqrt(np.sum(w**2) * 25.0)
+    moved = device._on_poisson_grid(w, x, y, np.array([-12.5, 0.0]))
+    centred = gaussian(grid, 10.0) ** 2
+    # a cubic spline of a 7 nm-wide density on 5 nm nodes: 0.35 % of the peak
+    assert_allclose(moved, centred / (centred.sum() * 25.0), atol=5e-3 * moved.max())
+    assert abs(np.sum(moved * X) * 25.0) < 1e-3  # its centroid moved by -12.5 nm exactly
+    with pytest.raises(ValueError, match=r"outside the Poisson box.*grid\.size_nm"):
+        device._on_poisson_grid(w, x, y, np.array([150.0, 0.0]))
+
+
+def test_the_slab_must_have_a_width_and_stay_in_one_layer():
+    z = np.arange(0.0, 61.0, 2.0)
+    eps = np.where(z[1:] <= 44.0 + 1e-9, 10.0, 16.0)
+    grid = stack(z, eps, 40.0)
+    with pytest.raises(ValueError, match="crosses a dielectric interface"):
+        carrier_slab(grid, W)
+    with pytest.raises(ValueError, match="well_width_nm must be > 0"):
+        carrier_slab(grid, 0.0)
+    with pytest.raises(ValueError, match="leaves the box"):
+        carrier_slab(stack(z, np.full(z.size - 1, 16.0), 56.0), W)
+
+
+def test_deepened_keeps_the_box_and_adds_growing_cells():
+    z = np.arange(0.0, 61.0, 2.0)
+    grid = stack(z, np.full(z.size - 1, 16.0), 40.0)
+    deep = deepened(grid, 1000.0)
+    assert_allclose(deep.z_nm[: z.size], z)
+    assert deep.z_nm[-1] >= 1040.0 > deep.z_nm[-2]
+    assert_allclose(np.diff(deep.z_nm)[z.size - 1 :] / np.diff(deep.z_nm)[z.size - 2 : -1], 1.25)
+    assert np.array_equal(deepened(grid, 10.0).z_nm, z)
