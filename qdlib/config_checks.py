@@ -25,7 +25,7 @@ from typing import Any, TypeVar
 from qdlib import gds, io
 from qdlib.design import build_design, chain_design, derived_designs, lateral_grid, window_spec
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
-from qdlib.heterostructure import Heterostructure
+from qdlib.heterostructure import Heterostructure, carrier_slab
 from qdlib.potential import voltage_vector
 from qdlib.trainset import sample_voltages, shard_rows
 from qdlib.tuning.space import SearchSpace
@@ -57,7 +57,7 @@ def check(config: Mapping[str, Any]) -> list[Issue]:
     project.
     """
     issues: list[Issue] = []
-    _check_stack(config["heterostructure"], issues)
+    _check_stack(config["heterostructure"], config["hubbard"], issues)
     grid_ok = _attempt(
         issues, "grid.size_nm", "make each size a whole multiple (>= 2) of grid.spacing_nm",
         lateral_grid, config["grid"],
@@ -118,10 +118,13 @@ def _named_key(message: str, base: str, keys: Mapping[str, str], default: str) -
 # --------------------------------------------------------------------------- global blocks
 
 
-def _check_stack(cfg: Mapping[str, Any], issues: list[Issue]) -> None:
-    """The layer stack and its vertical grid, as the design job builds them."""
+def _check_stack(
+    cfg: Mapping[str, Any], hubbard: Mapping[str, Any], issues: list[Issue]
+) -> None:
+    """The layer stack and its vertical grid, as the design job builds them, and the
+    carrier's slab below the 2DEG that the screened U of every card needs."""
     try:
-        Heterostructure.from_config(cfg).grid(float(cfg["dz_nm"]))
+        stack = Heterostructure.from_config(cfg).grid(float(cfg["dz_nm"]))
     except ValueError as err:
         message = str(err)
         path = _named_key(
@@ -139,6 +142,14 @@ def _check_stack(cfg: Mapping[str, Any], issues: list[Issue]) -> None:
             "heterostructure.layers": "give every layer a unique name",
         }
         issues.append(Issue(path, message, fixes[path]))
+        return
+    if float(hubbard["well_width_nm"]) > 0:
+        _attempt(
+            issues, "hubbard.well_width_nm",
+            "keep the carrier's slab [2DEG, 2DEG + well_width_nm] inside the layer below the "
+            "2DEG (a thinner well or a thicker layer)",
+            carrier_slab, stack, float(hubbard["well_width_nm"]),
+        )
 
 
 def _check_trainset(cfg: Mapping[str, Any], issues: list[Issue]) -> bool:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import xarray as xr
@@ -64,6 +64,9 @@ from qdlib.material import Material
 from qdlib.potential import potential_energy_meV, voltage_vector
 from qdlib.schrodinger import crop_window, grid_spacing_nm
 from qdlib.translation import TranslatedPotential, translate_pitch
+
+if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
+    from qdlib.screening import DeviceElectrostatics
 
 __all__ = [
     "DEFAULT_MARGIN_NM",
@@ -125,6 +128,12 @@ _PITCH_VARIABLES = {
     "U_over_t": Variable(_PB, "1", "U/|t| with U the harmonic mean of the bond's two dots"),
     "U": Variable(_PD, "meV", "on-site Coulomb energy U"),
     "U_sdev": Variable(_PD, "meV", "Monte Carlo standard deviation of U"),
+    "U_screened": Variable(
+        _PD, "meV", "on-site U in the device's electrostatics (qdlib.screening); NaN: not computed"
+    ),
+    "U_screened_over_t": Variable(
+        _PB, "1", "U/|t| with the bond's harmonic mean of U_screened"
+    ),
     "e": Variable(_PD, "meV", "on-site energy e"),
     "x_dot": Variable(_PD, "nm", "fitted x of the well bottom"),
     "energy": Variable(("pitch", "level"), "meV", "lowest single-particle levels"),
@@ -650,6 +659,7 @@ def table_vs_pitch(
     material: Material,
     settings: HubbardSettings = DEFAULT_SETTINGS,
     seed: int = 0,
+    electrostatics: DeviceElectrostatics | None = None,
 ) -> xr.Dataset:
     """Hubbard parameters against the pitch ``a`` (paper Fig. 3a, b), at fixed voltages.
 
@@ -666,20 +676,25 @@ def table_vs_pitch(
     settings, seed
         As in :func:`hubbard_parameters` (the same seed at every pitch); ``settings.margin_nm``
         is the window.
+    electrostatics
+        The design's image charges (:mod:`qdlib.screening`) for ``U_screened``, each orbital
+        moved back under its own gates; ``None``: ``U_screened`` is NaN.
 
     Returns
     -------
     xarray.Dataset
         dims ``pitch``, ``dot``, ``bond`` (bond ``k`` joins dots ``k`` and ``k + 1``),
         ``level``; variables ``t``, ``J``, ``U_over_t`` (``U_k k+1 / |t|`` with the harmonic
-        mean ``U`` of the bond, so ``J = 4 |t| / (U/t)``), ``U``, ``U_sdev``, ``e``,
-        ``x_dot``, ``energy``, ``valid``.
+        mean ``U`` of the bond, so ``J = 4 |t| / (U/t)``), ``U``, ``U_sdev``, ``U_screened``
+        and ``U_screened_over_t``, ``e``, ``x_dot``, ``energy``, ``valid``.
     """
     pitches = _positive_1d(pitches_nm, "pitches_nm")
     margin_nm = settings.margin_nm
     n = np.asarray(centres_nm, dtype=float).shape[0]
     t, J = (np.full((pitches.size, n - 1), np.nan) for _ in range(2))
-    U, U_sdev, e, x_dot, energy = (np.full((pitches.size, n), np.nan) for _ in range(5))
+    U, U_sdev, U_screened, e, x_dot, energy = (
+        np.full((pitches.size, n), np.nan) for _ in range(6)
+    )
     valid = np.zeros(pitches.size, dtype=bool)
     failures = []
     for p, a in enumerate(pitches):
@@ -706,13 +721,21 @@ def table_vs_pitch(
         t[p], J[p] = _bonds(hub.t_meV), _bonds(hub.J_meV)
         U[p], U_sdev[p], e[p] = hub.U_meV, hub.U_sdev_meV, hub.e_meV
         x_dot[p], energy[p] = hub.centres_nm[:, 0], hub.energies_meV
+        if electrostatics is not None:
+            U_screened[p] = electrostatics.screened_U(
+                hub.orbitals, hub.x_nm, hub.y_nm, material=material,
+                shift_nm=np.asarray(centres_nm, dtype=float) - moved.centres_nm,
+            ).U_meV
     U_bond = 2 / (1 / U[:, :-1] + 1 / U[:, 1:])
+    U_screened_bond = 2 / (1 / U_screened[:, :-1] + 1 / U_screened[:, 1:])
     data = {
         "t": t,
         "J": J,
         "U_over_t": U_bond / np.abs(t),
         "U": U,
         "U_sdev": U_sdev,
+        "U_screened": U_screened,
+        "U_screened_over_t": U_screened_bond / np.abs(t),
         "e": e,
         "x_dot": x_dot,
         "energy": energy,

@@ -128,6 +128,8 @@ CASES = [
      "heterostructure.gate_layer"),
     ("2DEG off the nodes", _set("heterostructure.two_deg_depth_nm", 72.5),
      "heterostructure.two_deg_depth_nm"),
+    ("carrier slab below the box", _set("hubbard.well_width_nm", 500.0),
+     "hubbard.well_width_nm"),
     # accepted silently
     ("tolerance above 1", _set("bo.tolerance", 1.5), "bo.tolerance"),
     ("more shards than samples", _set("trainset.n_shards", 4000), "trainset.n_shards"),

@@ -224,13 +224,14 @@ def test_bad_input_raises(unit: xr.Dataset) -> None:
 
 
 def test_table_vs_pitch_contract(unit: xr.Dataset, tmp_path) -> None:
-    pitches = [60.0, 70.0, 84.5]
+    pitches = [60.0, 70.0, 100.0]
     ds = table_vs_pitch(unit, Z0, pitches, centres_nm=CENTRES, material=MAT)
     assert dict(ds.sizes) == {"pitch": 3, "bond": 1, "dot": 2, "level": 2}
     assert ds.t.dims == ("pitch", "bond") and ds.U.dims == ("pitch", "dot")
     assert_cf_attrs(ds)
     assert ds.pitch.attrs["units"] == "nm" and ds.t.attrs["units"] == "meV"
     assert bool(ds.valid.all()) and ds.attrs["failures"] == ""
+    assert bool(ds.U_screened.isnull().all())  # no electrostatics given
     t = ds.t.isel(bond=0).values
     assert np.all(np.diff(np.abs(t)) < 0)
     U_bond = 2 / (1 / ds.U.isel(dot=0) + 1 / ds.U.isel(dot=1))
@@ -247,6 +248,41 @@ def test_table_vs_pitch_contract(unit: xr.Dataset, tmp_path) -> None:
     ds.to_netcdf(tmp_path / "table.nc")  # attributes are NetCDF-serialisable
     with pytest.raises(ValueError, match="pitches_nm"):
         table_vs_pitch(unit, Z0, [70.0, -1.0], centres_nm=CENTRES, material=MAT)
+
+
+def test_table_vs_pitch_screened_U_moves_each_dot_back_under_its_gate(unit: xr.Dataset) -> None:
+    """Each dot has its own square gate at its nominal centre. Pitch by translation moves the
+    dots, the table moves each orbital back under its gate, so the image part
+    ``U_screened - U`` barely changes with the pitch; left where translation put it, the
+    orbital sees another screening."""
+    from qdlib.gates import GateDesign, LateralGrid, coverage_rectangle
+    from qdlib.heterostructure import Heterostructure, Layer
+    from qdlib.screening import DeviceElectrostatics
+
+    grid = LateralGrid(x_nm=unit.x.values, y_nm=unit.y.values)
+    cov = np.array([coverage_rectangle(grid, (x - 10.0, x + 10.0), (-10.0, 10.0))
+                    for x, _ in CENTRES])
+    design = GateDesign(names=("G0", "G1"), roles=("plunger", "plunger"), coverage=cov,
+                        dot_centres_nm=CENTRES, grid=grid)
+    stack = Heterostructure(
+        layers=(Layer("gates", 10.0, 16.0), Layer("spacer", 4.0, 16.0), Layer("well", 60.0, 16.0)),
+        gate_layer="gates", two_deg_depth_nm=14.0,
+    ).grid(2.0)
+    device = DeviceElectrostatics(design, stack, well_width_nm=10.0)
+    settings = HubbardSettings(coulomb="fourier")
+    pitches = [60.0, 70.0, 100.0]
+    ds = table_vs_pitch(unit, Z0, pitches, centres_nm=CENTRES, material=MAT,
+                        settings=settings, electrostatics=device)
+    image = (ds.U_screened - ds.U).values
+    assert np.all(image < -0.05 * ds.U.values)
+    w = window(unit, Z0, 100.0)
+    hp = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                            settings=settings)
+    unmoved = device.screened_U(hp.orbitals, hp.x_nm, hp.y_nm, material=MAT).U_meV - hp.U_meV
+    moved_error = np.abs(image[2] / image[1] - 1)
+    unmoved_error = np.abs(unmoved / image[1] - 1)
+    assert np.all(moved_error < 0.2 * unmoved_error), (moved_error, unmoved_error)
+    assert np.all(np.abs(image[0] / image[1] - 1) < 0.02)
 
 
 def test_table_vs_barrier_contract(unit: xr.Dataset, tmp_path) -> None:

@@ -447,8 +447,15 @@ def _u_over_t(ax: Axes, ds: xr.Dataset, name: str) -> None:
             sel = ds.sel(variant=variant, bond=b)
             ok = sel["valid"].values.astype(bool) & np.isfinite(sel["U_over_t"].values)
             label = str(variant) + (f", bond {b}" if ds.sizes["bond"] > 1 else "")
-            ax.plot(a[ok], np.abs(sel["U_over_t"].values[ok]), "o-", label=label)
+            line, = ax.plot(a[ok], np.abs(sel["U_over_t"].values[ok]), "o-", label=label)
             drawn += int(ok.sum())
+            if variant == ds["variant"].values[0] and "U_screened_over_t" in sel:
+                # the same bond with U in the device's electrostatics (qdlib.screening)
+                screened = np.abs(sel["U_screened_over_t"].values)
+                shown = ok & np.isfinite(screened)
+                if shown.any():
+                    ax.plot(a[shown], screened[shown], "--", color=line.get_color(),
+                            label=f"{label}, screened U")
     if drawn:
         ax.set_yscale("log")
         ax.legend(fontsize=8, title="geometry")

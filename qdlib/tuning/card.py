@@ -30,6 +30,7 @@ from qdlib import io
 from qdlib.hubbard import WellError
 from qdlib.io import Variable
 from qdlib.schrodinger import solve_states
+from qdlib.screening import DeviceElectrostatics
 from qdlib.tuning.loss import Targets
 from qdlib.tuning.physics import DotArray
 
@@ -101,11 +102,14 @@ def simulator_card(
     targets: Targets,
     n_dots: int | None = None,
     step_V: float = DEFAULT_STEP_V,
+    electrostatics: DeviceElectrostatics | None = None,
 ) -> tuple[dict[str, Any], xr.Dataset]:
     """The card (JSON-able dict) and its Dataset (the potential, levels, matrix).
 
     Keys: ``voltages_V`` (every gate), ``pitch_nm`` (per bond), ``e_meV``, ``t_meV`` (per bond),
-    ``U_meV``, ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
+    ``U_meV``, ``U_screened_meV`` and ``U_screened_parts_meV`` (``bare``, ``stack``, ``metal``
+    per dot: :mod:`qdlib.screening`, in ``electrostatics``; ``None`` without it),
+    ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
     principal axes), ``projection_weight``, ``detuning_meV``, ``levels_meV`` (``2N + 2``
     lowest, grid), ``meets_targets``, ``t_rel_error``, ``U_rel_error`` and
     ``virtual_gates`` (``gates``, ``parameters``, ``matrix_meV_per_V``).
@@ -125,12 +129,23 @@ def simulator_card(
     t_rel, U_rel, det = targets.errors(t[None, :], hp.U_meV[None, :], hp.e_meV[None, :])
     met = bool(targets.met(np.array([True]), t_rel, U_rel, det)[0])
     matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V)
+    screened = None
+    if electrostatics is not None:
+        # each orbital back under its own gates: pitch by translation moved the dots only
+        screened = electrostatics.screened_U(
+            hp.orbitals, hp.x_nm, hp.y_nm, material=dots.material,
+            shift_nm=dots.centres_nm[:n] - window.centres_nm,
+        )
     card = {
         "voltages_V": dots.voltages(v),
         "pitch_nm": pitches,
         "e_meV": hp.e_meV,
         "t_meV": t,
         "U_meV": hp.U_meV,
+        "U_screened_meV": None if screened is None else screened.U_meV,
+        "U_screened_parts_meV": None if screened is None else {
+            "bare": screened.bare_meV, "stack": screened.stack_meV, "metal": screened.metal_meV,
+        },
         "J_meV": np.diag(hp.J_meV, 1),
         "hbar_omega_meV": [[o.hbar_wu_meV, o.hbar_wv_meV] for o in hp.oscillators],
         "projection_weight": hp.projection_weight,

@@ -34,6 +34,7 @@ from qdlib import __version__, io, svm
 from qdlib.design import DesignRecord, design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
+from qdlib.screening import DeviceElectrostatics, device_electrostatics
 from qdlib.svm import VoltageFilter
 from qdlib.tuning.card import simulator_card
 from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_chain
@@ -76,6 +77,16 @@ class StudyInputs:
     file_digests: Mapping[str, str] = field(default_factory=dict)
     """SHA-256 of each file read (:data:`INPUT_FILES`); empty for inputs built by hand, whose
     files a resumed study then cannot check."""
+    design: xr.Dataset | None = None
+    """The design record (``design.nc``) with its gates and stack, for the screened ``U`` of
+    the pick's card (:func:`qdlib.screening.device_electrostatics`); ``None``: none."""
+
+    def electrostatics(self, hubbard: HubbardSettings) -> DeviceElectrostatics | None:
+        """The carrier's image charges in this design, or ``None`` (no record, or
+        ``well_width_nm = 0``)."""
+        if self.design is None:
+            return None
+        return device_electrostatics(self.design, hubbard.well_width_nm)
 
     @classmethod
     def read(
@@ -93,6 +104,7 @@ class StudyInputs:
             unit=io.load(unit),
             centres_nm=ds["dot_centre_nm"].values,
             record=design_record(ds),
+            design=ds,
             model=svm.load_model(svm_model),
             trainset=io.load(trainset),
             file_digests=file_digests(
@@ -277,7 +289,8 @@ def tune_study(
     summary["card"] = None
     if np.all(np.isfinite(pick.t_meV)):  # an accepted pick: a simulator to describe
         card, arrays = simulator_card(
-            dots, pick.voltages_V, pick.pitch_nm, targets=stored_targets(result)
+            dots, pick.voltages_V, pick.pitch_nm, targets=stored_targets(result),
+            electrostatics=inputs.electrostatics(hubbard),
         )
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
@@ -371,7 +384,8 @@ def tune_chain(
             t_tolerance=float(chain["tolerance"]),
             detuning_tolerance_meV=chain["detuning_tolerance_meV"],
         )
-        card, arrays = simulator_card(dots, result.voltages_V, result.pitch_nm, targets=targets)
+        card, arrays = simulator_card(dots, result.voltages_V, result.pitch_nm, targets=targets,
+                                      electrostatics=inputs.electrostatics(hubbard))
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
     dataset.attrs["provenance"] = io.provenance(

@@ -156,6 +156,16 @@ def test_bo_studies_and_resume(workdir):
         assert summary["mode"] == mode and summary["seed"] == 0
         assert ds.sizes["trial"] <= n_trials
         assert stem.with_suffix(".db").is_file()  # the resumable study database
+        card = summary["card"]
+        if card is not None:  # the screened U of the pick, in the test design's box
+            parts = card["U_screened_parts_meV"]
+            np.testing.assert_allclose(
+                card["U_screened_meV"],
+                np.sum([parts[k] for k in ("bare", "stack", "metal")], axis=0),
+            )
+            assert all(0.7 < s / u < 1.3 for s, u in zip(card["U_screened_meV"],
+                                                          card["U_meV"], strict=True))
+            assert all(m < 0 for m in parts["metal"])  # grounded metal lowers U
     rows = json.loads((workdir / "results" / "bo_summary.json").read_text())
     assert [(r["study"], r["mode"]) for r in rows] == [("tiny", "penalty"), ("tiny", "constraint")]
     for row in rows:

@@ -99,6 +99,12 @@ def variant_units(wildcards):
     return [f"{RESULTS}{name}/unit_potentials.nc" for name in variants]
 
 
+def variant_records(wildcards):
+    """Design records (gates, stack) of the geometry variants, in the same order."""
+    variants = variant_designs(wildcards.design, config["designs"][wildcards.design])
+    return [f"{RESULTS}{name}/design.nc" for name in variants]
+
+
 def hubbard_targets():
     """Table files of every design that configures them."""
     out = []

@@ -1,9 +1,11 @@
 rule hubbard_vs_pitch:
-    """t, U, U/t, e and J against the dot pitch (paper Fig. 3a, b), nominal + variants."""
+    """t, U (bare and screened), U/t, e and J against the dot pitch (paper Fig. 3a, b),
+    nominal + variants."""
     input:
         nominal=result("{design}/unit_potentials.nc"),
         design=result("{design}/design.nc"),
         variants=variant_units,
+        variant_designs=variant_records,
     output:
         result("{design}/hubbard_vs_pitch.nc"),
     log:

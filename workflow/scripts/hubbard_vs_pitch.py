@@ -6,6 +6,7 @@ from qdlib import io, runlog
 from qdlib.design import design_record
 from qdlib.hubbard import HubbardSettings, table_vs_pitch
 from qdlib.material import Material
+from qdlib.screening import device_electrostatics
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -18,19 +19,22 @@ voltages = design_record(design).voltages(tables["voltages_V"])
 labels = ["nominal"] + [
     ", ".join(f"{k}={v:g}" for k, v in variant.items()) for variant in tables["variants"]
 ]
+settings = HubbardSettings.from_config(cfg)
+records = [sm.input.design, *sm.input.variant_designs]
+units = [sm.input.nominal, *sm.input.variants]
 parts = []
-for label, path in zip(labels, [sm.input.nominal, *sm.input.variants], strict=True):
-    unit = io.load(path)
+for label, path, record in zip(labels, units, records, strict=True):
     log.info("%s: t, U vs pitch at %s", label, voltages)
     parts.append(
         table_vs_pitch(
-            unit,
+            io.load(path),
             voltages,
             tables["pitches_nm"],
             centres_nm=centres,
             material=material,
-            settings=HubbardSettings.from_config(cfg),
+            settings=settings,
             seed=sm.params.seed,
+            electrostatics=device_electrostatics(io.load(record), settings.well_width_nm),
         )
     )
 ds = xr.concat(parts, dim="variant", combine_attrs="override")
