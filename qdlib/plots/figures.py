@@ -454,8 +454,10 @@ def _u_over_t(ax: Axes, ds: xr.Dataset, name: str) -> None:
                 screened = np.abs(sel["U_screened_over_t"].values)
                 shown = ok & np.isfinite(screened)
                 if shown.any():
+                    # within a few % of the bare line on this log scale: the legend says how far
+                    ratio = screened[shown] / np.abs(sel["U_over_t"].values[shown])
                     ax.plot(a[shown], screened[shown], "--", color=line.get_color(),
-                            label=f"{label}, screened U")
+                            label=f"{label}, screened U ({ratio.min():.3f}-{ratio.max():.3f}x)")
     if drawn:
         ax.set_yscale("log")
         ax.legend(fontsize=8, title="geometry")
