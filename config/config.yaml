@@ -76,6 +76,7 @@ designs:                      # each name becomes results/{name}/
       barrier_gate: B1
       barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9]
       barrier_pitches_nm: [95, 105, 115]
+      convergence_barrier_V: [0.51, 0.555, 0.62, 0.73]   # |t| ~ 0.05, 0.1, 0.27, 0.97 meV
       variants:               # re-solved geometries beside the nominal one
         - {plunger_diameter_nm: 60.0}
         - {plunger_diameter_nm: 80.0}

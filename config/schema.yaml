@@ -239,6 +239,14 @@ $defs:
         items: {type: number, exclusiveMinimum: 0}
         default: []
         description: Pitches (nm) of the barrier table.
+      convergence_barrier_V:
+        type: array
+        items: {type: number}
+        default: []
+        description: >
+          barrier_gate voltages (V), at the tables' other voltages and the nominal pitch, of
+          the t convergence study (results/{design}/t_convergence.nc: Schrodinger grid and
+          n_shell at a fixed potential); empty skips it.
       variants:
         type: array
         default: []

@@ -46,6 +46,7 @@ designs:
       pitches_nm: [95, 105, 115]
       barrier_V: [0.6, 0.7, 0.8]
       barrier_pitches_nm: [100, 110]
+      convergence_barrier_V: [0.72]
       variants: [{plunger_diameter_nm: 60.0}]
       validation_pitches_nm: [95, 105]
   experimental:

@@ -389,14 +389,14 @@ def _check_tables(
         issues, f"{base}.voltages_V", "give a voltage to every window gate and only to gates "
         "of the design", voltage_vector, names, {**fixed, **tables["voltages_V"]},
     )
-    if not tables["barrier_V"]:
+    if not (tables["barrier_V"] or tables["convergence_barrier_V"]):
         return
     if tables["barrier_gate"] not in names:
         issues.append(
             Issue(f"{base}.barrier_gate", f"no gate named {tables['barrier_gate']!r}; gates "
                   f"are {names}", "name a gate of the design")
         )
-    if not tables["barrier_pitches_nm"]:
+    if tables["barrier_V"] and not tables["barrier_pitches_nm"]:
         issues.append(
             Issue(f"{base}.barrier_pitches_nm", "the barrier table (barrier_V) needs pitches",
                   "list pitches (nm), or leave barrier_V empty to skip the table")

@@ -105,6 +105,11 @@ def test_hubbard_tables(workdir):
     # At the nominal pitch translation is the identity.
     assert np.all(validation["translation_error"].sel(pitch=105.0).values == 0.0)
     assert (workdir / "results" / "experimental" / "hubbard_vs_pitch.nc").is_file()
+    conv = io.load(workdir / "results" / "model" / "t_convergence.nc")
+    assert conv["t_rel_error"].dims == ("case", "basis", "spacing")
+    assert list(conv["barrier_voltage"].values) == [0.72]
+    # the O(h^2) law: both Richardson references agree
+    np.testing.assert_allclose(conv["t_reference_coarse"], conv["t_reference"], rtol=0.02)
 
 
 @pytest.mark.parametrize("design", ["model", "experimental"])

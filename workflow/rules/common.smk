@@ -117,6 +117,8 @@ def hubbard_targets():
             out.append(f"{RESULTS}{name}/hubbard_vs_barrier.nc")
         if spec.get("validation_pitches_nm"):
             out.append(f"{RESULTS}{name}/hubbard_validation.nc")
+        if spec.get("convergence_barrier_V"):
+            out.append(f"{RESULTS}{name}/t_convergence.nc")
     return out
 
 

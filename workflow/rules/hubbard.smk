@@ -78,3 +78,28 @@ rule hubbard_validation:
         version=QDLIB_VERSION,
     script:
         "../scripts/hubbard_validation.py"
+
+
+rule t_convergence:
+    """t against the Schrodinger grid spacing and n_shell at a fixed potential (issue 12)."""
+    input:
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
+    output:
+        result("{design}/t_convergence.nc"),
+    log:
+        logfile("{design}/t_convergence.log"),
+    benchmark:
+        benchfile("{design}/t_convergence.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        tables=lambda wc: tables(wc.design),
+        hubbard=config["hubbard"],
+        material=config["material"],
+    script:
+        "../scripts/t_convergence.py"
