@@ -4,8 +4,10 @@ The default model design (h = 5 nm lateral, dz = 2 nm, box 600 x 400 nm; ~15 s o
 first) at P0 = P1 = 1.2 V, B0 = B2 = -2 V, B1 = +0.72 V (t ~ -0.86 meV), cut to the
 69 x 49 node window (``docs/design.md``, "Single-particle states"). Every method x Coulomb
 combination is timed on one BLAS thread (as in the parallel study and shard rules), after a
-warm-up call that builds the cached grid operators. Target: lcho + vegas under 0.5 s at 1 %
-precision of U.
+warm-up call that builds the cached grid operators, for the default settings (``n_shell`` 6,
+fourth-order stencil) and the paper's (``n_shell`` 4, 5-point). Targets: lcho + vegas under
+0.5 s at 1 % precision of U, and the default within 1.5x of the paper's settings (issue 12:
+the converged ``t`` may not cost more).
 
 Run: ``.venv/bin/python benchmarks/hubbard.py [--repeat N]``.
 """
@@ -27,6 +29,8 @@ from qdlib.poisson import PoissonProblem, unit_potentials
 
 VOLTAGES = {"B0": -2.0, "P0": 1.2, "B1": 0.72, "P1": 1.2, "B2": -2.0}
 TARGET_S = 0.5
+TARGET_RATIO = 1.5
+PAPER = {"n_shell": 4, "fd_order": 2}
 
 
 def seconds_per_call(call: Callable[[], object], repeat: int) -> tuple[float, float]:
@@ -68,25 +72,33 @@ def main() -> None:
         )
         print(f"window {window.potential.shape}; potential_at_pitch (translated): "
               f"{1e3 * med:.1f} ms")
-        print(f"{'method':>6} {'coulomb':>8} {'median':>9} {'min':>9} {'t (meV)':>10} "
-              f"{'U (meV)':>8} {'sdev/U':>8}")
-        for method in ("lcho", "grid"):
-            for coulomb in ("vegas", "fourier"):
-                def call(method: str = method, coulomb: str = coulomb):
-                    return hubbard_parameters(
-                        window.potential, centres_nm=window.centres_nm, material=material,
-                        settings=HubbardSettings(method=method, coulomb=coulomb),
-                    )
+        print(f"{'settings':>8} {'method':>6} {'coulomb':>8} {'median':>9} {'min':>9} "
+              f"{'t (meV)':>10} {'U (meV)':>8} {'sdev/U':>8}")
+        lcho_vegas = {}
+        for label, changes in (("paper", PAPER), ("default", {})):
+            for method in ("lcho", "grid"):
+                for coulomb in ("vegas", "fourier"):
+                    settings = HubbardSettings(method=method, coulomb=coulomb, **changes)
 
-                hub = call()
-                med, fastest = seconds_per_call(call, args.repeat)
-                flag = ""
-                if (method, coulomb) == ("lcho", "vegas"):
-                    flag = "  (target met)" if med < TARGET_S else "  (TARGET MISSED)"
-                print(f"{method:>6} {coulomb:>8} {1e3 * med:7.1f}ms {1e3 * fastest:7.1f}ms "
-                      f"{hub.t_meV[0, 1]:10.5f} {hub.U_meV[0]:8.4f} "
-                      f"{hub.U_sdev_meV[0] / hub.U_meV[0]:8.1e}{flag}")
+                    def call(settings: HubbardSettings = settings):
+                        return hubbard_parameters(
+                            window.potential, centres_nm=window.centres_nm,
+                            material=material, settings=settings,
+                        )
 
+                    hub = call()
+                    med, fastest = seconds_per_call(call, args.repeat)
+                    flag = ""
+                    if (method, coulomb) == ("lcho", "vegas"):
+                        lcho_vegas[label] = med
+                        flag = "  (target met)" if med < TARGET_S else "  (TARGET MISSED)"
+                    print(f"{label:>8} {method:>6} {coulomb:>8} {1e3 * med:7.1f}ms "
+                          f"{1e3 * fastest:7.1f}ms {hub.t_meV[0, 1]:10.5f} {hub.U_meV[0]:8.4f} "
+                          f"{hub.U_sdev_meV[0] / hub.U_meV[0]:8.1e}{flag}")
+        ratio = lcho_vegas["default"] / lcho_vegas["paper"]
+        verdict = "target met" if ratio <= TARGET_RATIO else "TARGET MISSED"
+        print(f"lcho + vegas, default / paper settings: {ratio:.2f}x "
+              f"(target <= {TARGET_RATIO}x: {verdict})")
 
 if __name__ == "__main__":
     main()

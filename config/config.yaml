@@ -54,7 +54,8 @@ svm:                          # RBF SVC on standardised voltages, stratified CV
 
 hubbard:                      # Hubbard parameters (tables and BO)
   method: lcho                # lcho (paper's basis) or grid (full 2D reference)
-  n_shell: 4                  # LCHO basis: oscillator shells n + m <= n_shell on every dot
+  n_shell: 6                  # LCHO basis: oscillator shells n + m <= n_shell on every dot
+  fd_order: 4                 # Laplacian stencil order of the matrix elements (paper: 2)
   coulomb: vegas              # vegas (paper) or fourier (deterministic)
   neval: 2000                 # vegas evaluations per iteration
   well_width_nm: 10.0         # z extent of the carrier in U (assumed 2DEG width)

@@ -37,6 +37,10 @@ designs:
     image: config/designs/experimental.png
     legend: config/designs/experimental.yaml
 
+hubbard:                      # the paper's LCHO: shells n + m <= 4, 5-point matrix elements
+  n_shell: 4
+  fd_order: 2
+
 bo:                           # the paper's BO: constant penalty, uniform start, 1900 trials,
   n_trials: 1900              # its single-t loss and no plunger correction
   penalty_slope: 0.0

@@ -472,8 +472,17 @@ properties:
       n_shell:
         type: integer
         minimum: 0
+        default: 6
+        description: >
+          Highest oscillator shell n + m of the LCHO basis on every dot (paper: 4; 6 with
+          fd_order 4 keeps t within 2 % of its converged value down to 0.05 meV).
+      fd_order:
+        enum: [2, 4]
         default: 4
-        description: Highest oscillator shell n + m of the LCHO basis on every dot.
+        description: >
+          Finite-difference order of the Laplacian in the Hubbard evaluation (2: the
+          5-point stencil, paper; 4: the 9-point cross, O(h^4)). The labels' grid solves
+          keep the 5-point stencil.
       coulomb:
         enum: [vegas, fourier]
         default: vegas

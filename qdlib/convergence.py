@@ -1,12 +1,13 @@
 """How converged t is: the Schrodinger grid and the LCHO basis at a fixed potential.
 
 For an operating point's window potential ``V`` (on the Poisson grid, spacing ``h0``),
-:func:`t_convergence` refines ``V`` by a bicubic spline to spacings ``h0, h0/2, h0/4`` and
-computes ``t`` on each with the 5-point grid Hamiltonian and with LCHO at several
-``n_shell``. The reference is the Richardson extrapolation of the grid method's two finest
-spacings, ``t_ref = (4 t(h/2) - t(h)) / 3`` for its O(h^2) error; the extrapolation from the
-two coarsest is kept beside it (``t_reference_coarse``), and their agreement says whether the
-O(h^2) law holds. The potential itself (the Poisson spacing) is not refined here.
+:func:`t_convergence` refines ``V`` by a bicubic spline to spacings ``h0, h0/2, h0/4`` and computes
+``t`` on each with the 5-point grid Hamiltonian, with 5-point LCHO at several ``n_shell`` and with
+the configured settings (basis ``default``: method, ``n_shell`` and ``fd_order`` of the ``hubbard``
+block). The reference is the Richardson extrapolation of the grid method's two finest spacings,
+``t_ref = (4 t(h/2) - t(h)) / 3`` for its O(h^2) error; the extrapolation from the two coarsest is
+kept beside it (``t_reference_coarse``), and their agreement says whether the O(h^2) law holds. The
+potential itself (the Poisson spacing) is not refined here.
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ _VARIABLES = {
         ("case",), "meV", "Richardson h -> 0 of the grid method's two coarsest spacings"
     ),
     "case": Variable(("case",), "1", "operating point (index)"),
-    "basis": Variable(("basis",), "1", "grid (5-point) or lcho with n_shell"),
+    "basis": Variable(
+        ("basis",), "1", "grid (5-point), lcho with n_shell (5-point), or the default settings"
+    ),
     "spacing": Variable(("spacing",), "nm", "Schrodinger grid spacing h"),
 }
 
@@ -53,8 +56,7 @@ def refined(potential: xr.DataArray, factor: int) -> xr.DataArray:
     spline = RectBivariateSpline(y, x, V.values, kx=3, ky=3)
     xf = np.linspace(x[0], x[-1], (x.size - 1) * factor + 1)
     yf = np.linspace(y[0], y[-1], (y.size - 1) * factor + 1)
-    return xr.DataArray(spline(yf, xf), dims=("y", "x"), coords={"y": yf, "x": xf},
-                        attrs=V.attrs)
+    return xr.DataArray(spline(yf, xf), dims=("y", "x"), coords={"y": yf, "x": xf}, attrs=V.attrs)
 
 
 def t_convergence(
@@ -82,26 +84,30 @@ def t_convergence(
         Refinements of the window's spacing, increasing; the last two give ``t_reference``,
         the first two ``t_reference_coarse``.
     settings
-        The other Hubbard settings to keep (well width, projection-weight threshold);
-        ``method``, ``n_shell`` and ``coulomb`` (Fourier) are set here.
+        The configured Hubbard settings (basis ``default``); the other bases keep its well
+        width and projection-weight threshold and set ``method``, ``n_shell`` and
+        ``fd_order = 2``. ``U`` is always the Fourier quadrature.
 
     Raises
     ------
     qdlib.hubbard.WellError
         A case holds no valid model (choose another operating point).
     """
-    bases = [("grid", 4)] + [("lcho", int(n)) for n in n_shells]
+    bases = (
+        [replace(settings, method="grid", fd_order=2)]
+        + [replace(settings, method="lcho", n_shell=int(n), fd_order=2) for n in n_shells]
+        + [settings]
+    )
     t = np.full((len(windows), len(bases), len(factors)), np.nan)
     U = np.full_like(t, np.nan)
     spacings = None
     for c, (window, centres) in enumerate(zip(windows, centres_nm, strict=True)):
         grids = [refined(window, int(f)) for f in factors]
         spacings = [float(g["x"].values[1] - g["x"].values[0]) for g in grids]
-        for b, (method, n_shell) in enumerate(bases):
-            these = replace(settings, method=method, n_shell=n_shell, coulomb="fourier")
+        for b, basis in enumerate(bases):
+            these = replace(basis, coulomb="fourier")
             for s, V in enumerate(grids):
-                hp = hubbard_parameters(V, centres_nm=centres, material=material,
-                                        settings=these)
+                hp = hubbard_parameters(V, centres_nm=centres, material=material, settings=these)
                 t[c, b, s], U[c, b, s] = hp.t_meV[0, 1], float(np.mean(hp.U_meV))
     ratio = (factors[-1] / factors[-2]) ** 2
     coarse = (factors[1] / factors[0]) ** 2
@@ -114,8 +120,13 @@ def t_convergence(
         "t_reference": reference,
         "t_reference_coarse": reference_coarse,
         "case": np.arange(len(windows)),
-        "basis": [m if m == "grid" else f"lcho{n}" for m, n in bases],
+        "basis": ["grid"] + [f"lcho{n}" for n in n_shells] + ["default"],
         "spacing": np.asarray(spacings),
     }
-    return build_dataset(_VARIABLES, data, attrs={"potential": "bicubic refinement of the "
-                                                  "Poisson-grid window; Poisson not refined"})
+    attrs = {
+        "potential": "bicubic refinement of the Poisson-grid window; Poisson not refined",
+        "default_method": settings.method,
+        "default_n_shell": int(settings.n_shell),
+        "default_fd_order": int(settings.fd_order),
+    }
+    return build_dataset(_VARIABLES, data, attrs=attrs)

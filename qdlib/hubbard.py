@@ -62,7 +62,7 @@ from qdlib.lcho import (
 )
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV, voltage_vector
-from qdlib.schrodinger import crop_window, grid_spacing_nm
+from qdlib.schrodinger import FD_ORDERS, crop_window, grid_spacing_nm
 from qdlib.translation import TranslatedPotential, translate_pitch
 
 if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
@@ -105,6 +105,13 @@ DEFAULT_MIN_PROJECTION_WEIGHT = 0.9
 """Least weight of a dot's s-orbital in the span of the ``N`` lowest states (why 0.9:
 ``docs/design.md``, "Validity of the N-site model")."""
 
+DEFAULT_N_SHELL = 6
+DEFAULT_FD_ORDER = 4
+"""LCHO shells and stencil of the default: with both, ``t`` is within 2 % of its
+``h -> 0``, full-basis value down to ``|t| = 0.05 meV`` on the model design at h = 5 nm, where
+``n_shell = 4`` with the 5-point stencil is 3-7 % low (``docs/design.md``, "Convergence of t").
+"""
+
 DEFAULT_MARGIN_NM = 120.0
 """Window around the dot centres (nm): the 69 x 49 node window at h = 5 nm of
 ``docs/design.md``, "Single-particle states"."""
@@ -131,9 +138,7 @@ _PITCH_VARIABLES = {
     "U_screened": Variable(
         _PD, "meV", "on-site U in the device's electrostatics (qdlib.screening); NaN: not computed"
     ),
-    "U_screened_over_t": Variable(
-        _PB, "1", "U/|t| with the bond's harmonic mean of U_screened"
-    ),
+    "U_screened_over_t": Variable(_PB, "1", "U/|t| with the bond's harmonic mean of U_screened"),
     "e": Variable(_PD, "meV", "on-site energy e"),
     "x_dot": Variable(_PD, "nm", "fitted x of the well bottom"),
     "energy": Variable(("pitch", "level"), "meV", "lowest single-particle levels"),
@@ -185,9 +190,12 @@ class HubbardSettings:
     ----------
     method
         ``"lcho"``: eigenvectors from the oscillator basis with shells ``n + m <= n_shell``
-        (the paper's method); ``"grid"``: from the 5-point grid Hamiltonian (reference).
+        (the paper's method); ``"grid"``: from the grid Hamiltonian (reference).
     n_shell
         LCHO basis size, >= 0 (ignored by ``"grid"``).
+    fd_order
+        Stencil of the grid operator both methods take their matrix elements with: 2
+        (5-point, ``O(h^2)``, the paper's) or 4 (``O(h^4)``; :mod:`qdlib.schrodinger`).
     coulomb
         ``"vegas"``: the paper's 6D Monte Carlo integral; ``"fourier"``: deterministic.
     neval
@@ -203,7 +211,8 @@ class HubbardSettings:
     """
 
     method: Method = "lcho"
-    n_shell: int = 4
+    n_shell: int = DEFAULT_N_SHELL
+    fd_order: int = DEFAULT_FD_ORDER
     coulomb: CoulombMethod = "vegas"
     neval: int = DEFAULT_NEVAL
     well_width_nm: float = DEFAULT_WELL_WIDTH_NM
@@ -216,6 +225,8 @@ class HubbardSettings:
         n = self.n_shell
         if isinstance(n, bool) or int(n) != n or n < 0:
             raise ValueError(f"n_shell must be an integer >= 0, got {n!r}")
+        if self.fd_order not in FD_ORDERS:
+            raise ValueError(f"fd_order must be one of {FD_ORDERS}, got {self.fd_order!r}")
         if self.coulomb not in _COULOMB:
             raise ValueError(f"coulomb must be one of {_COULOMB}, got {self.coulomb!r}")
         if not (np.isfinite(self.well_width_nm) and self.well_width_nm >= 0):
@@ -346,6 +357,7 @@ def hubbard_parameters(
         material=material,
         method=method,
         n_shell=settings.n_shell,
+        fd_order=settings.fd_order,
         min_weight=settings.min_projection_weight,
     )
     h = grid_spacing_nm(potential)
@@ -419,6 +431,7 @@ def n_site_model(
         material=material,
         method=settings.method,
         n_shell=settings.n_shell,
+        fd_order=settings.fd_order,
         min_weight=settings.min_projection_weight,
     )
     return dots
@@ -555,13 +568,14 @@ def onsite_levels(
             material=material,
             method=settings.method,
             n_shell=settings.n_shell,
+            fd_order=settings.fd_order,
             min_weight=settings.min_projection_weight,
         )
         e, weight, density = dots.e_meV, dots.projection_weight, dots.orbitals**2 * h * h
     else:
         oscillators = fit_oscillators(moved.potential, moved.centres_nm, material=material)
         phi, _ = lcho_basis(oscillators, x, y, n_shell=0, material=material)
-        H, S = lcho_matrices(moved.potential, phi, material=material)
+        H, S = lcho_matrices(moved.potential, phi, material=material, fd_order=settings.fd_order)
         e = np.diag(H) / np.diag(S)
         density = phi**2 * h * h / np.diag(S)[:, None, None]
         weight = np.full(len(e), np.nan)
@@ -692,9 +706,7 @@ def table_vs_pitch(
     margin_nm = settings.margin_nm
     n = np.asarray(centres_nm, dtype=float).shape[0]
     t, J = (np.full((pitches.size, n - 1), np.nan) for _ in range(2))
-    U, U_sdev, U_screened, e, x_dot, energy = (
-        np.full((pitches.size, n), np.nan) for _ in range(6)
-    )
+    U, U_sdev, U_screened, e, x_dot, energy = (np.full((pitches.size, n), np.nan) for _ in range(6))
     valid = np.zeros(pitches.size, dtype=bool)
     failures = []
     for p, a in enumerate(pitches):
@@ -723,7 +735,10 @@ def table_vs_pitch(
         x_dot[p], energy[p] = hub.centres_nm[:, 0], hub.energies_meV
         if electrostatics is not None:
             U_screened[p] = electrostatics.screened_U(
-                hub.orbitals, hub.x_nm, hub.y_nm, material=material,
+                hub.orbitals,
+                hub.x_nm,
+                hub.y_nm,
+                material=material,
                 shift_nm=np.asarray(centres_nm, dtype=float) - moved.centres_nm,
             ).U_meV
     U_bond = 2 / (1 / U[:, :-1] + 1 / U[:, 1:])
@@ -826,6 +841,7 @@ def table_vs_barrier(
                     material=material,
                     method=method,
                     n_shell=n_shell,
+                    fd_order=settings.fd_order,
                     min_weight=settings.min_projection_weight,
                 )
             except WellError as err:
@@ -958,6 +974,7 @@ def _dot_hamiltonian(
     method: str,
     n_shell: int,
     min_weight: float = 0.0,
+    fd_order: int = 2,
 ) -> tuple[tuple[Oscillator, ...], DotHamiltonian]:
     """Fitted oscillators and Wannier-like ``h``; a potential without the dots' wells, or a
     dot with less than ``min_weight`` of its s-orbital in the ``N`` lowest states, raises
@@ -974,7 +991,12 @@ def _dot_hamiltonian(
         raise ValueError(f"centres_nm must be finite, got {centres.tolist()}")
     oscillators = fit_oscillators(potential, centres, material=material)
     dots = dot_hamiltonian(
-        potential, oscillators, material=material, source=method, n_shell=int(n_shell)
+        potential,
+        oscillators,
+        material=material,
+        source=method,
+        n_shell=int(n_shell),
+        fd_order=int(fd_order),
     )
     check_projection_weight(dots.projection_weight, min_weight)
     return oscillators, dots
@@ -1002,6 +1024,7 @@ def _settings(settings: HubbardSettings, method: str | None = None) -> dict[str,
         "pitch_realisation": _TRANSLATION,
         "method": method or settings.method,
         "n_shell": int(settings.n_shell),
+        "fd_order": int(settings.fd_order),
         "window_margin_nm": float(settings.margin_nm),
         "min_projection_weight": float(settings.min_projection_weight),
     }

@@ -193,7 +193,8 @@ def check_model(
     material
         Effective-mass material.
     settings
-        The ``hubbard`` settings: ``method``, ``n_shell`` and ``min_projection_weight``.
+        The ``hubbard`` settings: ``method``, ``n_shell``, ``fd_order`` and
+        ``min_projection_weight``.
 
     Returns
     -------

@@ -1,15 +1,15 @@
 """Hopping t and on-site energies e of a dot array: LCHO basis and Wannier-like orbitals.
 
-Units and operator. In the effective atomic units of :class:`qdlib.material.Material`
-(lengths ``a_B*``, energies ``Ry*``) the carrier Hamiltonian on the 2DEG plane is
-``H = -nabla^2 + V/Ry*``. Every matrix element here is taken with the *grid* operator of
-:mod:`qdlib.schrodinger` (5-point Laplacian, ``psi = 0`` outside the window) and the grid
-inner product ``<f|g> = h^2 sum f g``. LCHO is then a Rayleigh-Ritz approximation of the very
-operator whose eigenvectors the ``grid`` source uses: LCHO levels are upper bounds of the grid
-levels that decrease monotonically with the basis size and converge to them, and both
-sources share one continuum limit (the O(h^2) FD error). Analytic kinetic elements of the
-Hermite functions would be exact in the continuum but pair a continuum kinetic energy with a
-grid-quadrature potential, so ``lcho`` would converge to a limit O(h^2) away from ``grid``.
+Units and operator. In the effective atomic units of :class:`qdlib.material.Material` (lengths
+``a_B*``, energies ``Ry*``) the carrier Hamiltonian on the 2DEG plane is ``H = -nabla^2 + V/Ry*``.
+Every matrix element here is taken with the *grid* operator of :mod:`qdlib.schrodinger` (the
+``fd_order`` Laplacian, ``psi = 0`` outside the window) and the grid inner product ``<f|g> = h^2 sum
+f g``. LCHO is then a Rayleigh-Ritz approximation of the very operator whose eigenvectors the
+``grid`` source uses: LCHO levels are upper bounds of the grid levels that decrease monotonically
+with the basis size and converge to them, and both sources share one continuum limit (the O(h^2) or
+O(h^4) FD error). Analytic kinetic elements of the Hermite functions would be exact in the continuum
+but pair a continuum kinetic energy with a grid-quadrature potential, so ``lcho`` would converge to
+a limit O(h^2) away from ``grid``.
 
 Steps (paper section III; ``docs/design.md`` section 7):
 
@@ -430,11 +430,11 @@ def lcho_basis(
 
 
 def lcho_matrices(
-    potential: xr.DataArray, basis: np.ndarray, *, material: Material
+    potential: xr.DataArray, basis: np.ndarray, *, material: Material, fd_order: int = 2
 ) -> tuple[np.ndarray, np.ndarray]:
     """``H_ab = h^2 sum phi_a (H_grid phi_b)`` (meV) and ``S_ab = h^2 sum phi_a phi_b``.
 
-    ``H_grid = -nabla^2 + V/Ry*`` is the 5-point operator of
+    ``H_grid = -nabla^2 + V/Ry*`` is the ``fd_order`` operator of
     :class:`qdlib.schrodinger.GridHamiltonian` (Dirichlet outside the window), the one the
     ``grid`` source diagonalises.
 
@@ -446,6 +446,8 @@ def lcho_matrices(
         ``(n_basis, ny, nx)`` functions on that grid (nm^-1).
     material
         Units.
+    fd_order
+        Laplacian stencil, 2 or 4.
 
     Returns
     -------
@@ -457,7 +459,7 @@ def lcho_matrices(
     if basis.ndim != 3 or basis.shape[1:] != V.shape:
         raise ValueError(f"basis of shape {basis.shape} does not match the grid {V.shape}")
     flat = basis.reshape(basis.shape[0], -1)
-    ham = _grid_hamiltonian(V.shape, h, material).matrix(V)
+    ham = _grid_hamiltonian(V.shape, h, material, int(fd_order)).matrix(V)
     H = (flat @ (ham @ flat.T)) * (h * h * material.rydberg_meV)
     S = (flat @ flat.T) * (h * h)
     # Symmetric up to rounding; make it exact so eigh sees the matrix it is promised.
@@ -472,6 +474,7 @@ def solve_lcho(
     n_shell: int,
     n_states: int | None = None,
     s_rtol: float = 1e-8,
+    fd_order: int = 2,
 ) -> LCHOSolution:
     """LCHO levels: the generalised eigenproblem ``H A = E S A`` in the oscillator basis.
 
@@ -495,6 +498,8 @@ def solve_lcho(
         How many of the lowest states to keep; all by default.
     s_rtol
         Relative threshold on the eigenvalues of ``S``.
+    fd_order
+        Laplacian stencil of the grid operator, 2 or 4.
 
     Returns
     -------
@@ -505,7 +510,7 @@ def solve_lcho(
     x = np.asarray(potential.coords["x"].values, dtype=float)
     y = np.asarray(potential.coords["y"].values, dtype=float)
     basis, labels = lcho_basis(oscillators, x, y, n_shell=n_shell, material=material)
-    H, S = lcho_matrices(potential, basis, material=material)
+    H, S = lcho_matrices(potential, basis, material=material, fd_order=fd_order)
     s, U = np.linalg.eigh(S)
     keep = s > s_rtol * s[-1]
     n_keep = int(keep.sum())
@@ -533,6 +538,7 @@ def dot_hamiltonian(
     source: Source = "lcho",
     n_shell: int = 4,
     s_rtol: float = 1e-8,
+    fd_order: int = 2,
 ) -> DotHamiltonian:
     """``e_i`` and ``t_ij`` from Wannier-like orbitals of the ``N`` lowest states.
 
@@ -559,12 +565,14 @@ def dot_hamiltonian(
         Units.
     source
         ``"lcho"``: ``psi_k`` from :func:`solve_lcho` with shells up to ``n_shell``;
-        ``"grid"``: from the full 5-point grid Hamiltonian
-        (:func:`qdlib.schrodinger.solve_states`), the reference.
+        ``"grid"``: from the full grid Hamiltonian (:func:`qdlib.schrodinger.solve_states`),
+        the reference.
     n_shell
         LCHO basis size (``"lcho"``); the ``phi_i`` are always the ``(0, 0)`` orbitals.
     s_rtol
         Canonical-orthogonalisation threshold (``"lcho"``).
+    fd_order
+        Laplacian stencil of the grid operator (both sources), 2 or 4.
 
     Returns
     -------
@@ -584,14 +592,20 @@ def dot_hamiltonian(
     h = grid_spacing_nm(potential)
     if source == "lcho":
         sol = solve_lcho(
-            potential, oscillators, material=material, n_shell=n_shell, n_states=n, s_rtol=s_rtol
+            potential,
+            oscillators,
+            material=material,
+            n_shell=n_shell,
+            n_states=n,
+            s_rtol=s_rtol,
+            fd_order=fd_order,
         )
         ground = [sol.ground_index(j) for j in range(n)]
         B = sol.coefficients.T @ sol.S[:, ground]
         states = np.tensordot(sol.coefficients.T, sol.basis, axes=1)
         energies = sol.energies_meV
     elif source == "grid":
-        res = solve_states(potential, material=material, n_states=n)
+        res = solve_states(potential, material=material, n_states=n, fd_order=fd_order)
         states = np.asarray(res.states)
         energies = np.asarray(res.energies_meV)
         phi, _ = lcho_basis(oscillators, x, y, n_shell=0, material=material)
@@ -636,10 +650,12 @@ def paper_loewdin_elements(solution: LCHOSolution) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
-def _grid_hamiltonian(shape: tuple[int, int], h: float, material: Material) -> GridHamiltonian:
+def _grid_hamiltonian(
+    shape: tuple[int, int], h: float, material: Material, fd_order: int
+) -> GridHamiltonian:
     # Building the kinetic operator costs more than the whole LCHO algebra; a study reuses
-    # one window, so build it once per (window, spacing, material).
-    return GridHamiltonian(shape, h, material=material)
+    # one window, so build it once per (window, spacing, material, stencil).
+    return GridHamiltonian(shape, h, material=material, fd_order=fd_order)
 
 
 def _descend(V: np.ndarray, iy: int, ix: int) -> tuple[int, int]:

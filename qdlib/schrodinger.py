@@ -5,16 +5,29 @@ The problem, in the effective atomic units of :class:`qdlib.material.Material`
 
 .. math::  \\left[-\\nabla^2 + V(x, y) / \\mathrm{Ry}^*\\right] \\psi = E \\psi
 
-on the nodes of a uniform grid (spacing ``h`` equal in ``x`` and ``y``), with the 5-point
-Laplacian and ``psi = 0`` on the nodes just outside the window (Dirichlet). The window is
-the whole potential given; :func:`crop_window` cuts one around the dots.
+on the nodes of a uniform grid (spacing ``h`` equal in ``x`` and ``y``), with a central
+finite-difference Laplacian and ``psi = 0`` on the nodes just outside the window (Dirichlet).
+The window is the whole potential given; :func:`crop_window` cuts one around the dots.
+
+Two stencils (``fd_order``), per axis
+
+.. math::
+
+    -\\partial_x^2 \\psi_i \\approx \\frac{-\\psi_{i-1} + 2\\psi_i - \\psi_{i+1}}{h^2}
+    \\quad (O(h^2)), \\qquad
+    \\frac{\\psi_{i-2} - 16\\psi_{i-1} + 30\\psi_i - 16\\psi_{i+1} + \\psi_{i+2}}{12 h^2}
+    \\quad (O(h^4)).
+
+Both are symmetric and positive definite with the Dirichlet truncation (the fourth-order
+symbol ``(15 - 16 cos kh + cos 2kh) / 6h^2 = (1 - cos kh)(7 - cos kh) / 3h^2 >= 0``), so
+every property below holds for both; the fourth-order one doubles the bandwidth.
 
 The lowest states come from shift-invert Lanczos (ARPACK through
 :func:`scipy.sparse.linalg.eigsh`) with the shift ``sigma = min V``. Because ``-nabla^2``
 with Dirichlet edges is positive definite, ``H - sigma`` is positive definite for any
 ``sigma <= min V``, so the shifted operator has a banded Cholesky factor (bandwidth the
-shorter side of the window) and every eigenvalue lies above ``sigma``: the eigenvalues
-nearest the shift are the lowest ones.
+shorter side of the window, twice that for ``fd_order=4``) and every eigenvalue lies above
+``sigma``: the eigenvalues nearest the shift are the lowest ones.
 
 Speed: one factorisation and ~60 banded solves per call, ~12 ms for 6 states on a
 69 x 49 window with one BLAS thread. The banded LAPACK and ARPACK kernels are too small to
@@ -57,6 +70,11 @@ splittings down to 1e-6 meV are resolved with orders of magnitude to spare (meas
 69 x 49 window), at ~2 more Lanczos steps than ``tol = 1e-10``.
 """
 
+FD_ORDERS = (2, 4)
+"""Accuracy orders of the Laplacian stencils (module docstring)."""
+# Second-difference weights at offsets 0, 1, 2 of each order (in units of 1/h^2).
+_STENCILS = {2: (2.0, -1.0), 4: (30.0 / 12, -16.0 / 12, 1.0 / 12)}
+
 _SPACING_RTOL = 1e-6  # tolerates float64 rounding in coordinates built by arange or linspace
 _DEFAULT_MATERIAL = Material()  # frozen, so one shared default instance is safe
 
@@ -95,9 +113,9 @@ class SchrodingerResult:
 class GridHamiltonian:
     """``H = -nabla^2 + V / Ry*`` on a fixed window, reusable for many potentials.
 
-    The kinetic operator (5-point Laplacian, Dirichlet ``psi = 0`` outside the window) is
-    built once, as CSR and in LAPACK upper banded storage; a new potential only changes the
-    diagonal.
+    The kinetic operator (the ``fd_order`` Laplacian, Dirichlet ``psi = 0`` outside the
+    window) is built once, as CSR and in LAPACK upper banded storage; a new potential only
+    changes the diagonal.
 
     Parameters
     ----------
@@ -107,33 +125,47 @@ class GridHamiltonian:
         Node spacing ``h`` in nm (the same along ``x`` and ``y``), > 0.
     material
         Sets the units ``a_B*`` and ``Ry*``.
+    fd_order
+        2 (5-point) or 4 (9-point cross) Laplacian, see the module docstring.
 
     Notes
     -----
     Nodes are flattened row-major (``index = iy * nx + ix``), matching ``V.ravel()`` for a
     ``(ny, nx)`` array. The banded factorisation flattens along the shorter side instead, so
-    its bandwidth is ``min(nx, ny)``.
+    its bandwidth is ``fd_order / 2 * min(nx, ny)``.
     """
 
     def __init__(
-        self, shape: tuple[int, int], spacing_nm: float, *, material: Material = _DEFAULT_MATERIAL
+        self,
+        shape: tuple[int, int],
+        spacing_nm: float,
+        *,
+        material: Material = _DEFAULT_MATERIAL,
+        fd_order: int = 2,
     ) -> None:
         ny, nx = (int(n) for n in shape)
         if ny < 2 or nx < 2:
             raise ValueError(f"shape needs >= 2 nodes along each axis, got {tuple(shape)!r}")
         if not spacing_nm > 0:
             raise ValueError(f"spacing_nm must be > 0, got {spacing_nm!r}")
+        if fd_order not in FD_ORDERS:
+            raise ValueError(f"fd_order must be one of {FD_ORDERS}, got {fd_order!r}")
         self.shape = (ny, nx)
+        self.fd_order = int(fd_order)
         self.spacing_nm = float(spacing_nm)
         self.material = material
         inv_h2 = (material.bohr_radius_nm / self.spacing_nm) ** 2  # 1/h^2 in a_B*^-2
 
-        self.kinetic = _laplacian_csr(ny, nx, inv_h2)
+        self.kinetic = _laplacian_csr(ny, nx, inv_h2, self.fd_order)
         self._diag_index = _diagonal_positions(self.kinetic)
 
         # Band along the longer axis, so the bandwidth is the shorter side.
         self._transpose = nx > ny
-        self._band = _laplacian_upper_band(nx if self._transpose else ny, min(nx, ny), inv_h2)
+        n_fast = min(nx, ny)
+        self._band = _upper_band(
+            _laplacian_csr(max(nx, ny), n_fast, inv_h2, self.fd_order),
+            self.fd_order // 2 * n_fast,
+        )
 
         # A fixed, generic Lanczos start vector: reproducible, and (unlike a constant
         # vector) not orthogonal to states that are odd under a symmetry of the potential.
@@ -227,18 +259,20 @@ class GridHamiltonian:
         return LinearOperator((self.size, self.size), matvec=solve, dtype=float)
 
 
-def _laplacian_1d(n: int, inv_h2: float) -> sp.csr_array:
+def _laplacian_1d(n: int, inv_h2: float, fd_order: int) -> sp.csr_array:
+    weights = _STENCILS[fd_order]
+    diagonals = [
+        np.full(n - abs(k), weights[abs(k)] * inv_h2) for k in range(1 - len(weights), len(weights))
+    ]
     return sp.diags_array(
-        [np.full(n - 1, -inv_h2), np.full(n, 2 * inv_h2), np.full(n - 1, -inv_h2)],
-        offsets=[-1, 0, 1],
-        format="csr",
+        diagonals, offsets=list(range(1 - len(weights), len(weights))), format="csr"
     )
 
 
-def _laplacian_csr(ny: int, nx: int, inv_h2: float) -> sp.csr_array:
-    """``-nabla^2`` (5-point, Dirichlet) for row-major ``(ny, nx)`` nodes, sorted indices."""
-    T = sp.kron(sp.eye_array(ny), _laplacian_1d(nx, inv_h2)) + sp.kron(
-        _laplacian_1d(ny, inv_h2), sp.eye_array(nx)
+def _laplacian_csr(ny: int, nx: int, inv_h2: float, fd_order: int) -> sp.csr_array:
+    """``-nabla^2`` (Dirichlet) for row-major ``(ny, nx)`` nodes, sorted indices."""
+    T = sp.kron(sp.eye_array(ny), _laplacian_1d(nx, inv_h2, fd_order)) + sp.kron(
+        _laplacian_1d(ny, inv_h2, fd_order), sp.eye_array(nx)
     )
     T = sp.csr_array(T)
     T.sum_duplicates()
@@ -255,19 +289,12 @@ def _diagonal_positions(A: sp.csr_array) -> np.ndarray:
     return pos
 
 
-def _laplacian_upper_band(n_slow: int, n_fast: int, inv_h2: float) -> np.ndarray:
-    """``-nabla^2`` in LAPACK upper banded storage ``ab[b + i - j, j] = A[i, j]``.
-
-    Nodes are flattened with the ``n_fast`` axis fastest, so the couplings sit at offsets 1
-    (within a line, cut between lines) and ``b = n_fast`` (between lines).
-    """
-    b = n_fast
-    n = n_slow * n_fast
-    ab = np.zeros((b + 1, n))
-    ab[b] = 4 * inv_h2
-    ab[b - 1, 1:] = -inv_h2
-    ab[b - 1, ::n_fast] = 0.0  # no coupling from the end of one line to the start of the next
-    ab[0, b:] = -inv_h2
+def _upper_band(A: sp.csr_array, bandwidth: int) -> np.ndarray:
+    """Symmetric ``A`` in LAPACK upper banded storage ``ab[b + i - j, j] = A[i, j]``."""
+    coo = A.tocoo()
+    upper = coo.row <= coo.col
+    ab = np.zeros((bandwidth + 1, A.shape[0]))
+    ab[bandwidth + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
     return ab
 
 
@@ -318,9 +345,9 @@ def grid_spacing_nm(potential: xr.DataArray) -> float:
 
 @lru_cache(maxsize=16)
 def _cached_hamiltonian(
-    shape: tuple[int, int], spacing_nm: float, material: Material
+    shape: tuple[int, int], spacing_nm: float, material: Material, fd_order: int
 ) -> GridHamiltonian:
-    return GridHamiltonian(shape, spacing_nm, material=material)
+    return GridHamiltonian(shape, spacing_nm, material=material, fd_order=fd_order)
 
 
 def solve_states(
@@ -329,6 +356,7 @@ def solve_states(
     material: Material = _DEFAULT_MATERIAL,
     n_states: int = 6,
     tol: float = EIGSH_TOL,
+    fd_order: int = 2,
 ) -> SchrodingerResult:
     """Lowest ``n_states`` single-particle states of ``-nabla^2 + V / Ry*`` on the window.
 
@@ -344,6 +372,8 @@ def solve_states(
         Number of states, ``1 <= n_states < nx * ny``.
     tol
         ARPACK tolerance, see :data:`EIGSH_TOL`.
+    fd_order
+        Laplacian stencil, 2 or 4 (module docstring).
 
     Returns
     -------
@@ -360,9 +390,10 @@ def solve_states(
     Notes
     -----
     5-point finite differences lower the levels by ``O(h^2)``: for a 2D oscillator
-    ``hbar w (h / l)^2 / 32 [(2 nx^2 + 2 nx + 1) + (2 ny^2 + 2 ny + 1)]`` for level
-    ``(nx, ny)``, ``l`` the oscillator length. The kinetic operator for a window shape,
-    spacing and material is cached, so repeated calls on one window only refactorise.
+    ``hbar w (h / l)^2 / 32 [(2 nx^2 + 2 nx + 1) + (2 ny^2 + 2 ny + 1)]`` for level ``(nx, ny)``,
+    ``l`` the oscillator length; ``fd_order=4`` makes the error ``O(h^4)``. The kinetic operator for
+    a window shape, spacing and material is cached, so repeated calls on one window only
+    refactorise.
 
     Examples
     --------
@@ -376,7 +407,7 @@ def solve_states(
     """
     h = grid_spacing_nm(potential)
     V = potential.transpose("y", "x")
-    ham = _cached_hamiltonian(V.shape, h, material)
+    ham = _cached_hamiltonian(V.shape, h, material, int(fd_order))
     energies, vectors, residual = ham.lowest(V.values, n_states, tol=tol)
     return SchrodingerResult(
         energies_meV=_frozen(energies),

@@ -370,7 +370,7 @@ def evaluate_samples(
         ``min_barrier_meV`` in nm and meV).
     hubbard
         How the ``N``-site model of a strict-accepted sample is checked
-        (:func:`qdlib.labels.check_model`): ``method``, ``n_shell``,
+        (:func:`qdlib.labels.check_model`): ``method``, ``n_shell``, ``fd_order``,
         ``min_projection_weight``, and ``margin_nm``, the model's window.
     sample_index
         ``(n,)`` global indices of the rows (default ``0 ... n - 1``); the ``sample``
@@ -505,6 +505,7 @@ def evaluate_samples(
         "eigsh_tol": float(tol),
         "hubbard_method": hubbard.method,
         "hubbard_n_shell": int(hubbard.n_shell),
+        "hubbard_fd_order": int(hubbard.fd_order),
         "hubbard_margin_nm": float(hubbard.margin_nm),
         "hubbard_min_projection_weight": float(hubbard.min_projection_weight),
         "window_margin_x_nm": float(margin[0]),

@@ -158,26 +158,47 @@ def gaussian_double_well(a_nm: float, h_nm: float, *, half_x: float, half_y: flo
     return field(V, x, y)
 
 
-def test_tiny_tunnel_splitting_matches_dense_solve():
-    """A splitting of ~1e-6 meV is resolved: the default tolerance is tight enough."""
+@pytest.mark.parametrize("fd_order", [2, 4])
+def test_tiny_tunnel_splitting_matches_dense_solve(fd_order):
+    """A splitting of ~1e-6 meV is resolved: the default tolerance is tight enough, and the
+    banded factor of either stencil is the CSR operator's."""
     V = gaussian_double_well(80.0, 5.0, half_x=100.0, half_y=40.0)
-    H = GridHamiltonian(V.shape, 5.0).matrix(V.values).toarray()
+    H = GridHamiltonian(V.shape, 5.0, fd_order=fd_order).matrix(V.values).toarray()
     dense = sla.eigh(H, eigvals_only=True, subset_by_index=(0, 5)) * MAT.rydberg_meV
-    res = solve_states(V, n_states=6)
+    res = solve_states(V, n_states=6, fd_order=fd_order)
     assert 1e-7 < dense[1] - dense[0] < 1e-5
     assert_allclose(res.energies_meV, dense, rtol=0, atol=1e-10)
     assert_allclose(np.diff(res.energies_meV)[0], dense[1] - dense[0], rtol=1e-3)
 
 
-def test_transposed_window_gives_transposed_states():
+@pytest.mark.parametrize("fd_order", [2, 4])
+def test_transposed_window_gives_transposed_states(fd_order):
     """Both orientations of the banded factorisation agree (no symmetry, unique signs)."""
     x, y = axis(60.0, 4.0), axis(40.0, 4.0)
     X, Y = np.meshgrid(x, y)
     V = 0.02 * ((X - 7.0) ** 2 + 2.3 * (Y + 3.0) ** 2) + 0.05 * X * Y + 0.1 * X
-    res = solve_states(field(V, x, y), n_states=4)
-    res_t = solve_states(field(V.T, y, x), n_states=4)
+    res = solve_states(field(V, x, y), n_states=4, fd_order=fd_order)
+    res_t = solve_states(field(V.T, y, x), n_states=4, fd_order=fd_order)
     assert_allclose(res_t.energies_meV, res.energies_meV, rtol=0, atol=1e-9)
     assert_allclose(res_t.states, res.states.transpose(0, 2, 1), atol=1e-8)
+
+
+def test_fourth_order_stencil_error_falls_as_h4():
+    """The 9-point cross converges at O(h^4): halving h cuts each oscillator level's error
+    ~16x (the next term, O(h^6), moves the ratio by ~(h/l)^2), and at h / l = 0.2 the error
+    is 40-80x below the 5-point one for these four levels."""
+    errors = {}
+    for h in (4.0, 2.0):
+        V, w, _ = oscillator(L_NM, L_NM, h)
+        exact = w * np.array([1.0, 2.0, 2.0, 3.0])
+        errors[h] = {
+            o: solve_states(V, n_states=4, fd_order=o).energies_meV - exact for o in (2, 4)
+        }
+    ratio = errors[4.0][4] / errors[2.0][4]
+    assert np.all((ratio > 14) & (ratio < 18)), ratio
+    assert np.all(np.abs(errors[4.0][4]) < np.abs(errors[4.0][2]) / 30)
+    with pytest.raises(ValueError, match="fd_order"):
+        GridHamiltonian((4, 4), 1.0, fd_order=3)
 
 
 @settings(max_examples=15, deadline=None)

@@ -168,7 +168,7 @@ def test_other_hubbard_settings_set_aside_too(tiny, tmp_path):
     db = tmp_path / "s.db"
     tune(tiny, db)
     other = HubbardSettings(coulomb="fourier", margin_nm=80.0, n_shell=3)
-    with pytest.raises(ValueError, match=r"inputs\.hubbard\.n_shell: 4 -> 3"):
+    with pytest.raises(ValueError, match=r"inputs\.hubbard\.n_shell: 6 -> 3"):
         tune(tiny, db, hubbard=other)
     study, _, _ = tune(tiny, db, hubbard=other, on_mismatch="set_aside")
     assert engine.stored_settings(study)["inputs"]["hubbard"]["n_shell"] == 3

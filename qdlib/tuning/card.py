@@ -124,7 +124,12 @@ def simulator_card(
     pitches = np.broadcast_to(np.asarray(pitch_nm, dtype=float), (max(n - 1, 1),))[: n - 1]
     window = dots.window_at(v, pitch_nm, n)
     hp = dots.hubbard_at(v, pitch_nm, n_dots=n)
-    levels = solve_states(window.potential, material=dots.material, n_states=2 * n + 2)
+    levels = solve_states(
+        window.potential,
+        material=dots.material,
+        n_states=2 * n + 2,
+        fd_order=dots.hubbard.fd_order,
+    )
     t = np.diag(hp.t_meV, 1)
     t_rel, U_rel, det = targets.errors(t[None, :], hp.U_meV[None, :], hp.e_meV[None, :])
     met = bool(targets.met(np.array([True]), t_rel, U_rel, det)[0])

@@ -59,7 +59,7 @@ LABEL_CRITERIA = {k: v for k, v in config["labels"].items() if k != "label"}
 # the settings of U (coulomb, neval, well_width_nm) do not relabel the training set.
 MODEL_CHECK = {
     k: config["hubbard"][k]
-    for k in ("method", "n_shell", "margin_nm", "min_projection_weight")
+    for k in ("method", "n_shell", "fd_order", "margin_nm", "min_projection_weight")
 }
 
 
