@@ -27,6 +27,7 @@ poisson:
   rtol: 1.0e-8                # relative residual every gate's solve must reach
   max_iter: 200               # CG iteration cap; reaching it stops the run with an error
   workers: 2                  # gates solved in parallel processes
+  lateral_refine: 2           # Poisson laterally at grid.spacing_nm / 2, kept at the grid's nodes
 
 labels:                       # tight-binding suitability of a sample (paper section II)
   n0: 6                       # number of lowest states N0

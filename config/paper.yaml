@@ -20,6 +20,7 @@ grid:
 
 poisson:
   workers: 2
+  lateral_refine: 1           # the paper's 4 nm grid is the Poisson grid
 
 labels:
   label: paper                # train on the paper's criteria as printed (p and mu only)

@@ -390,6 +390,16 @@ properties:
         minimum: 1
         default: 2
         description: Threads of the batched multigrid solve of all gates (results do not depend on it).
+      lateral_refine:
+        type: integer
+        minimum: 1
+        maximum: 4
+        default: 2
+        description: >
+          The Poisson problem is solved on a lateral grid this many times finer than
+          grid.spacing_nm (the same box) and the unit potentials are kept at the grid's nodes.
+          At 5 nm, t depends by 5-15 % on where gate edges fall in a cell; 2 (2.5 nm) takes
+          it to 1-4 % (docs/design.md, "Pitch by re-placed gates").
 
   labels:
     type: object

@@ -1,7 +1,8 @@
 """The design stage: gates, heterostructure and grid from config, as one Dataset.
 
 ``results/{design}/design.nc`` holds everything the Poisson stage needs (gate coverage on the
-lateral grid, the vertical grid with its permittivities, the gate layer and 2DEG planes) and
+lateral grid and, with ``poisson.lateral_refine > 1``, on the finer Poisson grid as
+``poisson_coverage``; the vertical grid with its permittivities, the gate layer and 2DEG planes) and
 what later stages and figures read (gate roles, dot centres, the layer table), and the
 design's resolved record (:class:`DesignRecord`: tuned window, fixed voltages, nominal
 pitch), worked out once from the config here and read by every later stage.
@@ -19,16 +20,29 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from qdlib.gates import GateDesign, LateralGrid, image_design, model_design, shapes_design
+from qdlib.gates import (
+    GateDesign,
+    LateralGrid,
+    image_design,
+    model_design,
+    shapes_design,
+    subgrid_stride,
+)
 from qdlib.gds import Layout, gds_design
 from qdlib.heterostructure import Heterostructure, StackGrid
 from qdlib.io import Variable, build_dataset
 
 
-def lateral_grid(grid_cfg: dict[str, Any]) -> LateralGrid:
-    """Lateral grid from a ``grid`` config block."""
+def lateral_grid(grid_cfg: dict[str, Any], refine: int = 1) -> LateralGrid:
+    """Lateral grid from a ``grid`` config block, its spacing divided by ``refine`` (the
+    Poisson grid of ``poisson.lateral_refine``: the same box, every ``refine``-th node one of
+    the grid's)."""
+    if isinstance(refine, bool) or int(refine) != refine or refine < 1:
+        raise ValueError(f"refine must be an integer >= 1, got {refine!r}")
     return LateralGrid.from_size(
-        float(grid_cfg["spacing_nm"]), grid_cfg["size_nm"], grid_cfg.get("centre_nm", (0.0, 0.0))
+        float(grid_cfg["spacing_nm"]) / int(refine),
+        grid_cfg["size_nm"],
+        grid_cfg.get("centre_nm", (0.0, 0.0)),
     )
 
 
@@ -39,14 +53,16 @@ def build_design(
     image: np.ndarray | None = None,
     legend: dict[str, Any] | None = None,
     layout: Layout | None = None,
+    refine: int = 1,
 ) -> GateDesign:
     """Gate design from one entry of the ``designs`` config block.
 
     ``image`` (RGB array) and ``legend`` (parsed YAML) are required for ``kind: image``,
     ``layout`` (:func:`qdlib.gds.read_layout`) and ``legend`` for ``kind: gds``; the caller
-    reads them (no I/O here).
+    reads them (no I/O here). ``refine > 1`` rasterises the gates on the Poisson grid
+    (:func:`lateral_grid`).
     """
-    grid = lateral_grid(spec.get("grid") or default_grid)
+    grid = lateral_grid(spec.get("grid") or default_grid, refine)
     kind = spec["kind"]
     if kind == "model":
         return model_design(
@@ -136,6 +152,11 @@ _DESIGN_VARIABLES = {
     "coverage": Variable(
         ("gate", "y", "x"), "1", "fraction of each node's cell covered by the gate"
     ),
+    "poisson_coverage": Variable(
+        ("gate", "y_poisson", "x_poisson"), "1", "coverage on the finer Poisson grid"
+    ),
+    "y_poisson": Variable(("y_poisson",), "nm", "lateral position y of the Poisson grid"),
+    "x_poisson": Variable(("x_poisson",), "nm", "lateral position x of the Poisson grid"),
     "role": Variable(("gate",), "1", "gate role"),
     "dot_centre_nm": Variable(("dot", "xy"), "nm", "nominal dot centre"),
     "eps_r": Variable(("z_mid",), "1", "relative permittivity of each vertical grid segment"),
@@ -156,9 +177,17 @@ _DESIGN_VARIABLES = {
 
 
 def design_dataset(
-    design: GateDesign, stack: Heterostructure, stack_grid: StackGrid, record: DesignRecord
+    design: GateDesign,
+    stack: Heterostructure,
+    stack_grid: StackGrid,
+    record: DesignRecord,
+    poisson_design: GateDesign | None = None,
 ) -> xr.Dataset:
-    """Everything about a design as a Dataset (see the module docstring)."""
+    """Everything about a design as a Dataset (see the module docstring).
+
+    ``poisson_design`` is the same design rasterised on a finer Poisson grid
+    (:func:`build_design` with ``refine``); its grid must hold every node of ``design``'s.
+    """
     layers = stack.layers
     fixed = [record.fixed_voltages_V.get(g, np.nan) for g in design.names]
     data = {
@@ -182,6 +211,15 @@ def design_dataset(
         "window": np.arange(len(record.window_gates)),
         "layer": [la.name for la in layers],
     }
+    if poisson_design is not None:
+        if poisson_design.names != design.names:
+            raise ValueError("the Poisson-grid design has other gates than the design")
+        subgrid_stride(poisson_design.grid, design.grid)
+        data |= {
+            "poisson_coverage": poisson_design.coverage,
+            "y_poisson": poisson_design.grid.y_nm,
+            "x_poisson": poisson_design.grid.x_nm,
+        }
     attrs = {
         "gate_layer": stack.gate_layer,
         "gate_k_top": int(stack_grid.gate_k[0]),
@@ -192,13 +230,19 @@ def design_dataset(
     return build_dataset(_DESIGN_VARIABLES, data, attrs=attrs)
 
 
-def from_dataset(ds: xr.Dataset) -> tuple[GateDesign, StackGrid]:
-    """Rebuild the gate design and vertical grid stored by :func:`design_dataset`."""
-    grid = LateralGrid(x_nm=ds["x"].values.astype(float), y_nm=ds["y"].values.astype(float))
+def from_dataset(ds: xr.Dataset, *, poisson: bool = False) -> tuple[GateDesign, StackGrid]:
+    """Rebuild the gate design and vertical grid stored by :func:`design_dataset`:
+    rasterised on the design's lateral grid, or with ``poisson=True`` on the Poisson grid
+    (the same unless ``poisson.lateral_refine > 1``)."""
+    fine = poisson and "poisson_coverage" in ds
+    x, y, coverage = (
+        ("x_poisson", "y_poisson", "poisson_coverage") if fine else ("x", "y", "coverage")
+    )
+    grid = LateralGrid(x_nm=ds[x].values.astype(float), y_nm=ds[y].values.astype(float))
     design = GateDesign(
         names=tuple(str(g) for g in ds["gate"].values),
         roles=tuple(str(r) for r in ds["role"].values),
-        coverage=ds["coverage"].values,
+        coverage=ds[coverage].values,
         dot_centres_nm=ds["dot_centre_nm"].values.reshape(-1, 2),
         grid=grid,
     )

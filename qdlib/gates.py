@@ -87,6 +87,21 @@ class LateralGrid:
         return (np.maximum(nodes - h / 2, nodes[0]), np.minimum(nodes + h / 2, nodes[-1]))
 
 
+def subgrid_stride(fine: LateralGrid, coarse: LateralGrid) -> int:
+    """``r`` such that ``coarse``'s nodes are every ``r``-th node of ``fine`` (same box).
+
+    Raises ``ValueError`` when they are not.
+    """
+    r = round(coarse.spacing_nm / fine.spacing_nm)
+    for f, c in ((fine.x_nm, coarse.x_nm), (fine.y_nm, coarse.y_nm)):
+        if r < 1 or f[::r].shape != c.shape or not np.allclose(f[::r], c, rtol=0, atol=1e-6):
+            raise ValueError(
+                f"the grid of spacing {fine.spacing_nm} nm does not hold every node of the "
+                f"grid of spacing {coarse.spacing_nm} nm"
+            )
+    return int(r)
+
+
 @dataclass(frozen=True)
 class GateDesign:
     """Named gates on a lateral grid.

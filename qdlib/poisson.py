@@ -26,6 +26,12 @@ Dirichlet value is the cell average ``sum_g V_g c_g``, the midpoint rule for the
 data. Both keep the error O(h^2) (tested against Davies, Larkin & Sukhorukov,
 J. Appl. Phys. 77, 4504 (1995)).
 
+The error's constant depends on where an edge falls in its cell: ``phi`` is continuous in the
+edge position but its slope jumps when a node changes sides. At h = 5 nm that moves ``t`` by
+up to 13 %, so the workflow solves on a grid ``poisson.lateral_refine`` times finer and keeps
+the nodes of the design grid (:func:`at_nodes_of`; ``docs/design.md``, "Pitch by re-placed
+gates").
+
 Superposition
 -------------
 The problem is linear in the gate voltages: with ``phi_g`` the field for gate ``g`` at 1 V and
@@ -48,7 +54,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg  # noqa: F401 -- sp.linalg
 import xarray as xr
 
-from qdlib.gates import GateDesign
+from qdlib.gates import GateDesign, LateralGrid, subgrid_stride
 from qdlib.heterostructure import StackGrid
 from qdlib.io import Variable, build_dataset
 from qdlib.multigrid import Multigrid, block_pcg, kernel_threads, residual_norms
@@ -564,6 +570,26 @@ def unit_potentials(
     else:
         solutions = _solve_units_by_gate(problem, method, rtol, max_iter, j_cut, workers, progress)
     return _unit_potential_dataset(problem, solutions, j_cut, method)
+
+
+def at_nodes_of(units: xr.Dataset, grid: LateralGrid) -> xr.Dataset:
+    """Unit potentials solved on a finer Poisson grid, sampled at the nodes of ``grid``.
+
+    ``grid`` is the design's lateral grid and the Poisson grid holds each of its nodes
+    (``poisson.lateral_refine``, :func:`qdlib.design.lateral_grid`): sampling, not
+    averaging, keeps ``phi`` the solution at those points, O(h_Poisson^2) accurate. The
+    Schrodinger stage needs no finer lateral sampling: ``phi`` varies on the 30 nm depth of
+    the 2DEG, and t converges in the Schrodinger spacing at 5 nm (``docs/design.md``). The
+    attribute ``poisson_spacing_nm`` records the solve's spacing.
+    """
+    fine = LateralGrid(x_nm=units["x"].values.astype(float), y_nm=units["y"].values.astype(float))
+    r = subgrid_stride(fine, grid)
+    out = units.isel(x=slice(None, None, r), y=slice(None, None, r))
+    out = out.assign_coords(x=grid.x_nm, y=grid.y_nm)
+    for name in ("x", "y"):
+        out[name].attrs = units[name].attrs
+    out.attrs = {**units.attrs, "poisson_spacing_nm": fine.spacing_nm}
+    return out
 
 
 def _cut_index(problem: PoissonProblem, cut_y_nm: float | None) -> int:

@@ -14,9 +14,11 @@ from qdlib.design import (
     build_design,
     design_dataset,
     design_record,
+    from_dataset,
     resolve_record,
     validation_designs,
 )
+from qdlib.gates import subgrid_stride
 from qdlib.heterostructure import Heterostructure
 
 GRID = {"spacing_nm": 10.0, "size_nm": [400.0, 300.0]}
@@ -102,3 +104,34 @@ def test_record_of_a_one_dot_design_has_no_pitch():
     )
     record = resolve_record({"kind": "shapes"}, one_dot)
     assert np.isnan(record.nominal_pitch_nm)
+
+
+def test_poisson_grid_coverage_round_trips_through_design_nc(tmp_path):
+    """With ``lateral_refine`` the design stores its coverage on both grids: each reads back
+    on its own nodes, the coarse nodes a subset of the fine ones, and the gates' area is the
+    gates' areas (coverage is area) are right on both, better on the finer."""
+    config = load(PROJECT_ROOT / "config" / "test.yaml")
+    design = build_design(MODEL, GRID)
+    fine = build_design(MODEL, GRID, refine=2)
+    assert fine.grid.spacing_nm == 5.0 and subgrid_stride(fine.grid, design.grid) == 2
+    stack = Heterostructure.from_config(config["heterostructure"])
+    ds = design_dataset(design, stack, stack.grid(5.0), resolve_record(MODEL, design), fine)
+    io.save(ds, tmp_path / "design.nc")
+    back = io.load(tmp_path / "design.nc")
+    coarse_back, _ = from_dataset(back)
+    fine_back, _ = from_dataset(back, poisson=True)
+    np.testing.assert_array_equal(coarse_back.coverage, design.coverage)
+    np.testing.assert_array_equal(fine_back.coverage, fine.coverage)
+    np.testing.assert_array_equal(fine_back.grid.x_nm, fine.grid.x_nm)
+    area = [d.coverage.sum(axis=(1, 2)) * d.grid.spacing_nm**2 for d in (design, fine)]
+    exact = np.array([1800.0, math.pi * 35.0**2] * 2 + [1800.0])  # 15 x 120 bars, 70 nm discs
+    np.testing.assert_allclose(area[0], exact, rtol=5e-3)  # discs: 0.37 % at 10 nm
+    np.testing.assert_allclose(area[1], exact, rtol=1e-3)  # 0.04 % at 5 nm
+    # Without a Poisson grid, poisson=True is the design grid.
+    plain = design_dataset(design, stack, stack.grid(5.0), resolve_record(MODEL, design))
+    assert from_dataset(plain, poisson=True)[0].grid.spacing_nm == 10.0
+    with pytest.raises(ValueError, match="does not hold every node"):
+        subgrid_stride(build_design(MODEL, {**GRID, "spacing_nm": 4.0}).grid,
+                       design.grid)
+    with pytest.raises(ValueError, match="refine must be an integer"):
+        build_design(MODEL, GRID, refine=0)

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 
 from qdlib.gates import LateralGrid, model_design, shapes_design
 from qdlib.heterostructure import Heterostructure, Layer
-from qdlib.poisson import PoissonConvergenceError, PoissonProblem, unit_potentials
+from qdlib.poisson import PoissonConvergenceError, PoissonProblem, at_nodes_of, unit_potentials
 from qdlib.potential import potential_energy_meV
 
 # ---------------------------------------------------------------- Davies-Larkin-Sukhorukov
@@ -279,3 +279,35 @@ def test_solve_dirichlet_with_gate_data_is_the_gate_solve(model_problem):
     np.testing.assert_allclose(via.phi, direct.phi, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="Dirichlet values of shape"):
         model_problem.solve_dirichlet(np.zeros((1, 3)))
+
+
+# ---------------------------------------------------------------- finer Poisson grid
+
+
+def test_finer_poisson_grid_sampled_at_the_design_nodes_converges(paper_layers):
+    """``poisson.lateral_refine``: the model design rasterised and solved on a grid 2x finer,
+    sampled at the design's 10 nm nodes, is 3.7x closer to the 4x finer solve than the
+    unrefined one (O(h^2) predicts 5 for a smooth error; the gate edges' sub-cell jitter is
+    not smooth), and it sits on the design grid with the solve's spacing recorded."""
+    from qdlib.design import build_design
+
+    spec = {"kind": "model", "n_dots": 2, "pitch_nm": 107.5, "plunger_diameter_nm": 70.0,
+            "barrier_width_nm": 15.0, "barrier_length_nm": 120.0}
+    grid_cfg = {"spacing_nm": 10.0, "size_nm": [300.0, 200.0]}
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0).grid(5.0)
+    nodes = build_design(spec, grid_cfg).grid
+    phi = {}
+    for refine in (1, 2, 4):
+        units = unit_potentials(
+            PoissonProblem(build_design(spec, grid_cfg, refine=refine), stack), rtol=1e-10
+        )
+        sampled = at_nodes_of(units, nodes)
+        assert_allclose(sampled.x.values, nodes.x_nm)
+        assert_allclose(sampled.y.values, nodes.y_nm)
+        assert sampled.attrs["poisson_spacing_nm"] == 10.0 / refine
+        phi[refine] = sampled.phi.values
+    coarse_error = np.abs(phi[1] - phi[4]).max()
+    assert 0.005 < coarse_error < 0.03
+    assert np.abs(phi[2] - phi[4]).max() < coarse_error / 3
+    with pytest.raises(ValueError, match="does not hold every node"):
+        at_nodes_of(units, LateralGrid.from_size(10.0, (300.0, 200.0), (1.0, 0.0)))

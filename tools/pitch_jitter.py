@@ -1,16 +1,16 @@
 """Measure how smooth t is in the pitch when the model design's gates are re-placed.
 
 Solves the default config's model design with its gates re-placed at pitches ``--step`` nm
-apart (on the config's Poisson grid, or ``--spacing`` nm laterally), computes ``|t|`` at
+apart (on the config's grid and ``poisson.lateral_refine``, or ``--refine``), computes ``|t|`` at
 B0 = B2 = -2 V, P0 = P1 = 1.2 V and each ``--barrier`` value of B1 with the default
 ``hubbard`` settings (Fourier U), and prints ``|t|`` and the deviation of ``log |t|`` from a
 quartic fit in the pitch. A physical t(a) is smooth; a deviation that alternates with the
 period of one grid step of gate motion is the rasterisation of the gate edges
 (``docs/design.md``, "Pitch by re-placed gates"). Run from the project root:
 
-    .venv/bin/python tools/pitch_jitter.py [--step 2.5] [--spacing 5] [--barrier 0.55 0.72]
+    .venv/bin/python tools/pitch_jitter.py [--step 2.5] [--refine 1] [--barrier 0.55 0.72]
 
-About 10 s a pitch at 5 nm, 60 s at 2.5 nm (two cores).
+About 10 s a pitch with ``--refine 1``, 60 s with 2 (two cores).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from qdlib.design import build_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.hubbard import HubbardSettings, WellError, hubbard_parameters, potential_at_pitch
 from qdlib.material import Material
-from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
 
 
 def main() -> None:
@@ -33,13 +33,13 @@ def main() -> None:
     parser.add_argument("--low", type=float, default=90.0, help="first pitch (nm)")
     parser.add_argument("--high", type=float, default=130.0, help="last pitch (nm)")
     parser.add_argument("--step", type=float, default=2.5, help="pitch step (nm)")
-    parser.add_argument("--spacing", type=float, help="lateral Poisson spacing (nm)")
+    parser.add_argument("--refine", type=int, help="poisson.lateral_refine (default: config)")
     parser.add_argument("--barrier", type=float, nargs="+", default=[0.55, 0.72])
     args = parser.parse_args()
 
     cfg = effective(read(args.config))
     spec = {k: v for k, v in cfg["designs"]["model"].items() if k != "tables"}
-    grid = dict(cfg["grid"]) | ({"spacing_nm": args.spacing} if args.spacing else {})
+    refine = args.refine or int(cfg["poisson"]["lateral_refine"])
     stack = Heterostructure.from_config(cfg["heterostructure"]).grid(
         float(cfg["heterostructure"]["dz_nm"])
     )
@@ -48,13 +48,15 @@ def main() -> None:
     pitches = np.arange(args.low, args.high + 1e-9, args.step)
     t = np.full((len(args.barrier), pitches.size), np.nan)
     for p, a in enumerate(pitches):
-        design = build_design(spec | {"pitch_nm": float(a)}, grid)
+        design = build_design(spec | {"pitch_nm": float(a)}, cfg["grid"])
+        fine = build_design(spec | {"pitch_nm": float(a)}, cfg["grid"], refine=refine)
         unit = unit_potentials(
-            PoissonProblem(design, stack),
+            PoissonProblem(fine, stack),
             rtol=float(cfg["poisson"]["rtol"]),
             max_iter=int(cfg["poisson"]["max_iter"]),
             workers=int(cfg["poisson"]["workers"]),
         )
+        unit = at_nodes_of(unit, design.grid)
         for b, barrier in enumerate(args.barrier):
             voltages = {"B0": -2.0, "P0": 1.2, "B1": barrier, "P1": 1.2, "B2": -2.0}
             moved = potential_at_pitch(

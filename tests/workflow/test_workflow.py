@@ -93,10 +93,19 @@ def test_hubbard_tables(workdir):
     pitch = io.load(workdir / "results" / "model" / "hubbard_vs_pitch.nc")
     assert pitch["t"].dims == ("variant", "pitch", "bond")
     assert list(pitch["variant"].values) == ["nominal", "plunger_diameter_nm=60"]
-    assert bool(pitch["valid"].all())
+    assert bool(pitch["valid"].sel(variant="nominal").all())
+    # An invalid point (the 60 nm plungers at 115 nm: weights 0.896 on this coarse grid) is
+    # NaN and named with its reason, whichever variant it is in.
+    for variant, a in zip(*np.nonzero(~pitch["valid"].values), strict=True):
+        label = str(pitch["variant"].values[variant])
+        assert f"{label}: pitch {pitch['pitch'].values[a]} nm" in pitch.attrs["failures"]
+        assert np.isnan(pitch["t"].values[variant, a]).all()
+    valid = pitch["valid"].values
     # Farther dots tunnel less, for every geometry (pitches of config/test.yaml ascend).
-    assert np.all(np.diff(np.abs(pitch["t"].values[..., 0]), axis=1) < 0)
-    assert np.all(pitch["U"].values > 0) and np.all(np.isfinite(pitch["U_over_t"].values))
+    t = np.where(valid[..., None], np.abs(pitch["t"].values), np.nan)[..., 0]
+    assert np.all(np.diff(t, axis=1)[np.isfinite(np.diff(t, axis=1))] < 0)
+    assert np.all(pitch["U"].values[valid] > 0)
+    assert np.all(np.isfinite(pitch["U_over_t"].values[valid]))
     barrier = io.load(workdir / "results" / "model" / "hubbard_vs_barrier.nc")
     # A more positive middle barrier lowers it for electrons: |t| grows with its voltage.
     assert np.all(np.diff(barrier["abs_t"].values[..., 0], axis=0) > 0)

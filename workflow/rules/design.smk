@@ -17,6 +17,7 @@ rule design:
     params:
         spec=lambda wc: DESIGN_SPECS[wc.design],
         grid=config["grid"],
+        poisson_refine=config["poisson"]["lateral_refine"],
         heterostructure=config["heterostructure"],
         version=QDLIB_VERSION,
     script:

@@ -16,6 +16,12 @@ if spec["kind"] == "gds":
 if spec["kind"] in ("image", "gds"):
     legend = io.read_yaml(sm.input.legend)
 design = build_design(spec, sm.params.grid, image=image, legend=legend, layout=layout)
+refine = int(sm.params.poisson_refine)
+poisson_design = None
+if refine > 1:
+    poisson_design = build_design(
+        spec, sm.params.grid, image=image, legend=legend, layout=layout, refine=refine
+    )
 stack = Heterostructure.from_config(sm.params.heterostructure)
 stack_grid = stack.grid(float(sm.params.heterostructure["dz_nm"]))
 log.info(
@@ -26,10 +32,15 @@ log.info(
     design.grid.shape,
     stack_grid.nz,
 )
+if poisson_design is not None:
+    log.info("Poisson grid %s x %s nodes (lateral_refine %d)", *poisson_design.grid.shape, refine)
 io.save(
-    design_dataset(design, stack, stack_grid, resolve_record(spec, design)),
+    design_dataset(design, stack, stack_grid, resolve_record(spec, design), poisson_design),
     sm.output[0],
     provenance_json=io.provenance(
-        design=spec, grid=sm.params.grid, heterostructure=sm.params.heterostructure
+        design=spec,
+        grid=sm.params.grid,
+        heterostructure=sm.params.heterostructure,
+        poisson_refine=refine,
     ),
 )

@@ -38,6 +38,12 @@ for label, path, record in zip(labels, units, records, strict=True):
         )
     )
 ds = xr.concat(parts, dim="variant", combine_attrs="override")
+# Each variant's invalid points, with their reasons (override keeps only the first's).
+failures = [f"{label}: {p.attrs['failures']}" for label, p in zip(labels, parts, strict=True)
+            if p.attrs["failures"]]
+for failure in failures:
+    log.warning("no valid model at %s", failure)
+ds.attrs["failures"] = "; ".join(failures)
 ds = ds.assign_coords(
     variant=(
         "variant",

@@ -4,13 +4,14 @@ import time
 
 from qdlib import io, runlog
 from qdlib.design import from_dataset
-from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 cfg = sm.params.poisson
 design_ds = io.load(sm.input[0])
-design, stack_grid = from_dataset(design_ds)
+design, stack_grid = from_dataset(design_ds, poisson=True)
+nodes = from_dataset(design_ds)[0].grid
 start = time.perf_counter()
 problem = PoissonProblem(design, stack_grid)
 log.info(
@@ -29,6 +30,7 @@ ds = unit_potentials(
 for gate, n, r in zip(ds.gate.values, ds.n_iter.values, ds.residual.values, strict=True):
     log.info("gate %s: %d CG iterations, relative residual %.2e", gate, n, r)
 log.info("all unit potentials in %.1f s", time.perf_counter() - start)
+ds = at_nodes_of(ds, nodes)
 io.save(
     ds,
     sm.output[0],
