@@ -1,13 +1,13 @@
 """Time one ``hubbard_parameters`` call on a paper-like two-dot potential.
 
-The default model design (h = 5 nm lateral, dz = 2 nm, box 600 x 400 nm; ~15 s of Poisson
-first) at P0 = P1 = 1.2 V, B0 = B2 = -2 V, B1 = +0.72 V (t ~ -0.86 meV), cut to the
-69 x 49 node window (``docs/design.md``, "Single-particle states"). Every method x Coulomb
-combination is timed on one BLAS thread (as in the parallel study and shard rules), after a
-warm-up call that builds the cached grid operators, for the default settings (``n_shell`` 6,
-fourth-order stencil) and the paper's (``n_shell`` 4, 5-point). Targets: lcho + vegas under
-0.5 s at 1 % precision of U, and the default within 1.5x of the paper's settings (issue 12:
-the converged ``t`` may not cost more).
+The default model design (h = 5 nm lateral, dz = 2 nm, box 600 x 400 nm; ~15 s of Poisson first,
+solved at 5 nm: the Poisson refinement changes the potential, not this cost) at P0 = P1 = 1.2 V, B0
+= B2 = -2 V, B1 = +0.72 V (t ~ -0.86 meV), cut to the 69 x 49 node window (``docs/design.md``,
+"Single-particle states"). Every method x Coulomb combination is timed on one BLAS thread (as in the
+parallel study and shard rules), after a warm-up call that builds the cached grid operators, for the
+default settings (``n_shell`` 6, fourth-order stencil) and the paper's (``n_shell`` 4, 5-point).
+Targets: lcho + vegas under 0.5 s at 1 % precision of U, and the default within 1.5x of the paper's
+settings (issue 12: the converged ``t`` may not cost more).
 
 Run: ``.venv/bin/python benchmarks/hubbard.py [--repeat N]``.
 """

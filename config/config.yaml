@@ -18,7 +18,7 @@ heterostructure:              # layers from the top face of the Poisson box down
   two_deg_depth_nm: 70.0      # 2DEG plane: the spacer/well interface (on a grid node)
   dz_nm: 2.0                  # vertical spacing; every layer gets whole cells
 
-grid:                         # lateral Poisson grid, shared by all designs
+grid:                         # lateral grid, shared by all designs (Poisson: refined, below)
   spacing_nm: 5.0             # node spacing h (gate edges may fall anywhere in a cell)
   size_nm: [600.0, 400.0]     # box (Lx, Ly); whole multiples of spacing_nm
   centre_nm: [0.0, 0.0]       # box centre

@@ -17,7 +17,9 @@ $defs:
   lateral_grid:
     type: object
     additionalProperties: false
-    description: Lateral (x, y) node grid of the Poisson box, centred on centre_nm.
+    description: >
+      Lateral (x, y) node grid of the designs and every stage after Poisson, centred on
+      centre_nm; Poisson solves on it refined by poisson.lateral_refine.
     properties:
       spacing_nm:
         type: number
@@ -398,8 +400,9 @@ properties:
         description: >
           The Poisson problem is solved on a lateral grid this many times finer than
           grid.spacing_nm (the same box) and the unit potentials are kept at the grid's nodes.
-          At 5 nm, t depends by 5-15 % on where gate edges fall in a cell; 2 (2.5 nm) takes
-          it to 1-4 % (docs/design.md, "Pitch by re-placed gates").
+          At 5 nm, t depends by 5-15 % on where gate edges fall in a cell, and 2 (2.5 nm)
+          makes it smooth in the gate positions (0.1-0.3 % rms); t is then 1-3 % below a
+          1.25 nm solve (docs/design.md, "Pitch by re-placed gates").
 
   labels:
     type: object

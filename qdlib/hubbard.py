@@ -106,6 +106,8 @@ DEFAULT_MIN_PROJECTION_WEIGHT = 0.9
 ``docs/design.md``, "Validity of the N-site model")."""
 
 DEFAULT_N_SHELL = 6
+"""LCHO shells ``n + m <= 6`` on every dot (paper: 4); see :data:`DEFAULT_FD_ORDER`."""
+
 DEFAULT_FD_ORDER = 4
 """LCHO shells and stencil of the default: with both, ``t`` is within 2 % of its
 ``h -> 0``, full-basis value down to ``|t| = 0.05 meV`` on the model design at h = 5 nm, where
@@ -410,7 +412,7 @@ def n_site_model(
     potential, centres_nm, material
         As in :func:`hubbard_parameters`: ``potential`` is the whole Schrodinger window.
     settings
-        Its ``method``, ``n_shell`` and ``min_projection_weight``.
+        Its ``method``, ``n_shell``, ``fd_order`` and ``min_projection_weight``.
 
     Returns
     -------
@@ -631,7 +633,7 @@ def lever_arms(
     gates
         Gates to report, in this order; all gates of ``unit`` by default.
     settings
-        Its ``method``, ``n_shell`` and ``margin_nm`` (the window).
+        Its ``method``, ``n_shell``, ``fd_order`` and ``margin_nm`` (the window).
 
     Returns
     -------
@@ -799,7 +801,8 @@ def table_vs_barrier(
     pitches_nm
         ``(n_pitch,)`` pitches (nm), each > 0, applied to every bond.
     settings
-        Its ``method``, ``n_shell`` and ``margin_nm`` (the window); no Coulomb integral.
+        Its ``method``, ``n_shell``, ``fd_order`` and ``margin_nm`` (the window); no Coulomb
+        integral.
 
     Returns
     -------
@@ -903,7 +906,7 @@ def translation_vs_exact(
     material
         As in :func:`table_vs_pitch`.
     settings
-        Its ``n_shell`` and ``margin_nm`` (the window); both methods are run.
+        Its ``n_shell``, ``fd_order`` and ``margin_nm`` (the window); both methods are run.
 
     Returns
     -------
@@ -946,6 +949,7 @@ def translation_vs_exact(
                     material=material,
                     method=method,
                     n_shell=n_shell,
+                    fd_order=settings.fd_order,
                 )
                 t[i, m, p] = _bonds(dots.t_meV)
     data = {
@@ -973,8 +977,8 @@ def _dot_hamiltonian(
     material: Material,
     method: str,
     n_shell: int,
+    fd_order: int,
     min_weight: float = 0.0,
-    fd_order: int = 2,
 ) -> tuple[tuple[Oscillator, ...], DotHamiltonian]:
     """Fitted oscillators and Wannier-like ``h``; a potential without the dots' wells, or a
     dot with less than ``min_weight`` of its s-orbital in the ``N`` lowest states, raises

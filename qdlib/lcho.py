@@ -9,7 +9,7 @@ f g``. LCHO is then a Rayleigh-Ritz approximation of the very operator whose eig
 with the basis size and converge to them, and both sources share one continuum limit (the O(h^2) or
 O(h^4) FD error). Analytic kinetic elements of the Hermite functions would be exact in the continuum
 but pair a continuum kinetic energy with a grid-quadrature potential, so ``lcho`` would converge to
-a limit O(h^2) away from ``grid``.
+a limit O(h^2) (O(h^4)) away from ``grid``.
 
 Steps (paper section III; ``docs/design.md`` section 7):
 

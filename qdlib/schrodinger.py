@@ -20,7 +20,9 @@ Two stencils (``fd_order``), per axis
 
 Both are symmetric and positive definite with the Dirichlet truncation (the fourth-order
 symbol ``(15 - 16 cos kh + cos 2kh) / 6h^2 = (1 - cos kh)(7 - cos kh) / 3h^2 >= 0``), so
-every property below holds for both; the fourth-order one doubles the bandwidth.
+every property below holds for both; the fourth-order one doubles the bandwidth. Its rows
+next to the window edge take ``psi = 0`` two nodes out, not an odd reflection, so the O(h^4)
+order assumes states negligible at the edge (the windows reach 120 nm beyond the dots).
 
 The lowest states come from shift-invert Lanczos (ARPACK through
 :func:`scipy.sparse.linalg.eigsh`) with the shift ``sigma = min V``. Because ``-nabla^2``

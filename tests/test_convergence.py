@@ -38,7 +38,7 @@ def test_grid_t_converges_at_second_order_and_lcho_to_the_grid():
 @pytest.mark.parametrize(("barrier_V", "t_meV"), [(0.0, 0.132), (-0.02, 0.055)])
 def test_default_settings_reach_the_h_to_0_reference_on_the_poisson_grid(barrier_V, t_meV):
     """The claim behind the defaults (n_shell 6, fourth-order stencil): on the Poisson grid
-    itself t is within 2 % of the h -> 0 grid reference (measured 0.12 %), while the paper's
+    itself t is within 0.5 % of the h -> 0 grid reference (measured 0.12 %), while the paper's
     settings (n_shell 4, 5-point) miss it by 1.4-2.5 % here and 3-7 % on the model design."""
     assert (DEFAULT_SETTINGS.n_shell, DEFAULT_SETTINGS.fd_order) == (6, 4)
     moved = window(unit_chain(70.0), {**Z0, "B1": barrier_V})

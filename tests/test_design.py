@@ -108,8 +108,8 @@ def test_record_of_a_one_dot_design_has_no_pitch():
 
 def test_poisson_grid_coverage_round_trips_through_design_nc(tmp_path):
     """With ``lateral_refine`` the design stores its coverage on both grids: each reads back
-    on its own nodes, the coarse nodes a subset of the fine ones, and the gates' area is the
-    gates' areas (coverage is area) are right on both, better on the finer."""
+    on its own nodes, the coarse nodes are a subset of the fine ones, and the gates' areas
+    (coverage is area) are right on both, better on the finer."""
     config = load(PROJECT_ROOT / "config" / "test.yaml")
     design = build_design(MODEL, GRID)
     fine = build_design(MODEL, GRID, refine=2)

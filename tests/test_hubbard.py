@@ -320,6 +320,29 @@ def test_translation_vs_exact_contract() -> None:
                              nominal_pitch_nm=70.0, material=MAT)
 
 
+def test_every_table_uses_the_settings_stencil(unit: xr.Dataset) -> None:
+    """hubbard_parameters, the barrier table and the translation check take t with the
+    stencil of ``settings.fd_order`` (the same t at the nominal pitch), and the two stencils
+    differ visibly here."""
+    t = {}
+    for fd_order in (2, 4):
+        settings = HubbardSettings(n_shell=6, fd_order=fd_order, coulomb="fourier")
+        moved = window(unit, Z0)
+        hp = hubbard_parameters(moved.potential, centres_nm=moved.centres_nm, material=MAT,
+                                settings=settings)
+        barrier = table_vs_barrier(unit, Z0, "B1", [Z0["B1"]], [PITCH], centres_nm=CENTRES,
+                                   material=MAT, settings=settings)
+        check = translation_vs_exact(unit_chain, Z0, [PITCH], nominal_pitch_nm=PITCH,
+                                     material=MAT, settings=settings)
+        t[fd_order] = hp.t_meV[0, 1]
+        assert_allclose(barrier.abs_t.values.ravel(), abs(t[fd_order]), rtol=1e-9)
+        assert_allclose(check.t.sel(source="lcho").values.ravel(), t[fd_order], rtol=1e-9)
+        assert check.attrs["fd_order"] == fd_order
+    assert abs(t[4] / t[2] - 1) > 2e-3
+    with pytest.raises(ValueError, match="fd_order"):
+        HubbardSettings(fd_order=3)
+
+
 # ---------------------------------------------------------------- a real model design
 
 

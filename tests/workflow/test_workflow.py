@@ -66,6 +66,10 @@ def test_design_and_unit_potentials(workdir, design):
         assert "qdlib_version" in d.attrs["provenance"]
     assert unit["phi"].attrs["units"] == "V/V" and unit["x"].attrs["units"] == "nm"
     assert np.all(unit["residual"].values <= 1e-8)
+    # Solved on the 5 nm Poisson grid (lateral_refine 2), kept at the design's 10 nm nodes.
+    assert unit.attrs["poisson_spacing_nm"] == 5.0
+    np.testing.assert_array_equal(unit["x"].values, ds["x"].values)
+    assert ds["poisson_coverage"].sizes["x_poisson"] == 2 * ds.sizes["x"] - 1
     # Each plunger is the strongest gate at its own dot centre.
     for j, (x, y) in enumerate(ds["dot_centre_nm"].values):
         at_dot = unit["phi"].sel(x=x, y=y, method="nearest")

@@ -12,7 +12,9 @@ rule unit_potentials:
         "../envs/qdlib.yaml"
     threads: lambda wc: config["poisson"]["workers"]
     resources:
-        mem_mb=12000,
+        # Measured peak 4.8 GB at lateral_refine 2 on the default grid; unknowns grow as its
+        # square.
+        mem_mb=3000 * config["poisson"]["lateral_refine"] ** 2,
         runtime=60,
     params:
         poisson=config["poisson"],

@@ -1,5 +1,7 @@
 """Rule `hubbard_vs_pitch`: unit potentials (nominal + variants) -> hubbard_vs_pitch.nc."""
 
+import re
+
 import xarray as xr
 
 from qdlib import io, runlog
@@ -38,9 +40,14 @@ for label, path, record in zip(labels, units, records, strict=True):
         )
     )
 ds = xr.concat(parts, dim="variant", combine_attrs="override")
-# Each variant's invalid points, with their reasons (override keeps only the first's).
-failures = [f"{label}: {p.attrs['failures']}" for label, p in zip(labels, parts, strict=True)
-            if p.attrs["failures"]]
+# Each variant's invalid points, with their reasons (override keeps only the first's); each
+# entry of a table's "failures" starts with its "pitch ... nm".
+failures = [
+    f"{label}: {entry}"
+    for label, part in zip(labels, parts, strict=True)
+    for entry in re.split(r"; (?=pitch )", part.attrs["failures"])
+    if entry
+]
 for failure in failures:
     log.warning("no valid model at %s", failure)
 ds.attrs["failures"] = "; ".join(failures)

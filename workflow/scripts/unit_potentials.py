@@ -12,6 +12,13 @@ cfg = sm.params.poisson
 design_ds = io.load(sm.input[0])
 design, stack_grid = from_dataset(design_ds, poisson=True)
 nodes = from_dataset(design_ds)[0].grid
+refine = int(cfg["lateral_refine"])
+if abs(design.grid.spacing_nm * refine - nodes.spacing_nm) > 1e-9 * nodes.spacing_nm:
+    raise ValueError(
+        f"{sm.input[0]} holds a Poisson grid of {design.grid.spacing_nm} nm, not "
+        f"grid.spacing_nm / poisson.lateral_refine = {nodes.spacing_nm / refine} nm: rerun "
+        "its design rule"
+    )
 start = time.perf_counter()
 problem = PoissonProblem(design, stack_grid)
 log.info(
