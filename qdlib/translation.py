@@ -21,6 +21,15 @@ pitches ``a'_k``:
    kink, at ``c_k + a'_k/2`` of the left strip and ``c_{k+1} - a'_k/2`` of the right); for
    ``a'_k > a_k`` the clip holds the barrier-top column ``V(m_k, y)`` across the widened gap.
 
+Joins between nodes. Where the strips do not meet continuously, ``V'`` jumps at ``m'_k`` by
+``Delta_k = V_{k+1}(m'_k) - V_k(m'_k)``. The node whose cell ``[x - h/2, x + h/2)`` holds
+``m'_k`` takes the strips in proportion to the cell's share on either side,
+``V_k + s Delta_k`` with ``s`` the share right of the join. So a join on a node takes the mean
+of the two strips (a mirror-symmetric input stays mirror-symmetric whichever side the node
+would fall to), and a node's value is continuous in ``a'`` as the join crosses it (a point
+sample of the jump would switch strips there). Where the strips meet continuously,
+``Delta_k = 0`` and nothing changes.
+
 Continuity. For ``a' >= a`` the result is continuous (the hold equals both strip edges). A cut
 joins ``V(c_k + a'/2, y)`` to ``V(c_{k+1} - a'/2, y)``: equal for a mirror-symmetric barrier,
 otherwise a step no larger than the variation of ``V`` over the removed section. Beyond the
@@ -148,11 +157,22 @@ def translate_pitch(
     mid = 0.5 * (centres[1:, 0] + centres[:-1, 0])
     new_mid = 0.5 * (new_x[1:] + new_x[:-1])
 
-    strip = np.searchsorted(new_mid, x, side="right")  # a node on m'_k joins the right strip
-    lower = np.concatenate([[-np.inf], mid])[strip]
-    upper = np.concatenate([mid, [np.inf]])[strip]
-    source = np.clip(np.clip(x - shift[strip], lower, upper), x[0], x[-1])
-    out = _sample_columns(V.values, x, source, h)
+    lower = np.concatenate([[-np.inf], mid])
+    upper = np.concatenate([mid, [np.inf]])
+
+    def source(at: np.ndarray, strip: np.ndarray) -> np.ndarray:
+        return np.clip(np.clip(at - shift[strip], lower[strip], upper[strip]), x[0], x[-1])
+
+    strip = np.searchsorted(new_mid, x, side="right")
+    k = np.arange(new_mid.size)
+    at = np.concatenate([source(x, strip), source(new_mid, k), source(new_mid, k + 1)])
+    samples = _sample_columns(V.values, x, at, h)
+    out = np.ascontiguousarray(samples[:, : x.size])
+    # Each join's jump, spread over the cell that holds it (see the module docstring).
+    jump = samples[:, x.size + k.size :] - samples[:, x.size : x.size + k.size]
+    node = np.clip(np.rint((new_mid - x[0]) / h).astype(int), 0, x.size - 1)
+    right_share = np.clip((x[node] + h / 2 - new_mid) / h, 0.0, 1.0)
+    out[:, node] += (right_share - (strip[node] > k)) * jump
     return TranslatedPotential(
         potential=V.copy(data=out),
         centres_nm=np.column_stack([new_x, centres[:, 1]]),

@@ -127,6 +127,31 @@ def test_widened_gap_is_continuous_for_any_barrier() -> None:
     assert max_step(out) <= max_step(V) * 1.01
 
 
+def test_mirror_symmetric_chain_stays_symmetric_with_joins_on_nodes() -> None:
+    """Three dots, the middle one deeper: each barrier is lopsided, the whole is mirror
+    symmetric. At a = 80 and 92 nm the joins fall on nodes (x = +-40, +-46 nm); each must take
+    the mean of its two strips, not the strip on one side (the two bonds' t of a 3-dot model
+    chain differed by 13 % that way)."""
+    xs = [-100.0, 0.0, 100.0]
+    V = gaussian_wells(xs, depths_meV=[20.0, 26.0, 20.0], half_x=260.0)
+    for pitch in (80.0, 81.3, 92.0):
+        out = translate_pitch(V, centres(xs), pitch).potential.values
+        assert_allclose(out, out[:, ::-1], rtol=0, atol=1e-9)
+
+
+def test_a_node_is_continuous_in_pitch_as_a_join_crosses_it() -> None:
+    """A lopsided, tilted chain cut to smaller pitches: as ``a_0`` sweeps 85 -> 95 nm the
+    first join moves across nodes. Every node must move by no more than the strips' shift
+    allows, ``|dV/dx| da`` per step, with no jump where a node changes strip."""
+    xs = [-100.0, 0.0, 100.0]
+    V = gaussian_wells(xs, depths_meV=[20.0, 26.0, 14.0], tilt_meV_per_nm=0.02, half_x=260.0)
+    pitches = np.linspace(85.0, 95.0, 401)
+    frames = np.array([translate_pitch(V, centres(xs), [a, 90.0]).potential.values
+                       for a in pitches])
+    step = np.abs(np.diff(frames, axis=0)).max()
+    assert step <= 2.0 * max_step(V) / H * (pitches[1] - pitches[0])
+
+
 # ------------------------------------------------------------------------------------ physics
 
 
