@@ -55,4 +55,4 @@ bo:                           # the paper's BO: constant penalty, uniform start,
 
 chains:
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.1, n_trials: 1000,
-           uniform_barriers: false, mirror_start: false}
+           uniform_barriers: false, mirror_start: false, polish_trials: 0}

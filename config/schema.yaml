@@ -714,6 +714,14 @@ properties:
             In every step the gates and pitches not tuned yet follow the trial as its mirror
             image about the new plunger, and the Hubbard model holds every dot that defines;
             false keeps them at the centre of their range and models the first k + 2 dots.
+        polish_trials:
+          type: integer
+          minimum: 0
+          default: 40
+          description: >
+            When the last step's pick misses a target: trials of a last study that frees every
+            barrier (and the last pitch) and puts every bond on target with Newton trials on
+            the virtual gates (needs bo.refine); 0: no polish, the paper's procedure.
 
   designs:
     type: object

@@ -67,4 +67,4 @@ bo:
            n_trials: 10}   # below bo.n_trials: the per-study override
 
 chains:
-  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.3, n_trials: 8}
+  chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.3, n_trials: 8, polish_trials: 6}

@@ -521,4 +521,9 @@ def _check_chains(
             )
         _check_startup(f"{base}.n_trials", chain["n_trials"], f"{base}.n_trials (per step)",
                        config, issues)
+        if chain["polish_trials"] and config["bo"]["refine"] is None:
+            issues.append(
+                Issue(f"{base}.polish_trials", "the polish is a Newton refinement and "
+                      "bo.refine is null", "set polish_trials: 0, or enable bo.refine")
+            )
 

@@ -114,20 +114,25 @@ def study(accepted: np.ndarray, seed: int = 0) -> xr.Dataset:
     )
 
 
-def chain(n_trials: int, accepted: bool) -> xr.Dataset:
+def chain(n_trials: int, accepted: bool, polish: bool = False) -> xr.Dataset:
+    """Two bond steps of a 3-dot chain, and with ``polish`` the polish study after them."""
     gates = ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
+    n_step = 3 if polish else 2
     rng = np.random.default_rng(1)
-    t = rng.uniform(0.01, 0.5, (2, n_trials, 2)) if accepted else np.full((2, n_trials, 2), np.nan)
-    free = np.array([[1, 1, 1, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1, 1]], dtype=np.int8)
-    tied_to = np.array([[-1, -1, -1, -1, 2, 1, 0], [-1] * 7])  # B2 = B1, P2 = P0, B3 = B0
-    return xr.Dataset(
+    shape = (n_step, n_trials, 2)
+    t = rng.uniform(0.01, 0.5, shape) if accepted else np.full(shape, np.nan)
+    free = np.array([[1, 1, 1, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1, 1], [1, 0, 1, 0, 1, 1, 1]],
+                    dtype=np.int8)[:n_step]
+    tied_to = np.array([[-1, -1, -1, -1, 2, 1, 0], [-1] * 7, [-1] * 7])[:n_step]
+    return xr.Dataset(  # step 0: B2 = B1, P2 = P0, B3 = B0
         {"t": (("step", "trial", "bond"), t),
-         "accepted": (("step", "trial"), np.full((2, n_trials), int(accepted), np.int8)),
+         "accepted": (("step", "trial"), np.full((n_step, n_trials), int(accepted), np.int8)),
+         "polish": ("step", np.array([0, 0, 1][:n_step], dtype=np.int8)),
          "free": (("step", "gate"), free), "tied_to": (("step", "gate"), tied_to),
-         "n_trials": ("step", [n_trials, n_trials]),
-         "selected": ("step", [0, 1]), "t_target": ("bond", [0.3, 0.3]),
+         "n_trials": ("step", [n_trials] * n_step),
+         "selected": ("step", [0, 1, 2][:n_step]), "t_target": ("bond", [0.3, 0.3]),
          "final_t": ("bond", t[-1, 1])},
-        coords={"step": [0, 1], "trial": np.arange(n_trials), "gate": gates, "bond": [0, 1],
-                "dot": [0, 1, 2]},
+        coords={"step": np.arange(n_step), "trial": np.arange(n_trials), "gate": gates,
+                "bond": [0, 1], "dot": [0, 1, 2]},
         attrs={"within_tolerance": 0},
     )

@@ -185,6 +185,7 @@ CASES = [
      "chains.model"),
     ("chain tolerance of 1", _set("chains.chain3.tolerance", 1.0), "chains.chain3.tolerance"),
     ("chain steps below the start-up", _set("bo.n_startup_trials", 9), "chains.chain3.n_trials"),
+    ("chain polish without Newton", _set("bo.refine", None), "chains.chain3.polish_trials"),
     ("study trials below the start-up", _set("bo.n_startup_trials", 11),
      "bo.studies.tiny.n_trials"),
     ("missing image", _set("designs.experimental.image", "nope.png"),

@@ -138,10 +138,13 @@ def test_fig6_no_study(tmp_path):
     assert_nontrivial(figures.plot_fig6({}, {}), tmp_path, min_kb=2)
 
 
-@pytest.mark.parametrize("accepted", [True, False])
-def test_fig8(accepted, levels, tmp_path):
-    fig = figures.plot_fig8(chain(6, accepted), levels if accepted else None, title="chain3")
+@pytest.mark.parametrize(("accepted", "polish"), [(True, False), (False, False), (True, True)])
+def test_fig8(accepted, polish, levels, tmp_path):
+    data = chain(6, accepted, polish)
+    fig = figures.plot_fig8(data, levels if accepted else None, title="chain3")
     assert_nontrivial(fig, tmp_path)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[-2].startswith("polish: free B0, B1, B2, P2, B3") == polish
 
 
 def test_validation(tmp_path):

@@ -9,6 +9,7 @@ import numpy as np
 import optuna
 import pytest
 
+from qdlib.gates import model_gate_names
 from qdlib.io import missing_attributes
 from qdlib.tuning import chain, results, space
 from qdlib.tuning.refine import Refinement
@@ -290,3 +291,56 @@ def test_mirror_for_longer_chains_stops_at_the_first_gate():
     assert gates == ((7, 3), (8, 2), (9, 1), (10, 0)) and pitches == ((2, 1), (3, 0))
     assert n_model == 5
     assert chain._mirror(3, 5) == ((), (), 5)  # the last step: nothing left to mirror
+
+
+def _off_target_starts(step, voltages_V, pitch_nm):
+    """Every step's one trial: its free barriers at +0.5 V, a = 100 nm: each bond's t a
+    factor 10^0.25 = 1.8 above target (the synthetic t is on target at 0 V, 100 nm)."""
+    free = chain.free_gates(step)
+    names = model_gate_names(3)
+    return [{names[i]: (0.5 if i % 2 == 0 else 0.0) for i in free} | {space.PITCH: 100.0}]
+
+
+def test_polish_puts_every_bond_on_target_when_the_last_step_misses():
+    """One trial a step (the off-target start) leaves both bonds 80 % above target; the polish
+    frees every barrier and the last pitch, and its Newton trials land on both bonds."""
+    kwargs = {"n_trials": 1, "initial_points": _off_target_starts, "tolerance": 0.01,
+              "refine": Refinement()}
+    plain = run(3, **kwargs)
+    assert not plain.within_tolerance and len(plain.steps) == 2
+    result = run(3, polish_trials=12, **kwargs)
+    *bond_steps, polish = result.steps
+    assert [s.polish for s in result.steps] == [False, False, True]
+    for mine, theirs in zip(bond_steps, plain.steps, strict=True):  # the same steps first
+        np.testing.assert_array_equal(mine.voltages_V, theirs.voltages_V)
+    assert polish.free == (0, 2, 4, 5, 6) and polish.pitch_bond == 1  # B0 B1 B2 P2 B3, a_1
+    assert polish.study.study_name == "chain.polish"
+    last = bond_steps[-1]
+    names = ("B0", "B1", "B2", "P2", "B3")
+    start = {g: float(last.voltages_V[i]) for g, i in zip(names, polish.free, strict=True)}
+    assert polish.study.trials[0].params == start | {space.PITCH: float(last.pitch_nm[1])}
+    assert result.within_tolerance
+    t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
+    assert np.all(np.abs(t / T - 1) <= 0.01)
+    assert result.pitch_nm[0] == bond_steps[-1].pitch_nm[0]  # a_0 stays
+    pick = polish.study.trials[polish.selection.number]
+    assert "newton_from" in pick.user_attrs
+    assert len(polish.study.trials) < 12
+    ds = chain.chain_dataset(result)
+    assert ds["polish"].values.tolist() == [0, 0, 1]
+    assert int(ds["selected_within_tolerance"].sel(step=2)) == 1
+    n = int(ds["n_trials"].sel(step=2))
+    np.testing.assert_array_equal(ds["pitch"].sel(step=2, bond=0).values[:n],
+                                  bond_steps[-1].pitch_nm[0])
+    summary = chain.chain_summary(result)
+    assert summary["steps"][-1]["polish"] and summary["within_tolerance"]
+    assert summary["steps"][-1]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
+
+
+def test_no_polish_when_the_last_step_hits_and_none_without_newton():
+    result = run(3, polish_trials=12, refine=Refinement())
+    assert result.within_tolerance and not any(s.polish for s in result.steps)
+    with pytest.raises(ValueError, match="polish_trials needs refine"):
+        run(3, polish_trials=5)
+    with pytest.raises(ValueError, match="polish_trials must be"):
+        run(3, polish_trials=-1, refine=Refinement())

@@ -57,6 +57,27 @@ def test_chain_so_far_ignores_the_dots_still_without_a_well():
     assert three.t_meV[0] == pytest.approx(three.t_meV[1], rel=1e-6)  # mirror symmetry
 
 
+class Lopsided:
+    """A fitted-looking SVM that is not mirror-symmetric: decision = w . window."""
+
+    gates_ = ("B0", "P0", "B1", "P1", "B2")
+    weights = np.array([0.5, 0.0, 0.1, 0.0, -0.5])
+
+    def decision_function(self, X, gates=None):
+        return np.asarray(X) @ self.weights
+
+
+def test_chain_classifier_judges_a_window_and_its_mirror_image_alike():
+    """The chain starts each step from the mirror image of an accepted bond: a window and its
+    mirror image must get one verdict, the mean of the SVM's on both."""
+    physics = ChainPhysics(dots=chain_dots(3), svm=Lopsided())
+    w = np.array([0.9, 1.5, 1.3, 1.4, 1.3])
+    expected = 0.5 * (w @ Lopsided.weights + w[::-1] @ Lopsided.weights)
+    assert physics.classify(w, PITCH) == pytest.approx(expected, rel=1e-14)
+    assert physics.classify(w[::-1], PITCH) == pytest.approx(expected, rel=1e-14)
+    assert np.sign(w @ Lopsided.weights) != np.sign(w[::-1] @ Lopsided.weights)
+
+
 def test_two_dot_objective_checks_before_it_computes():
     dots = chain_dots(2)
     with pytest.raises(ValueError, match="trained on gates"):

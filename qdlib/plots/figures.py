@@ -750,7 +750,8 @@ def _t_vs_iteration(ax: Axes, ds: xr.Dataset, *, bond: int, name: str) -> None:
 def plot_fig8(chain: xr.Dataset, final: xr.Dataset | None, *, title: str = "") -> Figure:
     """The iterative chain (paper Fig. 8): ``|t_k|`` vs iteration per step, final potential.
 
-    Step ``k`` optimises bond ``k`` (black); the bonds fixed earlier are shown in blue.
+    Step ``k`` optimises bond ``k`` (black); the bonds fixed earlier are shown in blue. The
+    polish (``polish`` = 1, every barrier free) targets every bond, one colour a bond.
 
     Parameters
     ----------
@@ -769,20 +770,26 @@ def plot_fig8(chain: xr.Dataset, final: xr.Dataset | None, *, title: str = "") -
     for k in range(n_step):
         ax = axes[k]
         step = chain.isel(step=k)
+        polish = bool(step["polish"])
+        bond = min(k, chain.sizes["bond"] - 1)
         n = int(step["n_trials"])
         it = np.arange(1, n + 1)
         ok = step["accepted"].values[:n] == 1
         drawn = 0
-        for b in range(k + 1):
+        for b in range(bond + 1):
             t = np.abs(step["t"].isel(bond=b).values[:n])
             good = ok & np.isfinite(t) & (t > 0)
-            ax.plot(it[good], t[good], "o", ms=4, color="k" if b == k else "tab:blue",
-                    label=f"|t_{b}|" + (" (optimised)" if b == k else " (earlier bond)"))
+            if polish:
+                colour, role = f"C{b}", ""
+            else:
+                colour = "k" if b == bond else "tab:blue"
+                role = " (optimised)" if b == bond else " (earlier bond)"
+            ax.plot(it[good], t[good], "o", ms=4, color=colour, label=f"|t_{b}|{role}")
             drawn += int(good.sum())
-        target = float(chain["t_target"].isel(bond=k))
+        target = float(chain["t_target"].isel(bond=bond))
         ax.axhline(target, color=TARGET_COLOUR, label=f"target {target:g} meV")
         pick = int(step["selected"])
-        t_pick = abs(float(step["t"].isel(bond=k, trial=pick)))
+        t_pick = abs(float(step["t"].isel(bond=bond, trial=pick)))
         if ok[pick] and np.isfinite(t_pick) and t_pick > 0:
             ax.plot(pick + 1, t_pick, "o", color=CHOSEN_COLOUR, ms=10, mec="k", label="chosen")
         free = [g for g, f in zip(gates, step["free"].values, strict=True) if f]
@@ -794,7 +801,8 @@ def plot_fig8(chain: xr.Dataset, final: xr.Dataset | None, *, title: str = "") -
             ax.set_ylim(target / 100, target * 10)
         ax.set_yscale("log")
         ax.set(xlabel="iteration", ylabel="|t| (meV)", xlim=(0, n + 1),
-               title=f"step {k}: free {', '.join(free)} ({frozen})\n{status}")
+               title=f"{'polish' if polish else f'step {k}'}: free {', '.join(free)} "
+                     f"({frozen})\n{status}")
         ax.legend(fontsize=8, loc="lower right")
         ax.grid(alpha=0.3, which="both")
     ax = axes[-1]

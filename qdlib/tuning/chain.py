@@ -32,16 +32,24 @@ The loss of step ``k`` is that of ``t_k`` alone (one target at a time, as in the
 trial counts as on target, for stopping and for the pick, only when every bond ``0 ... k`` is
 within the tolerance (paper: 10 %). The pick of each step is :func:`qdlib.select_trial`'s:
 the trial closest to target over all those bonds, else the lowest summed loss over them
-(flagged). Step ``k``'s study is ``{study_name}.step{k}`` in the shared storage; its frozen
-values are stored with it, so rerunning :func:`run_chain` resumes every step (finished steps
-replay their pick from the database) and refuses a study whose frozen values changed.
+(flagged). Step ``k``'s study is ``{study_name}.step{k}`` in the shared storage; its
+frozen values are stored with it, so rerunning :func:`run_chain` resumes every step (finished
+steps replay their pick from the database) and refuses a study whose frozen values changed.
+
+Polish. Freezing can make the last pick miss: a later dot's gates and the plunger correction move
+the earlier bonds' ``t``, and the last step has no parameter left that moves them
+(``docs/design.md``, "Chains"). With ``polish_trials`` and a Newton refinement, a last study
+``{study_name}.polish`` then frees every barrier (and the last bond's pitch: a study holds one) and
+puts every bond on target at once with Newton trials on the virtual gates, from the last pick, with
+a basin of :data:`POLISH_BASIN`; the sampler fills in only where Newton stops. It runs only when the
+last pick misses, and resumes like the steps.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -65,10 +73,11 @@ from qdlib.tuning.engine import (
 from qdlib.tuning.loss import Evaluation, Evaluator, Mode
 from qdlib.tuning.refine import Refinement
 from qdlib.tuning.results import Selection, select_trial, study_summary, trial_table
-from qdlib.tuning.space import SearchSpace
+from qdlib.tuning.space import PITCH, SearchSpace
 
 __all__ = [
     "DEFAULT_CHAIN_TOLERANCE",
+    "POLISH_BASIN",
     "WINDOW",
     "ChainEvaluation",
     "ChainEvaluator",
@@ -76,6 +85,7 @@ __all__ = [
     "ChainStep",
     "Classifier",
     "StepStart",
+    "barrier_gates",
     "chain_dataset",
     "chain_summary",
     "classified_windows",
@@ -89,6 +99,11 @@ WINDOW = 5
 
 DEFAULT_CHAIN_TOLERANCE = 0.1
 """The paper's 10 % on every bond."""
+
+POLISH_BASIN = 9.0
+"""The polish's Newton refinement starts from trials with every bond within a factor 10 of
+target: ``ln |t|`` is close to linear in the barrier voltages over that range, and the last
+pick is the only start there is."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,6 +183,10 @@ class ChainStep:
     n_model_dots
         Dots in the step's Hubbard model: the first ``k + 2``, or with ``mirror_start``
         also those the mirror gives gates to.
+    pitch_bond
+        The bond whose pitch the step optimises (``k``; the last bond in the polish).
+    polish
+        The polish study (``step = N - 1``, every bond targeted).
     """
 
     step: int
@@ -181,6 +200,13 @@ class ChainStep:
     tied: tuple[tuple[int, int], ...] = ()
     tied_pitch: tuple[tuple[int, int], ...] = ()
     n_model_dots: int = 0
+    pitch_bond: int = 0
+    polish: bool = False
+
+    @property
+    def n_targeted(self) -> int:
+        """Bonds ``0 .. n_targeted - 1`` the step puts on target."""
+        return self.pitch_bond + 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -231,6 +257,11 @@ def free_gates(step: int) -> tuple[int, ...]:
     return tuple(range(WINDOW)) if step == 0 else (2 * step + 3, 2 * step + 4)
 
 
+def barrier_gates(n_dots: int) -> tuple[int, ...]:
+    """Gate indices of the barriers ``B0 .. B_N``: the polish's free gates."""
+    return tuple(range(0, 2 * int(n_dots) + 1, 2))
+
+
 def classified_windows(step: int) -> tuple[int, ...]:
     """Bonds ``j <= step`` whose window holds a free gate of ``step`` or whose pitch is free."""
     free = set(free_gates(step))
@@ -273,6 +304,7 @@ def run_chain(
     refine: Refinement | None = None,
     chain_probe: ChainEvaluator | None = None,
     heartbeat_s: float | None = HEARTBEAT_S,
+    polish_trials: int = 0,
 ) -> ChainResult:
     """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
 
@@ -326,6 +358,9 @@ def run_chain(
         free gates and pitch to put every bond up to the step on target) and the
         deterministic twin of ``chain_evaluate`` it differentiates (default:
         ``chain_evaluate``).
+    polish_trials
+        Trials of the polish study (module docstring) when the last pick misses a target;
+        0: no polish. Needs ``refine``.
     study_name
         Prefix of the step studies ``{study_name}.step{k}``.
     tolerance
@@ -345,6 +380,10 @@ def run_chain(
     """
     if int(n_dots) != n_dots or n_dots < 2:
         raise ValueError(f"n_dots must be an integer >= 2, got {n_dots!r}")
+    if int(polish_trials) != polish_trials or polish_trials < 0:
+        raise ValueError(f"polish_trials must be an integer >= 0, got {polish_trials!r}")
+    if polish_trials and refine is None:
+        raise ValueError("polish_trials needs refine: the polish is a Newton refinement")
     n_dots = int(n_dots)
     gates = model_gate_names(n_dots)
     n_bond = n_dots - 1
@@ -379,35 +418,34 @@ def run_chain(
         "on_mismatch": on_mismatch,
         "heartbeat_s": heartbeat_s,
     }
-    steps: list[ChainStep] = []
-    for k in range(n_bond):
-        ties = _ties(k, n_bond) if uniform_barriers else ()
-        free = tuple(i for i in free_gates(k) if i not in dict(ties))
-        mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
+    def run_step(k: int, free: tuple[int, ...], ties: tuple[tuple[int, int], ...],
+                 tied_pitch: tuple[tuple[int, int], ...], n_model: int,
+                 starts: list[dict[str, float]], polish: bool) -> ChainStep:
+        bond = min(k, n_bond - 1)
         space = SearchSpace(
             tuple(gates[i] for i in free),
             tuple(bounds[list(free), 0]),
             tuple(bounds[list(free), 1]),
-            tuple(pitch_bounds[k]),
+            tuple(pitch_bounds[bond]),
         )
-        starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
-        step_args = {"step": k, "free": free, "ties": ties + mirror, "tied_pitch": mirror_pitch,
-                "n_model_dots": n_model}
+        step_args = {"step": k, "free": free, "ties": ties, "tied_pitch": tied_pitch,
+                     "n_model_dots": n_model, "pitch_bond": bond,
+                     "windows": tuple(range(n_bond)) if polish else classified_windows(k)}
         study = run_study(
             _step_evaluator(classify, chain_evaluate, voltages, pitches, **step_args),
-            refine=refine,
+            refine=replace(refine, basin=POLISH_BASIN) if polish and refine else refine,
             probe=_step_evaluator(classify, chain_probe or chain_evaluate, voltages, pitches,
                                   **step_args),
             space=space,
-            t_target_meV=np.where(np.arange(n_bond) <= k, np.abs(targets), np.nan),
-            bond=k,
+            t_target_meV=np.where(np.arange(n_bond) <= bond, np.abs(targets), np.nan),
+            bond=bond,
             seed=_step_seed(int(seed), k),
-            study_name=f"{study_name}.step{k}",
+            study_name=f"{study_name}.{'polish' if polish else f'step{k}'}",
             initial_points=[{g: v for g, v in p.items() if g in space.names} for p in starts],
             metadata={
                 "chain": {
                     "n_dots": n_dots,
-                    "step": k,
+                    "step": "polish" if polish else k,
                     "voltages_V": voltages.tolist(),
                     "pitch_nm": pitches.tolist(),
                     # they change the physics of a trial, not its space
@@ -415,13 +453,24 @@ def run_chain(
                     "mirror_start": bool(mirror_start),
                 }
             },
-            keep_on_set_aside=[f"{study_name}.step{j}" for j in range(k)],
-            **engine,
+            keep_on_set_aside=[f"{study_name}.step{j}" for j in range(min(k, n_bond))],
+            **(engine | {"n_trials": polish_trials} if polish else engine),
         )
-        steps.append(
-            _chain_step(k, study, voltages, pitches, free, ties + mirror, mirror_pitch, n_model,
-                        tolerance)
-        )
+        return _chain_step(k, study, voltages, pitches, free, ties, tied_pitch, n_model,
+                           tolerance, pitch_bond=bond, polish=polish)
+
+    steps: list[ChainStep] = []
+    for k in range(n_bond):
+        ties = _ties(k, n_bond) if uniform_barriers else ()
+        free = tuple(i for i in free_gates(k) if i not in dict(ties))
+        mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
+        starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
+        steps.append(run_step(k, free, ties + mirror, mirror_pitch, n_model, starts, False))
+        voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
+    if polish_trials and not steps[-1].selection.meets_targets:
+        free = tuple(sorted({*barrier_gates(n_dots), *steps[-1].free}))
+        start = {gates[i]: float(voltages[i]) for i in free} | {PITCH: float(pitches[-1])}
+        steps.append(run_step(n_bond, free, (), (), n_dots, [start], True))
         voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
     return ChainResult(
         gates=gates,
@@ -439,7 +488,8 @@ def run_chain(
 
 _S, _ST = ("step",), ("step", "trial")
 _CHAIN_VARIABLES = {
-    "step": Variable(_S, "1", "step k, optimising bond k"),
+    "step": Variable(_S, "1", "step k, optimising bond k (k = N - 1: the polish)"),
+    "polish": Variable(_S, "1", "the polish study, every barrier free (0/1)"),
     "trial": Variable(("trial",), "1", "COMPLETE trial of the step, 0-based"),
     "gate": Variable(("gate",), "1", "gate name"),
     "bond": Variable(("bond",), "1", "bond between dots j and j + 1"),
@@ -516,13 +566,14 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         for gate, source in step.tied:
             step_voltage[:n, gate] = step_voltage[:n, source]
         pitch[k, :n] = step.start_pitch_nm
-        pitch[k, :n, k] = table.pitch_nm
+        pitch[k, :n, step.pitch_bond] = table.pitch_nm
         for bond, source in step.tied_pitch:
             pitch[k, :n, bond] = pitch[k, :n, source]
         t[k, :n], J[k, :n], U[k, :n], e[k, :n] = table.t_meV, table.J_meV, table.U_meV, table.e_meV
         number[k, :n] = table.number
         accepted[k, :n] = table.accepted
-        rel = np.abs(np.abs(table.t_meV[:, : k + 1]) / result.t_target_meV[: k + 1] - 1.0)
+        m = step.n_targeted
+        rel = np.abs(np.abs(table.t_meV[:, :m]) / result.t_target_meV[:m] - 1.0)
         with np.errstate(invalid="ignore"):
             within[k, :n] = table.accepted & (rel.max(axis=1) <= result.tolerance)
         decision[k, :n], loss[k, :n] = table.decision, table.loss
@@ -540,6 +591,7 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         "dot": np.arange(n_bond + 1),
         "voltage": voltage,
         "pitch": pitch,
+        "polish": np.array([s.polish for s in result.steps], dtype=np.int8),
         "free": free,
         "tied_to": tied_to,
         "trial_number": number,
@@ -585,6 +637,7 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
         steps.append(
             {
                 "step": s.step,
+                "polish": s.polish,
                 "study_name": summary["study_name"],
                 "free_gates": [result.gates[i] for i in s.free],
                 "tied_gates": {result.gates[g]: result.gates[src] for g, src in s.tied},
@@ -630,6 +683,9 @@ def _chain_step(
     tied_pitch: tuple[tuple[int, int], ...],
     n_model_dots: int,
     tolerance: float,
+    *,
+    pitch_bond: int,
+    polish: bool = False,
 ) -> ChainStep:
     """Step ``k`` done: its pick put into the chain, the ties applied."""
     selection = select_trial(study, tolerance=tolerance)
@@ -638,7 +694,7 @@ def _chain_step(
     picked = study.trials[selection.number].user_attrs.get("chain_voltages_V")
     if picked:  # plungers corrected in the pick, frozen ones included
         after_V[:] = picked
-    after_a[k] = selection.pitch_nm
+    after_a[pitch_bond] = selection.pitch_nm
     _tie(after_V, ties)
     _tie(after_a, tied_pitch)
     return ChainStep(
@@ -653,6 +709,8 @@ def _chain_step(
         tied=ties,
         tied_pitch=tied_pitch,
         n_model_dots=n_model_dots,
+        pitch_bond=pitch_bond,
+        polish=polish,
     )
 
 
@@ -667,17 +725,24 @@ def _step_evaluator(
     ties: tuple[tuple[int, int], ...] = (),
     tied_pitch: tuple[tuple[int, int], ...] = (),
     n_model_dots: int | None = None,
+    pitch_bond: int | None = None,
+    windows: tuple[int, ...] | None = None,
 ) -> Evaluator:
-    """``evaluate`` of step ``step``: the frozen chain with the trial's free values put in."""
+    """``evaluate`` of step ``step``: the frozen chain with the trial's free values put in.
+
+    The trial's pitch is that of ``pitch_bond`` (default ``step``); the SVM judges
+    ``windows`` (default :func:`classified_windows`), and every window up to ``pitch_bond``
+    again after a plunger correction."""
     free_list = list(free)
-    windows = classified_windows(step)
+    bond = step if pitch_bond is None else pitch_bond
+    windows = classified_windows(step) if windows is None else windows
     base_V, base_a = voltages_V.copy(), pitch_nm.copy()
     n_bond = len(base_a)
     active = (step + 2 if n_model_dots is None else n_model_dots) - 1  # bonds in the model
 
     def evaluate(v_free: np.ndarray, a: float) -> Evaluation:
         V, A = base_V.copy(), base_a.copy()
-        V[free_list], A[step] = v_free, a
+        V[free_list], A[bond] = v_free, a
         _tie(V, ties)
         _tie(A, tied_pitch)
         V.flags.writeable = A.flags.writeable = False
@@ -691,7 +756,7 @@ def _step_evaluator(
         if ce.voltages_V.size:
             # The correction moved plungers, earlier windows' too: the SVM judges them again.
             decision = min(
-                float(classify(chain_V[window(j)], float(A[j]))) for j in range(step + 1)
+                float(classify(chain_V[window(j)], float(A[j]))) for j in range(bond + 1)
             )
             if not decision > 0:
                 return Evaluation(False, decision, chain_voltages_V=chain_V)

@@ -262,7 +262,11 @@ class ChainPhysics:
     """The two callables of :func:`qdlib.tuning.chain.run_chain` for a model chain of N dots.
 
     ``classify(window_V, pitch)``: the two-dot SVM on one 5-gate window ``B_k P_k B_k+1 P_k+1
-    B_k+2``, whatever its names (the roles match those it was trained on). ``evaluate(V, a,
+    B_k+2``, whatever its names (the roles match those it was trained on), as the mean of its
+    decision on the window and on its mirror image ``B_k+2 P_k+1 B_k+1 P_k B_k``. A model
+    design is mirror-symmetric, so the true label is; a fitted SVM is not quite
+    (``docs/design.md``, "Chains"), and a chain's steps start from mirror images of earlier
+    bonds (``mirror_start``). ``evaluate(V, a,
     n_dots)``: Hubbard parameters of the first ``n_dots`` dots, in the potential of every
     gate, with the pitches of their bonds; with ``equalise_tol_meV`` the plungers of those
     dots (the frozen ones too) are first corrected to equal on-site energies and the
@@ -274,7 +278,9 @@ class ChainPhysics:
     equalise_tol_meV: float | None = None
 
     def classify(self, window_V: np.ndarray, pitch_nm: float) -> float:
-        return _decision(self.svm, window_V, None)
+        w = np.asarray(window_V, dtype=float)
+        both = self.svm.decision_function(np.stack([w, w[::-1]]), gates=None)
+        return float(np.mean(both))
 
     def evaluate(
         self, voltages_V: np.ndarray, pitch_nm: np.ndarray, n_dots: int

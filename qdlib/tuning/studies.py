@@ -373,6 +373,7 @@ def tune_chain(
             refine=refinement(bo),
             chain_probe=probe.evaluate,
             heartbeat_s=int(bo["heartbeat_s"]),
+            polish_trials=int(chain["polish_trials"]),
         )
     dataset = chain_dataset(result)
     summary = chain_summary(result)
