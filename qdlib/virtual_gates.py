@@ -112,16 +112,25 @@ def equalise_plungers(
     v = np.array(voltages_V, dtype=float)
     idx = np.asarray(plungers, dtype=int)
     low, high = bounds_V
+    invalid: WellError | None = None
     for step in range(max_steps + 1):
         try:
             onsite = levels(v, "wannier")
         except WellError as err:
             if err.projection_weight is None:
                 raise
+            invalid = err
             onsite = levels(v, "oscillator")
         detuning = float(np.ptp(onsite.e_meV))
-        if onsite.source == "wannier" and detuning <= tol_meV:
-            return Equalised(voltages_V=v, levels=onsite, detuning_meV=detuning, steps=step)
+        if detuning <= tol_meV:
+            if onsite.source == "wannier":
+                return Equalised(voltages_V=v, levels=onsite, detuning_meV=detuning, steps=step)
+            # Equal oscillator levels and still no valid model: no plunger step helps.
+            raise EqualiseError(
+                f"the dots' oscillator levels are equal within {tol_meV} meV, but the N-site "
+                f"model does not hold there: {invalid}",
+                projection_weight=invalid.projection_weight,
+            )
         if step == max_steps:
             break
         v_new = v.copy()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_tuning_physics import PITCH, Filter, chain_dots
 
-from qdlib.hubbard import OnSite
+from qdlib.hubbard import OnSite, WellError
 from qdlib.tuning.physics import TwoDotObjective
 from qdlib.virtual_gates import EqualiseError, equalise_plungers, newton_step
 
@@ -39,6 +39,26 @@ def test_equalise_converges_on_a_nonlinear_model_and_refuses_the_box():
     offset[1] = 300.0  # now equal levels need P1 - P0 ~ 1.7 V: above 2 V at this mean level
     with pytest.raises(EqualiseError, match="outside the box"):
         equalise_plungers(levels, [1.4, 1.5], [0, 1], bounds_V=(-2, 2), tol_meV=1e-6)
+
+
+def test_equal_levels_without_a_valid_model_say_so_at_once():
+    """Equal oscillator levels where the Wannier model is invalid (a dot's s-orbital weight
+    below the floor): no plunger step can help, and the error must name the weight, not a
+    detuning the plungers failed to close."""
+    calls = []
+
+    def levels(v, source):
+        calls.append(source)
+        if source == "wannier":
+            raise WellError("dot(s) [0] keep only [0.85] of their s-orbital",
+                            projection_weight=np.array([0.85, 0.99]))
+        return OnSite(e_meV=np.zeros(2), arms_meV_per_V=-200.0 * np.eye(2),
+                      projection_weight=np.array([0.85, 0.99]), source="oscillator")
+
+    with pytest.raises(EqualiseError, match=r"model does not hold there: dot\(s\) \[0\]") as err:
+        equalise_plungers(levels, [0.1, 0.1], [0, 1], bounds_V=(-2, 2), tol_meV=1e-3)
+    np.testing.assert_array_equal(err.value.projection_weight, [0.85, 0.99])
+    assert calls == ["wannier", "oscillator"]  # one look, not ten plunger steps
 
 
 def test_equalised_symmetric_double_dot_has_equal_plungers():
