@@ -215,11 +215,14 @@ def test_chain(workdir):
     assert summary["gates"] == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
     # uniform_barriers (default): step 0 sets B2 = B1; the last step tunes the end barrier.
     # mirror_start (default): in step 0, P2 and B3 mirror P0 and B0.
-    assert [s["free_gates"] for s in summary["steps"]] == [["B0", "P0", "B1", "P1"], ["P2", "B3"]]
-    assert [s["tied_gates"] for s in summary["steps"]] == [
-        {"B2": "B1", "P2": "P0", "B3": "B0"},
-        {},
-    ]
+    steps = summary["steps"]
+    assert [s["free_gates"] for s in steps[:2]] == [["B0", "P0", "B1", "P1"], ["P2", "B3"]]
+    assert [s["tied_gates"] for s in steps[:2]] == [{"B2": "B1", "P2": "P0", "B3": "B0"}, {}]
+    # The tiny steps miss (8 trials), so the polish (6 trials) frees every barrier.
+    assert not steps[1]["within_tolerance"]
+    assert [s["polish"] for s in steps] == [False, False, True]
+    assert steps[2]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
+    assert steps[2]["study_name"] == "chain3.polish" and steps[2]["trials_used"] <= 6
     assert summary["voltages_V"]["B2"] == summary["voltages_V"]["B1"]
     ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)
