@@ -5,11 +5,15 @@ which OpenBLAS threading costs more than it gives on a 2-core machine (measured 
 test files), and a fixed thread count keeps results bit-reproducible.
 """
 
-from collections.abc import Callable
+import os
+import subprocess
+import tempfile
+from collections.abc import Callable, Iterator
 
 import pytest
 from threadpoolctl import threadpool_limits
 
+from qdlib.config import PROJECT_ROOT
 from qdlib.heterostructure import Layer
 
 
@@ -34,3 +38,27 @@ def _paper_layers(well_nm: float = 56.0) -> tuple[Layer, ...]:
 def paper_layers() -> Callable[..., tuple[Layer, ...]]:
     """The paper's layer stack as a function of the well thickness (default 56 nm)."""
     return _paper_layers
+
+
+@pytest.fixture(scope="session")
+def postgres() -> Iterator[str]:
+    """URL of a throw-away PostgreSQL server (tools/postgres_server.sh: as the user
+    ``postgres`` when run as root, on 127.0.0.1), stopped after the session.
+
+    Where it cannot be brought up (no root to install it, no apt-get) the test is skipped
+    with the script's reason; under CI (CI=true) that is a failure instead.
+    """
+    server = PROJECT_ROOT / "tools" / "postgres_server.sh"
+    # Not under pytest's temp folder: as root the server runs as `postgres`, who cannot
+    # enter root's 0700 /tmp/pytest-of-root.
+    env = {**os.environ, "PG_DIR": tempfile.mkdtemp(prefix="qdlib-postgres-")}
+    started = subprocess.run([str(server), "start"], env=env, capture_output=True, text=True)
+    if started.returncode != 0:
+        reason = f"no PostgreSQL server: {started.stderr.strip()}"
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    url = subprocess.run([str(server), "url"], env=env, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    yield url
+    subprocess.run([str(server), "stop"], env=env, capture_output=True, text=True)

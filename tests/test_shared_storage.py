@@ -1,66 +1,46 @@
 """Several workers on one study: a real PostgreSQL server, and Optuna's journal file storage.
 
-tools/postgres_server.sh starts a throw-away PostgreSQL (as the user ``postgres`` when run as
-root, on 127.0.0.1) for the module; tests/shared_worker.py is one worker process: a study of a
-cheap synthetic objective that sleeps a fixed time (0.4 s) a trial. Checked: two workers end a study
-with exactly ``n_trials`` COMPLETE trials, none repeated, both contributing, each ending by
-itself; a worker killed with SIGKILL inside a trial (its fourth hangs, so the kill lands
-there whatever the load) leaves that trial FAIL, found by the other worker's heartbeat check,
-and only that one, while the other goes on to ``n_trials``. The journal
-storage runs two workers to exactly ``n_trials`` too.
+The ``postgres`` fixture (tests/conftest.py) is a throw-away PostgreSQL server;
+tests/shared_worker.py is one worker process: a study of a cheap synthetic objective that sleeps a
+fixed time (0.4 s) a trial. Checked: two workers end a study with exactly ``n_trials`` COMPLETE
+trials, none repeated, both contributing, each ending by itself; a worker killed with SIGKILL inside
+a trial (its fourth hangs, in its physics or in the sampler's proposal, so the kill lands there
+whatever the load) leaves that trial FAIL, found by the other worker's heartbeat check, and only
+that one, while the other goes on to ``n_trials``; a point enqueued twice (two workers at once) is
+evaluated once. The journal storage runs two workers to exactly ``n_trials`` too.
 
-Where the server cannot be brought up (no root to install it, no apt-get) the PostgreSQL
-tests are skipped with the script's reason; under CI (CI=true) that is a failure instead.
+``qdlib tune`` workers on one PostgreSQL study: tests/workflow/test_workflow.py.
 """
 
 from __future__ import annotations
 
 import collections
-import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 from optuna.trial import TrialState
 
-from qdlib.config import PROJECT_ROOT
 from qdlib.tuning.engine import open_storage, shared
 
-SERVER = PROJECT_ROOT / "tools" / "postgres_server.sh"
 WORKER = Path(__file__).with_name("shared_worker.py")
 TIMEOUT_S = 300
 SLEEP_S = 0.4  # a trial's physics
 N_TRIALS = 16
 
 
-@pytest.fixture(scope="module")
-def postgres() -> str:
-    # Not under pytest's temp folder: as root the server runs as `postgres`, who cannot
-    # enter root's 0700 /tmp/pytest-of-root.
-    env = {**os.environ, "PG_DIR": tempfile.mkdtemp(prefix="qdlib-postgres-")}
-    started = subprocess.run([str(SERVER), "start"], env=env, capture_output=True, text=True)
-    if started.returncode != 0:
-        reason = f"no PostgreSQL server: {started.stderr.strip()}"
-        if os.environ.get("CI") == "true":
-            pytest.fail(reason)
-        pytest.skip(reason)
-    url = subprocess.run([str(SERVER), "url"], env=env, capture_output=True, text=True,
-                         check=True).stdout.strip()
-    yield url
-    subprocess.run([str(SERVER), "stop"], env=env, capture_output=True, text=True)
-
-
-def _workers(storage: str, study: str, hang_after: tuple[int, ...] = (0, 0)
-             ) -> list[subprocess.Popen]:
-    """One worker per entry of ``hang_after`` (shared_worker.py: 0 never hangs)."""
+def _workers(storage: str, study: str, hang_after: tuple[int, ...] = (0, 0),
+             where: str = "physics") -> list[subprocess.Popen]:
+    """One worker per entry of ``hang_after`` (shared_worker.py: 0 never hangs; ``where``
+    it hangs)."""
     return [
         subprocess.Popen([sys.executable, str(WORKER), storage, study, str(N_TRIALS),
-                          str(SLEEP_S), str(h)], stdout=subprocess.PIPE,
+                          str(SLEEP_S), str(h), where], stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True)
         for h in hang_after
     ]
@@ -106,15 +86,20 @@ def test_two_workers_share_a_postgres_study(postgres):
                for s in a for t in b)
 
 
-def test_a_killed_worker_leaves_its_trial_failed_and_the_other_finishes(postgres):
-    victim, survivor = _workers(postgres, "kill", hang_after=(3, 0))  # its 4th trial hangs
+@pytest.mark.parametrize("where", ["physics", "sampler"])
+def test_a_killed_worker_leaves_its_trial_failed_and_the_other_finishes(postgres, where):
+    """Killed inside its trial's physics, or inside the sampler's proposal (Optuna proposes
+    lazily at the first ``suggest``, after the trial's first heartbeat): either way the
+    heartbeat finds it."""
+    study = f"kill-{where}"
+    victim, survivor = _workers(postgres, study, (3, 0), where)  # its 4th trial hangs
     victim_tag = f":{victim.pid}"
     deadline = time.monotonic() + TIMEOUT_S
     running = []
     while not running and time.monotonic() < deadline:  # the victim inside its 4th trial
         time.sleep(0.2)
         try:
-            trials = _trials(postgres, "kill")
+            trials = _trials(postgres, study)
         except KeyError:  # the study does not exist yet
             continue
         mine = [t for t in trials if str(t.user_attrs.get("worker", "")).endswith(victim_tag)]
@@ -126,7 +111,7 @@ def test_a_killed_worker_leaves_its_trial_failed_and_the_other_finishes(postgres
     victim.wait()
     (log,) = _finish([survivor])
     assert f"trial {running[0].number} of worker" in log and "stopped beating" in log, log
-    trials = _trials(postgres, "kill")
+    trials = _trials(postgres, study)
     _check_exact(trials)
     failed = [t for t in trials if t.state == TrialState.FAIL]
     assert [t.number for t in failed] == [running[0].number]  # the killed one, no other
@@ -140,3 +125,34 @@ def test_two_workers_share_a_journal_file(tmp_path):
     _finish(_workers(storage, "journal"))
     complete = _check_exact(_trials(storage, "journal"))
     assert len({t.user_attrs["worker"] for t in complete}) == 2
+
+
+def test_a_point_enqueued_twice_is_evaluated_once(tmp_path):
+    """Two workers can enqueue one point at once (``skip_if_exists`` reads, then writes): the
+    later copy must be PRUNED unevaluated, not run again, and not counted."""
+    from qdlib.tuning.engine import run_study
+    from qdlib.tuning.loss import Evaluation
+    from qdlib.tuning.space import SearchSpace
+
+    storage = f"journal:{tmp_path / 'study.log'}"
+    point = {"B0": 0.25, "B1": -0.5, "a": 100.0}
+    seen = []
+
+    def evaluate(voltages_V, pitch_nm):
+        if not seen:  # another worker, at this moment, enqueues the same point
+            other = optuna.load_study(study_name="twice", storage=open_storage(storage))
+            other.enqueue_trial(point, skip_if_exists=False)  # what the race leaves
+        seen.append((*voltages_V.tolist(), pitch_nm))
+        t = 1e-3 * float(np.exp(voltages_V.sum()))
+        return Evaluation(True, 1.0, t_meV=[t], U_meV=[5.0, 5.0], e_meV=[0.0, 0.0],
+                          J_meV=[4 * t**2 / 5.0])
+
+    space = SearchSpace.box(("B0", "B1"), voltage_bounds_V=(-1.0, 1.0),
+                            pitch_bounds_nm=(90.0, 130.0))
+    study = run_study(evaluate, space=space, n_trials=4, t_target_meV=1.0, seed=0,
+                      storage=storage, study_name="twice", sampler="random",
+                      n_startup_trials=2, initial_points=[point])
+    assert seen.count((0.25, -0.5, 100.0)) == 1 and len(seen) == 4
+    states = [t.state for t in study.trials]
+    assert states[:2] == [TrialState.COMPLETE, TrialState.PRUNED]
+    assert states.count(TrialState.COMPLETE) == 4

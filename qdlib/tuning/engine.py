@@ -14,25 +14,27 @@ decisions:
   ``GPSampler`` treats RUNNING trials as pending points and would steer away from them for
   ever.
 - Several workers on one study (:func:`open_storage`: a server database such as
-  ``postgresql://...``, or ``journal:PATH``). A server storage records a heartbeat of every
-  RUNNING trial (every ``heartbeat_s``); a trial whose heartbeat is older than three intervals
-  is failed by the next worker to start a trial (Optuna's ``fail_stale_trials``), so a killed
-  worker's trial is marked FAIL while the live workers' trials are left alone. Each trial then
-  waits, before its physics, until the COMPLETE trials plus the RUNNING ones started before it
-  leave it a place among ``n_trials`` (failing stale trials as it waits); once the study holds
-  ``n_trials`` COMPLETE trials or one on target, the waiting trial is PRUNED without being
-  evaluated and its worker stops (the worker that completes the last trial stops without asking
-  for another). The study so ends with exactly ``n_trials`` COMPLETE trials (or at the first on
-  target, plus at most one finishing in each other worker), none repeated (but for a race of two
-  workers enqueueing the same start or Newton point at once). Each worker seeds its sampler from
-  ``(seed, stored trials, host:pid)``: a shared study is not reproducible (its order depends on
-  timing), and workers started together must not draw the same points. Every trial records its
-  ``worker`` (host:pid) first thing, and a RUNNING trial of a worker on this host whose process
-  is gone is marked FAIL too (with a heartbeat only once it is two grace periods old, so that
-  the heartbeat goes first): the journal file storage has no heartbeat. A worker killed inside
-  its sampler's proposal (before its trial records the worker and its first beat) leaves a
-  RUNNING trial that neither finds, as does one killed on another host before its first beat or
-  any on a journal; the others then wait for it at the end of the budget: fail it by hand.
+  ``postgresql://...``, or ``journal:PATH``). A server storage records a heartbeat of every RUNNING
+  trial (every ``heartbeat_s``); a trial whose heartbeat is older than three intervals is failed by
+  the next worker to start a trial (Optuna's ``fail_stale_trials``), so a killed worker's trial is
+  marked FAIL while the live workers' trials are left alone. Each trial then waits, before its
+  physics, until the COMPLETE trials plus the RUNNING ones started before it leave it a place among
+  ``n_trials`` (failing stale trials as it waits); once the study holds ``n_trials`` COMPLETE trials
+  or one on target, the waiting trial is PRUNED without being evaluated and its worker stops (the
+  worker that completes the last trial stops without asking for another). The study so ends with
+  exactly ``n_trials`` COMPLETE trials (or at the first on target, plus at most one finishing in
+  each other worker), none repeated: two workers can enqueue one start or Newton point at once, and
+  the later copy is PRUNED unevaluated. Each worker seeds its sampler from ``(seed, stored trials,
+  host:pid)``: a shared study is not reproducible (its order depends on timing), and workers started
+  together must not draw the same points. Every trial records its ``worker`` (host:pid) first thing,
+  and a RUNNING trial of a worker on this host whose process is gone is marked FAIL too (with a
+  heartbeat only once it is two grace periods old, so that the heartbeat goes first): the journal
+  file storage has no heartbeat. Optuna records a trial's first beat before the objective runs and
+  proposes its point lazily, at the first ``suggest``, so a worker killed inside the sampler's
+  proposal is found by the heartbeat too (tested); the worker is recorded before the budget gate.
+  Left RUNNING are: a trial killed between its creation and its first beat (inside ``study.ask``),
+  and on a journal one of a worker on another host. The others then wait for it at the end of the
+  budget: fail it by hand.
 - An exception inside ``evaluate`` marks that trial FAIL (Optuna's rule) and propagates;
   rerunning resumes. Physics that can fail for a valid ``X`` should report a rejected
   :class:`~qdlib.tuning.loss.Evaluation` instead of raising.
@@ -475,6 +477,7 @@ def run_study(
             callbacks.append(_stop_when_full(int(n_trials)))
 
             def gated(trial: optuna.Trial) -> float:
+                trial.set_user_attr("worker", _worker())  # before it may wait at the gate
                 gate(study, trial)
                 return objective(trial)
 
@@ -757,6 +760,12 @@ def _budget_gate(
     stop the worker when the study is full or on target."""
 
     def gate(study: optuna.Study, trial: optuna.Trial) -> None:
+        repeat = _repeated_point(study, trial.number)
+        if repeat is not None:
+            raise optuna.TrialPruned(
+                f"the point of trial {repeat}, enqueued twice (two workers at once); not "
+                "evaluated again"
+            )
         while True:
             live = study.get_trials(deepcopy=False,
                                     states=(TrialState.COMPLETE, TrialState.RUNNING))
@@ -779,6 +788,21 @@ def _budget_gate(
             time.sleep(poll_s)
 
     return gate
+
+
+def _repeated_point(study: optuna.Study, number: int) -> int | None:
+    """The lower-numbered trial (not FAIL) whose point trial ``number`` was enqueued with, if
+    any. Two workers can enqueue one point at once (``skip_if_exists`` reads, then writes):
+    the first copy is evaluated, the later ones are not."""
+    trials = study.get_trials(deepcopy=False)
+    fixed = next(t for t in trials if t.number == number).system_attrs.get("fixed_params")
+    if not fixed:
+        return None
+    for t in trials:
+        if t.number < number and t.state != TrialState.FAIL and fixed == (
+                t.params or t.system_attrs.get("fixed_params")):
+            return t.number
+    return None
 
 
 def _first_line(err: BaseException) -> str:

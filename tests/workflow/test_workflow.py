@@ -250,6 +250,48 @@ def test_cli_tune_resumes_a_workflow_study(workdir):
     assert io.load(path).sizes["trial"] == n_trials + 1
 
 
+def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_path):
+    """Two ``qdlib tune`` processes on one study in PostgreSQL (``bo.storage``), on the
+    workflow's inputs: exactly ``n_trials`` COMPLETE trials, none repeated, both workers in
+    them, both ending by themselves, and the study's files written with all the trials."""
+    import collections
+    import socket
+
+    import optuna
+    from optuna.trial import TrialState
+
+    from qdlib.tuning.engine import open_storage
+
+    config = yaml.safe_load(TEST_CONFIG.read_text())
+    config["bo"]["storage"] = postgres
+    n_trials = config["bo"]["studies"]["tiny"]["n_trials"]
+    shared = tmp_path / "shared.yaml"
+    shared.write_text(yaml.safe_dump(config))
+    seed = "7"  # not a seed of the workflow's studies: a study of its own
+    cmd = [sys.executable, "-m", "qdlib.cli", "tune", str(shared), "--study", "tiny",
+           "--seed", seed, "--results", str(workdir / "results")]
+    logs = [tmp_path / f"worker{i}.log" for i in range(2)]  # files: progress bars fill pipes
+    workers = []
+    for log in logs:
+        with log.open("w") as out:
+            workers.append(subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT))
+    for w, log in zip(workers, logs, strict=True):
+        assert w.wait(timeout=600) == 0, log.read_text()[-3000:]
+    trials = optuna.load_study(study_name=f"tiny-penalty-s{seed}",
+                               storage=open_storage(postgres)).trials
+    states = collections.Counter(t.state for t in trials)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == n_trials, states
+    assert states[TrialState.RUNNING] == states[TrialState.WAITING] == 0, states
+    points = [tuple(t.params.values()) for t in complete]
+    assert len(set(points)) == len(points)
+    workers_seen = {t.user_attrs["worker"] for t in complete}
+    assert workers_seen == {f"{socket.gethostname()}:{w.pid}" for w in workers}, workers_seen
+    stem = workdir / "results" / "model" / "bo" / f"tiny-penalty-s{seed}"
+    assert io.load(stem.with_suffix(".nc")).sizes["trial"] == n_trials
+    assert not stem.with_suffix(".db").exists()  # the trials live on the server
+
+
 @pytest.mark.parametrize(
     "name", ["fig1", "fig2", "fig3", "fig4a", "fig5", "fig6", "fig8", "validation"]
 )
