@@ -719,9 +719,10 @@ properties:
           minimum: 0
           default: 40
           description: >
-            When the last step's pick misses a target: trials of a last study that frees every
-            barrier (and the last pitch) and puts every bond on target with Newton trials on
-            the virtual gates (needs bo.refine); 0: no polish, the paper's procedure.
+            When the last step's pick misses a target with every bond within a factor 10:
+            trials of a last study that frees every barrier and the last step's gates and pitch
+            and puts every bond on target with Newton trials on the virtual gates (needs
+            bo.refine); 0: no polish, the paper's procedure.
 
   designs:
     type: object

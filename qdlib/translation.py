@@ -170,6 +170,7 @@ def translate_pitch(
     out = np.ascontiguousarray(samples[:, : x.size])
     # Each join's jump, spread over the cell that holds it (see the module docstring).
     jump = samples[:, x.size + k.size :] - samples[:, x.size : x.size + k.size]
+    jump[:, pitch >= nominal] = 0.0  # held gap: the strips meet by construction (not by round-off)
     node = np.clip(np.rint((new_mid - x[0]) / h).astype(int), 0, x.size - 1)
     right_share = np.clip((x[node] + h / 2 - new_mid) / h, 0.0, 1.0)
     out[:, node] += (right_share - (strip[node] > k)) * jump

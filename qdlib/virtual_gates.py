@@ -35,7 +35,8 @@ __all__ = ["EqualiseError", "Equalised", "equalise_plungers", "newton_step"]
 
 class EqualiseError(WellError):
     """The plungers cannot make the on-site energies equal here (inside the voltage box, in
-    the allowed steps): the point has no ``N``-site model with equal levels."""
+    the allowed steps), or the levels are equal but the ``N``-site model does not hold there:
+    the point has no ``N``-site model with equal levels."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,7 +106,8 @@ def equalise_plungers(
     Raises
     ------
     EqualiseError
-        Not equal after ``max_steps`` steps, or a step leaving the box.
+        Not equal after ``max_steps`` steps, a step leaving the box, or equal oscillator
+        levels where the Wannier model is invalid (no plunger step can help there).
     WellError
         The wells are missing at some step.
     """

@@ -156,3 +156,29 @@ def test_a_point_enqueued_twice_is_evaluated_once(tmp_path):
     states = [t.state for t in study.trials]
     assert states[:2] == [TrialState.COMPLETE, TrialState.PRUNED]
     assert states.count(TrialState.COMPLETE) == 4
+
+
+def test_a_repeat_is_found_whatever_state_its_first_copy_is_in():
+    """The first copy may still be WAITING, RUNNING with only some parameters suggested, or
+    COMPLETE: the later copy is a repeat of it in each case; of a PRUNED or FAIL first copy
+    (never evaluated) it is not."""
+    from optuna.distributions import FloatDistribution
+
+    from qdlib.tuning.engine import _repeated_point
+
+    point = {"B0": 0.25, "B1": -0.5}
+    study = optuna.create_study()
+    study.enqueue_trial(point)
+    study.enqueue_trial(point, skip_if_exists=False)
+    assert _repeated_point(study, 1) == 0  # both WAITING
+    first = study.ask()  # trial 0, RUNNING
+    first.suggest_float("B0", -1.0, 1.0)  # B1 not yet
+    assert _repeated_point(study, 1) == 0
+    assert _repeated_point(study, 0) is None  # the first copy itself runs
+    study.tell(first, state=TrialState.PRUNED)
+    assert _repeated_point(study, 1) is None
+    sampled = optuna.create_study()
+    sampled.add_trial(optuna.trial.create_trial(  # COMPLETE, sampled: no fixed_params
+        params=point, distributions={g: FloatDistribution(-1.0, 1.0) for g in point}, value=1.0))
+    sampled.enqueue_trial(point, skip_if_exists=False)
+    assert _repeated_point(sampled, 1) == 0

@@ -63,6 +63,20 @@ def test_nominal_pitch_is_the_identity(xs: list[float]) -> None:
     assert out.potential.dims == ("y", "x")
 
 
+def test_nominal_pitch_is_the_identity_for_any_centres() -> None:
+    """Centres off the grid (an image design's, given to 0.1 nm): the new centres and joins
+    then carry round-off, and a' = a must still give the nominal potential bit for bit."""
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        xs = np.sort(rng.uniform(-150.0, 150.0, 3).round(1))
+        if np.min(np.diff(xs)) < 40.0:
+            continue
+        V = gaussian_wells(xs.tolist(), depths_meV=[20.0, 26.0, 14.0], half_x=260.0,
+                           tilt_meV_per_nm=0.02)
+        out = translate_pitch(V, centres(xs.tolist()), np.diff(xs))
+        assert_array_equal(out.potential.values, V.values)
+
+
 def test_whole_step_shifts_copy_columns() -> None:
     """a = a_nom + 2h: each strip moves one node; the gap holds the barrier-top column."""
     V = gaussian_wells([-40.0, 40.0], depths_meV=[20.0, 17.0])
@@ -129,12 +143,12 @@ def test_widened_gap_is_continuous_for_any_barrier() -> None:
 
 def test_mirror_symmetric_chain_stays_symmetric_with_joins_on_nodes() -> None:
     """Three dots, the middle one deeper: each barrier is lopsided, the whole is mirror
-    symmetric. At a = 80 and 92 nm the joins fall on nodes (x = +-40, +-46 nm); each must take
-    the mean of its two strips, not the strip on one side (the two bonds' t of a 3-dot model
-    chain differed by 13 % that way)."""
+    symmetric. At a = 80 and 88 nm the joins fall on nodes (x = +-40, +-44 nm); each must take
+    the mean of its two strips, not the strip on one side (which made the two bonds of a
+    symmetric 3-dot model chain differ, docs/design.md "Chains")."""
     xs = [-100.0, 0.0, 100.0]
     V = gaussian_wells(xs, depths_meV=[20.0, 26.0, 20.0], half_x=260.0)
-    for pitch in (80.0, 81.3, 92.0):
+    for pitch in (80.0, 81.3, 88.0):
         out = translate_pitch(V, centres(xs), pitch).potential.values
         assert_allclose(out, out[:, ::-1], rtol=0, atol=1e-9)
 

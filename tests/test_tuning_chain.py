@@ -337,9 +337,20 @@ def test_polish_puts_every_bond_on_target_when_the_last_step_misses():
     assert summary["steps"][-1]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
 
 
-def test_no_polish_when_the_last_step_hits_and_none_without_newton():
+def test_no_polish_when_the_last_step_hits_or_is_out_of_reach_and_none_without_newton():
     result = run(3, polish_trials=12, refine=Refinement())
     assert result.within_tolerance and not any(s.polish for s in result.steps)
+    far = {"n_trials": 1, "tolerance": 0.01, "refine": Refinement(), "polish_trials": 12}
+
+    def starts(step, voltages_V, pitch_nm):  # t a factor 10^1.25 above target: outside x10
+        return [p | {space.PITCH: 60.0} for p in _off_target_starts(step, voltages_V, pitch_nm)]
+
+    missed = run(3, initial_points=starts, **far)
+    assert not missed.within_tolerance and len(missed.steps) == 2
+    wide = run(3, initial_points=starts, **far | {"refine": Refinement(basin=1000.0)})
+    assert wide.steps[-1].polish  # a user's wider basin is kept
+    two = run(2, initial_points=_off_target_starts, **far)
+    assert not two.within_tolerance and len(two.steps) == 1  # one bond: no polish
     with pytest.raises(ValueError, match="polish_trials needs refine"):
         run(3, polish_trials=5)
     with pytest.raises(ValueError, match="polish_trials must be"):

@@ -75,6 +75,8 @@ def test_chain_classifier_judges_a_window_and_its_mirror_image_alike():
     expected = 0.5 * (w @ Lopsided.weights + w[::-1] @ Lopsided.weights)
     assert physics.classify(w, PITCH) == pytest.approx(expected, rel=1e-14)
     assert physics.classify(w[::-1], PITCH) == pytest.approx(expected, rel=1e-14)
+    np.testing.assert_allclose(physics.decisions(np.stack([w, w[::-1], 2 * w])),
+                               [expected, expected, 2 * expected], rtol=1e-14)
     assert np.sign(w @ Lopsided.weights) != np.sign(w[::-1] @ Lopsided.weights)
 
 

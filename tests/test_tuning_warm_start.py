@@ -94,8 +94,8 @@ def test_chain_warm_start_steps():
     n = 200
     ds = trainset(-rng.uniform(1, 50, (n, 2)), np.zeros((n, 1)), rng.integers(0, 2, n))
     ds["voltage"].values[:] = rng.uniform(-2, 2, (n, 5))
-    start = chain_warm_start(ds, PlungerAboveBarriers(), n=5, label="strict", pitch_nm=105.0,
-                             seed=7, lowest_barrier_fraction=0.5)
+    start = chain_warm_start(ds, PlungerAboveBarriers().decision_function, n=5, label="strict",
+                             pitch_nm=105.0, seed=7, lowest_barrier_fraction=0.5)
     chain_V = np.array([-1.0, 1.0, 0.5, 1.2, -1.5, 0.0, 0.0])  # B0 P0 B1 P1 B2 P2 B3
     step0 = start(0, chain_V, np.array([105.0, 105.0]))
     assert len(step0) == 5 and all(set(p) == {*GATES, PITCH} for p in step0)

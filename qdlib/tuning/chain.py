@@ -4,7 +4,7 @@ The chain has gates ``B0 P0 B1 P1 ... P{N-1} B{N}`` (``2N + 1`` voltages) and ``
 pitches ``a_j`` (bond ``j`` joins dots ``j`` and ``j + 1``). Step 0 optimises the first five
 voltages ``B0 P0 B1 P1 B2`` and ``a_0`` for ``t_0``; step ``k >= 1`` freezes everything found so
 far and optimises ``(P_{k+1}, B_{k+2}, a_k)`` for ``t_k``. ``N - 1`` steps, each a
-:func:`qdlib.run_study` of dimension 6 or 3, whatever ``N``.
+:func:`qdlib.run_study` of dimension 6 or 3, whatever ``N`` (the polish below: ``N + 3``).
 
 The physics enters as two callables:
 
@@ -39,10 +39,11 @@ steps replay their pick from the database) and refuses a study whose frozen valu
 Polish. Freezing can make the last pick miss: a later dot's gates and the plunger correction move
 the earlier bonds' ``t``, and the last step has no parameter left that moves them
 (``docs/design.md``, "Chains"). With ``polish_trials`` and a Newton refinement, a last study
-``{study_name}.polish`` then frees every barrier (and the last bond's pitch: a study holds one) and
-puts every bond on target at once with Newton trials on the virtual gates, from the last pick, with
-a basin of :data:`POLISH_BASIN`; the sampler fills in only where Newton stops. It runs only when the
-last pick misses, and resumes like the steps.
+``{study_name}.polish`` then frees every barrier and the last step's gates and pitch (a study
+holds one pitch), and puts every bond on target at once with Newton trials on the virtual gates,
+from the last pick, with a basin of :data:`POLISH_BASIN`. Its sampler trials, where Newton
+stops, chase the last bond's loss only, so the polish runs only when the last pick misses with
+every bond inside that basin. It resumes like the steps.
 """
 
 from __future__ import annotations
@@ -164,7 +165,7 @@ class ChainStep:
     Attributes
     ----------
     step
-        Step number ``k``, also the bond it targets.
+        Step number ``k``, also the bond it targets (``N - 1``: the polish, every bond).
     free
         Indices of the gates optimised in this step (with the pitch ``a_k``).
     start_voltages_V, start_pitch_nm
@@ -184,7 +185,8 @@ class ChainStep:
         Dots in the step's Hubbard model: the first ``k + 2``, or with ``mirror_start``
         also those the mirror gives gates to.
     pitch_bond
-        The bond whose pitch the step optimises (``k``; the last bond in the polish).
+        The bond whose pitch the step optimises (``k``; the last bond in the polish); every
+        bond up to it is targeted.
     polish
         The polish study (``step = N - 1``, every bond targeted).
     """
@@ -200,8 +202,12 @@ class ChainStep:
     tied: tuple[tuple[int, int], ...] = ()
     tied_pitch: tuple[tuple[int, int], ...] = ()
     n_model_dots: int = 0
-    pitch_bond: int = 0
+    pitch_bond: int | None = None
     polish: bool = False
+
+    def __post_init__(self) -> None:
+        if self.pitch_bond is None:
+            object.__setattr__(self, "pitch_bond", self.step)
 
     @property
     def n_targeted(self) -> int:
@@ -359,10 +365,12 @@ def run_chain(
         deterministic twin of ``chain_evaluate`` it differentiates (default:
         ``chain_evaluate``).
     polish_trials
-        Trials of the polish study (module docstring) when the last pick misses a target;
-        0: no polish. Needs ``refine``.
+        Trials of the polish study (module docstring) when the last pick misses a target
+        but has every bond within :data:`POLISH_BASIN` (or ``refine``'s wider basin) of its
+        target; 0: no polish. Needs ``refine``; none for two dots (one bond: the polish
+        would be more trials of step 0).
     study_name
-        Prefix of the step studies ``{study_name}.step{k}``.
+        Prefix of the step studies ``{study_name}.step{k}`` and of ``{study_name}.polish``.
     tolerance
         Relative tolerance on every targeted ``|t|`` (default 10 %).
     start_voltages_V, start_pitch_nm
@@ -418,9 +426,11 @@ def run_chain(
         "on_mismatch": on_mismatch,
         "heartbeat_s": heartbeat_s,
     }
-    def run_step(k: int, free: tuple[int, ...], ties: tuple[tuple[int, int], ...],
-                 tied_pitch: tuple[tuple[int, int], ...], n_model: int,
-                 starts: list[dict[str, float]], polish: bool) -> ChainStep:
+    basin = max(refine.basin, POLISH_BASIN) if refine else POLISH_BASIN
+
+    def run_step(k: int, voltages: np.ndarray, pitches: np.ndarray, free: tuple[int, ...],
+                 ties: tuple[tuple[int, int], ...], tied_pitch: tuple[tuple[int, int], ...],
+                 n_model: int, starts: list[dict[str, float]], polish: bool) -> ChainStep:
         bond = min(k, n_bond - 1)
         space = SearchSpace(
             tuple(gates[i] for i in free),
@@ -430,10 +440,10 @@ def run_chain(
         )
         step_args = {"step": k, "free": free, "ties": ties, "tied_pitch": tied_pitch,
                      "n_model_dots": n_model, "pitch_bond": bond,
-                     "windows": tuple(range(n_bond)) if polish else classified_windows(k)}
+                     "windows": tuple(range(n_bond)) if polish else None}
         study = run_study(
             _step_evaluator(classify, chain_evaluate, voltages, pitches, **step_args),
-            refine=replace(refine, basin=POLISH_BASIN) if polish and refine else refine,
+            refine=replace(refine, basin=basin) if polish and refine else refine,
             probe=_step_evaluator(classify, chain_probe or chain_evaluate, voltages, pitches,
                                   **step_args),
             space=space,
@@ -465,13 +475,15 @@ def run_chain(
         free = tuple(i for i in free_gates(k) if i not in dict(ties))
         mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
         starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
-        steps.append(run_step(k, free, ties + mirror, mirror_pitch, n_model, starts, False))
+        steps.append(run_step(k, voltages, pitches, free, ties + mirror, mirror_pitch, n_model,
+                              starts, False))
         voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
-    if polish_trials and not steps[-1].selection.meets_targets:
+    last = steps[-1].selection
+    if polish_trials and n_bond > 1 and not last.meets_targets and _within(
+            last.t_meV, targets, basin):
         free = tuple(sorted({*barrier_gates(n_dots), *steps[-1].free}))
         start = {gates[i]: float(voltages[i]) for i in free} | {PITCH: float(pitches[-1])}
-        steps.append(run_step(n_bond, free, (), (), n_dots, [start], True))
-        voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
+        steps.append(run_step(n_bond, voltages, pitches, free, (), (), n_dots, [start], True))
     return ChainResult(
         gates=gates,
         t_target_meV=_read_only(np.abs(targets)),
@@ -779,6 +791,13 @@ def _step_evaluator(
         )
 
     return evaluate
+
+
+def _within(t_meV: np.ndarray, targets: np.ndarray, basin: float) -> bool:
+    """Every bond's ``|t|`` finite and within a factor ``1 + basin`` of its target."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_error = np.abs(np.log(np.abs(np.asarray(t_meV, dtype=float)) / np.abs(targets)))
+    return bool(np.all(log_error <= math.log1p(basin)))
 
 
 def _ties(step: int, n_bond: int) -> tuple[tuple[int, int], ...]:

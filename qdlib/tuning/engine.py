@@ -791,16 +791,18 @@ def _budget_gate(
 
 
 def _repeated_point(study: optuna.Study, number: int) -> int | None:
-    """The lower-numbered trial (not FAIL) whose point trial ``number`` was enqueued with, if
-    any. Two workers can enqueue one point at once (``skip_if_exists`` reads, then writes):
-    the first copy is evaluated, the later ones are not."""
+    """The lower-numbered trial, evaluated or still to be (not FAIL or PRUNED), whose point
+    trial ``number`` was enqueued with, if any. Two workers can enqueue one point at once
+    (``skip_if_exists`` reads, then writes): the first copy is evaluated, the later ones are
+    not. An enqueued trial's point is its ``fixed_params`` (a RUNNING one may hold only some
+    of its ``params`` yet), a sampled trial's its ``params``."""
     trials = study.get_trials(deepcopy=False)
     fixed = next(t for t in trials if t.number == number).system_attrs.get("fixed_params")
     if not fixed:
         return None
     for t in trials:
-        if t.number < number and t.state != TrialState.FAIL and fixed == (
-                t.params or t.system_attrs.get("fixed_params")):
+        if t.number < number and t.state not in (TrialState.FAIL, TrialState.PRUNED) and (
+                fixed == (t.system_attrs.get("fixed_params") or t.params)):
             return t.number
     return None
 

@@ -278,9 +278,14 @@ class ChainPhysics:
     equalise_tol_meV: float | None = None
 
     def classify(self, window_V: np.ndarray, pitch_nm: float) -> float:
-        w = np.asarray(window_V, dtype=float)
-        both = self.svm.decision_function(np.stack([w, w[::-1]]), gates=None)
-        return float(np.mean(both))
+        return float(self.decisions(np.asarray(window_V, dtype=float)[None, :])[0])
+
+    def decisions(self, windows_V: np.ndarray) -> np.ndarray:
+        """``classify`` of every row of ``windows_V`` ``(n, 5)``: the mean SVM decision on
+        the windows and on their mirror images."""
+        w = np.asarray(windows_V, dtype=float)
+        both = self.svm.decision_function(np.concatenate([w, w[:, ::-1]]), gates=None)
+        return 0.5 * (both[: len(w)] + both[len(w) :])
 
     def evaluate(
         self, voltages_V: np.ndarray, pitch_nm: np.ndarray, n_dots: int

@@ -303,7 +303,10 @@ def _same_point(trial: FrozenTrial, names: Sequence[str], x: np.ndarray) -> bool
 
 
 def _tries(trials: Sequence[FrozenTrial], base: int) -> int:
-    return sum(t.user_attrs.get("newton_from") == base for t in trials)
+    # A PRUNED Newton trial was never evaluated (a repeat two workers enqueued, or the study
+    # full): not a try.
+    return sum(t.user_attrs.get("newton_from") == base and t.state != TrialState.PRUNED
+               for t in trials)
 
 
 def _tolerances(targets: Targets, n: int) -> np.ndarray:

@@ -338,7 +338,7 @@ def tune_chain(
                          equalise_tol_meV=bo["equalise_tol_meV"])
     start = chain_warm_start(
         inputs.trainset,
-        physics.svm,
+        physics.decisions,
         n=int(bo["warm_start_trials"]),
         label=label,
         pitch_nm=start_pitch_nm(inputs.record, bo["pitch_bounds_nm"]),

@@ -9,13 +9,12 @@ useful ``t`` (``docs/design.md``, "Bayesian optimisation", has the measured shar
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import xarray as xr
 
 from qdlib.design import DesignRecord
-from qdlib.svm import VoltageFilter
 from qdlib.tuning.chain import StepStart
 from qdlib.tuning.space import PITCH
 
@@ -59,7 +58,7 @@ def warm_start_points(
 
 def chain_warm_start(
     trainset: xr.Dataset,
-    model: VoltageFilter,
+    decide: Callable[[np.ndarray], np.ndarray],
     *,
     n: int,
     label: str,
@@ -77,7 +76,8 @@ def chain_warm_start(
     about dot ``k``, ``(P_{k-1}, B_{k-1}, a_{k-1})``, which repeats its ``t`` when
     ``B_{k+1} = B_k`` (what :func:`qdlib.tuning.chain.run_chain`'s ``uniform_barriers`` sets) up to
     the gates further out; then ``n - 1`` points with the ``(P1, B2)`` of accepted training
-    samples put behind the frozen ``B_k P_k B_{k+1}``, kept where the SVM accepts that window,
+    samples put behind the frozen ``B_k P_k B_{k+1}``, kept where ``decide`` (the chain's SVM
+    verdict on windows ``(n, 5)`` -> ``(n,)``, > 0 accepts) accepts that window,
     drawn by the samples' own tunnel barrier as in step 0, at the pitch ``a_{k-1}``. Every
     step draws with its own seed from ``(seed, k)``.
     """
@@ -99,7 +99,7 @@ def chain_warm_start(
         mirror = (voltages_V[2 * step - 1], voltages_V[2 * step - 2])  # P_{k-1}, B_{k-1}
         frozen = np.broadcast_to(voltages_V[2 * step : 2 * step + 3], (len(accepted), 3))
         windows = np.concatenate([frozen, voltages[:, 3:]], axis=1)
-        ok = np.flatnonzero(model.decision_function(windows) > 0)
+        ok = np.flatnonzero(decide(windows) > 0)
         rows = _draw_lowest(
             ok, barrier[ok], n - 1, _share(lowest_barrier_fraction, ok.size), step_seed
         )

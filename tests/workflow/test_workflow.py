@@ -222,10 +222,13 @@ def test_chain(workdir):
     assert not steps[1]["within_tolerance"]
     assert [s["polish"] for s in steps] == [False, False, True]
     assert steps[2]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
-    assert steps[2]["study_name"] == "chain3.polish" and steps[2]["trials_used"] <= 6
-    assert summary["voltages_V"]["B2"] == summary["voltages_V"]["B1"]
+    assert steps[2]["study_name"] == "chain3.polish"
+    assert steps[2]["within_tolerance"] or steps[2]["trials_used"] == 6
     ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)
+    n = int(ds["n_trials"].sel(step=1))
+    step1 = ds["voltage"].sel(step=1).isel(trial=slice(0, n))
+    np.testing.assert_array_equal(step1.sel(gate="B2"), step1.sel(gate="B1"))  # step 0's tie
 
 
 def test_cli_tune_resumes_a_workflow_study(workdir):
@@ -264,7 +267,8 @@ def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_pa
 
     config = yaml.safe_load(TEST_CONFIG.read_text())
     config["bo"]["storage"] = postgres
-    n_trials = config["bo"]["studies"]["tiny"]["n_trials"]
+    n_trials = 16  # enough for both workers to start and take trials
+    config["bo"]["studies"]["tiny"] |= {"n_trials": n_trials, "t_target_meV": 40.0}  # never met
     shared = tmp_path / "shared.yaml"
     shared.write_text(yaml.safe_dump(config))
     seed = "7"  # not a seed of the workflow's studies: a study of its own
