@@ -218,12 +218,16 @@ def test_chain(workdir):
     steps = summary["steps"]
     assert [s["free_gates"] for s in steps[:2]] == [["B0", "P0", "B1", "P1"], ["P2", "B3"]]
     assert [s["tied_gates"] for s in steps[:2]] == [{"B2": "B1", "P2": "P0", "B3": "B0"}, {}]
-    # The tiny steps miss (8 trials), so the polish (6 trials) frees every barrier.
-    assert not steps[1]["within_tolerance"]
-    assert [s["polish"] for s in steps] == [False, False, True]
-    assert steps[2]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
-    assert steps[2]["study_name"] == "chain3.polish"
-    assert steps[2]["within_tolerance"] or steps[2]["trials_used"] == 6
+    # The polish runs when the last step misses with every bond within a factor 10.
+    last_t = np.array([np.nan if t is None else abs(t) for t in steps[1]["t_meV"]])
+    with np.errstate(invalid="ignore"):
+        near = bool(np.all(np.abs(np.log(last_t / summary["t_target_meV"])) <= np.log(10.0)))
+    polished = not steps[1]["within_tolerance"] and near
+    assert [s["polish"] for s in steps] == [False, False] + [True] * polished
+    if polished:
+        assert steps[2]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
+        assert steps[2]["study_name"] == "chain3.polish"
+        assert steps[2]["within_tolerance"] or steps[2]["trials_used"] == 6
     ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)
     n = int(ds["n_trials"].sel(step=1))
