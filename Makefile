@@ -1,6 +1,7 @@
 # Two commands do all the set-up on a fresh machine:
 #   make run    the default workflow (config/config.yaml), then report.html
 #   make test   the whole test suite
+# and `make baselines` adds the comparison studies (TPE, random search) to a run's results.
 # Both create .venv when missing and install qdlib into it (versions from requirements.lock);
 # make test adds the `slurm` extra (Snakemake's SLURM executor, for tests/test_slurm.py) and
 # the `postgres` one (the PostgreSQL driver, for tests/test_shared_storage.py).
@@ -12,8 +13,10 @@ STAMP := $(VENV)/.installed
 EXTRAS_STAMP := $(VENV)/.installed-extras
 CORES ?= 2
 CONFIG ?=
+CONFIG_ARGS := $(if $(CONFIG),--configfile $(CONFIG),)
+BASELINE_ARGS := --configfile $(if $(CONFIG),$(CONFIG) ,)config/baselines.yaml
 
-.PHONY: run test lint bench report clean-venv
+.PHONY: run baselines test lint bench report clean-venv
 
 $(STAMP): pyproject.toml requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,8 +29,14 @@ $(EXTRAS_STAMP): $(STAMP)
 	touch $(EXTRAS_STAMP)
 
 run: $(STAMP)
-	$(BIN)/snakemake --cores $(CORES) $(if $(CONFIG),--configfile $(CONFIG),)
-	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)
+	$(BIN)/snakemake --cores $(CORES) $(CONFIG_ARGS)
+	$(BIN)/snakemake --report report.html $(CONFIG_ARGS)
+
+# The run's config with config/baselines.yaml laid over it: the same results folder, plus
+# the studies marked `baseline: true`; the BO table, samplers.png and report then show them.
+baselines: $(STAMP)
+	$(BIN)/snakemake --cores $(CORES) $(BASELINE_ARGS)
+	$(BIN)/snakemake --report report.html $(BASELINE_ARGS)
 
 test: $(EXTRAS_STAMP)
 	$(BIN)/python -m pytest
@@ -38,7 +47,7 @@ lint: $(STAMP)
 	$(BIN)/snakemake --lint
 
 report: $(STAMP)
-	$(BIN)/snakemake --report report.html $(if $(CONFIG),--configfile $(CONFIG),)
+	$(BIN)/snakemake --report report.html $(CONFIG_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/poisson.py

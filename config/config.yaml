@@ -116,10 +116,11 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
             detuning_tolerance_meV: 0.05, modes: [penalty, constraint],
             seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
     modelTPE: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
-               detuning_tolerance_meV: 0.05, sampler: tpe,     # baselines for samplers.png
-               seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
+               detuning_tolerance_meV: 0.05, sampler: tpe, baseline: true,
+               seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}   # baselines: `make baselines` only
     modelRandom: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
-                  detuning_tolerance_meV: 0.05, sampler: random, seeds: [0, 1, 2, 3, 4]}
+                  detuning_tolerance_meV: 0.05, sampler: random, baseline: true,
+                  seeds: [0, 1, 2, 3, 4]}
     experimental: {design: experimental, t_target_meV: 0.2, tolerance: 0.02,
                    detuning_tolerance_meV: 0.02, modes: [penalty, constraint],
                    seeds: [0, 1, 2, 3, 4], n_trials: 400}

@@ -294,7 +294,7 @@ properties:
     type: object
     additionalProperties: false
     default: {}
-    description: What this run is called and where it writes.
+    description: What this run is called, where it writes and whether it makes the baselines.
     properties:
       name:
         type: string
@@ -303,6 +303,13 @@ properties:
         description: >
           Name of the run: its files go to results/{name}/ and logs/{name}/, so that runs of
           different configs never share caches. Empty (the default run) writes results/.
+      baselines:
+        type: boolean
+        default: false
+        description: >
+          Also make the studies marked `baseline: true` (config/baselines.yaml turns this on
+          for `make baselines`). The run's folders stay the same, so the baselines add to the
+          run's other results instead of recomputing them.
 
   seed:
     type: integer
@@ -668,6 +675,12 @@ properties:
               default: [0]
               description: One study per seed.
             sampler: {enum: [gp, tpe, random], default: gp}
+            baseline:
+              type: boolean
+              default: false
+              description: >
+                A baseline to compare with (samplers.png, the BO table), not a result: made only
+                when run.baselines is on (`make baselines`), so that the default run stays short.
             n_trials:
               type: [integer, "null"]
               minimum: 1

@@ -65,6 +65,8 @@ bo:
   studies:
     tiny: {design: model, t_target_meV: 0.5, modes: [penalty, constraint], seeds: [0],
            n_trials: 10}   # below bo.n_trials: the per-study override
+    tinyRandom: {design: model, t_target_meV: 0.5, sampler: random, baseline: true,
+                 n_trials: 4}   # `make baselines` only (tests/workflow)
 
 chains:
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.3, n_trials: 8, polish_trials: 6}

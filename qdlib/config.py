@@ -220,6 +220,15 @@ def run_dir(config: dict, root: str = "results") -> str:
     return f"{root}/{name}/" if name else f"{root}/"
 
 
+def run_studies(config: dict) -> dict:
+    """The studies a run makes, by name: every configured study, except those marked
+    ``baseline`` unless ``run.baselines`` is on."""
+    studies = config["bo"]["studies"]
+    if config["run"]["baselines"]:
+        return dict(studies)
+    return {name: study for name, study in studies.items() if not study["baseline"]}
+
+
 def resolve_path(path: str | Path, *, workdir: str | Path = ".") -> Path:
     """Find a config-relative file: absolute, else in ``workdir``, else in the project root."""
     path = Path(path)

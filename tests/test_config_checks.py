@@ -22,7 +22,7 @@ import yaml
 from sklearn.exceptions import NotFittedError
 
 from qdlib.cli import main
-from qdlib.config import PROJECT_ROOT, ConfigError, load, overlay, validate
+from qdlib.config import PROJECT_ROOT, ConfigError, load, overlay, run_studies, validate
 from qdlib.io import read_yaml
 from qdlib.svm import VoltageFilter
 
@@ -367,7 +367,7 @@ def test_a_partial_config_is_the_default_run_changed_there(tmp_path):
 
 def test_a_config_giving_designs_and_studies_inherits_none_of_the_defaults():
     config = load(PROJECT_ROOT / "config" / "test.yaml")
-    assert list(config["bo"]["studies"]) == ["tiny"]
+    assert list(config["bo"]["studies"]) == ["tiny", "tinyRandom"]
     assert list(config["designs"]) == ["model", "experimental"]
     assert list(config["chains"]) == ["chain3"]
 
@@ -379,6 +379,17 @@ def test_snakemake_plans_the_default_run_for_a_partial_config(tmp_path):
     for target in ("results/model/bo/model-penalty-s9.nc", "results/chain3/chain_bo.nc",
                    "results/figures/fig8.png"):
         assert target in run.stdout, target
+    assert "modelTPE" not in run.stdout and "modelRandom" not in run.stdout  # baselines
+
+
+def test_the_baselines_are_made_only_when_the_run_asks_for_them():
+    default = load()
+    baselines = {name for name, s in default["bo"]["studies"].items() if s["baseline"]}
+    assert baselines == {"modelTPE", "modelRandom"}
+    assert set(run_studies(default)) == set(default["bo"]["studies"]) - baselines
+    asked = load(PROJECT_ROOT / "config" / "baselines.yaml")
+    assert asked["run"]["baselines"] and asked["bo"] == default["bo"]
+    assert run_studies(asked) == default["bo"]["studies"]
 
 
 @pytest.mark.workflow

@@ -170,6 +170,7 @@ _MAY_CHANGE = frozenset(
         "study.U_target_meV",
         "study.modes",  # other modes and seeds are other studies
         "study.seeds",
+        "study.baseline",  # which runs make the study, not its trials
     }
 )
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -80,6 +81,21 @@ def test_rerun_does_nothing(workdir):
     run = snakemake(workdir, PROJECT_ROOT / "config" / "test.yaml", "--dry-run")
     assert run.returncode == 0
     assert "Nothing to be done" in run.stdout + run.stderr
+
+
+def test_the_baselines_add_their_studies_to_the_run(workdir):
+    bo = workdir / "results" / "model" / "bo"
+    assert not list(bo.glob("tinyRandom*"))  # marked baseline: not in the default run
+    run = snakemake_cmd(workdir, TEST_CONFIG, "--dry-run")
+    at = run.index("--configfile") + 2
+    run[at:at] = [str(PROJECT_ROOT / "config" / "baselines.yaml")]
+    plan = subprocess.run(run, capture_output=True, text=True, timeout=300)
+    assert plan.returncode == 0, plan.stderr[-3000:]
+    jobs = dict(re.findall(r"^(\w+)\s+(\d+)$", plan.stdout, flags=re.MULTILINE))
+    # Only the baseline study and what shows every study are (re)made; nothing upstream.
+    assert jobs == {"all": "1", "bo_study": "1", "bo_table": "1", "fig_samplers": "1",
+                    "total": "4"}, plan.stdout
+    assert "tinyRandom-penalty-s0.nc" in plan.stdout
 
 
 def test_bad_config_fails_before_any_job_naming_the_key(tmp_path):

@@ -1,6 +1,6 @@
 # Shared helpers: validated config, design list, wildcard constraints.
 import qdlib
-from qdlib.config import ConfigError, resolve_path, run_dir
+from qdlib.config import ConfigError, resolve_path, run_dir, run_studies
 from qdlib.config import effective as effective_config
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
@@ -22,6 +22,9 @@ except ConfigError as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
 config.clear()
 config.update(_effective)
+# From here on the config holds the studies this run makes: the baselines only when
+# run.baselines is on (`make baselines`), so that every rule, figure and the report agree.
+config["bo"]["studies"] = run_studies(config)
 # Where this run writes: results/, logs/, benchmarks/out/ (in {run.name}/ for a named run).
 RESULTS = run_dir(config, "results")
 LOGS = run_dir(config, "logs")

@@ -207,7 +207,7 @@ rule fig6:
         names=figure_bo_designs(),
         studies=[figure_study(d) for d in figure_bo_designs()],
         t_targets=[figure_t_target(d) for d in figure_bo_designs()],
-        bo=config["bo"],
+        bo=BO_SETTINGS,
         hubbard=config["hubbard"],
         material=config["material"],
         n_states=6,
@@ -239,7 +239,7 @@ rule fig8:
     params:
         name=lambda wc: figure_chain(),
         chain=lambda wc: config["chains"][figure_chain()],
-        bo=config["bo"],
+        bo=BO_SETTINGS,
         hubbard=config["hubbard"],
         material=config["material"],
         version=QDLIB_VERSION,
