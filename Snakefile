@@ -25,7 +25,7 @@ rule all:
         expand(result("{design}/unit_potentials.nc"), design=DESIGNS),
         expand(
             result("{design}/{file}"),
-            design=DESIGNS,
+            design=WINDOW_DESIGNS,
             file=[
                 "trainset.nc",
                 "svm.joblib",

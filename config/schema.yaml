@@ -85,6 +85,72 @@ $defs:
         $ref: "#/$defs/lateral_grid"
         description: Replaces the top-level grid for this design.
 
+  array_design:
+    type: object
+    additionalProperties: false
+    required: [kind, shape]
+    properties:
+      window_gates:
+        type: array
+        items: {type: string}
+        minItems: 5
+        maxItems: 5
+        description: >
+          The two-dot window of a line of dots ([1, N] or [N, 1]), as a model design's
+          (default: the first five gates, the first bond's B P B P B).
+      fixed_voltages_V:
+        type: object
+        additionalProperties: {type: number}
+        default: {}
+        description: Voltages (V) of the gates outside the window, held fixed (missing = 0 V).
+      kind: {const: array}
+      shape:
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 2
+        maxItems: 2
+        description: >
+          [rows, cols] of the dot lattice (qdlib.arrays), at least two dots. A line ([1, N],
+          [N, 1]) runs the whole two-dot pipeline like a model chain; a 2D array is solved
+          (design, unit potentials) but not yet labelled or tuned.
+      pitch_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 105.0
+        description: Dot pitch a_x along x (nm), between columns.
+      pitch_y_nm:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+        description: Dot pitch a_y along y (nm), between rows; null takes pitch_nm (square).
+      plunger_diameter_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 70.0
+        description: Plunger disc diameter d_p (nm).
+      barrier_width_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 15.0
+        description: Width w of every barrier bar across its bond (nm).
+      barrier_length_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 120.0
+        description: >
+          Length L of every barrier bar along it (nm); in a 2D array L + w must stay below the
+          pitch, or the bars of neighbouring rows and columns touch.
+      screen_diameter_nm:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+        description: >
+          Diameter of a screening disc at the centre of every cell of four dots (nm); null:
+          none.
+      grid:
+        $ref: "#/$defs/lateral_grid"
+        description: Replaces the top-level grid for this design (a square box for C4).
+
   shape_gate:
     type: object
     additionalProperties: false
@@ -275,13 +341,15 @@ $defs:
     required: [kind]
     properties:
       kind:
-        enum: [model, shapes, image, gds]
+        enum: [model, array, shapes, image, gds]
         description: >
-          model (parametric chain), shapes (listed in nm), image (PNG + legend) or gds
-          (GDSII layout + legend).
+          model (parametric chain), array (parametric rows x columns lattice), shapes
+          (listed in nm), image (PNG + legend) or gds (GDSII layout + legend).
     allOf:
       - if: {properties: {kind: {const: model}}}
         then: {$ref: "#/$defs/model_design"}
+      - if: {properties: {kind: {const: array}}}
+        then: {$ref: "#/$defs/array_design"}
       - if: {properties: {kind: {const: shapes}}}
         then: {$ref: "#/$defs/shapes_design"}
       - if: {properties: {kind: {const: image}}}

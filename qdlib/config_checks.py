@@ -23,7 +23,14 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from qdlib import gds, io
-from qdlib.design import build_design, chain_design, derived_designs, lateral_grid, window_spec
+from qdlib.design import (
+    build_design,
+    chain_design,
+    derived_designs,
+    lateral_grid,
+    runs_window,
+    window_spec,
+)
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure, carrier_slab
 from qdlib.potential import voltage_vector
@@ -206,6 +213,8 @@ def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: s
             )
         path = _named_key(message, base, {"pitch_nm": r"pitch_nm"}, "")
         return Issue(path, message, "change the model's sizes so that its gates are separate")
+    if spec["kind"] == "array":
+        return _array_issue(base, grid_path, message)
     if re.search(r"dot_centres_nm|dot centres", message):
         return Issue(
             f"{base}.dot_centres_nm", message, "give one centre per plunger (or fewer), or none"
@@ -217,6 +226,25 @@ def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: s
     else:
         path = f"{base}.gates"
     return Issue(path, message, "fix the shape so that every gate is a separate conductor")
+
+
+def _array_issue(base: str, grid_path: str, message: str) -> Issue:
+    """Key an array constructor error (:func:`qdlib.arrays.array_footprints`)."""
+    if re.search(r"beyond the grid", message):
+        return Issue(f"{grid_path}.size_nm", message,
+                     "enlarge the design's grid (or shrink the array) so that every gate lies "
+                     "inside it")
+    if re.search(r"at least two dots", message):
+        return Issue(f"{base}.shape", message, "give [rows, cols] with two or more dots")
+    if re.search(r"'S\d+_\d+'", message):
+        return Issue(f"{base}.screen_diameter_nm", message,
+                     "choose a smaller screen, clear of the plungers and bars, or null")
+    if re.search(r"touch or overlap", message):
+        return Issue(f"{base}.barrier_length_nm", message,
+                     "keep barrier_length_nm + barrier_width_nm below the pitch, so that the "
+                     "bars of neighbouring rows and columns stay apart")
+    path = _named_key(message, base, {"pitch_y_nm": r"pitch_y_nm", "pitch_nm": r"pitch_nm"}, "")
+    return Issue(path, message, "change the array's sizes so that its gates are separate")
 
 
 def _check_file_design(
@@ -458,6 +486,12 @@ def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
             issues.append(
                 Issue(f"{base}.design", f"no design named {study['design']!r}; designs are "
                       f"{list(config['designs'])}", "name a design of 'designs'")
+            )
+        elif not runs_window(config["designs"][study["design"]]):
+            issues.append(
+                Issue(f"{base}.design", f"design {study['design']!r} is a 2D array (or a "
+                      "column): it is solved (design, unit potentials) but has no two-dot "
+                      "training set or studies yet", "tune a model design or a [1, N] array")
             )
         if study["sampler"] != "random" and study["n_trials"] is not None:
             _check_startup(f"{base}.n_trials", study["n_trials"], f"{base}.n_trials", config,

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from qdlib.arrays import array_design
 from qdlib.gates import (
     GateDesign,
     LateralGrid,
@@ -73,6 +74,19 @@ def build_design(
             barrier_width_nm=float(spec["barrier_width_nm"]),
             barrier_length_nm=float(spec["barrier_length_nm"]),
         )
+    if kind == "array":
+        return array_design(
+            grid,
+            shape=tuple(spec["shape"]),
+            pitch_nm=float(spec["pitch_nm"]),
+            pitch_y_nm=None if spec["pitch_y_nm"] is None else float(spec["pitch_y_nm"]),
+            plunger_diameter_nm=float(spec["plunger_diameter_nm"]),
+            barrier_width_nm=float(spec["barrier_width_nm"]),
+            barrier_length_nm=float(spec["barrier_length_nm"]),
+            screen_diameter_nm=(
+                None if spec["screen_diameter_nm"] is None else float(spec["screen_diameter_nm"])
+            ),
+        )
     if kind == "shapes":
         return shapes_design(grid, spec["gates"], dot_centres_nm=spec.get("dot_centres_nm"))
     if kind == "image":
@@ -83,7 +97,15 @@ def build_design(
         if layout is None or legend is None:
             raise ValueError("a gds design needs the layout and its legend")
         return gds_design(grid, layout, legend)
-    raise ValueError(f"design kind {kind!r} is not model, shapes, image or gds")
+    raise ValueError(f"design kind {kind!r} is not model, array, shapes, image or gds")
+
+
+def runs_window(spec: Mapping[str, Any]) -> bool:
+    """Whether the two-dot window pipeline (training set, SVM, studies) applies to a design:
+    its dots lie in a row along x, as the labels, the translation in pitch and the chains
+    assume. Every kind does but a 2D array or a column of dots, which is only solved
+    (design, unit potentials) so far."""
+    return spec["kind"] != "array" or int(spec["shape"][0]) == 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +122,8 @@ class DesignRecord:
         Voltage of every gate outside the window (V).
     nominal_pitch_nm
         The pitch as drawn (nm): ``pitch_nm`` of a model design, else the distance of the
-        first two dot centres; NaN for a design with fewer than two dots.
+        first two dot centres (an array's first bond); NaN for a design with fewer than two
+        dots.
     """
 
     gates: tuple[str, ...]
@@ -168,7 +191,7 @@ _DESIGN_VARIABLES = {
     "x": Variable(("x",), "nm", "lateral position x"),
     "z": Variable(("z",), "nm", "depth below the top of the stack"),
     "z_mid": Variable(("z_mid",), "nm", "depth of the vertical segment midpoints"),
-    "dot": Variable(("dot",), "1", "dot index along x"),
+    "dot": Variable(("dot",), "1", "dot index: along x, row by row in an array"),
     "xy": Variable(("xy",), "1", "component"),
     "window": Variable(("window",), "1", "position in the tuned window"),
     "layer": Variable(("layer",), "1", "layer name, top to bottom"),

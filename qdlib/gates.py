@@ -1,9 +1,11 @@
 """Gate designs: named gate footprints rasterised onto the lateral grid, and dot centres.
 
-Four kinds of design give the same :class:`GateDesign`:
+Five kinds of design give the same :class:`GateDesign`:
 
 - ``model``: the parametric linear chain of N dots (N plunger discs, N + 1 barrier bars),
   gates named ``B0 P0 B1 P1 ... P{N-1} B{N}``;
+- ``array``: the parametric rows x columns lattice of :mod:`qdlib.arrays`, built from the
+  footprints and coverage functions here;
 - ``shapes``: rectangles, discs and polygons listed in nm;
 - ``image``: a lithography image plus a legend, either colour-coded (one colour a gate) or
   greyscale, thresholded into connected components named by seed points;
@@ -115,7 +117,8 @@ class GateDesign:
     coverage
         ``(n_gates, ny, nx)`` fraction of each node's dual cell covered by each gate.
     dot_centres_nm
-        ``(n_dots, 2)`` nominal (x, y) dot centres, ordered along x.
+        ``(n_dots, 2)`` nominal (x, y) dot centres: ordered along x, or row by row for an
+        array (:mod:`qdlib.arrays`).
     grid
         The lateral grid.
     """
@@ -526,21 +529,29 @@ def model_design(
     )
     # Its gates are separate by the gap check; a model cut by the box is never meant.
     check_inside(grid, outlines)
+    dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
+    return GateDesign(
+        names=tuple(fp.name for fp in outlines),
+        roles=roles,
+        coverage=footprint_coverage(grid, outlines, n_sub=n_sub),
+        dot_centres_nm=np.column_stack([dots_x, np.zeros(n_dots)]),
+        grid=grid,
+    )
+
+
+def footprint_coverage(
+    grid: LateralGrid, outlines: Sequence[Footprint], *, n_sub: int = 8
+) -> np.ndarray:
+    """``(n_gates, ny, nx)`` coverage of discs and axis-aligned rectangles (the parametric
+    designs' gates): rectangles exact, discs supersampled (:func:`coverage_disc`)."""
     cov = []
     for fp in outlines:
         if fp.vertices is None:
             cov.append(coverage_disc(grid, fp.centre, 2 * fp.radius, n_sub=n_sub))
         else:
-            (x0, y0), (x1, y1) = fp.vertices[0], fp.vertices[2]
+            (x0, y0), (x1, y1) = fp.vertices.min(axis=0), fp.vertices.max(axis=0)
             cov.append(coverage_rectangle(grid, (x0, x1), (y0, y1)))
-    dots_x = (np.arange(n_dots) - (n_dots - 1) / 2) * pitch_nm
-    return GateDesign(
-        names=tuple(fp.name for fp in outlines),
-        roles=roles,
-        coverage=np.asarray(cov),
-        dot_centres_nm=np.column_stack([dots_x, np.zeros(n_dots)]),
-        grid=grid,
-    )
+    return np.asarray(cov)
 
 
 # --------------------------------------------------------------------------- shapes design

@@ -4,7 +4,7 @@ from qdlib.config import ConfigError, resolve_path, run_dir, run_studies
 from qdlib.config import effective as effective_config
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
-from qdlib.design import all_designs, validation_designs, variant_designs
+from qdlib.design import all_designs, runs_window, validation_designs, variant_designs
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
@@ -47,6 +47,9 @@ def benchfile(path):
 
 
 DESIGNS = list(config["designs"])
+# The designs the two-dot window pipeline (training set, SVM, studies, Fig. 1) applies to:
+# all but 2D arrays and columns, which are solved (design, unit potentials) only so far.
+WINDOW_DESIGNS = [d for d in DESIGNS if runs_window(config["designs"][d])]
 # Every design with a Poisson solve: the configured ones plus the geometry variants,
 # re-spaced copies and chains that the tables and chain studies need (validated above).
 DESIGN_SPECS = all_designs(config)
@@ -169,8 +172,8 @@ def figure_study_file(design):
 
 def figure_svm_design():
     """The design of Fig. 2: the first model design (the paper's), else the first design."""
-    models = [d for d in DESIGNS if config["designs"][d]["kind"] == "model"]
-    return (models or DESIGNS)[0]
+    models = [d for d in WINDOW_DESIGNS if config["designs"][d]["kind"] == "model"]
+    return (models or WINDOW_DESIGNS)[0]
 
 
 def figure_bo_designs():
@@ -251,7 +254,7 @@ def fig8_inputs(wildcards):
 def figure_targets():
     """The figures this config can make, for `rule all`."""
     out = []
-    if DESIGNS:
+    if WINDOW_DESIGNS:
         out += [result("figures/fig1.png"), result("figures/fig2.png")]
     if figure_table_designs("pitches_nm"):
         out.append(result("figures/fig3.png"))

@@ -9,9 +9,9 @@ FIGURE_CATEGORY = "Figures"
 rule fig1:
     """Gate layouts, stack cross-section, carrier potential and cuts (paper Fig. 1)."""
     input:
-        design=expand(result("{design}/design.nc"), design=DESIGNS),
-        unit=expand(result("{design}/unit_potentials.nc"), design=DESIGNS),
-        trainset=expand(result("{design}/trainset.nc"), design=DESIGNS),
+        design=expand(result("{design}/design.nc"), design=WINDOW_DESIGNS),
+        unit=expand(result("{design}/unit_potentials.nc"), design=WINDOW_DESIGNS),
+        trainset=expand(result("{design}/trainset.nc"), design=WINDOW_DESIGNS),
     output:
         report(
             result("figures/fig1.png"),
@@ -29,13 +29,13 @@ rule fig1:
         mem_mb=2000,
         runtime=10,
     params:
-        names=DESIGNS,
-        table_V=[tables(d).get("voltages_V") for d in DESIGNS],
+        names=WINDOW_DESIGNS,
+        table_V=[tables(d).get("voltages_V") for d in WINDOW_DESIGNS],
         material=config["material"],
         label=SVM_LABEL,
         radius_nm=config["labels"]["radius_nm"],
         caption={
-            "designs": ", ".join(DESIGNS),
+            "designs": ", ".join(WINDOW_DESIGNS),
             "layers": "; ".join(
                 f"{la['name']} {la['thickness_nm']:g} nm (eps_r {la['eps_r']:g})"
                 for la in config["heterostructure"]["layers"]

@@ -1,0 +1,234 @@
+"""Parametric 2D arrays (``kind: array``): the ``[1, N]`` array is the model chain, a symmetric
+2x2 plaquette is C4-symmetric (coverage, unit potentials, t on its four bonds), bonds and
+diagonals index the lattice, and bad sizes give their errors."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from test_config_checks import TEST, run_snakemake
+
+from qdlib.arrays import array_bonds, array_design, array_footprints, diagonal_pairs
+from qdlib.config import ConfigError, validate
+from qdlib.design import build_design, resolve_record, runs_window
+from qdlib.gates import LateralGrid, model_design
+from qdlib.heterostructure import Heterostructure
+from qdlib.hubbard import HubbardSettings, n_site_model
+from qdlib.labels import label_potential
+from qdlib.material import Material
+from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.potential import potential_energy_meV
+
+RTOL = 1e-8  # the Poisson solver's tolerance (config default poisson.rtol)
+SQUARE = LateralGrid.from_size(10.0, (300.0, 300.0))
+# A plaquette whose bars fit between the rows: length + width below the pitch.
+PLAQUETTE = {"shape": (2, 2), "barrier_length_nm": 60.0}
+
+
+def _rotate(a: np.ndarray) -> np.ndarray:
+    """``a(y, x)`` on a square grid symmetric about 0, turned by +90 degrees:
+    ``a'(x, y) = a(y, -x)``."""
+    return a[..., ::-1, :].swapaxes(-1, -2)
+
+
+def _rotation_map(coverage: np.ndarray) -> list[int]:
+    """For each gate, the gate its coverage turns into under a +90 degree rotation."""
+    turned = _rotate(coverage)
+    out = []
+    for cov in turned:
+        match = [k for k, other in enumerate(coverage) if np.abs(other - cov).max() < 1e-12]
+        assert len(match) == 1, "a rotated gate is no gate of the design"
+        out.append(match[0])
+    return out
+
+
+@pytest.mark.parametrize("n_dots", [2, 4])
+def test_a_one_row_array_is_the_model_chain(n_dots):
+    grid = LateralGrid.from_size(5.0, (600.0, 400.0))
+    model, array = model_design(grid, n_dots=n_dots), array_design(grid, shape=(1, n_dots))
+    assert array.names == tuple(
+        name.replace("B", "BH0_").replace("P", "P0_") for name in model.names
+    )
+    assert array.roles == model.roles
+    np.testing.assert_array_equal(array.coverage, model.coverage)
+    np.testing.assert_array_equal(array.dot_centres_nm, model.dot_centres_nm)
+    # A column is the same chain turned by -90 degrees (dot 0 on top), gate for gate:
+    # column(x, y) = model(-y, x) on the transposed box.
+    column = array_design(LateralGrid(x_nm=grid.y_nm, y_nm=grid.x_nm), shape=(n_dots, 1))
+    assert column.names == tuple(
+        f"BV{name[1:]}_0" if name[0] == "B" else f"{name}_0" for name in model.names
+    )
+    np.testing.assert_allclose(column.coverage, model.coverage[:, :, ::-1].swapaxes(1, 2),
+                               atol=1e-12)
+
+
+def test_the_two_dot_array_has_the_model_designs_potentials_labels_and_t(paper_layers):
+    grid = LateralGrid.from_size(10.0, (400.0, 300.0))
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0).grid(5.0)
+    voltages = [-2.0, 1.2, 0.72, 1.2, -2.0]  # B0 P0 B1 P1 B2, the model's table point
+    out = {}
+    for kind, design in (("model", model_design(grid)), ("array", array_design(grid))):
+        units = unit_potentials(PoissonProblem(design, stack), rtol=RTOL)
+        V = potential_energy_meV(units, voltages)
+        out[kind] = (
+            units["phi"].values,
+            label_potential(V, design.dot_centres_nm),
+            n_site_model(V, design.dot_centres_nm, material=Material(),
+                         settings=HubbardSettings(n_shell=4, coulomb="fourier")).t_meV[0, 1],
+        )
+    (phi_m, label_m, t_m), (phi_a, label_a, t_a) = out["model"], out["array"]
+    assert np.abs(phi_a - phi_m).max() <= 10 * RTOL * np.abs(phi_m).max()
+    assert (label_a.label_strict, label_a.label_paper) == (label_m.label_strict,
+                                                          label_m.label_paper)
+    np.testing.assert_allclose(label_a.levels_meV, label_m.levels_meV, rtol=1e-9)
+    np.testing.assert_allclose(t_a, t_m, rtol=1e-9)
+    assert abs(t_m) > 0.01  # a coupled double dot, not a trivial zero
+
+
+def test_lattice_bonds_and_diagonals():
+    bonds = array_bonds((2, 3))
+    assert [b.dots for b in bonds] == [(0, 1), (1, 2), (3, 4), (4, 5), (0, 3), (1, 4), (2, 5)]
+    assert [b.barrier for b in bonds] == ["BH0_1", "BH0_2", "BH1_1", "BH1_2",
+                                          "BV1_0", "BV1_1", "BV1_2"]
+    assert diagonal_pairs((2, 3)) == ((0, 4), (1, 3), (1, 5), (2, 4))
+    assert diagonal_pairs((1, 4)) == ()
+    # Every bond's barrier is a gate of the array, and sits midway between its dots.
+    outlines, _, centres = array_footprints(shape=(2, 3), barrier_length_nm=60.0)
+    by_name = {fp.name: fp for fp in outlines}
+    for bond in bonds:
+        x0, x1, y0, y1 = by_name[bond.barrier].bounds()
+        np.testing.assert_allclose([(x0 + x1) / 2, (y0 + y1) / 2], centres[list(bond.dots)].mean(0))
+
+
+def test_a_rectangular_lattice_has_its_two_pitches():
+    _, _, centres = array_footprints(shape=(2, 2), pitch_y_nm=120.0, barrier_length_nm=60.0)
+    np.testing.assert_allclose(centres, [[-52.5, 60.0], [52.5, 60.0], [-52.5, -60.0],
+                                         [52.5, -60.0]])
+
+
+def test_the_plaquette_coverage_is_c4_symmetric():
+    design = array_design(SQUARE, **PLAQUETTE, screen_diameter_nm=30.0)
+    turn = _rotation_map(design.coverage)
+    roles = np.array(design.roles)
+    assert np.array_equal(roles[turn], roles)
+    assert sorted(turn) == list(range(len(turn)))  # a permutation of the gates
+    p = [design.names.index(f"P{r}_{c}") for r, c in ((0, 0), (0, 1), (1, 1), (1, 0))]
+    # +90 degrees takes the top-left dot's plunger to the bottom-left one's, and so on.
+    assert [turn[j] for j in p] == [p[3], p[0], p[1], p[2]]
+
+
+@pytest.fixture(scope="module")
+def plaquette_units(paper_layers):
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0).grid(5.0)
+    design = array_design(SQUARE, **PLAQUETTE)
+    return design, unit_potentials(PoissonProblem(design, stack), rtol=RTOL)
+
+
+def test_the_plaquette_unit_potentials_are_c4_symmetric(plaquette_units):
+    design, units = plaquette_units
+    phi = units["phi"].values
+    turn = _rotation_map(design.coverage)
+    diff = np.abs(_rotate(phi) - phi[turn]).max() / np.abs(phi).max()
+    assert diff <= 10 * RTOL
+
+
+def test_equal_t_on_the_four_bonds_at_symmetric_voltages(plaquette_units):
+    design, units = plaquette_units
+    voltages = {
+        name: (1.2 if role == "plunger" else
+               -2.0 if name in {"BH0_0", "BH1_0", "BH0_2", "BH1_2", "BV0_0", "BV0_1", "BV2_0",
+                                "BV2_1"} else 0.6)
+        for name, role in zip(design.names, design.roles, strict=True)
+    }
+    settings = HubbardSettings(n_shell=4, coulomb="fourier")
+    V = potential_energy_meV(units, voltages)
+    dots = n_site_model(V, design.dot_centres_nm, material=Material(), settings=settings)
+    t = dots.t_meV
+    bonds = [t[b.dots] for b in array_bonds((2, 2))]
+    diagonals = [t[pair] for pair in diagonal_pairs((2, 2))]
+    assert np.min(np.abs(bonds)) > 1e-3, bonds  # the dots are coupled...
+    np.testing.assert_allclose(bonds, bonds[0], rtol=1e-6)  # ...equally, on every bond
+    np.testing.assert_allclose(diagonals, diagonals[0], rtol=1e-6)
+    assert np.abs(diagonals[0]) < 0.5 * np.abs(bonds[0])
+    np.testing.assert_allclose(dots.e_meV, dots.e_meV[0], rtol=1e-6)
+    # A broken symmetry shows: a higher barrier on one bond weakens it alone.
+    voltages["BH0_1"] -= 0.1
+    V = potential_energy_meV(units, voltages)
+    t = n_site_model(V, design.dot_centres_nm, material=Material(), settings=settings).t_meV
+    assert abs(t[0, 1]) < 0.9 * abs(bonds[0])
+
+
+@pytest.mark.parametrize(
+    ("sizes", "words"),
+    [
+        ({"shape": (1, 1)}, "at least two dots"),
+        ({"shape": (2, 2)}, "touch or overlap"),  # 120 nm bars cross between the rows
+        ({"shape": (2, 2), "barrier_length_nm": 60.0, "pitch_y_nm": 80.0}, "pitch_y_nm = 80"),
+        ({"shape": (1, 2), "plunger_diameter_nm": -5.0}, "plunger_diameter_nm = -5"),
+        ({"shape": (2, 2), "barrier_length_nm": 60.0, "screen_diameter_nm": 200.0},
+         "touch or overlap"),
+    ],
+)
+def test_bad_sizes_give_their_errors(sizes, words):
+    with pytest.raises(ValueError, match=words):
+        array_footprints(**sizes)
+
+
+def test_an_array_beyond_the_grid_names_its_gate():
+    with pytest.raises(ValueError, match="beyond the grid"):
+        array_design(LateralGrid.from_size(10.0, (200.0, 200.0)), **PLAQUETTE)
+
+
+# ------------------------------------------------------------------ arrays in the config
+
+
+def _with_plaquette(**change) -> dict:
+    config = copy.deepcopy(TEST)
+    config["designs"]["plaq"] = {"kind": "array", "shape": [2, 2], "barrier_length_nm": 60.0,
+                                 "grid": {"spacing_nm": 10.0, "size_nm": [300.0, 300.0]},
+                                 **change}
+    return config
+
+
+def test_a_plaquette_config_builds_the_plaquette():
+    config = validate(_with_plaquette())
+    spec = config["designs"]["plaq"]
+    assert not runs_window(spec) and runs_window({"kind": "array", "shape": [1, 3]})
+    design = build_design(spec, config["grid"])
+    np.testing.assert_array_equal(design.coverage, array_design(SQUARE, **PLAQUETTE).coverage)
+    assert resolve_record(spec, design).nominal_pitch_nm == 105.0
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ({"shape": [1, 1]}, "designs.plaq.shape"),
+        ({"barrier_length_nm": 120.0}, "designs.plaq.barrier_length_nm"),
+        ({"pitch_y_nm": 80.0}, "designs.plaq.pitch_y_nm"),
+        ({"screen_diameter_nm": 200.0}, "designs.plaq.screen_diameter_nm"),
+        ({"grid": {"spacing_nm": 10.0, "size_nm": [200.0, 200.0]}},
+         "designs.plaq.grid.size_nm"),
+        ({"shape": [2, 2, 2]}, "designs.plaq.shape"),
+    ],
+)
+def test_bad_arrays_name_their_key(change, key):
+    with pytest.raises(ConfigError) as info:
+        validate(_with_plaquette(**change))
+    assert f"config error at '{key}'" in str(info.value), str(info.value)
+
+
+def test_a_study_of_a_2d_array_is_refused_at_its_design():
+    config = _with_plaquette()
+    config["bo"]["studies"]["onPlaq"] = {"design": "plaq", "t_target_meV": 0.1}
+    with pytest.raises(ConfigError, match=r"'bo.studies.onPlaq.design'.*2D array"):
+        validate(config)
+
+
+@pytest.mark.workflow
+def test_snakemake_solves_a_plaquette_without_the_window_pipeline(tmp_path):
+    run = run_snakemake(_with_plaquette(), tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "results/plaq/unit_potentials.nc" in run.stdout
+    assert "results/plaq/trainset" not in run.stdout and "results/plaq/svm" not in run.stdout
