@@ -10,8 +10,8 @@ Two readings of "no well is empty" are kept side by side:
 
 - ``label_paper``: the paper's criteria as printed, (a) on ``p`` alone and (b).
 - ``label_strict`` (:attr:`LabelResult.label` by default): also requires separate wells: a
-  local minimum of ``V`` within ``R`` of every centre, and between consecutive dots a saddle
-  above both minima. It
+  local minimum of ``V`` within ``R`` of every centre, and across every bond (consecutive dots
+  of a chain, nearest neighbours of an array) a saddle above both minima. It
   rejects one merged well spanning two centres, which the paper label can accept, and a
   well whose bottom lies on or past the window edge (no interior minimum: the crop cut it).
 
@@ -58,6 +58,7 @@ __all__ = [
     "LabelResult",
     "ModelCheck",
     "Wells",
+    "chain_bonds",
     "check_model",
     "find_wells",
     "label_potential",
@@ -79,18 +80,23 @@ class Wells:
     position_nm
         ``(N, 2)`` its ``(x, y)`` in nm, NaN where there is none.
     saddle_meV
-        ``(N - 1,)`` minimax (lowest-pass) value of ``V`` between the wells of dots ``j`` and
-        ``j + 1``, NaN where either well is missing.
+        ``(n_bond,)`` minimax (lowest-pass) value of ``V`` between the wells of each bond's
+        two dots, NaN where either well is missing.
+    bonds
+        ``(n_bond, 2)`` the dots of each bond: ``(j, j + 1)`` for a chain, the lattice's
+        nearest neighbours for an array (:func:`qdlib.arrays.array_bonds`).
     """
 
     minimum_meV: np.ndarray
     position_nm: np.ndarray
     saddle_meV: np.ndarray
+    bonds: np.ndarray
 
     @property
     def barrier_meV(self) -> np.ndarray:
-        """``(N - 1,)`` saddle height above the higher of the two adjacent minima, >= 0."""
-        return self.saddle_meV - np.maximum(self.minimum_meV[:-1], self.minimum_meV[1:])
+        """``(n_bond,)`` saddle height above the higher of the bond's two minima, >= 0."""
+        i, j = self.bonds.T
+        return self.saddle_meV - np.maximum(self.minimum_meV[i], self.minimum_meV[j])
 
     def separate(self, min_barrier_meV: float = 0.0) -> bool:
         """True when every well exists and every barrier exceeds ``min_barrier_meV``."""
@@ -112,7 +118,7 @@ class LabelResult:
     min_V_meV
         Minimum of the potential over the window, meV.
     wells
-        Well minima, their positions and the saddles between consecutive wells.
+        Well minima, their positions and the saddles across the bonds.
     shortcut
         True when ``min V >= mu`` settled the label without an eigensolve.
     wells_separate
@@ -272,18 +278,21 @@ def find_wells(
     centres_nm: Sequence[Sequence[float]] | np.ndarray,
     *,
     radius_nm: float = 50.0,
+    bonds: Sequence[Sequence[int]] | None = None,
 ) -> Wells:
-    """Locate the well of each dot and the saddle between consecutive dots.
+    """Locate the well of each dot and the saddle across each bond.
 
     Parameters
     ----------
     potential
         ``("y", "x")`` potential energy in meV on a uniform grid in nm.
     centres_nm
-        ``(N, 2)`` dot centres ``(x, y)`` in nm, in chain order (saddles are taken between
-        consecutive entries), ``N >= 2``.
+        ``(N, 2)`` dot centres ``(x, y)`` in nm, ``N >= 2``.
     radius_nm
         A dot's well is the lowest local minimum of ``V`` within this distance of its centre.
+    bonds
+        Pairs of dot indices whose wells must be separate (:func:`chain_bonds` by default:
+        consecutive entries, a chain).
 
     Returns
     -------
@@ -304,6 +313,7 @@ def find_wells(
     0.
     """
     centres = _centres(centres_nm)
+    pairs = _bonds(bonds, len(centres))
     if not radius_nm > 0:
         raise ValueError(f"radius_nm must be > 0, got {radius_nm!r}")
     grid_spacing_nm(potential)
@@ -331,16 +341,37 @@ def find_wells(
         minimum[j] = V[best]
         position[j] = X[best], Y[best]
 
-    saddle = np.full(n - 1, np.nan)
-    for j in range(n - 1):
-        a, b = nodes[j], nodes[j + 1]
+    saddle = np.full(len(pairs), np.nan)
+    for k, (i, j) in enumerate(pairs):
+        a, b = nodes[i], nodes[j]
         if a is not None and b is not None:
-            saddle[j] = _minimax_level(V, a, b)
+            saddle[k] = _minimax_level(V, a, b)
     return Wells(
         minimum_meV=_read_only(minimum),
         position_nm=_read_only(position),
         saddle_meV=_read_only(saddle),
+        bonds=pairs,
     )
+
+
+def chain_bonds(n_dots: int) -> np.ndarray:
+    """``(n_dots - 1, 2)`` the bonds ``(j, j + 1)`` of a chain."""
+    j = np.arange(n_dots - 1)
+    pairs = np.column_stack([j, j + 1])
+    pairs.flags.writeable = False
+    return pairs
+
+
+def _bonds(bonds: Sequence[Sequence[int]] | None, n_dots: int) -> np.ndarray:
+    if bonds is None:
+        return chain_bonds(n_dots)
+    pairs = np.array(bonds, dtype=int).reshape(-1, 2)
+    pairs.flags.writeable = False
+    if pairs.size == 0 or pairs.min() < 0 or pairs.max() >= n_dots or np.any(
+        pairs[:, 0] == pairs[:, 1]
+    ):
+        raise ValueError(f"bonds must pair two different dots of {n_dots}, got {pairs.tolist()}")
+    return pairs
 
 
 def label_potential(
@@ -355,6 +386,7 @@ def label_potential(
     strict: bool = True,
     min_barrier_meV: float = 0.0,
     tol: float = EIGSH_TOL,
+    bonds: Sequence[Sequence[int]] | None = None,
 ) -> LabelResult:
     """Label a potential as suitable (True) or not for an ``N``-site tight-binding model.
 
@@ -364,7 +396,7 @@ def label_potential(
         Carrier potential energy in meV on the Schrodinger window, dims ``("y", "x")``,
         coordinates in nm (see :func:`qdlib.schrodinger.solve_states`).
     centres_nm
-        ``(N, 2)`` dot (plunger) centres ``(x, y)`` in nm in chain order, ``N >= 2``.
+        ``(N, 2)`` dot (plunger) centres ``(x, y)`` in nm, ``N >= 2``.
     material
         Effective-mass material of the 2DEG.
     n0
@@ -381,6 +413,8 @@ def label_potential(
         A barrier must exceed this to separate two wells (strict label only).
     tol
         Eigensolver tolerance, see :data:`qdlib.schrodinger.EIGSH_TOL`.
+    bonds
+        Dot pairs whose wells must be separate (:func:`find_wells`; default a chain's).
 
     Returns
     -------
@@ -395,7 +429,7 @@ def label_potential(
         raise ValueError(f"p0 must be in [0, 1), got {p0!r}")
     if not min_barrier_meV >= 0:
         raise ValueError(f"min_barrier_meV must be >= 0, got {min_barrier_meV!r}")
-    wells = find_wells(potential, centres, radius_nm=radius_nm)
+    wells = find_wells(potential, centres, radius_nm=radius_nm, bonds=bonds)
     min_V = float(potential.min())
     shortcut = min_V >= mu_meV
     if shortcut:

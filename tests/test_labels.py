@@ -38,6 +38,30 @@ def stadium(bump_meV: float = 0.0) -> np.ndarray:
 DOUBLE = gauss(-50) + gauss(50)
 
 
+# A plaquette of four wells, 100 nm apart, numbered row by row (qdlib.arrays): top row 0, 1.
+SQUARE = [(-50.0, 50.0), (50.0, 50.0), (-50.0, -50.0), (50.0, -50.0)]
+LATTICE = [(0, 1), (2, 3), (0, 2), (1, 3)]  # qdlib.arrays.array_bonds((2, 2))
+
+
+def test_a_plaquette_is_judged_on_its_lattice_bonds():
+    four = sum(gauss(x, y) for x, y in SQUARE)
+    w = find_wells(field(four), SQUARE, bonds=LATTICE)
+    assert_array_equal(w.bonds, LATTICE)
+    assert_allclose(w.saddle_meV, w.saddle_meV[0], rtol=1e-12)  # C4: one pass height
+    assert w.separate()
+    # The left column's wells joined by a trough, lowest midway: one well under dots 0, 2.
+    left = np.hypot(XX + 50.0, np.maximum(np.abs(YY) - 50.0, 0.0))
+    joined = (-400.0 * np.exp(-(left**2) / (2 * 25.0**2)) + gauss(-50, 0, depth=20, s=30)
+              + gauss(50, 50) + gauss(50, -50))
+    assert not find_wells(field(joined), SQUARE, bonds=LATTICE).separate()
+    # Read as a chain 0-1-2-3 the merged pair (0, 2) is never compared: the wrong verdict.
+    assert find_wells(field(joined), SQUARE).separate()
+    r = label_potential(field(joined), SQUARE, bonds=LATTICE)
+    assert not r.label_strict and not r.wells_separate
+    with pytest.raises(ValueError, match="bonds must pair two different dots"):
+        find_wells(field(four), SQUARE, bonds=[(0, 4)])
+
+
 def test_symmetric_double_well_is_accepted():
     r = label_potential(field(DOUBLE), CENTRES)
     assert r.label_strict and r.label_paper and r.label
