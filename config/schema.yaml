@@ -147,6 +147,31 @@ $defs:
         description: >
           Diameter of a screening disc at the centre of every cell of four dots (nm); null:
           none.
+      lattice_table:
+        type: [object, "null"]
+        additionalProperties: false
+        required: [voltages_V, barrier_V]
+        default: null
+        description: >
+          Hubbard parameters on the lattice (t on every bond and diagonal, U, e, J, lever
+          arms) with the barrier gates swept together: results/{design}/hubbard_lattice.nc
+          (qdlib.lattice). null: no table.
+        properties:
+          voltages_V:
+            type: object
+            additionalProperties: {type: number}
+            description: Voltage (V) of every gate of the array.
+          barrier_gates:
+            type: [array, "null"]
+            items: {type: string}
+            minItems: 1
+            default: null
+            description: The swept gates; null takes the barrier of every bond.
+          barrier_V:
+            type: array
+            items: {type: number}
+            minItems: 1
+            description: Their voltages (V), one table row each.
       grid:
         $ref: "#/$defs/lateral_grid"
         description: Replaces the top-level grid for this design (a square box for C4).

@@ -49,6 +49,16 @@ designs:
       convergence_barrier_V: [0.72]
       variants: [{plunger_diameter_nm: 60.0}]
       validation_pitches_nm: [95, 105]
+  plaquette:                  # 2x2 array: solved and tabled on its lattice, not tuned yet
+    kind: array
+    shape: [2, 2]
+    barrier_length_nm: 60.0
+    grid: {spacing_nm: 10.0, size_nm: [300.0, 300.0]}
+    lattice_table:
+      voltages_V: {BH0_0: -2.0, P0_0: 1.2, BH0_1: 0.6, P0_1: 1.2, BH0_2: -2.0,
+                   BH1_0: -2.0, P1_0: 1.2, BH1_1: 0.6, P1_1: 1.2, BH1_2: -2.0,
+                   BV0_0: -2.0, BV0_1: -2.0, BV1_0: 0.6, BV1_1: 0.6, BV2_0: -2.0, BV2_1: -2.0}
+      barrier_V: [0.5, 0.6]
   experimental:
     kind: image
     image: config/designs/experimental.png

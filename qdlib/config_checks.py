@@ -33,6 +33,7 @@ from qdlib.design import (
 )
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure, carrier_slab
+from qdlib.lattice import swept_barriers
 from qdlib.potential import voltage_vector
 from qdlib.trainset import sample_voltages, shard_rows
 from qdlib.tuning.space import SearchSpace
@@ -402,6 +403,25 @@ def _check_window(
         )
     if spec.get("tables") and fixed is not None:
         _check_tables(f"{base}.tables", spec["tables"], names, fixed[1], issues)
+    if spec.get("lattice_table"):
+        _check_lattice_table(f"{base}.lattice_table", spec, names, issues)
+
+
+def _check_lattice_table(
+    base: str, spec: Mapping[str, Any], names: list[str], issues: list[Issue]
+) -> None:
+    """Gate names of an array's lattice table: a voltage for every gate, known swept gates."""
+    table = spec["lattice_table"]
+    _attempt(
+        issues, f"{base}.voltages_V", "give a voltage to every gate of the array, and only to "
+        "its gates", voltage_vector, names, table["voltages_V"],
+    )
+    unknown = sorted(set(swept_barriers(spec)) - set(names))
+    if unknown:
+        issues.append(
+            Issue(f"{base}.barrier_gates", f"no gate named {unknown}; gates are {names}",
+                  "name gates of the array, or null for every bond's barrier")
+        )
 
 
 def _check_tables(

@@ -17,6 +17,7 @@ from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.hubbard import HubbardSettings, n_site_model
 from qdlib.labels import label_potential
+from qdlib.lattice import lattice_vs_barrier
 from qdlib.material import Material
 from qdlib.poisson import PoissonProblem, unit_potentials
 from qdlib.potential import potential_energy_meV
@@ -232,3 +233,71 @@ def test_snakemake_solves_a_plaquette_without_the_window_pipeline(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     assert "results/plaq/unit_potentials.nc" in run.stdout
     assert "results/plaq/trainset" not in run.stdout and "results/plaq/svm" not in run.stdout
+
+
+# ------------------------------------------------------------------ Hubbard model on the lattice
+
+
+def test_the_plaquette_table_has_c4_equal_bonds_and_a_monotonic_t(plaquette_units):
+    design, units = plaquette_units
+    outer = [g for g in design.names if g[0] == "B" and g not in
+             {b.barrier for b in array_bonds((2, 2))}]
+    inner = [b.barrier for b in array_bonds((2, 2))]
+    base = {g: 1.2 if r == "plunger" else -2.0 for g, r in
+            zip(design.names, design.roles, strict=True)}
+    table = lattice_vs_barrier(
+        units, base, inner, [0.45, 0.6, 0.75], shape=(2, 2),
+        centres_nm=design.dot_centres_nm, material=Material(),
+        settings=HubbardSettings(n_shell=4, coulomb="fourier"),
+    )
+    assert len(outer) == 8 and list(table["bond_barrier"].values) == inner
+    for name in (*table.coords, *table.data_vars):
+        assert table[name].attrs.get("units") and table[name].attrs.get("long_name"), name
+    valid = table["valid"].values
+    assert valid[:2].all() and not valid[2]  # 0.75 V: the s-orbitals leave the 4 lowest states
+    assert "barriers 0.75 V" in table.attrs["failures"]
+    assert np.isnan(table["t"].values[2]).all()
+    t = table["abs_t"].values[valid]
+    np.testing.assert_allclose(t, t[:, :1] * np.ones((1, 4)), rtol=1e-6)  # C4: all bonds equal
+    assert t[1, 0] > 5 * t[0, 0]  # a lower barrier couples the dots more
+    diag = np.abs(table["t_diagonal"].values[valid])
+    assert np.all(diag < 0.2 * t[:, :2])
+    U = table["U"].values[valid]
+    np.testing.assert_allclose(U, U[:, :1] * np.ones((1, 4)), rtol=1e-6)
+    assert np.all((U > 1.0) & (U < 30.0))  # meV: a dot of ~70 nm in GaAs-like material
+    J = table["J"].values[valid]
+    np.testing.assert_allclose(J, 4 * t**2 / U, rtol=0.1)  # |t| << U: J = 4 t^2 / U
+    # Each dot's own plunger is its strongest lever arm, equal for all four by symmetry.
+    arms = table["lever_arm"].sel(barrier_voltage=0.6)
+    plungers = [f"P{j // 2}_{j % 2}" for j in range(4)]
+    own = [float(arms.sel(dot=j, gate=g)) for j, g in enumerate(plungers)]
+    np.testing.assert_allclose(own, own[0], rtol=1e-6)
+    assert [design.names[k] for k in arms.values.argmin(axis=1)] == plungers and own[0] < 0
+
+
+def test_the_lattice_table_refuses_bad_input(plaquette_units):
+    design, units = plaquette_units
+    base = dict.fromkeys(design.names, 0.0)
+    kwargs = {"shape": (2, 2), "centres_nm": design.dot_centres_nm, "material": Material()}
+    with pytest.raises(KeyError, match="no gate named"):
+        lattice_vs_barrier(units, base, ["B9"], [0.5], **kwargs)
+    with pytest.raises(ValueError, match="finite 1D"):
+        lattice_vs_barrier(units, base, ["BH0_1"], [np.nan], **kwargs)
+    with pytest.raises(ValueError, match="has 6 dot centres"):
+        lattice_vs_barrier(units, base, ["BH0_1"], [0.5], **{**kwargs, "shape": (2, 3)})
+
+
+@pytest.mark.parametrize(
+    ("table", "key"),
+    [
+        ({"voltages_V": {"P0_0": 1.0}, "barrier_V": [0.5]}, "lattice_table.voltages_V"),
+        ({"voltages_V": "ALL", "barrier_gates": ["B1"], "barrier_V": [0.5]},
+         "lattice_table.barrier_gates"),
+    ],
+)
+def test_a_bad_lattice_table_names_its_key(table, key):
+    if table["voltages_V"] == "ALL":
+        table["voltages_V"] = dict.fromkeys(array_design(SQUARE, **PLAQUETTE).names, 0.0)
+    with pytest.raises(ConfigError) as info:
+        validate(_with_plaquette(lattice_table=table))
+    assert f"config error at 'designs.plaq.{key}'" in str(info.value), str(info.value)

@@ -77,6 +77,18 @@ def test_design_and_unit_potentials(workdir, design):
         assert str(at_dot.idxmax("gate").values) == f"P{j}"
 
 
+def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
+    folder = workdir / "results" / "plaquette"
+    table = io.load(folder / "hubbard_lattice.nc")
+    assert table["valid"].values.all(), table.attrs["failures"]
+    t = table["abs_t"].values
+    np.testing.assert_allclose(t, t[:, :1] * np.ones((1, 4)), rtol=1e-6)  # C4-equal bonds
+    assert t[1, 0] > t[0, 0] > 0  # 0.6 V couples more than 0.5 V
+    assert list(table["bond_barrier"].values) == ["BH0_1", "BH1_1", "BV1_0", "BV1_1"]
+    # Not yet in the two-dot window pipeline: no training set, SVM or Fig. 1 panel.
+    assert not (folder / "trainset.nc").exists() and not (folder / "svm.joblib").exists()
+
+
 def test_rerun_does_nothing(workdir):
     run = snakemake(workdir, PROJECT_ROOT / "config" / "test.yaml", "--dry-run")
     assert run.returncode == 0

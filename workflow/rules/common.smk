@@ -113,7 +113,11 @@ def variant_records(wildcards):
 
 def hubbard_targets():
     """Table files of every design that configures them."""
-    out = []
+    out = [
+        f"{RESULTS}{name}/hubbard_lattice.nc"
+        for name in DESIGNS
+        if config["designs"][name].get("lattice_table")
+    ]
     for name in DESIGNS:
         spec = tables(name)
         if not spec:

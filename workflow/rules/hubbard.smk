@@ -103,3 +103,30 @@ rule t_convergence:
         material=config["material"],
     script:
         "../scripts/t_convergence.py"
+
+
+rule hubbard_lattice:
+    """Hubbard parameters of an array on its lattice, the bond barriers swept together."""
+    input:
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
+    output:
+        result("{design}/hubbard_lattice.nc"),
+    log:
+        logfile("{design}/hubbard_lattice.log"),
+    benchmark:
+        benchfile("{design}/hubbard_lattice.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        spec=lambda wc: config["designs"][wc.design],
+        hubbard=config["hubbard"],
+        material=config["material"],
+        seed=config["seed"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/hubbard_lattice.py"

@@ -1,0 +1,199 @@
+"""Hubbard parameters of a dot array read on its lattice: t on every bond and diagonal, U, e.
+
+For gate voltages on an array design (:mod:`qdlib.arrays`) the ``N``-site model of all its dots
+(:func:`qdlib.hubbard.hubbard_parameters`, validity checked) gives the full matrix ``t_ij``.
+Here it is read on the lattice (:func:`qdlib.arrays.array_bonds`,
+:func:`qdlib.arrays.diagonal_pairs`): ``t`` and the two-site exchange ``J`` of every
+nearest-neighbour bond, ``t`` of every diagonal (next-nearest) pair, and per dot ``e``,
+``U``, the projection weight and the first-order lever arms ``d e_i / d V_g`` (meV/V) of
+every gate, the on-site rows of the virtual-gate matrix (:func:`qdlib.hubbard.lever_arms`).
+
+Geometry: the design as drawn. A line of dots changes pitch by translating its potential
+(:mod:`qdlib.translation`); a 2D array has no such shortcut, its other pitches are other
+designs with the gates re-placed.
+
+:func:`lattice_vs_barrier` sweeps the barrier gates of the bonds together, the plaquette's
+analogue of the paper's Fig. 3c: ``|t|`` against the inner-barrier voltage at symmetric
+plungers. A point without a valid ``N``-site model (:class:`qdlib.hubbard.WellError`) is NaN
+with ``valid = False`` and its reason in the ``failures`` attribute.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike
+
+from qdlib.arrays import array_bonds, diagonal_pairs
+from qdlib.hubbard import (
+    DEFAULT_SETTINGS,
+    HubbardSettings,
+    WellError,
+    hubbard_parameters,
+    lever_arms,
+    potential_at_pitch,
+)
+from qdlib.io import Variable, build_dataset
+from qdlib.material import Material
+from qdlib.potential import voltage_vector
+
+__all__ = ["lattice_vs_barrier", "swept_barriers"]
+
+_B, _D = ("barrier_voltage", "bond"), ("barrier_voltage", "dot")
+_VARIABLES = {
+    "t": Variable(_B, "meV", "hopping t of the nearest-neighbour bond"),
+    "abs_t": Variable(_B, "meV", "|t| of the nearest-neighbour bond"),
+    "J": Variable(_B, "meV", "exchange J of the bond's two-site Hubbard model"),
+    "t_diagonal": Variable(
+        ("barrier_voltage", "diagonal"), "meV", "hopping t of the diagonal pair"
+    ),
+    "e": Variable(_D, "meV", "on-site energy"),
+    "U": Variable(_D, "meV", "on-site Coulomb energy U"),
+    "U_sdev": Variable(_D, "meV", "Monte Carlo standard deviation of U (0: Fourier)"),
+    "projection_weight": Variable(_D, "1", "weight of the dot's s-orbital in the N lowest states"),
+    "lever_arm": Variable(
+        ("barrier_voltage", "dot", "gate"), "meV/V", "first-order lever arm d e_i / d V_g"
+    ),
+    "valid": Variable(("barrier_voltage",), "1", "the N-site model holds (1) or not (0)"),
+    "bond_dots": Variable(("bond", "end"), "1", "the two dots (row by row) of the bond"),
+    "bond_barrier": Variable(("bond",), "1", "barrier gate of the bond"),
+    "diagonal_dots": Variable(("diagonal", "end"), "1", "the two dots of the diagonal pair"),
+    "barrier_voltage": Variable(("barrier_voltage",), "V", "voltage on every swept barrier"),
+    "bond": Variable(("bond",), "1", "nearest-neighbour bond: along the rows, then columns"),
+    "diagonal": Variable(("diagonal",), "1", "diagonal (next-nearest) pair"),
+    "dot": Variable(("dot",), "1", "dot index, row by row"),
+    "gate": Variable(("gate",), "1", "gate name"),
+    "end": Variable(("end",), "1", "end of the pair"),
+}
+
+
+def swept_barriers(spec: Mapping[str, object]) -> list[str]:
+    """The gates an array design's ``lattice_table`` sweeps: its ``barrier_gates``, else the
+    barrier of every bond."""
+    table = spec["lattice_table"]
+    if table.get("barrier_gates"):
+        return list(table["barrier_gates"])
+    return [bond.barrier for bond in array_bonds(spec["shape"])]
+
+
+def lattice_vs_barrier(
+    unit: xr.Dataset,
+    base_voltages: Mapping[str, float] | Sequence[float],
+    barrier_gates: Sequence[str],
+    barrier_values_V: ArrayLike,
+    *,
+    shape: Sequence[int],
+    centres_nm: ArrayLike,
+    material: Material,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
+    seed: int = 0,
+) -> xr.Dataset:
+    """The lattice's Hubbard parameters with ``barrier_gates`` all at each of
+    ``barrier_values_V`` (module docstring).
+
+    Parameters
+    ----------
+    unit
+        Unit potentials of the array design (``phi`` (gate, y, x), ``phi0``).
+    base_voltages
+        Every gate's voltage (V); the swept gates' values are replaced.
+    barrier_gates
+        The gates set to the swept value (typically every bond's barrier).
+    barrier_values_V
+        ``(n_v,)`` their voltages (V), finite.
+    shape
+        ``(rows, cols)`` of the array; ``centres_nm`` its ``(rows cols, 2)`` dot centres,
+        row by row (the design's ``dot_centre_nm``).
+    material, settings, seed
+        As in :func:`qdlib.hubbard.hubbard_parameters`; the same ``seed`` at every point gives
+        vegas common random numbers.
+
+    Returns
+    -------
+    xarray.Dataset
+        dims ``barrier_voltage``, ``bond``, ``diagonal``, ``dot``, ``gate``, ``end``;
+        variables as listed in the module's table, every one with ``units`` and
+        ``long_name``.
+
+    Raises
+    ------
+    KeyError
+        For a swept gate the design does not have.
+    ValueError
+        For bad voltages, or centres that do not match ``shape``.
+    """
+    names = [str(g) for g in unit["gate"].values]
+    unknown = sorted(set(barrier_gates) - set(names))
+    if unknown:
+        raise KeyError(f"no gate named {unknown}; gates are {names}")
+    base = voltage_vector(names, base_voltages)
+    values = np.asarray(barrier_values_V, dtype=float)
+    if values.ndim != 1 or values.size < 1 or not np.all(np.isfinite(values)):
+        raise ValueError(f"barrier_values_V must be a finite 1D array, got {values!r}")
+    centres = np.asarray(centres_nm, dtype=float)
+    n = int(np.prod(shape))
+    if centres.shape != (n, 2):
+        raise ValueError(f"an array of shape {list(shape)} has {n} dot centres, got "
+                         f"{centres.shape}")
+    bonds, diagonals = array_bonds(shape), diagonal_pairs(shape)
+    pairs = np.array([b.dots for b in bonds], dtype=int)
+    diag = np.array(diagonals, dtype=int).reshape(-1, 2)
+    nv, nb, nd = values.size, len(bonds), len(diag)
+    out = {
+        "t": np.full((nv, nb), np.nan),
+        "J": np.full((nv, nb), np.nan),
+        "t_diagonal": np.full((nv, nd), np.nan),
+        "e": np.full((nv, n), np.nan),
+        "U": np.full((nv, n), np.nan),
+        "U_sdev": np.full((nv, n), np.nan),
+        "projection_weight": np.full((nv, n), np.nan),
+        "lever_arm": np.full((nv, n, len(names)), np.nan),
+    }
+    valid = np.zeros(nv, dtype=bool)
+    failures = []
+    swept = [names.index(g) for g in barrier_gates]
+    for i, v in enumerate(values):
+        z = base.copy()
+        z[swept] = v
+        window = potential_at_pitch(unit, z, centres_nm=centres, material=material,
+                                    margin_nm=settings.margin_nm)
+        try:
+            hp = hubbard_parameters(window.potential, centres_nm=centres, material=material,
+                                    settings=settings, seed=seed)
+        except WellError as err:
+            failures.append(f"barriers {v} V: {err}")
+            continue
+        valid[i] = True
+        out["t"][i], out["J"][i] = hp.t_meV[tuple(pairs.T)], hp.J_meV[tuple(pairs.T)]
+        if nd:
+            out["t_diagonal"][i] = hp.t_meV[tuple(diag.T)]
+        out["e"][i], out["U"][i], out["U_sdev"][i] = hp.e_meV, hp.U_meV, hp.U_sdev_meV
+        out["projection_weight"][i] = hp.projection_weight
+        out["lever_arm"][i] = lever_arms(unit, z, centres_nm=centres, material=material,
+                                         settings=settings).values
+    data = out | {
+        "abs_t": np.abs(out["t"]),
+        "valid": valid,
+        "bond_dots": pairs,
+        "bond_barrier": [b.barrier for b in bonds],
+        "diagonal_dots": diag,
+        "barrier_voltage": values,
+        "bond": np.arange(nb),
+        "diagonal": np.arange(nd),
+        "dot": np.arange(n),
+        "gate": names,
+        "end": np.arange(2),
+    }
+    attrs = {
+        "shape": [int(k) for k in shape],
+        "barrier_gates": list(barrier_gates),
+        "base_voltages_V": base.tolist(),
+        "gates": names,
+        "pitch_realisation": "the design as drawn (no translation)",
+        **asdict(settings),
+        "failures": "; ".join(failures),
+    }
+    return build_dataset(_VARIABLES, data, attrs=attrs)
