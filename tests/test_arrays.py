@@ -12,13 +12,15 @@ from test_config_checks import TEST, run_snakemake
 
 from qdlib.arrays import array_bonds, array_design, array_footprints, diagonal_pairs
 from qdlib.config import ConfigError, validate
-from qdlib.design import build_design, resolve_record, runs_window
+from qdlib.design import build_design, design_dataset, resolve_record, runs_window
 from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.hubbard import HubbardSettings, n_site_model
 from qdlib.labels import label_potential
 from qdlib.lattice import lattice_vs_barrier
 from qdlib.material import Material
+from qdlib.plots.data import lattice_point, lattice_potential
+from qdlib.plots.figures import plot_lattice, save_png
 from qdlib.poisson import PoissonProblem, unit_potentials
 from qdlib.potential import potential_energy_meV
 
@@ -301,3 +303,33 @@ def test_a_bad_lattice_table_names_its_key(table, key):
     with pytest.raises(ConfigError) as info:
         validate(_with_plaquette(lattice_table=table))
     assert f"config error at 'designs.plaq.{key}'" in str(info.value), str(info.value)
+
+
+def test_the_lattice_figure_shows_the_strongest_valid_point(plaquette_units, paper_layers,
+                                                           tmp_path):
+    design, units = plaquette_units
+    base = {g: 1.2 if r == "plunger" else -2.0 for g, r in
+            zip(design.names, design.roles, strict=True)}
+    inner = [b.barrier for b in array_bonds((2, 2))]
+    table = lattice_vs_barrier(
+        units, base, inner, [0.5, 0.6, 0.75], shape=(2, 2), centres_nm=design.dot_centres_nm,
+        material=Material(), settings=HubbardSettings(n_shell=4, coulomb="fourier"),
+    )
+    point = lattice_point(table)
+    assert point == 1  # 0.75 V holds no model; 0.6 V couples more than 0.5 V
+    V = lattice_potential(units, table, point, material=Material())
+    at_point = {**base, **dict.fromkeys(inner, 0.6)}
+    np.testing.assert_allclose(V, potential_energy_meV(units, at_point))
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0)
+    ds = design_dataset(design, stack, stack.grid(5.0), resolve_record(
+        {"kind": "array", "shape": [2, 2]}, design))
+    fig = plot_lattice(ds, V, table, point, name="plaquette")
+    titles = [ax.get_title() for ax in fig.axes]
+    assert any("barriers 0.6 V" in t for t in titles) and any("(1 invalid)" in t for t in titles)
+    save_png(fig, tmp_path / "lattice.png")
+    assert (tmp_path / "lattice.png").stat().st_size > 20_000
+    none = table.assign(valid=table["valid"] * False)
+    assert lattice_point(none) is None
+    texts = [t.get_text() for ax in plot_lattice(ds, None, none, None, name="p").axes
+             for t in ax.texts]
+    assert any("no valid point" in t for t in texts)

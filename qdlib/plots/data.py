@@ -47,6 +47,8 @@ __all__ = [
     "fig5_data",
     "gp_line",
     "held_out_verdicts",
+    "lattice_point",
+    "lattice_potential",
     "levels_at_pitch",
     "levels_on_cut",
     "loss_objective",
@@ -788,3 +790,29 @@ def sampler_rows(summaries: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]
          "trials_used": s["trials_used"]}
         for s in summaries
     ]
+
+
+# ---------------------------------------------------------------------------------------------
+# Arrays: the lattice table's point
+# ---------------------------------------------------------------------------------------------
+
+
+def lattice_point(table: xr.Dataset) -> int | None:
+    """Row of ``hubbard_lattice.nc`` the lattice figure shows: the valid row with the largest
+    mean ``|t|`` (the most strongly coupled valid model); ``None`` when no row is valid."""
+    valid = np.flatnonzero(table["valid"].values.astype(bool))
+    if valid.size == 0:
+        return None
+    mean_t = np.abs(table["t"].values[valid]).mean(axis=1)
+    return int(valid[np.argmax(mean_t)])
+
+
+def lattice_potential(
+    unit: xr.Dataset, table: xr.Dataset, point: int, *, material: Material
+) -> xr.DataArray:
+    """``V`` (meV) at the 2DEG at row ``point`` of ``hubbard_lattice.nc``: its base voltages
+    with the swept barriers at the row's value."""
+    voltages = dict(zip(table.attrs["gates"], table.attrs["base_voltages_V"], strict=True))
+    value = float(table["barrier_voltage"].values[point])
+    voltages |= dict.fromkeys(table.attrs["barrier_gates"], value)
+    return potential_energy_meV(unit, voltages, material=material)

@@ -43,6 +43,7 @@ __all__ = [
     "plot_fig5",
     "plot_fig6",
     "plot_fig8",
+    "plot_lattice",
     "plot_levels",
     "plot_samplers",
     "plot_validation",
@@ -236,7 +237,9 @@ def _gate_layout(ax: Axes, ds: xr.Dataset, name: str) -> None:
            title=f"{name}: gate layout ({len(roles)} gates)")
 
 
-def _potential_map(ax: Axes, V: xr.DataArray, ds: xr.Dataset, y_cut: float, name: str) -> None:
+def _potential_map(
+    ax: Axes, V: xr.DataArray, ds: xr.Dataset, y_cut: float | None, name: str
+) -> None:
     V = V.transpose("y", "x")
     x, y = V["x"].values, V["y"].values
     im = ax.imshow(V.values, origin="lower", extent=_extent(x, y), cmap="viridis",
@@ -245,13 +248,15 @@ def _potential_map(ax: Axes, V: xr.DataArray, ds: xr.Dataset, y_cut: float, name
     for c in cov.values:
         ax.contour(ds["x"].values, ds["y"].values, c, levels=[0.5], colors="white",
                    linewidths=0.6, alpha=0.7)
-    ax.axhline(y_cut, color="red", lw=1.5)
+    if y_cut is not None:
+        ax.axhline(y_cut, color="red", lw=1.5)
     centres = ds["dot_centre_nm"].values
     ax.plot(centres[:, 0], centres[:, 1], "wx", ms=7, mew=1.5)
     fig = ax.get_figure()
     fig.colorbar(im, ax=ax, label="carrier potential energy V (meV)", shrink=0.85)
     ax.set(xlabel="x (nm)", ylabel="y (nm)", aspect="equal",
-           title=f"{name}: V at the 2DEG (white: gates, red: cut)")
+           title=f"{name}: V at the 2DEG (white: gates"
+                 + (", red: cut)" if y_cut is not None else ")"))
 
 
 def _stack_section(ax: Axes, ds: xr.Dataset) -> None:
@@ -873,6 +878,100 @@ def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
         ax2.grid(alpha=0.3)
     fig.suptitle("Validation of the pitch-by-translation approximation and of the LCHO basis")
     return fig
+
+
+@_styled
+def plot_lattice(
+    design: xr.Dataset,
+    potential: xr.DataArray,
+    table: xr.Dataset,
+    point: int | None,
+    *,
+    name: str,
+) -> Figure:
+    """An array design and its Hubbard model on the lattice (``hubbard_lattice.nc``).
+
+    Panels: the gate layout; ``V`` at the 2DEG at row ``point`` of the table; the lattice at
+    that point (``e`` and ``U`` on the sites, ``|t|`` on the bonds, line width growing with
+    it, the diagonals dashed); ``|t|`` of every bond and diagonal and ``U/|t|`` against the
+    swept barrier voltage. ``point=None`` (no valid row) leaves the two middle panels saying so.
+    """
+    fig = _figure(20, 5.2)
+    ax_layout, ax_V, ax_lattice, ax_t = fig.subplots(1, 4)
+    _gate_layout(ax_layout, design, name)
+    centres = design["dot_centre_nm"].values
+    barrier = table["barrier_voltage"].values
+    if point is None:
+        for ax in (ax_V, ax_lattice):
+            _empty(ax, "no valid point in the table: no N-site model", blank=True)
+    else:
+        row = table.isel(barrier_voltage=point)
+        at = f"barriers {barrier[point]:g} V"
+        _potential_map(ax_V, potential, design, None, f"{name}, {at}")
+        _lattice_graph(ax_lattice, row, centres)
+        ax_lattice.set_title(f"{name}, {at}: e, U (meV) on the sites, |t| (meV) on the bonds")
+    valid = table["valid"].values.astype(bool)
+    for b in range(table.sizes["bond"]):
+        t = np.abs(table["t"].isel(bond=b).values)
+        ax_t.plot(barrier[valid], t[valid], "o-", color=f"C{b}",
+                  label=f"|t| {table['bond_barrier'].values[b]!s}")
+    for k in range(table.sizes["diagonal"]):
+        t = np.abs(table["t_diagonal"].isel(diagonal=k).values)
+        ax_t.plot(barrier[valid], t[valid], "x--", color="0.4",
+                  label="|t| diagonals" if k == 0 else None)
+    if not valid.any():
+        _empty(ax_t, "no valid point in the table")
+    else:
+        ax_t.set_yscale("log")
+        twin = ax_t.twinx()
+        U = table["U"].values[valid].mean(axis=1)
+        t_mean = np.abs(table["t"].values[valid]).mean(axis=1)
+        twin.plot(barrier[valid], U / t_mean, "s:", color=TARGET_COLOUR, label="U / |t| (means)")
+        twin.set_yscale("log")
+        twin.set_ylabel("U / |t|", color=TARGET_COLOUR)
+        lines = ax_t.get_legend_handles_labels()
+        extra = twin.get_legend_handles_labels()
+        ax_t.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=7, ncol=3,
+                    loc="upper center", bbox_to_anchor=(0.5, -0.15))
+    failed = int((~valid).sum())
+    ax_t.set(xlabel="bond barrier voltage (V)", ylabel="|t| (meV)",
+             title=f"{name}: |t| vs the bond barriers"
+                   + (f" ({failed} invalid)" if failed else ""))
+    ax_t.grid(alpha=0.3, which="both")
+    fig.suptitle(f"{name}: {' x '.join(str(n) for n in table.attrs['shape'])} array, its "
+                 "Hubbard model on the lattice")
+    return fig
+
+
+def _lattice_graph(ax: Axes, row: xr.Dataset, centres: np.ndarray) -> None:
+    """Sites at the dot centres coloured by ``e``; bonds and diagonals labelled with ``|t|``."""
+    t = np.abs(row["t"].values)
+    width = 1 + 5 * t / max(float(t.max()), 1e-12)
+    for (i, j), tb, w in zip(row["bond_dots"].values, t, width, strict=True):
+        (x0, y0), (x1, y1) = centres[i], centres[j]
+        ax.plot([x0, x1], [y0, y1], "-", color="tab:blue", lw=w, zorder=1)
+        ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"{tb:.3g}", ha="center", va="center",
+                fontsize=8, bbox={"fc": "white", "ec": "none", "alpha": 0.8}, zorder=3)
+    for (i, j), td in zip(row["diagonal_dots"].values, np.abs(row["t_diagonal"].values),
+                          strict=True):
+        (x0, y0), (x1, y1) = centres[i], centres[j]
+        ax.plot([x0, x1], [y0, y1], "--", color="0.6", lw=1, zorder=0)
+        ax.text(0.75 * x0 + 0.25 * x1, 0.75 * y0 + 0.25 * y1, f"{td:.2g}", fontsize=7,
+                color="0.35", ha="center", va="center", zorder=3)
+    e = row["e"].values
+    # Colour range at least 0.1 mean |t|, the detuning a plaquette target allows: rounding-level
+    # differences of symmetric dots stay white instead of filling the scale.
+    span = max(float(np.abs(e - e.mean()).max()), 0.1 * float(t.mean()))
+    sc = ax.scatter(centres[:, 0], centres[:, 1], c=e - e.mean(), s=900, cmap="coolwarm",
+                    vmin=-span, vmax=span, edgecolors="k", zorder=2)
+    for j, (x, y) in enumerate(centres):
+        ax.text(x, y, f"{j}\nU {row['U'].values[j]:.2f}", ha="center", va="center",
+                fontsize=7, zorder=4)
+    ax.get_figure().colorbar(sc, ax=ax, label="e - mean(e) (meV)", shrink=0.85)
+    pad = 0.6 * float(np.ptp(centres, axis=0).max() or 100.0)
+    ax.set(xlim=(centres[:, 0].min() - pad, centres[:, 0].max() + pad),
+           ylim=(centres[:, 1].min() - pad, centres[:, 1].max() + pad), aspect="equal",
+           xlabel="x (nm)", ylabel="y (nm)")
 
 
 @_styled

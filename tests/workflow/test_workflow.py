@@ -87,6 +87,8 @@ def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
     assert list(table["bond_barrier"].values) == ["BH0_1", "BH1_1", "BV1_0", "BV1_1"]
     # Not yet in the two-dot window pipeline: no training set, SVM or Fig. 1 panel.
     assert not (folder / "trainset.nc").exists() and not (folder / "svm.joblib").exists()
+    figure = workdir / "results" / "figures" / "lattice_plaquette.png"
+    assert figure.stat().st_size > 20_000
 
 
 def test_rerun_does_nothing(workdir):

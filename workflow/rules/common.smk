@@ -271,4 +271,9 @@ def figure_targets():
         out.append(result("figures/validation.png"))
     if len(figure_sampler_configs()) > 1:
         out.append(result("figures/samplers.png"))
+    out += [
+        result(f"figures/lattice_{name}.png")
+        for name in DESIGNS
+        if config["designs"][name].get("lattice_table")
+    ]
     return out

@@ -310,3 +310,33 @@ rule fig_samplers:
         version=QDLIB_VERSION,
     script:
         "../scripts/fig_samplers.py"
+
+
+rule fig_lattice:
+    """An array's layout, potential and Hubbard model on its lattice (hubbard_lattice)."""
+    input:
+        design=result("{design}/design.nc"),
+        unit=result("{design}/unit_potentials.nc"),
+        table=result("{design}/hubbard_lattice.nc"),
+    output:
+        report(
+            result("figures/lattice_{design}.png"),
+            caption="../report/lattice.rst",
+            category=FIGURE_CATEGORY,
+        ),
+    log:
+        logfile("figures/lattice_{design}.log"),
+    benchmark:
+        benchfile("figures/lattice_{design}.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    params:
+        material=config["material"],
+        hubbard=config["hubbard"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_lattice.py"
