@@ -14,6 +14,13 @@ def test_shipped_configs_are_valid(name):
     assert {"model", "experimental"} <= set(cfg["designs"])
 
 
+def test_the_arrays_config_holds_the_two_arrays_and_nothing_else():
+    cfg = load(PROJECT_ROOT / "config" / "arrays.yaml")
+    assert list(cfg["designs"]) == ["plaquette", "array3x3"]
+    assert cfg["bo"]["studies"] == {} and cfg["chains"] == {}
+    assert cfg["run"]["name"] == "arrays"
+
+
 def test_defaults_are_filled_and_not_shared():
     a, b = validate({}), validate({})
     assert a["material"] == {"effective_mass": 0.06, "eps_r": 16.0, "carrier": "electron"}
