@@ -96,8 +96,8 @@ $defs:
         minItems: 5
         maxItems: 5
         description: >
-          The two-dot window of a line of dots ([1, N] or [N, 1]), as a model design's
-          (default: the first five gates, the first bond's B P B P B).
+          The two-dot window of a row of dots ([1, N]), as a model design's (default: the
+          first five gates, the first bond's B P B P B); unused by 2D arrays and columns.
       fixed_voltages_V:
         type: object
         additionalProperties: {type: number}
@@ -110,9 +110,10 @@ $defs:
         minItems: 2
         maxItems: 2
         description: >
-          [rows, cols] of the dot lattice (qdlib.arrays), at least two dots. A line ([1, N],
-          [N, 1]) runs the whole two-dot pipeline like a model chain; a 2D array is solved
-          (design, unit potentials) but not yet labelled or tuned.
+          [rows, cols] of the dot lattice (qdlib.arrays), at least two dots. A row ([1, N])
+          gets the two-dot training set, SVM and studies like a model chain (not its tables
+          or chains); a 2D array or a column is solved (design, unit potentials, lattice_table)
+          but not yet labelled or tuned.
       pitch_nm:
         type: number
         exclusiveMinimum: 0
@@ -138,8 +139,9 @@ $defs:
         exclusiveMinimum: 0
         default: 120.0
         description: >
-          Length L of every barrier bar along it (nm); in a 2D array L + w must stay below the
-          pitch, or the bars of neighbouring rows and columns touch.
+          Length L of every barrier bar along it (nm); in a 2D array L + w below both pitches
+          keeps the bars of neighbouring rows and columns apart (sufficient; one gate layer:
+          bars cannot cross).
       screen_diameter_nm:
         type: [number, "null"]
         exclusiveMinimum: 0

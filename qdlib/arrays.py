@@ -109,7 +109,8 @@ def array_footprints(
     for key, value in sizes.items():
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{key} = {value} must be > 0")
-    for key, a, n in (("pitch_nm", a_x, cols), ("pitch_y_nm", a_y, rows)):
+    y_key = "pitch_nm" if pitch_y_nm is None else "pitch_y_nm"  # the key that set a_y
+    for key, a, n in (("pitch_nm", a_x, cols), (y_key, a_y, rows)):
         if n > 1 and a / 2 - plunger_diameter_nm / 2 - barrier_width_nm / 2 <= 0:
             raise ValueError(
                 f"{key} = {a} leaves no gap between a plunger of diameter "

@@ -87,6 +87,8 @@ def check(config: Mapping[str, Any]) -> list[Issue]:
         if design is not None:
             designs[name] = design
             _check_window(name, spec, design, box if bounds_ok and pitch_ok else None, issues)
+            if spec.get("lattice_table"):
+                _check_lattice_table(f"designs.{name}.lattice_table", spec, design, issues)
     _check_derived(config, designs, issues)
     _check_studies(config, issues)
     _check_chains(config, designs, issues)
@@ -232,9 +234,10 @@ def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: s
 def _array_issue(base: str, grid_path: str, message: str) -> Issue:
     """Key an array constructor error (:func:`qdlib.arrays.array_footprints`)."""
     if re.search(r"beyond the grid", message):
+        where = "its grid.size_nm" if grid_path != "grid" else (
+            "grid.size_nm (every design's), or give the design its own grid")
         return Issue(f"{grid_path}.size_nm", message,
-                     "enlarge the design's grid (or shrink the array) so that every gate lies "
-                     "inside it")
+                     f"enlarge {where} (or shrink the array) so that every gate lies inside")
     if re.search(r"at least two dots", message):
         return Issue(f"{base}.shape", message, "give [rows, cols] with two or more dots")
     if re.search(r"'S\d+_\d+'", message):
@@ -245,7 +248,8 @@ def _array_issue(base: str, grid_path: str, message: str) -> Issue:
                      "keep barrier_length_nm + barrier_width_nm below the pitch, so that the "
                      "bars of neighbouring rows and columns stay apart")
     path = _named_key(message, base, {"pitch_y_nm": r"pitch_y_nm", "pitch_nm": r"pitch_nm"}, "")
-    return Issue(path, message, "change the array's sizes so that its gates are separate")
+    return Issue(path, message, "raise the pitch, or shrink plunger_diameter_nm or "
+                 "barrier_width_nm, so that a gap is left between a plunger and its bars")
 
 
 def _check_file_design(
@@ -403,24 +407,26 @@ def _check_window(
         )
     if spec.get("tables") and fixed is not None:
         _check_tables(f"{base}.tables", spec["tables"], names, fixed[1], issues)
-    if spec.get("lattice_table"):
-        _check_lattice_table(f"{base}.lattice_table", spec, names, issues)
 
 
 def _check_lattice_table(
-    base: str, spec: Mapping[str, Any], names: list[str], issues: list[Issue]
+    base: str, spec: Mapping[str, Any], design: GateDesign, issues: list[Issue]
 ) -> None:
-    """Gate names of an array's lattice table: a voltage for every gate, known swept gates."""
-    table = spec["lattice_table"]
+    """Gate names of an array's lattice table: a voltage for every gate, barriers swept."""
+    table, names = spec["lattice_table"], list(design.names)
     _attempt(
         issues, f"{base}.voltages_V", "give a voltage to every gate of the array, and only to "
         "its gates", voltage_vector, names, table["voltages_V"],
     )
-    unknown = sorted(set(swept_barriers(spec)) - set(names))
-    if unknown:
+    swept = swept_barriers(spec)
+    unknown = sorted(set(swept) - set(names))
+    not_bars = [g for g in swept if g in names and design.roles[names.index(g)] != "barrier"]
+    if unknown or not_bars:
+        problem = (f"no gate named {unknown}; gates are {names}" if unknown
+                   else f"gates {not_bars} are not barriers")
         issues.append(
-            Issue(f"{base}.barrier_gates", f"no gate named {unknown}; gates are {names}",
-                  "name gates of the array, or null for every bond's barrier")
+            Issue(f"{base}.barrier_gates", problem,
+                  "name barrier gates of the array, or null for every bond's barrier")
         )
 
 

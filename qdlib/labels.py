@@ -101,7 +101,11 @@ class Wells:
     def separate(self, min_barrier_meV: float = 0.0) -> bool:
         """True when every well exists and every barrier exceeds ``min_barrier_meV``."""
         barrier = self.barrier_meV
-        return bool(np.all(np.isfinite(barrier)) and np.all(barrier > min_barrier_meV))
+        return bool(
+            np.all(np.isfinite(self.minimum_meV))
+            and np.all(np.isfinite(barrier))
+            and np.all(barrier > min_barrier_meV)
+        )
 
 
 @dataclass(frozen=True, eq=False)

@@ -97,12 +97,29 @@ def test_lattice_bonds_and_diagonals():
                                           "BV1_0", "BV1_1", "BV1_2"]
     assert diagonal_pairs((2, 3)) == ((0, 4), (1, 3), (1, 5), (2, 4))
     assert diagonal_pairs((1, 4)) == ()
-    # Every bond's barrier is a gate of the array, and sits midway between its dots.
-    outlines, _, centres = array_footprints(shape=(2, 3), barrier_length_nm=60.0)
+    # On a rectangular lattice every bond's barrier sits midway between its dots, and the
+    # closing bars half a pitch beyond the outer dots, across the bond they would make.
+    a_x, a_y = 105.0, 120.0
+    outlines, _, centres = array_footprints(shape=(2, 3), pitch_y_nm=a_y,
+                                            barrier_length_nm=60.0)
     by_name = {fp.name: fp for fp in outlines}
+
+    def middle(name):
+        x0, x1, y0, y1 = by_name[name].bounds()
+        return np.array([(x0 + x1) / 2, (y0 + y1) / 2]), (x1 - x0, y1 - y0)
+
     for bond in bonds:
-        x0, x1, y0, y1 = by_name[bond.barrier].bounds()
-        np.testing.assert_allclose([(x0 + x1) / 2, (y0 + y1) / 2], centres[list(bond.dots)].mean(0))
+        np.testing.assert_allclose(middle(bond.barrier)[0], centres[list(bond.dots)].mean(0))
+    for r in range(2):
+        for c, dot, side in ((0, 3 * r, -1), (3, 3 * r + 2, 1)):
+            at, size = middle(f"BH{r}_{c}")
+            np.testing.assert_allclose(at, centres[dot] + [side * a_x / 2, 0])
+            assert size == (15.0, 60.0)  # long along y
+    for c in range(3):
+        for r, dot, side in ((0, c, 1), (2, 3 + c, -1)):
+            at, size = middle(f"BV{r}_{c}")
+            np.testing.assert_allclose(at, centres[dot] + [0, side * a_y / 2])
+            assert size == (60.0, 15.0)  # long along x
 
 
 def test_a_rectangular_lattice_has_its_two_pitches():
@@ -169,6 +186,7 @@ def test_equal_t_on_the_four_bonds_at_symmetric_voltages(plaquette_units):
         ({"shape": (1, 1)}, "at least two dots"),
         ({"shape": (2, 2)}, "touch or overlap"),  # 120 nm bars cross between the rows
         ({"shape": (2, 2), "barrier_length_nm": 60.0, "pitch_y_nm": 80.0}, "pitch_y_nm = 80"),
+        ({"shape": (3, 1), "pitch_nm": 80.0}, "^pitch_nm = 80"),  # a column: a_y = pitch_nm
         ({"shape": (1, 2), "plunger_diameter_nm": -5.0}, "plunger_diameter_nm = -5"),
         ({"shape": (2, 2), "barrier_length_nm": 60.0, "screen_diameter_nm": 200.0},
          "touch or overlap"),
@@ -214,6 +232,7 @@ def test_a_plaquette_config_builds_the_plaquette():
         ({"grid": {"spacing_nm": 10.0, "size_nm": [200.0, 200.0]}},
          "designs.plaq.grid.size_nm"),
         ({"shape": [2, 2, 2]}, "designs.plaq.shape"),
+        ({"shape": [3, 1], "pitch_nm": 80.0}, "designs.plaq.pitch_nm"),
     ],
 )
 def test_bad_arrays_name_their_key(change, key):
@@ -268,7 +287,9 @@ def test_the_plaquette_table_has_c4_equal_bonds_and_a_monotonic_t(plaquette_unit
     np.testing.assert_allclose(U, U[:, :1] * np.ones((1, 4)), rtol=1e-6)
     assert np.all((U > 1.0) & (U < 30.0))  # meV: a dot of ~70 nm in GaAs-like material
     J = table["J"].values[valid]
-    np.testing.assert_allclose(J, 4 * t**2 / U, rtol=0.1)  # |t| << U: J = 4 t^2 / U
+    i, j = table["bond_dots"].values.T
+    U_bond = 2 / (1 / U[:, i] + 1 / U[:, j])
+    np.testing.assert_allclose(J, 4 * t**2 / U_bond, rtol=0.1)  # |t| << U: J = 4 t^2 / U
     # Each dot's own plunger is its strongest lever arm, equal for all four by symmetry.
     arms = table["lever_arm"].sel(barrier_voltage=0.6)
     plungers = [f"P{j // 2}_{j % 2}" for j in range(4)]
@@ -294,6 +315,8 @@ def test_the_lattice_table_refuses_bad_input(plaquette_units):
     [
         ({"voltages_V": {"P0_0": 1.0}, "barrier_V": [0.5]}, "lattice_table.voltages_V"),
         ({"voltages_V": "ALL", "barrier_gates": ["B1"], "barrier_V": [0.5]},
+         "lattice_table.barrier_gates"),
+        ({"voltages_V": "ALL", "barrier_gates": ["P0_0"], "barrier_V": [0.5]},
          "lattice_table.barrier_gates"),
     ],
 )

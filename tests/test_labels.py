@@ -58,6 +58,10 @@ def test_a_plaquette_is_judged_on_its_lattice_bonds():
     assert find_wells(field(joined), SQUARE).separate()
     r = label_potential(field(joined), SQUARE, bonds=LATTICE)
     assert not r.label_strict and not r.wells_separate
+    # A dot outside every bond still needs its well.
+    three = SQUARE[:3]
+    no_third = gauss(*SQUARE[0]) + gauss(*SQUARE[1])
+    assert not find_wells(field(no_third), three, bonds=[(0, 1)]).separate()
     with pytest.raises(ValueError, match="bonds must pair two different dots"):
         find_wells(field(four), SQUARE, bonds=[(0, 4)])
 

@@ -85,6 +85,7 @@ def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
     np.testing.assert_allclose(t, t[:, :1] * np.ones((1, 4)), rtol=1e-6)  # C4-equal bonds
     assert t[1, 0] > t[0, 0] > 0  # 0.6 V couples more than 0.5 V
     assert list(table["bond_barrier"].values) == ["BH0_1", "BH1_1", "BV1_0", "BV1_1"]
+    assert table.attrs["barrier_gates"] == list(table["bond_barrier"].values)  # the default
     # Not yet in the two-dot window pipeline: no training set, SVM or Fig. 1 panel.
     assert not (folder / "trainset.nc").exists() and not (folder / "svm.joblib").exists()
     figure = workdir / "results" / "figures" / "lattice_plaquette.png"

@@ -144,12 +144,14 @@ def study_targets():
 
 
 def study_config(wildcards):
+    """A study's entry as its job reads it: without ``baseline``, which says which runs make
+    the study, not what it computes (so making baselines reruns nothing)."""
     study = config["bo"]["studies"][wildcards.study]
     if study["design"] != wildcards.design:
         raise WorkflowError(
             f"study {wildcards.study!r} belongs to design {study['design']!r}"
         )
-    return study
+    return {key: value for key, value in study.items() if key != "baseline"}
 
 
 def chain_svm_design(wildcards):
@@ -159,9 +161,13 @@ def chain_svm_design(wildcards):
 
 # Figures: inputs and targets of the figure rules.
 def figure_study(design):
-    """(study, mode, seed) a figure shows for a design: its first study, penalty mode if the
-    study runs it, first seed; None when the design has no study."""
-    for name, study in config["bo"]["studies"].items():
+    """(study, mode, seed) a figure shows for a design: its first study (baselines last, so
+    that `make baselines` leaves the figures as they are), penalty mode if the study runs it,
+    first seed; None when the design has no study."""
+    studies = sorted(
+        config["bo"]["studies"].items(), key=lambda item: item[1]["baseline"]
+    )
+    for name, study in studies:
         if study["design"] == design:
             mode = "penalty" if "penalty" in study["modes"] else study["modes"][0]
             return name, mode, study["seeds"][0]

@@ -123,7 +123,10 @@ rule hubbard_lattice:
         mem_mb=2000,
         runtime=30,
     params:
-        spec=lambda wc: config["designs"][wc.design],
+        spec=lambda wc: {
+            key: config["designs"][wc.design][key]
+            for key in ("shape", "lattice_table")
+        },
         hubbard=config["hubbard"],
         material=config["material"],
         seed=config["seed"],
