@@ -174,6 +174,14 @@ $defs:
             items: {type: number}
             minItems: 1
             description: Their voltages (V), one table row each.
+          equalise_tol_meV:
+            type: [number, "null"]
+            exclusiveMinimum: 0
+            default: 0.001
+            description: >
+              At every row the plungers are corrected (virtual gates, within
+              trainset.bounds_V) until the on-site energies agree within this (meV); null keeps
+              the given plunger voltages.
       grid:
         $ref: "#/$defs/lateral_grid"
         description: Replaces the top-level grid for this design (a square box for C4).

@@ -13,9 +13,10 @@ Geometry: the design as drawn. A line of dots changes pitch by translating its p
 designs with the gates re-placed.
 
 :func:`lattice_vs_barrier` sweeps the barrier gates of the bonds together, the plaquette's
-analogue of the paper's Fig. 3c: ``|t|`` against the inner-barrier voltage at symmetric
-plungers. A point without a valid ``N``-site model (:class:`qdlib.hubbard.WellError`) is NaN
-with ``valid = False`` and its reason in the ``failures`` attribute.
+analogue of the paper's Fig. 3c: ``|t|`` against the inner-barrier voltage, with the plungers
+corrected at every point to equal on-site energies (virtual gates) if asked. A point without
+a valid ``N``-site model (:class:`qdlib.hubbard.WellError`, or plungers that cannot be
+equalised) is NaN with ``valid = False`` and its reason in the ``failures`` attribute.
 """
 
 from __future__ import annotations
@@ -27,18 +28,20 @@ import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 
-from qdlib.arrays import array_bonds, diagonal_pairs
+from qdlib.arrays import array_bonds, diagonal_pairs, plunger_name
 from qdlib.hubbard import (
     DEFAULT_SETTINGS,
     HubbardSettings,
     WellError,
     hubbard_parameters,
     lever_arms,
+    onsite_levels,
     potential_at_pitch,
 )
 from qdlib.io import Variable, build_dataset
 from qdlib.material import Material
 from qdlib.potential import voltage_vector
+from qdlib.virtual_gates import EqualiseError, equalise_plungers
 
 __all__ = ["lattice_vs_barrier", "swept_barriers"]
 
@@ -57,6 +60,7 @@ _VARIABLES = {
     "lever_arm": Variable(
         ("barrier_voltage", "dot", "gate"), "meV/V", "first-order lever arm d e_i / d V_g"
     ),
+    "plunger_V": Variable(_D, "V", "voltage of the dot's plunger (equalised; NaN: failed)"),
     "valid": Variable(("barrier_voltage",), "1", "the N-site model holds (1) or not (0)"),
     "bond_dots": Variable(("bond", "end"), "1", "the two dots (row by row) of the bond"),
     "bond_barrier": Variable(("bond",), "1", "barrier gate of the bond"),
@@ -90,9 +94,11 @@ def lattice_vs_barrier(
     material: Material,
     settings: HubbardSettings = DEFAULT_SETTINGS,
     seed: int = 0,
+    equalise_tol_meV: float | None = None,
+    bounds_V: tuple[float, float] = (-2.0, 2.0),
 ) -> xr.Dataset:
     """The lattice's Hubbard parameters with ``barrier_gates`` all at each of
-    ``barrier_values_V`` (module docstring).
+    ``barrier_values_V`` (module docstring), the plungers optionally re-equalised.
 
     Parameters
     ----------
@@ -110,6 +116,13 @@ def lattice_vs_barrier(
     material, settings, seed
         As in :func:`qdlib.hubbard.hubbard_parameters`; the same ``seed`` at every point gives
         vegas common random numbers.
+    equalise_tol_meV
+        If given, at every row the plungers ``P{r}_{c}`` are corrected by the virtual gates
+        until the on-site energies agree within it (:func:`qdlib.virtual_gates.equalise_plungers`),
+        starting from the previous row's correction: a larger array's inner dots sit deeper
+        than its corners at equal plunger voltages. A row where that fails is invalid.
+    bounds_V
+        Box the corrected plungers must stay in (V).
 
     Returns
     -------
@@ -152,12 +165,30 @@ def lattice_vs_barrier(
         "projection_weight": np.full((nv, n), np.nan),
         "lever_arm": np.full((nv, n, len(names)), np.nan),
     }
+    out["plunger_V"] = np.full((nv, n), np.nan)
     valid = np.zeros(nv, dtype=bool)
     failures = []
     swept = [names.index(g) for g in barrier_gates]
+    rows, cols = (int(k) for k in shape)
+    plunger_gates = [plunger_name(r, c) for r in range(rows) for c in range(cols)]
+    plungers = [names.index(g) for g in plunger_gates]
+    start = base.copy()  # the previous row's corrected plungers: a continuation in the sweep
     for i, v in enumerate(values):
-        z = base.copy()
+        z = start.copy()
         z[swept] = v
+        if equalise_tol_meV is not None:
+            try:
+                z = equalise_plungers(
+                    lambda w, source: onsite_levels(
+                        unit, w, gates=plunger_gates, centres_nm=centres, material=material,
+                        settings=settings, source=source),
+                    z, plungers, bounds_V=bounds_V, tol_meV=equalise_tol_meV,
+                ).voltages_V
+            except (EqualiseError, WellError) as err:
+                failures.append(f"barriers {v} V: equalising the plungers: {err}")
+                continue
+            start[plungers] = z[plungers]
+        out["plunger_V"][i] = z[plungers]
         window = potential_at_pitch(unit, z, centres_nm=centres, material=material,
                                     margin_nm=settings.margin_nm)
         try:
@@ -193,6 +224,7 @@ def lattice_vs_barrier(
         "base_voltages_V": base.tolist(),
         "gates": names,
         "pitch_realisation": "the design as drawn (no translation)",
+        "equalise_tol_meV": "none" if equalise_tol_meV is None else float(equalise_tol_meV),
         **asdict(settings),
         "failures": "; ".join(failures),
     }

@@ -356,3 +356,30 @@ def test_the_lattice_figure_shows_the_strongest_valid_point(plaquette_units, pap
     texts = [t.get_text() for ax in plot_lattice(ds, None, none, None, name="p").axes
              for t in ax.texts]
     assert any("no valid point" in t for t in texts)
+
+
+def test_the_lattice_table_equalises_the_plungers(plaquette_units):
+    design, units = plaquette_units
+    inner = [b.barrier for b in array_bonds((2, 2))]
+    base = {g: 1.2 if r == "plunger" else -2.0 for g, r in
+            zip(design.names, design.roles, strict=True)}
+    base["P0_0"] = 1.25  # one dot detuned by its own plunger
+    kwargs = {"shape": (2, 2), "centres_nm": design.dot_centres_nm, "material": Material(),
+              "settings": HubbardSettings(n_shell=4, coulomb="fourier")}
+    plain = lattice_vs_barrier(units, base, inner, [0.5, 0.6], **kwargs)
+    tuned = lattice_vs_barrier(units, base, inner, [0.5, 0.6], equalise_tol_meV=1e-3, **kwargs)
+    assert tuned["valid"].values.all()
+    spread = np.ptp(tuned["e"].values, axis=1)
+    assert np.all(spread <= 1e-3) and np.all(np.ptp(plain["e"].values, axis=1) > 1.0)
+    # The correction lowers the detuned plunger back towards the others, and the dots, now
+    # symmetric again, have C4-equal bonds.
+    P = tuned["plunger_V"].values
+    assert np.all(P[:, 0] < 1.25) and np.allclose(P[:, 1:], P[:, 1:2], atol=1e-3)
+    t = tuned["abs_t"].values
+    np.testing.assert_allclose(t, t[:, :1] * np.ones((1, 4)), rtol=0.05)
+    np.testing.assert_array_equal(plain["plunger_V"].values[:, 0], [1.25, 1.25])
+    # A box the correction would leave: the row is refused with the reason.
+    boxed = lattice_vs_barrier(units, base, inner, [0.5], equalise_tol_meV=1e-3,
+                               bounds_V=(1.0, 1.201), **kwargs)  # the others must rise
+    assert not boxed["valid"].values.any()
+    assert "equalising the plungers" in boxed.attrs["failures"]

@@ -130,6 +130,7 @@ rule hubbard_lattice:
         hubbard=config["hubbard"],
         material=config["material"],
         seed=config["seed"],
+        bounds=config["trainset"]["bounds_V"],
         version=QDLIB_VERSION,
     script:
         "../scripts/hubbard_lattice.py"

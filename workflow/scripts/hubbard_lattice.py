@@ -19,6 +19,8 @@ ds = lattice_vs_barrier(
     material=Material.from_config(sm.params.material),
     settings=HubbardSettings.from_config(cfg),
     seed=int(sm.params.seed),
+    equalise_tol_meV=table["equalise_tol_meV"],
+    bounds_V=tuple(sm.params.bounds),
 )
 log.info("%d valid points of %d; failures: %s", int(ds["valid"].sum()), ds["valid"].size,
          ds.attrs["failures"] or "none")
