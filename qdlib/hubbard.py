@@ -178,6 +178,13 @@ _EXACT_VARIABLES = {
     "geometry": Variable(
         ("geometry",), "1", "pitch realised by translation or by the exact design"
     ),
+    "projection_weight": Variable(
+        ("geometry", "source", "pitch", "dot"), "1",
+        "weight of the dot's s-orbital in the N lowest states",
+    ),
+    "valid": Variable(
+        ("geometry", "source", "pitch"), "1", "the N-site model holds (1) or not (0)"
+    ),
     "source": Variable(("source",), "1", "eigenvector source (method)"),
     **_CHAIN_COORDS,
 }
@@ -915,7 +922,9 @@ def translation_vs_exact(
         source (the ``method`` of :func:`hubbard_parameters`; a dim cannot be named
         ``method``, which :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``;
         ``translation_error`` = ``t_translation / t_exact - 1`` (source, pitch, bond);
-        ``lcho_error`` = ``t_lcho / t_grid - 1`` (geometry, pitch, bond).
+        ``lcho_error`` = ``t_lcho / t_grid - 1`` (geometry, pitch, bond); every dot's
+        ``projection_weight`` and ``valid``. A point below ``settings.min_projection_weight``
+        or without the dots' wells is NaN, with its reason in the ``failures`` attribute.
     """
     n_shell, margin_nm = settings.n_shell, settings.margin_nm
     pitches = _positive_1d(pitches_nm, "pitches_nm")
@@ -924,7 +933,11 @@ def translation_vs_exact(
     n = (len(gates) - 1) // 2
     if n < 2 or gates != model_gate_names(n):
         raise ValueError(f"unit_at_pitch must return a model chain of >= 2 dots, got {gates}")
-    t = np.empty((2, 2, pitches.size, n - 1))
+    t = np.full((2, 2, pitches.size, n - 1), np.nan)
+    weight = np.full((2, 2, pitches.size, n), np.nan)
+    valid = np.zeros((2, 2, pitches.size), dtype=bool)
+    failures = []
+    geometries = ("translation", "exact")
     for p, a in enumerate(pitches):
         translated = potential_at_pitch(
             nominal,
@@ -943,29 +956,42 @@ def translation_vs_exact(
         )
         for i, moved in enumerate((translated, exact)):
             for m, method in enumerate(_METHODS):
-                _, dots = _dot_hamiltonian(
-                    moved.potential,
-                    moved.centres_nm,
-                    material=material,
-                    method=method,
-                    n_shell=n_shell,
-                    fd_order=settings.fd_order,
-                )
+                try:
+                    _, dots = _dot_hamiltonian(
+                        moved.potential,
+                        moved.centres_nm,
+                        material=material,
+                        method=method,
+                        n_shell=n_shell,
+                        fd_order=settings.fd_order,
+                    )
+                    weight[i, m, p] = dots.projection_weight
+                    check_projection_weight(
+                        dots.projection_weight, settings.min_projection_weight
+                    )
+                except WellError as err:
+                    failures.append(f"{geometries[i]}, {method}, pitch {a} nm: {err}")
+                    continue
+                valid[i, m, p] = True
                 t[i, m, p] = _bonds(dots.t_meV)
     data = {
         "t": t,
         "translation_error": t[0] / t[1] - 1,
         "lcho_error": t[:, 0] / t[:, 1] - 1,
-        "geometry": ["translation", "exact"],
+        "projection_weight": weight,
+        "valid": valid,
+        "geometry": list(geometries),
         "source": list(_METHODS),
         "pitch": pitches,
         "bond": np.arange(n - 1),
+        "dot": np.arange(n),
     }
     attrs = _settings(settings, method="lcho, grid") | {
         "pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
         "nominal_pitch_nm": float(nominal_pitch_nm),
         "voltages_V": voltage_vector(gates, voltages).tolist(),
         "gates": list(gates),
+        "failures": "; ".join(failures),
     }
     return build_dataset(_EXACT_VARIABLES, data, attrs=attrs)
 

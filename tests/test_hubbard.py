@@ -315,6 +315,18 @@ def test_translation_vs_exact_contract() -> None:
     assert np.all(ds.translation_error.sel(pitch=70.0).values == 0)  # a = a_nom is exact
     assert np.all(np.abs(ds.lcho_error) < 0.05)  # n_shell = 4 would be 15 % off at 80 nm
     assert np.all(ds.t < 0) and np.all(np.diff(np.abs(ds.t.values), axis=2) < 0)
+    assert ds.valid.values.all() and ds.attrs["failures"] == ""
+    assert np.all(ds.projection_weight >= 0.9)
+    # A point whose s-orbitals are not the lowest states holds no model: NaN, with its reason.
+    lowest = float(ds.projection_weight.min())
+    strict = translation_vs_exact(
+        unit_chain, Z0, [62.0, 70.0, 80.0], nominal_pitch_nm=70.0, material=MAT,
+        settings=HubbardSettings(n_shell=6, min_projection_weight=lowest + 1e-9),
+    )
+    bad = ~strict.valid.values
+    assert 0 < bad.sum() < bad.size
+    assert np.isnan(strict.t.values[bad]).all() and np.isfinite(strict.t.values[~bad]).all()
+    assert "s-orbital" in strict.attrs["failures"]
     with pytest.raises(ValueError, match="model chain"):
         translation_vs_exact(lambda a: unit_chain(a).isel(gate=[0, 1, 2]), Z0, [70.0],
                              nominal_pitch_nm=70.0, material=MAT)

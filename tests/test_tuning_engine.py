@@ -371,6 +371,33 @@ def test_a_storage_that_cannot_be_opened_is_named(url, match):
     assert "secret" not in str(err.value)
 
 
+def test_a_table_creation_race_is_retried_and_other_errors_are_not(monkeypatch):
+    """Two workers creating Optuna's tables at once (optuna/optuna#1092): the loser's
+    PostgreSQL error is retried, so it opens the tables the winner made."""
+    calls = []
+
+    def racing(url, **kwargs):
+        calls.append(url)
+        if len(calls) == 1:
+            raise RuntimeError('(psycopg.errors.UniqueViolation) duplicate key value violates '
+                               'unique constraint "pg_type_typname_nsp_index"')
+        return "opened"
+
+    monkeypatch.setattr(engine.time, "sleep", lambda s: None)
+    monkeypatch.setattr(optuna.storages, "RDBStorage", racing)
+    assert engine.open_storage("postgresql://u@h/db") == "opened" and len(calls) == 2
+    calls.clear()
+
+    def refused(url, **kwargs):
+        calls.append(url)
+        raise RuntimeError("connection refused")
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", refused)
+    with pytest.raises(engine.StorageError, match="connection refused"):
+        engine.open_storage("postgresql://u@h/db")
+    assert len(calls) == 1
+
+
 # --- selection and export --------------------------------------------------------------------
 
 

@@ -670,15 +670,38 @@ def open_storage(
         interval = int(heartbeat_s)
         beat = {"heartbeat_interval": interval, "grace_period": 3 * interval,
                 "heartbeat_stale_trial_callback": _log_stale}
-    try:
-        with warnings.catch_warnings():  # the heartbeat is "experimental" in Optuna 5.1
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return optuna.storages.RDBStorage(url, **beat)
-    except Exception as err:  # SQLAlchemy and driver errors have no common base class
-        reason = _first_line(err)
-        if isinstance(err, ImportError) and err.__cause__ is not None:  # Optuna's "install it"
-            reason = f"its driver is not installed ({_first_line(err.__cause__)})"
-        raise StorageError(_hide_password(url), reason) from err
+    for attempt in range(1, _CREATE_ATTEMPTS + 1):
+        try:
+            with warnings.catch_warnings():  # the heartbeat is "experimental" in Optuna 5.1
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(url, **beat)
+        except Exception as err:  # SQLAlchemy and driver errors have no common base class
+            if attempt < _CREATE_ATTEMPTS and _creation_race(err):
+                # Another worker is creating the same tables (optuna/optuna#1092): once it
+                # has, opening them succeeds.
+                _log.info("storage %s: tables being created by another worker; retrying",
+                          _hide_password(url))
+                time.sleep(0.5 * attempt)
+                continue
+            reason = _first_line(err)
+            if isinstance(err, ImportError) and err.__cause__ is not None:  # "install it"
+                reason = f"its driver is not installed ({_first_line(err.__cause__)})"
+            raise StorageError(_hide_password(url), reason) from err
+    raise AssertionError("unreachable: the last attempt returns or raises")
+
+
+_CREATE_ATTEMPTS = 5
+"""Tries to open an RDB storage whose tables another worker creates at the same moment."""
+
+
+def _creation_race(err: Exception) -> bool:
+    """Whether ``err`` is two workers creating Optuna's tables at once: PostgreSQL's unique
+    type name, or a table or row that appeared since this worker looked."""
+    text = str(err)
+    return any(
+        marker in text
+        for marker in ("pg_type_typname_nsp_index", "already exists", "duplicate key value")
+    )
 
 
 def _log_stale(study: optuna.Study, trial: FrozenTrial) -> None:
