@@ -650,7 +650,9 @@ properties:
       pitch_bounds_nm:
         $ref: "#/$defs/vector2"
         default: [90.0, 130.0]
-        description: Bounds of the dot pitch a (nm).
+        description: >
+          Bounds of the dot pitch a (nm); equal bounds fix the pitch, which is then no
+          parameter of the studies and chains.
       n_startup_trials: {type: integer, minimum: 1, default: 10,
                          description: Start-up trials before the GP takes over.}
       penalty_slope:

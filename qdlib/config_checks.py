@@ -73,7 +73,8 @@ def check(config: Mapping[str, Any]) -> list[Issue]:
     bounds_ok = _check_trainset(config["trainset"], issues)
     pitch_ok = (
         _attempt(
-            issues, "bo.pitch_bounds_nm", "give [low, high] with 0 < low < high",
+            issues, "bo.pitch_bounds_nm",
+            "give [low, high] with 0 < low <= high (low = high: a fixed pitch)",
             SearchSpace.box, ["G"], pitch_bounds_nm=config["bo"]["pitch_bounds_nm"],
         )
         is not None

@@ -147,6 +147,10 @@ def test_gp_line_interpolates_the_trials():
     assert np.all(np.isfinite(gp["gp_mean"])) and np.all(gp["gp_sd"] >= 0)
     assert float(gp["gp_mean"][-1]) == pytest.approx(float(ds["loss"].sel(trial=trial)),
                                                      abs=0.05)
+    # A study at a fixed pitch: the pitch is no input of the refit (no 0/0 scaling).
+    fixed = ds.assign(pitch=ds["pitch"] * 0 + 105.0, pitch_low=105.0, pitch_high=105.0)
+    gp = data.gp_line(fixed, "B1", v, trial=trial)
+    assert np.all(np.isfinite(gp["gp_mean"])) and np.all(np.isfinite(gp["gp_sd"]))
 
 
 # ---------------------------------------------------------------------------------------------

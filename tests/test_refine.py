@@ -184,3 +184,30 @@ def test_a_parameter_on_its_bound_stays_there_and_the_others_make_up_for_it():
     # than a repeat of the base).
     pitch_only = lambda v, a: log_linear(np.array([0.0, -0.5, -1.0]), a)  # noqa: E731
     assert newton_point(pitch_only, SPACE, TARGETS, x0, rho0) is None
+
+
+def test_a_study_at_a_fixed_pitch_never_varies_it_and_newton_still_lands():
+    """``low == high`` fixes the pitch: no Optuna parameter, every trial (Newton ones too) at
+    it; the target surface of ``log_linear`` still crosses the voltage box there."""
+    fixed = SearchSpace.box(("B0", "P0", "B1"), voltage_bounds_V=(-2.0, 2.0),
+                            pitch_bounds_nm=(110.0, 110.0))
+    assert fixed.fixed_pitch and fixed.names == ("B0", "P0", "B1")
+    assert fixed.low.tolist() == [-2.0] * 3 and fixed.high.tolist() == [2.0] * 3
+    np.testing.assert_array_equal(fixed.split([0.1, 0.2, 0.3])[0], [0.1, 0.2, 0.3])
+    assert fixed.split([0.1, 0.2, 0.3])[1] == 110.0
+    assert fixed.params({"B0": 0.0, "P0": 0.0, "B1": 0.0, "a": 110.0}) == dict.fromkeys(
+        ("B0", "P0", "B1"), 0.0)
+    with pytest.raises(ValueError, match=r"a = 100\.0 nm not in"):
+        fixed.params({"B0": 0.0, "P0": 0.0, "B1": 0.0, "a": 100.0})
+    with pytest.raises(ValueError, match="a point has keys"):
+        SPACE.params({"B0": 0.0, "P0": 0.0, "B1": 0.0})  # a free pitch needs its value
+    study = engine.run_study(
+        log_linear, space=fixed, n_trials=40, t_target_meV=T, seed=0, tolerance=0.01,
+        U_target_meV=U, U_tolerance=0.02, detuning_tolerance_meV=0.05, mode="constraint",
+        refine=Refinement(), initial_points=[{"B0": 0.0, "P0": 0.0, "B1": 0.0, "a": 110.0}],
+    )
+    trials = study.get_trials(states=(TrialState.COMPLETE,))
+    assert all("a" not in t.params and t.user_attrs["pitch_nm"] == 110.0 for t in trials)
+    assert trials[0].params == {"B0": 0.0, "P0": 0.0, "B1": 0.0}  # the start point, as given
+    hit = _first_hit(study)
+    assert hit is not None and "newton_from" in study.trials[hit].user_attrs

@@ -354,6 +354,8 @@ def gp_line(
     high = np.append(study["voltage_high"].values, float(study["pitch_high"]))
     X = np.column_stack([study["voltage"].transpose("trial", "gate").values,
                          study["pitch"].values])
+    if high[-1] == low[-1]:  # a fixed pitch is no input of the model
+        X, low, high = X[:, :-1], low[:-1], high[:-1]
     y = study["loss"].values
     d = X.shape[1]
     kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
@@ -367,7 +369,7 @@ def gp_line(
         gp.fit((X - low) / (high - low), y)
     v = np.asarray(values_V, dtype=float)
     centre = np.append(study["voltage"].sel(trial=trial).values,
-                       float(study["pitch"].sel(trial=trial)))
+                       float(study["pitch"].sel(trial=trial)))[: X.shape[1]]
     line = np.tile(centre, (v.size, 1))
     line[:, list(study["gate"].values).index(gate)] = v
     mean, sd = gp.predict((line - low) / (high - low), return_std=True)

@@ -113,7 +113,7 @@ from qdlib.tuning.loss import (
     penalty,
 )
 from qdlib.tuning.refine import NewtonRefiner, Refinement
-from qdlib.tuning.space import PITCH, SearchSpace
+from qdlib.tuning.space import SearchSpace
 
 __all__ = [
     "CONSTRAINT_KEY",
@@ -440,7 +440,7 @@ def run_study(
         settings,
         selection=targets.as_dict(),
         fail_running=fail_running,
-        initial_points=initial_points,
+        initial_points=[space.params(p) for p in initial_points or []],
         on_mismatch=on_mismatch,
         keep_on_set_aside=keep_on_set_aside,
         heartbeat_s=heartbeat_s,
@@ -506,11 +506,7 @@ def _check_run_args(
     if sampler not in SAMPLERS:
         raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
     for point in initial_points or []:
-        if set(point) != set(space.names):
-            raise ValueError(
-                f"an initial point has keys {sorted(point)}, the space {list(space.names)}"
-            )
-        space.check([point[g] for g in space.gates], point[PITCH])
+        space.params(point)  # inside the space, or a ValueError naming what is not
     check_mode(mode)
 
 

@@ -156,7 +156,7 @@ def newton_point(
     span = high - low
     x0 = np.clip(np.asarray(x0, dtype=float), low, high)
     n_probe = 1
-    start = probe(x0[:-1], float(x0[-1]))
+    start = probe(*space.split(x0))
     base = _accepted_residuals(targets, start)
     if base is None:
         return None
@@ -169,7 +169,7 @@ def newton_point(
             if x[i] == x0[i]:
                 continue
             n_probe += 1
-            ev = probe(x[:-1], float(x[-1]))
+            ev = probe(*space.split(x))
             rho = _accepted_residuals(targets, ev)
             if rho is not None:
                 dz_i = (x[i] - x0[i]) / span[i]

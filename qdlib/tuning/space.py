@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +31,9 @@ class SearchSpace:
     low_V, high_V
         Voltage bounds per gate (V), ``low < high``.
     pitch_nm
-        Pitch bounds ``(low, high)`` (nm), ``0 < low < high``.
+        Pitch bounds ``(low, high)`` (nm), ``0 < low <= high``. ``low == high`` fixes the
+        pitch (:attr:`fixed_pitch`): it is then no parameter of the study, for a design whose
+        pitch cannot vary or a study at the pitch as drawn.
     """
 
     gates: tuple[str, ...]
@@ -53,8 +55,11 @@ class SearchSpace:
         for g, lo, hi in zip(gates, low, high, strict=True):
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise ValueError(f"gate {g}: voltage bounds need finite low < high, got {lo, hi}")
-        if len(pitch) != 2 or not (0 < pitch[0] < pitch[1] < math.inf):
-            raise ValueError(f"pitch_nm must be (low, high) with 0 < low < high, got {pitch}")
+        if len(pitch) != 2 or not (0 < pitch[0] <= pitch[1] < math.inf):
+            raise ValueError(
+                f"pitch_nm must be (low, high) with 0 < low <= high (low = high: fixed), got "
+                f"{pitch}"
+            )
         object.__setattr__(self, "gates", gates)
         object.__setattr__(self, "low_V", low)
         object.__setattr__(self, "high_V", high)
@@ -79,19 +84,45 @@ class SearchSpace:
         return cls(tuple(gates), tuple(b[:, 0]), tuple(b[:, 1]), tuple(np.ravel(pitch_bounds_nm)))
 
     @property
+    def fixed_pitch(self) -> bool:
+        """The pitch is fixed (``low == high``) and no parameter."""
+        return self.pitch_nm[0] == self.pitch_nm[1]
+
+    @property
     def names(self) -> tuple[str, ...]:
-        """Optuna parameter names: the gates, then :data:`PITCH`."""
-        return (*self.gates, PITCH)
+        """Optuna parameter names: the gates, then :data:`PITCH` unless it is fixed."""
+        return self.gates if self.fixed_pitch else (*self.gates, PITCH)
 
     @property
     def low(self) -> np.ndarray:
-        """Lower bounds of all parameters (V..., nm)."""
-        return np.array([*self.low_V, self.pitch_nm[0]])
+        """Lower bounds of all parameters, in the order of :attr:`names` (V..., nm)."""
+        return np.array([*self.low_V, *self.pitch_nm[:1 - self.fixed_pitch]])
 
     @property
     def high(self) -> np.ndarray:
-        """Upper bounds of all parameters (V..., nm)."""
-        return np.array([*self.high_V, self.pitch_nm[1]])
+        """Upper bounds of all parameters, in the order of :attr:`names` (V..., nm)."""
+        return np.array([*self.high_V, *self.pitch_nm[1:2 - self.fixed_pitch]])
+
+    def split(self, x: ArrayLike) -> tuple[np.ndarray, float]:
+        """``(voltages_V, pitch_nm)`` of a parameter vector in the order of :attr:`names`."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (len(self.names),):
+            raise ValueError(f"expected {len(self.names)} parameters, got shape {x.shape}")
+        if self.fixed_pitch:
+            return x, self.pitch_nm[0]
+        return x[:-1], float(x[-1])
+
+    def params(self, point: Mapping[str, float]) -> dict[str, float]:
+        """A point ``{gate: V, "a": pitch}`` as the study's parameters (the pitch dropped when
+        fixed, once checked); a point outside the space is a ``ValueError``."""
+        if set(point) - {PITCH} != set(self.gates) or (
+            PITCH not in point and not self.fixed_pitch
+        ):
+            raise ValueError(
+                f"a point has keys {sorted(point)}, the space {list(self.names)}"
+            )
+        self.check([point[g] for g in self.gates], point.get(PITCH, self.pitch_nm[0]))
+        return {name: float(point[name]) for name in self.names}
 
     def suggest(self, trial: optuna.Trial) -> tuple[np.ndarray, float]:
         """Ask ``trial`` for ``X``: ``(voltages_V, pitch_nm)``."""
@@ -101,6 +132,8 @@ class SearchSpace:
                 for g, lo, hi in zip(self.gates, self.low_V, self.high_V, strict=True)
             ]
         )
+        if self.fixed_pitch:
+            return voltages, self.pitch_nm[0]
         return voltages, trial.suggest_float(PITCH, *self.pitch_nm)
 
     def check(self, voltages_V: ArrayLike, pitch_nm: float) -> tuple[np.ndarray, float]:
