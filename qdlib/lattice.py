@@ -60,7 +60,9 @@ _VARIABLES = {
     "lever_arm": Variable(
         ("barrier_voltage", "dot", "gate"), "meV/V", "first-order lever arm d e_i / d V_g"
     ),
-    "plunger_V": Variable(_D, "V", "voltage of the dot's plunger (equalised; NaN: failed)"),
+    "plunger_V": Variable(
+        _D, "V", "voltage of the dot's plunger (equalised; NaN: the equalisation failed)"
+    ),
     "valid": Variable(("barrier_voltage",), "1", "the N-site model holds (1) or not (0)"),
     "bond_dots": Variable(("bond", "end"), "1", "the two dots (row by row) of the bond"),
     "bond_barrier": Variable(("bond",), "1", "barrier gate of the bond"),
@@ -120,7 +122,9 @@ def lattice_vs_barrier(
         If given, at every row the plungers ``P{r}_{c}`` are corrected by the virtual gates
         until the on-site energies agree within it (:func:`qdlib.virtual_gates.equalise_plungers`),
         starting from the previous row's correction: a larger array's inner dots sit deeper
-        than its corners at equal plunger voltages. A row where that fails is invalid.
+        than its corners at equal plunger voltages. A row where that fails is invalid and
+        the next starts from the last row that succeeded, so a row's outcome can depend on
+        the rows before it (the order of ``barrier_values_V``).
     bounds_V
         Box the corrected plungers must stay in (V).
 

@@ -154,6 +154,16 @@ def test_dataset_and_summary(three):
     assert set(summary["voltages_V"]) == set(result.gates)
 
 
+def test_a_chain_at_a_fixed_pitch_never_varies_it():
+    result = run(3, pitch_bounds_nm=(100.0, 100.0), n_trials=40, refine=Refinement())
+    for step in result.steps:
+        assert all("a" not in t.params for t in step.study.trials)
+    np.testing.assert_array_equal(result.pitch_nm, [100.0, 100.0])
+    assert result.within_tolerance  # Newton on the voltages alone puts both bonds on target
+    ds = chain.chain_dataset(result)
+    assert np.all(ds["final_pitch"].values == 100.0)
+
+
 def test_four_dots():
     result = run(4)
     assert len(result.steps) == 3 and result.within_tolerance

@@ -396,6 +396,16 @@ def test_a_table_creation_race_is_retried_and_other_errors_are_not(monkeypatch):
     with pytest.raises(engine.StorageError, match="connection refused"):
         engine.open_storage("postgresql://u@h/db")
     assert len(calls) == 1
+    calls.clear()
+
+    def always_racing(url, **kwargs):  # a schema that never settles: reported, not looped
+        calls.append(url)
+        raise RuntimeError('relation "studies" already exists')
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", always_racing)
+    with pytest.raises(engine.StorageError, match="already exists"):
+        engine.open_storage("postgresql://u@h/db")
+    assert len(calls) == engine._CREATE_ATTEMPTS
 
 
 # --- selection and export --------------------------------------------------------------------

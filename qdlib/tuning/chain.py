@@ -4,7 +4,9 @@ The chain has gates ``B0 P0 B1 P1 ... P{N-1} B{N}`` (``2N + 1`` voltages) and ``
 pitches ``a_j`` (bond ``j`` joins dots ``j`` and ``j + 1``). Step 0 optimises the first five
 voltages ``B0 P0 B1 P1 B2`` and ``a_0`` for ``t_0``; step ``k >= 1`` freezes everything found so
 far and optimises ``(P_{k+1}, B_{k+2}, a_k)`` for ``t_k``. ``N - 1`` steps, each a
-:func:`qdlib.run_study` of dimension 6 or 3, whatever ``N`` (the polish below: ``N + 3``).
+:func:`qdlib.run_study` of dimension 6 or 3, whatever ``N`` (the polish below: ``N + 3``); one
+less with a fixed pitch (equal pitch bounds), which leaves a step with tied barriers only the
+plungers to move its bond.
 
 The physics enters as two callables:
 
@@ -404,7 +406,7 @@ def run_chain(
             f"got {t_target_meV!r}"
         )
     bounds = _bounds(voltage_bounds_V, len(gates), "voltage_bounds_V")
-    pitch_bounds = _bounds(pitch_bounds_nm, n_bond, "pitch_bounds_nm")
+    pitch_bounds = _bounds(pitch_bounds_nm, n_bond, "pitch_bounds_nm", fixed_ok=True)
     if not np.all(pitch_bounds[:, 0] > 0):
         raise ValueError(f"pitch_bounds_nm must be positive, got {pitch_bounds.tolist()}")
     voltages = _start(start_voltages_V, bounds, [f"gate {g}" for g in gates], "V")
@@ -838,14 +840,19 @@ def _step_seed(seed: int, step: int) -> int:
     return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
 
 
-def _bounds(bounds: ArrayLike, n: int, name: str) -> np.ndarray:
+def _bounds(bounds: ArrayLike, n: int, name: str, *, fixed_ok: bool = False) -> np.ndarray:
+    """``(n, 2)`` bounds; ``fixed_ok`` lets a row have ``low == high`` (a fixed pitch)."""
     b = np.asarray(bounds, dtype=float)
     if b.shape == (2,):
         b = np.broadcast_to(b, (n, 2))
     if b.shape != (n, 2):
         raise ValueError(f"{name} must have shape (2,) or ({n}, 2), got {b.shape}")
-    if not (np.all(np.isfinite(b)) and np.all(b[:, 0] < b[:, 1])):
-        raise ValueError(f"{name} needs finite low < high in every row, got {b.tolist()}")
+    ordered = b[:, 0] <= b[:, 1] if fixed_ok else b[:, 0] < b[:, 1]
+    if not (np.all(np.isfinite(b)) and np.all(ordered)):
+        relation = "<=" if fixed_ok else "<"
+        raise ValueError(
+            f"{name} needs finite low {relation} high in every row, got {b.tolist()}"
+        )
     return b.copy()
 
 

@@ -372,7 +372,8 @@ def run_study(
         JSON-able items stored with the settings and checked on resume (e.g. the frozen
         voltages of a chain step).
     initial_points
-        ``X`` to evaluate first (``{gate: V, "a": pitch}``), enqueued when the study is new;
+        ``X`` to evaluate first (``{gate: V, "a": pitch}``; ``"a"`` may be left out when the
+        pitch is fixed), enqueued when the study is new;
         they count towards ``n_trials`` and towards the sampler's start-up trials. A warm
         start from known-accepted voltages, instead of uniform draws that in a box with ~1 %
         accepted volume mostly score the flat penalty.

@@ -144,8 +144,9 @@ def newton_point(
     damping: float = 1.0,
     settings: Refinement = Refinement(),
 ) -> tuple[np.ndarray, int] | None:
-    """The Newton point from ``x0`` (gate voltages then pitch, as :attr:`SearchSpace.names`)
-    whose residuals are ``rho0``, and the probe evaluations spent; ``None`` when the probe
+    """The Newton point from ``x0`` (in the order of :attr:`SearchSpace.names`: the gate
+    voltages, then the pitch unless it is fixed) whose residuals are ``rho0``, and the probe
+    evaluations spent; ``None`` when the probe
     holds no valid model at ``x0``, no parameter moves the residuals, or the step does not
     move (every useful parameter on its bound).
 

@@ -24,4 +24,8 @@ ds = lattice_vs_barrier(
 )
 log.info("%d valid points of %d; failures: %s", int(ds["valid"].sum()), ds["valid"].size,
          ds.attrs["failures"] or "none")
-io.save(ds, sm.output[0], provenance_json=io.provenance(table=table, hubbard=cfg))
+io.save(
+    ds,
+    sm.output[0],
+    provenance_json=io.provenance(table=table, hubbard=cfg, bounds_V=list(sm.params.bounds)),
+)
