@@ -77,6 +77,7 @@ __all__ = [
     "OnSite",
     "WellError",
     "check_projection_weight",
+    "density_lever_arms",
     "hubbard_parameters",
     "lever_arms",
     "n_site_model",
@@ -588,7 +589,32 @@ def onsite_levels(
         e = np.diag(H) / np.diag(S)
         density = phi**2 * h * h / np.diag(S)[:, None, None]
         weight = np.full(len(e), np.nan)
-    window = {"x": x, "y": y}
+    arms = density_lever_arms(unit, density, x, y, gates=gates, material=material,
+                              centres_nm=centres_nm, pitch_nm=pitch_nm)
+    return OnSite(
+        e_meV=_frozen(np.asarray(e, dtype=float)),
+        arms_meV_per_V=_frozen(arms),
+        projection_weight=_frozen(np.asarray(weight, dtype=float)),
+        source=source,
+    )
+
+
+def density_lever_arms(
+    unit: xr.Dataset,
+    density: np.ndarray,
+    x_nm: np.ndarray,
+    y_nm: np.ndarray,
+    *,
+    gates: Sequence[str],
+    material: Material,
+    centres_nm: ArrayLike | None = None,
+    pitch_nm: float | Sequence[float] | None = None,
+) -> np.ndarray:
+    """``(N, n_gate)`` first-order lever arms ``q sum_nodes rho_i phi_g`` (meV/V) of the dot
+    densities ``density`` (``(N, ny, nx)``, each summing to 1 on the window's nodes
+    ``x_nm``, ``y_nm``: ``h^2 w_i^2`` of the orbitals). With ``pitch_nm`` each ``phi_g`` is
+    first translated like the potential (``centres_nm`` the nominal centres)."""
+    window = {"x": x_nm, "y": y_nm}
     arms = np.empty((density.shape[0], len(gates)))
     for k, g in enumerate(gates):
         phi_g = unit["phi"].sel(gate=g).transpose("y", "x")
@@ -597,12 +623,7 @@ def onsite_levels(
             phi_g = translate_pitch(phi_g, centres_nm, pitch_nm).potential
         qphi = material.charge_sign * 1e3 * phi_g.sel(window).values  # meV per V
         arms[:, k] = np.tensordot(density, qphi, axes=2)
-    return OnSite(
-        e_meV=_frozen(np.asarray(e, dtype=float)),
-        arms_meV_per_V=_frozen(arms),
-        projection_weight=_frozen(np.asarray(weight, dtype=float)),
-        source=source,
-    )
+    return arms
 
 
 def lever_arms(

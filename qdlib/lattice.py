@@ -6,7 +6,8 @@ Here it is read on the lattice (:func:`qdlib.arrays.array_bonds`,
 :func:`qdlib.arrays.diagonal_pairs`): ``t`` and the two-site exchange ``J`` of every
 nearest-neighbour bond, ``t`` of every diagonal (next-nearest) pair, and per dot ``e``,
 ``U``, the projection weight and the first-order lever arms ``d e_i / d V_g`` (meV/V) of
-every gate, the on-site rows of the virtual-gate matrix (:func:`qdlib.hubbard.lever_arms`).
+every gate, the on-site rows of the virtual-gate matrix (as :func:`qdlib.hubbard.lever_arms`,
+from the same orbitals).
 
 Geometry: the design as drawn. A line of dots changes pitch by translating its potential
 (:mod:`qdlib.translation`); a 2D array has no such shortcut, its other pitches are other
@@ -33,8 +34,8 @@ from qdlib.hubbard import (
     DEFAULT_SETTINGS,
     HubbardSettings,
     WellError,
+    density_lever_arms,
     hubbard_parameters,
-    lever_arms,
     onsite_levels,
     potential_at_pitch,
 )
@@ -207,8 +208,10 @@ def lattice_vs_barrier(
             out["t_diagonal"][i] = hp.t_meV[tuple(diag.T)]
         out["e"][i], out["U"][i], out["U_sdev"][i] = hp.e_meV, hp.U_meV, hp.U_sdev_meV
         out["projection_weight"][i] = hp.projection_weight
-        out["lever_arm"][i] = lever_arms(unit, z, centres_nm=centres, material=material,
-                                         settings=settings).values
+        # From this row's orbitals: a second fit and diagonalisation would give the same.
+        h2 = float(hp.x_nm[1] - hp.x_nm[0]) ** 2
+        out["lever_arm"][i] = density_lever_arms(unit, hp.orbitals**2 * h2, hp.x_nm, hp.y_nm,
+                                                 gates=names, material=material)
     data = out | {
         "abs_t": np.abs(out["t"]),
         "valid": valid,

@@ -15,7 +15,7 @@ from qdlib.config import ConfigError, validate
 from qdlib.design import build_design, design_dataset, resolve_record, runs_window
 from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import HubbardSettings, n_site_model
+from qdlib.hubbard import HubbardSettings, lever_arms, n_site_model
 from qdlib.labels import label_potential
 from qdlib.lattice import lattice_vs_barrier
 from qdlib.material import Material
@@ -296,6 +296,11 @@ def test_the_plaquette_table_has_c4_equal_bonds_and_a_monotonic_t(plaquette_unit
     own = [float(arms.sel(dot=j, gate=g)) for j, g in enumerate(plungers)]
     np.testing.assert_allclose(own, own[0], rtol=1e-6)
     assert [design.names[k] for k in arms.values.argmin(axis=1)] == plungers and own[0] < 0
+    # The row's own orbitals give the arms that a separate lever-arm solve gives.
+    direct = lever_arms(units, {**base, **dict.fromkeys(inner, 0.6)},
+                        centres_nm=design.dot_centres_nm, material=Material(),
+                        settings=HubbardSettings(n_shell=4, coulomb="fourier"))
+    np.testing.assert_allclose(arms.values, direct.values, rtol=1e-10, atol=1e-10)
 
 
 def test_the_lattice_table_refuses_bad_input(plaquette_units):
