@@ -169,8 +169,8 @@ def lattice_vs_barrier(
         "U_sdev": np.full((nv, n), np.nan),
         "projection_weight": np.full((nv, n), np.nan),
         "lever_arm": np.full((nv, n, len(names)), np.nan),
+        "plunger_V": np.full((nv, n), np.nan),
     }
-    out["plunger_V"] = np.full((nv, n), np.nan)
     valid = np.zeros(nv, dtype=bool)
     failures = []
     swept = [names.index(g) for g in barrier_gates]
@@ -230,6 +230,7 @@ def lattice_vs_barrier(
         "barrier_gates": list(barrier_gates),
         "base_voltages_V": base.tolist(),
         "gates": names,
+        "plunger_gates": plunger_gates,
         "pitch_realisation": "the design as drawn (no translation)",
         "equalise_tol_meV": "none" if equalise_tol_meV is None else float(equalise_tol_meV),
         **asdict(settings),

@@ -373,6 +373,12 @@ def test_the_lattice_table_equalises_the_plungers(plaquette_units):
               "settings": HubbardSettings(n_shell=4, coulomb="fourier")}
     plain = lattice_vs_barrier(units, base, inner, [0.5, 0.6], **kwargs)
     tuned = lattice_vs_barrier(units, base, inner, [0.5, 0.6], equalise_tol_meV=1e-3, **kwargs)
+    # The figure's potential is the corrected one: the row's plungers, not the base ones.
+    V = lattice_potential(units, tuned, 1, material=Material())
+    rows = zip(tuned.attrs["plunger_gates"], tuned["plunger_V"].values[1], strict=True)
+    corrected = {**base, **dict.fromkeys(inner, 0.6), **dict(rows)}
+    np.testing.assert_allclose(V, potential_energy_meV(units, corrected))
+    assert corrected["P0_0"] < 1.25
     assert tuned["valid"].values.all()
     spread = np.ptp(tuned["e"].values, axis=1)
     assert np.all(spread <= 1e-3) and np.all(np.ptp(plain["e"].values, axis=1) > 1.0)

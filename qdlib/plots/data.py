@@ -813,8 +813,11 @@ def lattice_potential(
     unit: xr.Dataset, table: xr.Dataset, point: int, *, material: Material
 ) -> xr.DataArray:
     """``V`` (meV) at the 2DEG at row ``point`` of ``hubbard_lattice.nc``: its base voltages
-    with the swept barriers at the row's value."""
+    with the swept barriers at the row's value and the plungers at the row's (corrected)
+    voltages."""
     voltages = dict(zip(table.attrs["gates"], table.attrs["base_voltages_V"], strict=True))
     value = float(table["barrier_voltage"].values[point])
     voltages |= dict.fromkeys(table.attrs["barrier_gates"], value)
+    plungers = table["plunger_V"].values[point]
+    voltages |= dict(zip(table.attrs["plunger_gates"], plungers.tolist(), strict=True))
     return potential_energy_meV(unit, voltages, material=material)
