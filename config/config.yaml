@@ -96,6 +96,17 @@ designs:                      # each name becomes results/{name}/
       barrier_gate: B1
       barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8]
       barrier_pitches_nm: [94, 104, 114]
+  plaquette:                  # 2x2 array (qdlib.arrays), pitch 105 nm; tuned on its lattice
+    kind: array
+    shape: [2, 2]
+    barrier_length_nm: 60.0   # + 15 nm width < the pitch: bars of rows and columns apart
+    grid: {spacing_nm: 5.0, size_nm: [400.0, 400.0]}   # square, centred: C4 holds
+    lattice_table:            # the bond bars swept together, plungers equalised from 1.2 V;
+      # the closing bars stay at -2 V here and in the study, which starts from these rows
+      voltages_V: {BH0_0: -2.0, P0_0: 1.2, BH0_1: 0.55, P0_1: 1.2, BH0_2: -2.0, BH1_0: -2.0,
+                   P1_0: 1.2, BH1_1: 0.55, P1_1: 1.2, BH1_2: -2.0, BV0_0: -2.0, BV0_1: -2.0,
+                   BV1_0: 0.55, BV1_1: 0.55, BV2_0: -2.0, BV2_1: -2.0}
+      barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55]
 
 bo:                           # Bayesian optimisation (Optuna GPSampler), paper section IV
   n_trials: 200               # per study at most; a study stops once it meets all its targets
@@ -124,6 +135,11 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
     experimental: {design: experimental, t_target_meV: 0.2, tolerance: 0.02,
                    detuning_tolerance_meV: 0.02, modes: [penalty, constraint],
                    seeds: [0, 1, 2, 3, 4], n_trials: 400}
+    # The plaquette on its lattice: |t| within 5 % on all four bonds, detuning <= 0.1 t~,
+    # U within 5 %: U/|t| in [170, 208]. U~ = 9.4 meV: the table's U where |t| ~ 0.05 meV.
+    plaquette: {design: plaquette, t_target_meV: 0.05, tolerance: 0.05, U_target_meV: 9.4,
+                U_tolerance: 0.05, detuning_tolerance_meV: 0.005, modes: [constraint],
+                seeds: [0, 1, 2, 3, 4], n_trials: 100}
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.05,

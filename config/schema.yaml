@@ -113,7 +113,8 @@ $defs:
           [rows, cols] of the dot lattice (qdlib.arrays), at least two dots. A row ([1, N])
           gets the two-dot training set, SVM and studies like a model chain (not its tables
           or chains); a 2D array or a column is solved (design, unit potentials, lattice_table)
-          but not yet labelled or tuned.
+          and its studies tune every plunger and bond barrier on the lattice, with no SVM,
+          starting from the lattice_table's valid rows (qdlib.tuning.studies.tune_lattice).
       pitch_nm:
         type: number
         exclusiveMinimum: 0
@@ -157,7 +158,8 @@ $defs:
         description: >
           Hubbard parameters on the lattice (t on every bond and diagonal, U, e, J, lever
           arms) with the barrier gates swept together: results/{design}/hubbard_lattice.nc
-          (qdlib.lattice). null: no table.
+          (qdlib.lattice). null: no table. A study of the array needs it: its valid rows
+          closest to the target are the first trials, its voltages those of the fixed gates.
         properties:
           voltages_V:
             type: object
@@ -737,7 +739,11 @@ properties:
           additionalProperties: false
           required: [design, t_target_meV]
           properties:
-            design: {type: string, description: Name of the design (its SVM gates the study).}
+            design:
+              type: string
+              description: >
+                Name of the design (its SVM gates the study; a 2D array is tuned on its
+                lattice, t~ on every bond, from its lattice_table, with no SVM).
             t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| (meV)."}
             tolerance:
               type: [number, "null"]

@@ -68,6 +68,14 @@ def array_bonds(shape: Sequence[int]) -> tuple[ArrayBond, ...]:
     return (*along_rows, *along_cols)
 
 
+def tuned_gates(shape: Sequence[int]) -> tuple[str, ...]:
+    """What a study of the array tunes: every plunger (row by row), then every bond's barrier
+    (:func:`array_bonds`' order); the closing bars and screens stay fixed."""
+    rows, cols = _shape(shape)
+    plungers = [plunger_name(r, c) for r in range(rows) for c in range(cols)]
+    return (*plungers, *(bond.barrier for bond in array_bonds(shape)))
+
+
 def diagonal_pairs(shape: Sequence[int]) -> tuple[tuple[int, int], ...]:
     """Next-nearest (diagonal) dot pairs of a ``(rows, cols)`` array, row by row: both
     diagonals of every cell of four dots."""

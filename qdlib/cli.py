@@ -48,7 +48,8 @@ def study_files(
     configfile: str | Path | None = None,
 ) -> dict[str, Path]:
     """The workflow outputs behind ``bo.studies[study]`` under ``results``, by
-    :meth:`~qdlib.tuning.studies.StudyInputs.read` keyword.
+    :meth:`~qdlib.tuning.studies.StudyInputs.read` keyword (for a study of an array on its
+    lattice, :meth:`~qdlib.tuning.studies.LatticeInputs.read`'s).
 
     Raises ``KeyError`` for an unknown study and ``FileNotFoundError`` naming the missing
     files and the ``snakemake`` command (with ``--configfile configfile``) that makes them.
@@ -58,12 +59,11 @@ def study_files(
         raise KeyError(f"no study {study!r} in the config; studies are {list(studies)}")
     design = studies[study]["design"]
     folder = Path(results) / design
-    files = {
-        "unit": folder / "unit_potentials.nc",
-        "design": folder / "design.nc",
-        "svm_model": folder / "svm.joblib",
-        "trainset": folder / "trainset.nc",
-    }
+    files = {"unit": folder / "unit_potentials.nc", "design": folder / "design.nc"}
+    if _on_lattice(config, design):
+        files["table"] = folder / "hubbard_lattice.nc"
+    else:
+        files |= {"svm_model": folder / "svm.joblib", "trainset": folder / "trainset.nc"}
     missing = [str(p) for p in files.values() if not p.is_file()]
     if missing:
         raise FileNotFoundError(
@@ -90,7 +90,8 @@ def _make_hint(
     here = Path.cwd().absolute()
     snakemake = ["snakemake"] if shutil.which("snakemake") else [sys.executable, "-m", "snakemake"]
     # The target first: --configfile takes every word after it.
-    cmd = [*snakemake, f"{prefix}/{design}/svm.joblib", "--cores", "2"]
+    last = "hubbard_lattice.nc" if _on_lattice(config, design) else "svm.joblib"
+    cmd = [*snakemake, f"{prefix}/{design}/{last}", "--cores", "2"]
     config_arg = "<your config>" if configfile is None else str(configfile)
     if workdir != here or not (here / "Snakefile").is_file():
         cmd += ["--snakefile", str(PROJECT_ROOT / "Snakefile"), "--directory", str(workdir)]
@@ -102,6 +103,12 @@ def _make_hint(
     return f"make them with `{shlex.join(cmd)}`, then {then}"
 
 
+def _on_lattice(config: Mapping[str, Any], design: str) -> bool:
+    from qdlib.design import on_lattice
+
+    return design in config["designs"] and on_lattice(config["designs"][design])
+
+
 def load_study_inputs(
     config: Mapping[str, Any],
     study: str,
@@ -110,10 +117,10 @@ def load_study_inputs(
     configfile: str | Path | None = None,
 ):
     """The workflow outputs behind ``bo.studies[study]`` under ``results``, read
-    (:func:`study_files` checks and names them)."""
-    from qdlib.tuning.studies import StudyInputs
+    (:func:`study_files` checks and names them; an array's lattice inputs for its study)."""
+    from qdlib.tuning.studies import read_inputs
 
-    return StudyInputs.read(**study_files(config, study, results, configfile=configfile))
+    return read_inputs(study_files(config, study, results, configfile=configfile))
 
 
 class Refusal(Exception):
@@ -159,12 +166,13 @@ def _tune(args: argparse.Namespace) -> int:
     from qdlib.hubbard import HubbardSettings
     from qdlib.material import Material
     from qdlib.tuning.studies import (
-        StudyInputs,
+        LATTICE_LABEL,
         file_digests,
         inputs_digest,
+        read_inputs,
         study_provenance,
         study_stem,
-        tune_study,
+        tune,
     )
 
     config = load(args.config)
@@ -176,11 +184,12 @@ def _tune(args: argparse.Namespace) -> int:
     if args.n_trials is not None:
         study["n_trials"] = args.n_trials
     stem = study_stem(args.results, study["design"], args.study, args.mode, args.seed)
+    lattice = "table" in files
     settings = {
         "study": study,
         "bo": config["bo"],
         "bounds_V": config["trainset"]["bounds_V"],
-        "label": config["labels"]["label"],
+        "label": LATTICE_LABEL if lattice else config["labels"]["label"],
         "mode": args.mode,
         "seed": args.seed,
     }
@@ -190,8 +199,8 @@ def _tune(args: argparse.Namespace) -> int:
     _check_results(
         stem, study_provenance(record, **settings), local_db=not config["bo"]["storage"]
     )
-    _, dataset, summary = tune_study(
-        StudyInputs.read(**files),
+    _, dataset, summary = tune(
+        read_inputs(files),
         name=args.study,
         hubbard=hubbard,
         material=material,

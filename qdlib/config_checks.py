@@ -23,12 +23,13 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from qdlib import gds, io
+from qdlib.arrays import array_bonds, tuned_gates
 from qdlib.design import (
     build_design,
     chain_design,
     derived_designs,
     lateral_grid,
-    runs_window,
+    on_lattice,
     window_spec,
 )
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
@@ -514,12 +515,8 @@ def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
                 Issue(f"{base}.design", f"no design named {study['design']!r}; designs are "
                       f"{list(config['designs'])}", "name a design of 'designs'")
             )
-        elif not runs_window(config["designs"][study["design"]]):
-            issues.append(
-                Issue(f"{base}.design", f"design {study['design']!r} is a 2D array (or a "
-                      "column): it is solved (design, unit potentials) but has no two-dot "
-                      "training set or studies yet", "tune a model design or a [1, N] array")
-            )
+        elif on_lattice(config["designs"][study["design"]]):
+            _check_lattice_study(base, study, config, issues)
         if study["sampler"] != "random" and study["n_trials"] is not None:
             _check_startup(f"{base}.n_trials", study["n_trials"], f"{base}.n_trials", config,
                            issues)
@@ -534,6 +531,60 @@ def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
                       "use bo.loss: hubbard, or drop U_tolerance")
             )
         _check_detuning(base, study, config, issues)
+
+
+def _check_lattice_study(
+    base: str, study: Mapping[str, Any], config: Mapping[str, Any], issues: list[Issue]
+) -> None:
+    """A study of a 2D array (or a column) starts from its lattice table and scores every
+    bond (:func:`qdlib.tuning.studies.tune_lattice`)."""
+    design = study["design"]
+    spec = config["designs"][design]
+    table = spec.get("lattice_table")
+    if not table:
+        issues.append(
+            Issue(f"{base}.design", f"design {design!r} is a 2D array (or a column), tuned on "
+                  "its lattice from the valid rows of its lattice table, and has none",
+                  f"give designs.{design} a lattice_table whose barrier sweep holds a valid "
+                  "model near the target")
+        )
+    else:
+        at = f"designs.{design}.lattice_table"
+        bonds = {bond.barrier for bond in array_bonds(spec["shape"])}
+        others = sorted(set(table.get("barrier_gates") or ()) - bonds)
+        if others:
+            issues.append(
+                Issue(f"{at}.barrier_gates", f"{others} are no bond barriers, fixed in study "
+                      f"{base}: its start points would not be the table's rows",
+                      f"sweep bond barriers only ({sorted(bonds)}), or null for all")
+            )
+        low, high = config["trainset"]["bounds_V"]
+        tuned = set(tuned_gates(spec["shape"]))
+        outside = [v for v in table["barrier_V"] if not low <= v <= high] + [
+            f"{g}: {v}" for g, v in table["voltages_V"].items()
+            if g in tuned and not low <= v <= high]
+        if outside:
+            issues.append(
+                Issue(at, f"{outside} V lie outside the study's voltage box [{low}, {high}] V "
+                      f"(trainset.bounds_V), which its start points must lie in",
+                      "keep the tuned gates' voltages in the box, or widen trainset.bounds_V")
+            )
+    if config["bo"]["warm_start_trials"] < 1:
+        issues.append(
+            Issue("bo.warm_start_trials", f"0 start points for {base}: an array's study "
+                  "starts from its lattice table's rows (without an SVM, uniform draws hold "
+                  "no valid model)", "set bo.warm_start_trials >= 1")
+        )
+    if config["bo"]["equalise_tol_meV"] is None:
+        issues.append(
+            Issue("bo.equalise_tol_meV", f"{base} tunes an array, whose on-site energies "
+                  "are equalised in every trial", "set bo.equalise_tol_meV (e.g. 0.001)")
+        )
+    if config["bo"]["loss"] == "paper":
+        issues.append(
+            Issue(f"{base}.design", "bo.loss 'paper' scores one bond; a study of an array "
+                  "scores every bond of its lattice", "use bo.loss: hubbard")
+        )
 
 
 def _check_detuning(

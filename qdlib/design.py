@@ -104,8 +104,15 @@ def runs_window(spec: Mapping[str, Any]) -> bool:
     """Whether the two-dot window pipeline (training set, SVM, studies) applies to a design:
     its dots lie in a row along x, as the labels, the translation in pitch and the chains
     assume. Every kind does but a 2D array or a column of dots, which is only solved
-    (design, unit potentials) so far."""
+    (design, unit potentials, its lattice table, studies on the lattice: :func:`on_lattice`)."""
     return spec["kind"] != "array" or int(spec["shape"][0]) == 1
+
+
+def on_lattice(spec: Mapping[str, Any]) -> bool:
+    """Whether a design's studies tune it on its lattice (every plunger and bond barrier, no
+    SVM, :func:`qdlib.tuning.studies.tune_lattice`): the designs :func:`runs_window` leaves
+    out."""
+    return not runs_window(spec)
 
 
 @dataclass(frozen=True, eq=False)

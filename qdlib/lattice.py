@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 
-from qdlib.arrays import array_bonds, diagonal_pairs, plunger_name
+from qdlib.arrays import array_bonds, diagonal_pairs, tuned_gates
 from qdlib.hubbard import (
     DEFAULT_SETTINGS,
     HubbardSettings,
@@ -44,7 +44,7 @@ from qdlib.material import Material
 from qdlib.potential import voltage_vector
 from qdlib.virtual_gates import EqualiseError, equalise_plungers
 
-__all__ = ["lattice_vs_barrier", "swept_barriers"]
+__all__ = ["lattice_vs_barrier", "row_voltages", "swept_barriers"]
 
 _B, _D = ("barrier_voltage", "bond"), ("barrier_voltage", "dot")
 _VARIABLES = {
@@ -84,6 +84,19 @@ def swept_barriers(spec: Mapping[str, object]) -> list[str]:
     if table.get("barrier_gates"):
         return list(table["barrier_gates"])
     return [bond.barrier for bond in array_bonds(spec["shape"])]
+
+
+def row_voltages(table: xr.Dataset, row: int) -> dict[str, float]:
+    """Every gate's voltage (V) at ``row`` of a :func:`lattice_vs_barrier` table: the base
+    voltages, the swept barriers at the row's value, the plungers at the row's (equalised)
+    voltages."""
+    voltages = dict(zip(table.attrs["gates"], table.attrs["base_voltages_V"], strict=True))
+    value = float(table["barrier_voltage"].values[row])
+    voltages |= dict.fromkeys(np.atleast_1d(table.attrs["barrier_gates"]).tolist(), value)
+    plungers = table["plunger_V"].values[row]
+    voltages |= dict(zip(np.atleast_1d(table.attrs["plunger_gates"]).tolist(),
+                         plungers.tolist(), strict=True))
+    return {str(g): float(v) for g, v in voltages.items()}
 
 
 def lattice_vs_barrier(
@@ -174,8 +187,7 @@ def lattice_vs_barrier(
     valid = np.zeros(nv, dtype=bool)
     failures = []
     swept = [names.index(g) for g in barrier_gates]
-    rows, cols = (int(k) for k in shape)
-    plunger_gates = [plunger_name(r, c) for r in range(rows) for c in range(cols)]
+    plunger_gates = list(tuned_gates(shape)[:n])  # P{r}_{c}, row by row
     plungers = [names.index(g) for g in plunger_gates]
     start = base.copy()  # the previous row's corrected plungers: a continuation in the sweep
     for i, v in enumerate(values):

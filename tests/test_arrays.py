@@ -5,17 +5,24 @@ diagonals index the lattice, and bad sizes give their errors."""
 from __future__ import annotations
 
 import copy
+import re
 
 import numpy as np
 import pytest
 from test_config_checks import TEST, run_snakemake
 
-from qdlib.arrays import array_bonds, array_design, array_footprints, diagonal_pairs
+from qdlib.arrays import (
+    array_bonds,
+    array_design,
+    array_footprints,
+    diagonal_pairs,
+    tuned_gates,
+)
 from qdlib.config import ConfigError, validate
 from qdlib.design import build_design, design_dataset, resolve_record, runs_window
 from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import HubbardSettings, lever_arms, n_site_model
+from qdlib.hubbard import HubbardSettings, hubbard_parameters, lever_arms, n_site_model
 from qdlib.labels import label_potential
 from qdlib.lattice import lattice_vs_barrier
 from qdlib.material import Material
@@ -23,6 +30,10 @@ from qdlib.plots.data import lattice_point, lattice_potential
 from qdlib.plots.figures import plot_lattice, save_png
 from qdlib.poisson import PoissonProblem, unit_potentials
 from qdlib.potential import potential_energy_meV
+from qdlib.tuning.loss import Evaluation, Targets, capped, check_evaluation
+from qdlib.tuning.physics import DotArray, LatticeObjective
+from qdlib.tuning.studies import LatticeInputs, tune_lattice
+from qdlib.tuning.warm_start import lattice_warm_start
 
 RTOL = 1e-8  # the Poisson solver's tolerance (config default poisson.rtol)
 SQUARE = LateralGrid.from_size(10.0, (300.0, 300.0))
@@ -241,11 +252,35 @@ def test_bad_arrays_name_their_key(change, key):
     assert f"config error at '{key}'" in str(info.value), str(info.value)
 
 
-def test_a_study_of_a_2d_array_is_refused_at_its_design():
+def test_a_study_of_a_2d_array_needs_its_lattice_table_and_every_bond_in_the_loss():
     config = _with_plaquette()
     config["bo"]["studies"]["onPlaq"] = {"design": "plaq", "t_target_meV": 0.1}
-    with pytest.raises(ConfigError, match=r"'bo.studies.onPlaq.design'.*2D array"):
+    with pytest.raises(ConfigError, match=r"'bo.studies.onPlaq.design'.*has none"):
         validate(config)
+    config["designs"]["plaq"]["lattice_table"] = {
+        "voltages_V": {**dict.fromkeys(tuned_gates((2, 2)), 0.5),
+                       **{g: -2.0 for g in ("BH0_0", "BH0_2", "BH1_0", "BH1_2", "BV0_0",
+                                            "BV0_1", "BV2_0", "BV2_1")}},
+        "barrier_V": [0.5, 0.6]}
+    assert validate(config)["bo"]["studies"]["onPlaq"]["design"] == "plaq"
+    for key, value, where, words in [
+        ("loss", "paper", "bo.studies.onPlaq.design", "scores every bond"),
+        ("warm_start_trials", 0, "bo.warm_start_trials", "0 start points for bo.studies.onPlaq"),
+        ("equalise_tol_meV", None, "bo.equalise_tol_meV", "equalised in every trial"),
+    ]:
+        bad = copy.deepcopy(config)
+        bad["bo"][key] = value
+        with pytest.raises(ConfigError, match=rf"'{re.escape(where)}'.*{words}"):
+            validate(bad)
+    table = "designs.plaq.lattice_table"
+    for change, where, words in [
+        ({"barrier_gates": ["BH0_0"]}, f"{table}.barrier_gates", r"\['BH0_0'\] are no bond"),
+        ({"barrier_V": [0.5, 2.5]}, table, r"\[2.5\] V lie outside the study.s voltage box"),
+    ]:
+        bad = copy.deepcopy(config)
+        bad["designs"]["plaq"]["lattice_table"].update(change)
+        with pytest.raises(ConfigError, match=rf"'{re.escape(where)}'.*{words}"):
+            validate(bad)
 
 
 @pytest.mark.workflow
@@ -394,3 +429,158 @@ def test_the_lattice_table_equalises_the_plungers(plaquette_units):
                                bounds_V=(1.0, 1.201), **kwargs)  # the others must rise
     assert not boxed["valid"].values.any()
     assert "equalising the plungers" in boxed.attrs["failures"]
+
+
+# ------------------------------------------------------------------ tuning on the lattice
+
+FAST = HubbardSettings(n_shell=4, coulomb="fourier")
+INNER = [b.barrier for b in array_bonds((2, 2))]
+BONDS = tuple(b.dots for b in array_bonds((2, 2)))
+
+
+def _plaquette_dots(design, units, settings=FAST) -> DotArray:
+    tuned = tuned_gates((2, 2))
+    return DotArray(unit=units, tuned=tuned, fixed_V=dict.fromkeys(
+        [g for g in design.names if g not in tuned], -2.0), centres_nm=design.dot_centres_nm,
+        bounds_V=(-2.0, 2.0), hubbard=settings)
+
+
+def test_the_tuned_gates_are_the_plungers_and_the_bond_barriers():
+    assert tuned_gates((2, 2)) == ("P0_0", "P0_1", "P1_0", "P1_1", *INNER)
+    assert INNER == ["BH0_1", "BH1_1", "BV1_0", "BV1_1"]
+    assert tuned_gates((1, 3)) == ("P0_0", "P0_1", "P0_2", "BH0_1", "BH0_2")
+
+
+def test_the_lattice_loss_scores_every_bond():
+    ev = Evaluation(accepted=True, decision=1.0, t_meV=np.array([0.1, -0.1, 0.1, 0.2]),
+                    U_meV=np.full(4, 9.0), e_meV=np.zeros(4))
+    per_bond = Targets(t_meV=[0.1] * 4, loss="lattice")
+    # Three bonds on target contribute 0; the fourth at 2 t~ gives log10(3/2), capped.
+    assert per_bond.loss_of(ev) == pytest.approx(capped(np.log10(1.5)), rel=1e-12)
+    # The two-dot loss sees the loss bond only, which is on target.
+    assert Targets(t_meV=[0.1] * 4).loss_of(ev) == 0.0
+    # With one bond, the lattice loss is the Hubbard loss, U term included.
+    one = Evaluation(accepted=True, decision=1.0, t_meV=np.array([0.05]),
+                     U_meV=np.array([9.0, 9.9]), e_meV=np.zeros(2))
+    for U in (None, 9.0):
+        assert (Targets(t_meV=[0.1], U_meV=U, loss="lattice").loss_of(one)
+                == Targets(t_meV=[0.1], U_meV=U).loss_of(one))
+    # An untargeted (NaN) bond does not count.
+    assert Targets(t_meV=[0.1, np.nan, 0.1, 0.1], loss="lattice").loss_of(ev) == pytest.approx(
+        capped(np.log10(1.5)), rel=1e-12)
+
+
+def test_an_accepted_lattice_evaluation_has_as_many_dots_as_bonds():
+    ev = Evaluation(accepted=True, decision=1.0, t_meV=np.full(4, 0.1), U_meV=np.full(4, 9.0),
+                    e_meV=np.zeros(4))
+    check_evaluation(ev, np.full(4, 0.1), n_dots=4)
+    with pytest.raises(ValueError, match="U_meV has 4 values, expected 0 or 5"):
+        check_evaluation(ev, np.full(4, 0.1))  # a chain of four bonds has five dots
+
+
+def test_the_lattice_objective_reads_t_on_the_bonds(plaquette_units):
+    design, units = plaquette_units
+    dots = _plaquette_dots(design, units)
+    objective = LatticeObjective(dots=dots, bonds=BONDS)
+    v = np.array([1.2] * 4 + [0.6] * 4)
+    ev = objective(v, 105.0)
+    assert ev.accepted and ev.invalid_reason == ""
+    # The decision is the validity check's margin: the smallest weight over the threshold.
+    assert ev.decision == pytest.approx(ev.projection_weight.min() - 0.9, abs=1e-12)
+    assert ev.decision > 0
+    full = potential_energy_meV(units, dots.voltages(v))
+    t = n_site_model(full, design.dot_centres_nm, material=Material(), settings=FAST).t_meV
+    np.testing.assert_allclose(ev.t_meV, [t[b] for b in BONDS], rtol=1e-10)
+    np.testing.assert_allclose(ev.t_meV, ev.t_meV[0], rtol=1e-6)  # C4
+    assert ev.U_meV.shape == ev.e_meV.shape == ev.projection_weight.shape == (4,)
+    # No SVM: a point without a four-site model is refused by the model, with its reason.
+    bad = objective(np.array([1.2] * 4 + [0.75] * 4), 105.0)
+    assert not bad.accepted and bad.invalid and bad.projection_weight.size == 4
+    assert bad.decision == pytest.approx(bad.projection_weight.min() - 0.9, abs=1e-12)
+    assert bad.decision < 0
+    gone = objective(np.array([-2.0] * 4 + [0.6] * 4), 105.0)  # no wells: no weights
+    assert not gone.accepted and gone.decision == -1.0 and "no local minimum" in gone.invalid_reason
+    with pytest.raises(ValueError, match="outside the box"):
+        objective(np.array([1.2] * 4 + [2.5] * 4), 105.0)
+    with pytest.raises(ValueError, match="join two different dots"):
+        LatticeObjective(dots=dots, bonds=((0, 0),))
+
+
+@pytest.fixture(scope="module")
+def plaquette_inputs(plaquette_units, paper_layers):
+    design, units = plaquette_units
+    base = {g: 1.2 if r == "plunger" else -2.0 for g, r in
+            zip(design.names, design.roles, strict=True)}
+    table = lattice_vs_barrier(units, base, INNER, [0.4, 0.5, 0.6, 0.75], shape=(2, 2),
+                               centres_nm=design.dot_centres_nm, material=Material(),
+                               settings=FAST, equalise_tol_meV=1e-3)
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0)
+    ds = design_dataset(design, stack, stack.grid(5.0),
+                        resolve_record({"kind": "array", "shape": [2, 2]}, design))
+    return LatticeInputs(unit=units, design=ds, table=table)
+
+
+def test_the_warm_start_takes_the_table_rows_closest_to_the_target(plaquette_inputs):
+    table = plaquette_inputs.table
+    t = table["abs_t"].values[:, 0]
+    assert table["valid"].values.tolist() == [True, True, True, False]
+    target = 0.9 * t[1]  # closest to the 0.5 V row, then 0.4 V or 0.6 V by |ln t|
+    points = lattice_warm_start(table, tuned_gates((2, 2)), n=5, t_target_meV=target)
+    second = 0 if abs(np.log(t[0] / target)) < abs(np.log(t[2] / target)) else 2
+    assert [p["BH0_1"] for p in points] == [0.5, [0.4, 0.5, 0.6][second],
+                                            [0.4, 0.5, 0.6][2 - second]]
+    assert all(set(p) == set(tuned_gates((2, 2))) for p in points)  # invalid 0.75 V left out
+    assert points[0]["P0_0"] == float(table["plunger_V"].values[1, 0])
+    assert len(lattice_warm_start(table, tuned_gates((2, 2)), n=1, t_target_meV=target)) == 1
+    # Within Newton's basin (a factor 2) only the 0.5 V row; none within 1.01: the closest.
+    for within in (2.0, 1.01):
+        points = lattice_warm_start(table, tuned_gates((2, 2)), n=5, t_target_meV=target,
+                                    within=within)
+        assert [p["BH0_1"] for p in points] == [0.5]
+
+
+def test_a_plaquette_study_meets_every_target_on_all_four_bonds(plaquette_inputs, tmp_path):
+    table = plaquette_inputs.table
+    # Off the table, but within Newton's basin (a factor 2) of its 0.5 V row.
+    t_target = 1.5 * float(table["abs_t"].values[1, 0])
+    U_target = float(table["U"].values[1].mean())
+    study = {"t_target_meV": t_target, "tolerance": 0.05, "U_target_meV": U_target,
+             "U_tolerance": 0.05, "detuning_tolerance_meV": 0.1 * t_target, "sampler": "gp",
+             "n_trials": 30}
+    bo = validate({})["bo"] | {"studies": {}}
+    kwargs = dict(name="plaq", study=study, bo=bo, bounds_V=(-2.0, 2.0), hubbard=FAST,
+                  material=Material(), mode="constraint", seed=3, storage=tmp_path / "plaq.db")
+    result, ds, summary = tune_lattice(plaquette_inputs, **kwargs)
+    card = summary["card"]
+    assert summary["trials_to_target"] is not None and card["meets_targets"]
+    assert ds.sizes["bond"] == 4 and ds.sizes["dot"] == 4 and ds.attrs["loss"] == "lattice"
+    assert card["bonds"] == [list(b) for b in BONDS] and len(card["t_diagonal_meV"]) == 2
+    # Check the card's claim independently: the four-site model at its voltages.
+    V = potential_energy_meV(plaquette_inputs.unit, card["voltages_V"])
+    model = hubbard_parameters(V, centres_nm=plaquette_inputs.design["dot_centre_nm"].values,
+                               material=Material(), settings=FAST)
+    t = np.abs([model.t_meV[b] for b in BONDS])
+    assert np.all(np.abs(t / t_target - 1) <= 0.05), t
+    assert np.ptp(model.e_meV) <= 0.1 * t_target
+    assert np.all(np.abs(model.U_meV / U_target - 1) <= 0.05)
+    assert card["virtual_gates"]["parameters"] == [
+        "e0", "e1", "e2", "e3", "t01", "t23", "t02", "t13", "U0", "U1", "U2", "U3"]
+    matrix = np.array(card["virtual_gates"]["matrix_meV_per_V"])
+    assert matrix.shape == (12, 8)
+    # Each bond's own barrier moves its |t| (d|t|/dV = sign(t) dt/dV) most among the barriers.
+    gates = card["virtual_gates"]["gates"]
+    for k, barrier in enumerate(INNER):
+        row = np.sign(card["t_meV"][k]) * matrix[4 + k, 4:]
+        assert np.argmax(row) == gates.index(barrier) - 4 and row.max() > 0
+    # The same call resumes the stored study: no trial more.
+    n = len(result.trials)
+    again, _, _ = tune_lattice(plaquette_inputs, **kwargs)
+    assert len(again.trials) == n
+
+
+def test_a_paper_loss_is_refused_for_a_lattice_study(plaquette_inputs):
+    bo = validate({"bo": {"loss": "paper"}})["bo"]
+    with pytest.raises(ValueError, match="scores every bond"):
+        tune_lattice(plaquette_inputs, name="p", study={"t_target_meV": 0.1}, bo=bo,
+                     bounds_V=(-2, 2), hubbard=FAST, material=Material(), mode="penalty",
+                     seed=0, storage=None)

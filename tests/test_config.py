@@ -14,10 +14,11 @@ def test_shipped_configs_are_valid(name):
     assert {"model", "experimental"} <= set(cfg["designs"])
 
 
-def test_the_arrays_config_holds_the_two_arrays_and_nothing_else():
+def test_the_arrays_config_holds_the_3x3_array_its_study_and_nothing_else():
     cfg = load(PROJECT_ROOT / "config" / "arrays.yaml")
-    assert list(cfg["designs"]) == ["plaquette", "array3x3"]
-    assert cfg["bo"]["studies"] == {} and cfg["chains"] == {}
+    assert list(cfg["designs"]) == ["array3x3"]
+    assert list(cfg["bo"]["studies"]) == ["array3x3"] and cfg["chains"] == {}
+    assert cfg["bo"]["refine"]["basin"] == 1000.0  # no table row within a factor 2
     assert cfg["run"]["name"] == "arrays"
 
 

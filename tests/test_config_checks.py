@@ -367,7 +367,7 @@ def test_a_partial_config_is_the_default_run_changed_there(tmp_path):
 
 def test_a_config_giving_designs_and_studies_inherits_none_of_the_defaults():
     config = load(PROJECT_ROOT / "config" / "test.yaml")
-    assert list(config["bo"]["studies"]) == ["tiny", "tinyRandom"]
+    assert list(config["bo"]["studies"]) == ["tiny", "tinyRandom", "plaq"]
     assert list(config["designs"]) == ["model", "plaquette", "experimental"]
     assert list(config["chains"]) == ["chain3"]
 

@@ -70,6 +70,34 @@ def test_one_newton_step_solves_a_log_linear_model():
     np.testing.assert_allclose(null @ dz, 0.0, atol=1e-6)
 
 
+def test_a_target_within_its_tolerance_does_not_hold_back_the_others():
+    """Where ``t`` and ``U`` follow one combination of the gates (an array's barriers once its
+    plungers are equalised), pinning a ``U`` that is within its tolerance to its target would
+    pull against ``t``; the step reaches ``t`` and lets ``U`` move within its tolerance."""
+
+    def coupled(voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
+        s = voltages_V[2] - 0.25 * voltages_V[0]  # the one combination both follow
+        t, u = T * math.exp(2.0 * s), U * math.exp(-0.01 * (s + 0.2))
+        return Evaluation(True, 1.0, t_meV=t, U_meV=[u, u], e_meV=[0.0, 0.0])
+
+    x0 = np.array([0.0, 0.0, -0.1, 110.0])
+    ev = coupled(x0[:-1], 110.0)
+    rho0 = residuals(TARGETS, ev.t_meV, ev.U_meV)
+    # t 18 % low (raise s), U 0.1 % low, within its 2 % (lower s): the two pull apart.
+    assert rho0[0] < -15 and np.all((-0.1 < rho0[1:]) & (rho0[1:] < 0))
+    x, _ = newton_point(coupled, SPACE, TARGETS, x0, rho0, settings=Refinement(trust=1.0))
+    after = coupled(x[:-1], float(x[-1]))
+    rho = residuals(TARGETS, after.t_meV, after.U_meV)
+    assert abs(rho[0]) < 0.05 and np.all(np.abs(rho[1:]) <= 1.0), rho  # t on, U within
+    # A U the step would push beyond its tolerance is held back inside it, at a cost in t.
+    tight = replace(TARGETS, U_tolerance=0.0012)
+    rho0 = residuals(tight, ev.t_meV, ev.U_meV)
+    assert np.all(np.abs(rho0[1:]) < 1.0)
+    x, _ = newton_point(coupled, SPACE, tight, x0, rho0, settings=Refinement(trust=1.0))
+    after = residuals(tight, *(lambda e: (e.t_meV, e.U_meV))(coupled(x[:-1], float(x[-1]))))
+    assert np.all(np.abs(after[1:]) < 1.0) and rho0[0] < after[0] < 0, after
+
+
 def test_the_step_is_capped_damped_and_kept_in_the_box():
     x0 = np.array([1.9, 0.1, -1.9, 129.0])
     rho0 = _rho(x0)

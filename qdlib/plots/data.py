@@ -27,6 +27,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
 from qdlib.hubbard import HubbardSettings, potential_at_pitch
+from qdlib.lattice import row_voltages
 from qdlib.material import Material
 from qdlib.potential import potential_energy_meV
 from qdlib.schrodinger import solve_states
@@ -809,15 +810,30 @@ def lattice_point(table: xr.Dataset) -> int | None:
     return int(valid[np.argmax(mean_t)])
 
 
+def card_lattice(card: Mapping[str, Any], bond_barriers: Sequence[str]) -> xr.Dataset:
+    """An array study's simulator card (:func:`qdlib.tuning.card.simulator_card` with
+    ``bonds`` and ``diagonals``) as one row of the lattice figure: ``t``, ``bond_dots``,
+    ``t_diagonal``, ``diagonal_dots``, ``e``, ``U`` (meV) and ``barrier_V``, the voltage of
+    each bond's barrier (``bond_barriers``, the table's ``bond_barrier``)."""
+    voltages = card["voltages_V"]
+    return xr.Dataset(
+        {
+            "t": ("bond", np.asarray(card["t_meV"], dtype=float)),
+            "bond_dots": (("bond", "end"), np.asarray(card["bonds"], dtype=int)),
+            "t_diagonal": ("diagonal", np.asarray(card["t_diagonal_meV"], dtype=float)),
+            "diagonal_dots": (("diagonal", "end"),
+                              np.asarray(card["diagonals"], dtype=int).reshape(-1, 2)),
+            "e": ("dot", np.asarray(card["e_meV"], dtype=float)),
+            "U": ("dot", np.asarray(card["U_meV"], dtype=float)),
+            "barrier_V": ("bond", np.array([voltages[str(g)] for g in bond_barriers])),
+        }
+    )
+
+
 def lattice_potential(
     unit: xr.Dataset, table: xr.Dataset, point: int, *, material: Material
 ) -> xr.DataArray:
     """``V`` (meV) at the 2DEG at row ``point`` of ``hubbard_lattice.nc``: its base voltages
     with the swept barriers at the row's value and the plungers at the row's (corrected)
     voltages."""
-    voltages = dict(zip(table.attrs["gates"], table.attrs["base_voltages_V"], strict=True))
-    value = float(table["barrier_voltage"].values[point])
-    voltages |= dict.fromkeys(table.attrs["barrier_gates"], value)
-    plungers = table["plunger_V"].values[point]
-    voltages |= dict(zip(table.attrs["plunger_gates"], plungers.tolist(), strict=True))
-    return potential_energy_meV(unit, voltages, material=material)
+    return potential_energy_meV(unit, row_voltages(table, point), material=material)

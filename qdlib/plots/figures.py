@@ -888,6 +888,8 @@ def plot_lattice(
     point: int | None,
     *,
     name: str,
+    pick: xr.Dataset | None = None,
+    pick_label: str = "",
 ) -> Figure:
     """An array design and its Hubbard model on the lattice (``hubbard_lattice.nc``).
 
@@ -895,13 +897,22 @@ def plot_lattice(
     that point (``e`` and ``U`` on the sites, ``|t|`` on the bonds, line width growing with
     it, the diagonals dashed); ``|t|`` of every bond and diagonal and ``U/|t|`` against the
     swept barrier voltage. ``point=None`` (no valid row) leaves the two middle panels saying so.
+    With ``pick`` (a study's tuned model, :func:`qdlib.plots.data.card_lattice`; ``potential``
+    then its ``V``) the middle panels show the pick, titled ``pick_label``, and the last marks
+    its ``|t|`` at each bond's barrier voltage.
     """
     fig = _figure(20, 5.2)
     ax_layout, ax_V, ax_lattice, ax_t = fig.subplots(1, 4)
     _gate_layout(ax_layout, design, name)
     centres = design["dot_centre_nm"].values
     barrier = table["barrier_voltage"].values
-    if point is None:
+    if pick is not None:
+        _potential_map(ax_V, potential, design, None, f"{name}, {pick_label}")
+        _lattice_graph(ax_lattice, pick, centres)
+        ax_lattice.set_title(f"{pick_label}: e, U (meV) on the sites, |t| (meV) on the bonds")
+        ax_t.plot(pick["barrier_V"].values, np.abs(pick["t"].values), "*", ms=12,
+                  color=TARGET_COLOUR, mec="k", label=f"|t| {pick_label}", zorder=5)
+    elif point is None:
         for ax in (ax_V, ax_lattice):
             _empty(ax, "no valid point in the table: no N-site model", blank=True)
     else:

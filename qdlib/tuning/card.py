@@ -1,8 +1,9 @@
 """The simulator card of a pick: the Hubbard model a device tuned there simulates, and how to
 steer it (the virtual-gate matrix).
 
-For the picked voltages and pitch(es) of a study or chain, :func:`simulator_card` recomputes the
-model once more and collects what a user of the simulator needs: the gate voltages, ``e_i``,
+For the picked voltages and pitch(es) of a study or chain (or of an array on its lattice: ``t``
+on the given ``bonds``, the design as drawn), :func:`simulator_card` recomputes the model once
+more and collects what a user of the simulator needs: the gate voltages, ``e_i``,
 ``t`` per bond, ``U_i``, the exchange ``J`` of each pair by exact diagonalisation of its two-site
 model (:mod:`qdlib.exchange`), ``hbar w`` and the projection weight per dot, the detuning, the
 lowest ``2N + 2`` single-particle levels of the grid Hamiltonian (does the ``N``-site model
@@ -29,6 +30,7 @@ import xarray as xr
 from qdlib import io
 from qdlib.hubbard import WellError
 from qdlib.io import Variable
+from qdlib.labels import chain_bonds
 from qdlib.schrodinger import solve_states
 from qdlib.screening import DeviceElectrostatics
 from qdlib.tuning.loss import Targets
@@ -41,30 +43,42 @@ DEFAULT_STEP_V = 1e-3
 """Central-difference step of the Jacobian's ``t`` and ``U`` rows (V)."""
 
 
-def parameter_names(n_dots: int) -> list[str]:
-    """Rows of the virtual-gate matrix: ``e0 ... e{N-1}``, ``t01 ... t{N-2}{N-1}``,
-    ``U0 ... U{N-1}``."""
+def parameter_names(
+    n_dots: int, bonds: Sequence[tuple[int, int]] | None = None
+) -> list[str]:
+    """Rows of the virtual-gate matrix: ``e0 ... e{N-1}``, ``t{i}{j}`` per bond (default a
+    chain's, ``t01 ... t{N-2}{N-1}``; ``t{i}_{j}`` beyond ten dots), ``U0 ... U{N-1}``."""
+    sep = "_" if n_dots > 10 else ""
+    pairs = chain_bonds(n_dots).tolist() if bonds is None else bonds
     return (
         [f"e{i}" for i in range(n_dots)]
-        + [f"t{i}{i + 1}" for i in range(n_dots - 1)]
+        + [f"t{i}{sep}{j}" for i, j in pairs]
         + [f"U{i}" for i in range(n_dots)]
     )
+
+
+def _bonds(n_dots: int, bonds: Sequence[tuple[int, int]] | None) -> np.ndarray:
+    """``(n_bond, 2)`` dot pairs: ``bonds``, or a chain's."""
+    return chain_bonds(n_dots) if bonds is None else np.asarray(bonds, dtype=int).reshape(-1, 2)
 
 
 def virtual_gate_matrix(
     dots: DotArray,
     tuned_V: Sequence[float],
-    pitch_nm: float | Sequence[float],
+    pitch_nm: float | Sequence[float] | None,
     *,
     n_dots: int | None = None,
     step_V: float = DEFAULT_STEP_V,
+    bonds: Sequence[tuple[int, int]] | None = None,
 ) -> np.ndarray:
-    """``(3N - 1, n_tuned)`` Jacobian ``d (e, t, U) / d V`` (meV/V), rows
-    :func:`parameter_names`, columns ``dots.tuned`` (module docstring)."""
+    """``(2N + n_bond, n_tuned)`` Jacobian ``d (e, t, U) / d V`` (meV/V), rows
+    :func:`parameter_names` (``bonds`` default a chain's), columns ``dots.tuned`` (module
+    docstring)."""
     v = np.asarray(tuned_V, dtype=float)
     n = len(dots.centres_nm) if n_dots is None else int(n_dots)
+    pairs = tuple(_bonds(n, bonds).T)
     deterministic = dots.deterministic()
-    jac = np.empty((3 * n - 1, len(dots.tuned)))
+    jac = np.empty((2 * n + len(pairs[0]), len(dots.tuned)))
     jac[:n] = deterministic.onsite_at(v, pitch_nm, n_dots=n, gates=dots.tuned).arms_meV_per_V
     low, high = dots.bounds_V
 
@@ -73,7 +87,7 @@ def virtual_gate_matrix(
             hp = deterministic.hubbard_at(w, pitch_nm, n_dots=n)
         except WellError:  # a pick at the edge of the valid region: that side has no model
             return None
-        return np.concatenate([np.diag(hp.t_meV, 1), hp.U_meV])
+        return np.concatenate([hp.t_meV[pairs], hp.U_meV])
 
     centre = model_row(v)
     for g in range(len(dots.tuned)):
@@ -97,16 +111,22 @@ def virtual_gate_matrix(
 def simulator_card(
     dots: DotArray,
     tuned_V: Sequence[float],
-    pitch_nm: float | Sequence[float],
+    pitch_nm: float | Sequence[float] | None,
     *,
     targets: Targets,
     n_dots: int | None = None,
     step_V: float = DEFAULT_STEP_V,
     electrostatics: DeviceElectrostatics | None = None,
+    bonds: Sequence[tuple[int, int]] | None = None,
+    diagonals: Sequence[tuple[int, int]] = (),
 ) -> tuple[dict[str, Any], xr.Dataset]:
     """The card (JSON-able dict) and its Dataset (the potential, levels, matrix).
 
-    Keys: ``voltages_V`` (every gate), ``pitch_nm`` (per bond), ``e_meV``, ``t_meV`` (per bond),
+    ``bonds`` (default a chain's ``(j, j + 1)``) are the pairs whose ``t`` and ``J`` the card
+    gives, with ``pitch_nm`` ``None``: a 2D array on its lattice, as drawn. Keys:
+    ``voltages_V`` (every gate), ``pitch_nm`` (per bond: the pitch, or the bond's length as
+    drawn), ``bonds`` (the dot pairs), ``diagonals`` and ``t_diagonal_meV`` (the
+    next-nearest pairs given, an array's), ``e_meV``, ``t_meV`` (per bond),
     ``U_meV``, ``U_screened_meV`` and ``U_screened_parts_meV`` (``bare``, ``stack``, ``metal``
     per dot: :mod:`qdlib.screening`, in ``electrostatics``; ``None`` without it),
     ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
@@ -121,8 +141,13 @@ def simulator_card(
     """
     v = np.asarray(tuned_V, dtype=float)
     n = len(dots.centres_nm) if n_dots is None else int(n_dots)
-    pitches = np.broadcast_to(np.asarray(pitch_nm, dtype=float), (max(n - 1, 1),))[: n - 1]
+    pairs = _bonds(n, bonds)
+    ends = tuple(pairs.T)
     window = dots.window_at(v, pitch_nm, n)
+    if pitch_nm is None:
+        pitches = np.linalg.norm(np.diff(window.centres_nm[pairs], axis=1)[:, 0], axis=-1)
+    else:
+        pitches = np.broadcast_to(np.asarray(pitch_nm, dtype=float), (len(pairs),))
     hp = dots.hubbard_at(v, pitch_nm, n_dots=n)
     levels = solve_states(
         window.potential,
@@ -130,10 +155,10 @@ def simulator_card(
         n_states=2 * n + 2,
         fd_order=dots.hubbard.fd_order,
     )
-    t = np.diag(hp.t_meV, 1)
+    t = hp.t_meV[ends]
     t_rel, U_rel, det = targets.errors(t[None, :], hp.U_meV[None, :], hp.e_meV[None, :])
     met = bool(targets.met(np.array([True]), t_rel, U_rel, det)[0])
-    matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V)
+    matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V, bonds=pairs)
     screened = None
     if electrostatics is not None:
         # each orbital back under its own gates: pitch by translation moved the dots only
@@ -144,6 +169,9 @@ def simulator_card(
     card = {
         "voltages_V": dots.voltages(v),
         "pitch_nm": pitches,
+        "bonds": pairs,
+        "diagonals": np.asarray(diagonals, dtype=int).reshape(-1, 2),
+        "t_diagonal_meV": hp.t_meV[tuple(np.asarray(diagonals, dtype=int).reshape(-1, 2).T)],
         "e_meV": hp.e_meV,
         "t_meV": t,
         "U_meV": hp.U_meV,
@@ -151,7 +179,7 @@ def simulator_card(
         "U_screened_parts_meV": None if screened is None else {
             "bare": screened.bare_meV, "stack": screened.stack_meV, "metal": screened.metal_meV,
         },
-        "J_meV": np.diag(hp.J_meV, 1),
+        "J_meV": hp.J_meV[ends],
         "hbar_omega_meV": [[o.hbar_wu_meV, o.hbar_wv_meV] for o in hp.oscillators],
         "projection_weight": hp.projection_weight,
         "detuning_meV": float(det[0]),
@@ -161,14 +189,15 @@ def simulator_card(
         "U_rel_error": float(U_rel[0]),
         "virtual_gates": {
             "gates": list(dots.tuned),
-            "parameters": parameter_names(n),
+            "parameters": parameter_names(n, pairs.tolist()),
             "matrix_meV_per_V": matrix,
             "jacobian": "e: first-order lever arms; t, U: central differences "
             f"(step {step_V} V, Fourier U)",
         },
     }
     return io.jsonable(card), card_dataset(window.potential, levels.energies_meV, matrix,
-                                           list(dots.tuned), parameter_names(n))
+                                           list(dots.tuned), parameter_names(n, pairs.tolist()),
+                                           pairs)
 
 
 _CARD_VARIABLES = {
@@ -182,6 +211,7 @@ _CARD_VARIABLES = {
     "level": Variable(("level",), "1", "single-particle level"),
     "parameter": Variable(("parameter",), "1", "Hubbard parameter (e_i, t_ij, U_i)"),
     "gate": Variable(("gate",), "1", "tuned gate name"),
+    "bond_dots": Variable(("bond", "end"), "1", "the two dots of each bond of the card"),
 }
 
 
@@ -191,9 +221,11 @@ def card_dataset(
     matrix: np.ndarray,
     gates: list[str],
     parameters: list[str],
+    bonds: np.ndarray,
 ) -> xr.Dataset:
     """The card's arrays as a Dataset to merge into a study's (dims ``y``, ``x``, ``level``,
-    ``parameter``, ``gate``)."""
+    ``parameter``, ``gate``, and ``bond``, ``end`` of the ``(n_bond, 2)`` dot pairs
+    ``bonds``)."""
     V = potential.transpose("y", "x")
     data = {
         "pick_potential": V.values,
@@ -204,5 +236,6 @@ def card_dataset(
         "level": np.arange(len(levels_meV)),
         "parameter": parameters,
         "gate": gates,
+        "bond_dots": np.asarray(bonds, dtype=int).reshape(-1, 2),
     }
     return io.build_dataset(_CARD_VARIABLES, data)

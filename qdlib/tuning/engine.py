@@ -204,6 +204,7 @@ def trial_objective(
     targets: Targets,
     mode: Mode = "penalty",
     penalty_slope: float = 0.0,
+    n_dots: int | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """The Optuna objective: suggest ``X``, evaluate it, record it, return its loss.
 
@@ -226,6 +227,8 @@ def trial_objective(
         decision values of -10 to -400 across the box, and a penalty that saturates a few
         units from the boundary leaves the far box flat, where the GP then spends its trials
         on the 64 corners (measured; a tanh slope left GP-penalty at 0 of 10 seeds).
+    n_dots
+        Dots of the model (``U``, ``e`` per dot); ``None``: a chain's, one more than the bonds.
     """
     check_mode(mode)
     if not penalty_slope >= 0:
@@ -244,7 +247,7 @@ def trial_objective(
             raise TypeError(f"evaluate must return an Evaluation, got {type(ev).__name__}")
         U_rel, det = math.nan, math.nan
         if ev.accepted:
-            check_evaluation(ev, targets.t_meV)
+            check_evaluation(ev, targets.t_meV, n_dots)
             value = targets.loss_of(ev)
             t_rel, U_rel_row, det_row = targets.errors(ev.t_meV, _dots(ev.U_meV), _dots(ev.e_meV))
             rel, U_rel, det = t_rel[0], float(U_rel_row[0]), float(det_row[0])
@@ -319,6 +322,7 @@ def run_study(
     refine: Refinement | None = None,
     probe: Evaluator | None = None,
     heartbeat_s: float | None = HEARTBEAT_S,
+    n_dots: int | None = None,
 ) -> optuna.Study:
     """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
 
@@ -391,6 +395,9 @@ def run_study(
     keep_on_set_aside
         Other studies of a SQLite file that is set aside, copied back into the fresh file
         (:func:`~qdlib.tuning.chain.run_chain` keeps the chain's earlier steps).
+    n_dots
+        Dots of the model when they are not one more than the bonds (a 2D array's lattice;
+        stored with the settings); ``None``: a chain's.
 
     Returns
     -------
@@ -433,6 +440,8 @@ def run_study(
             "U_target_meV": targets.U_meV,
             "inputs": None if inputs is None else dict(inputs),
             "refine": None if refine is None else refine.as_dict(),
+            # only when given: the settings of a chain's or two-dot study stay as stored
+            **({} if n_dots is None else {"n_dots": int(n_dots)}),
         }
     )
     study, local_age_s = _open_study(
@@ -460,7 +469,8 @@ def run_study(
         sampler, seed=sampler_seed, n_startup_trials=int(n_startup_trials)
     )
     objective = trial_objective(
-        evaluate, space=space, targets=targets, mode=mode, penalty_slope=penalty_slope
+        evaluate, space=space, targets=targets, mode=mode, penalty_slope=penalty_slope,
+        n_dots=n_dots,
     )
     callbacks: list[Callable[[optuna.Study, FrozenTrial], None]] = []
     if stop:

@@ -20,6 +20,9 @@ model is valid (:class:`Evaluation`). The study loss (``loss="hubbard"``, the de
 sum of the paper's per-target terms ``|log10((r + 1)/2)|`` for ``r = |t|/|t~|`` (the loss
 bond) and, with a ``U`` target, the worst ``U_i/U~_i``, capped below :data:`PENALTY`
 (:func:`capped`), so that every accepted loss lies strictly below every rejected one.
+``loss="lattice"`` sums the ``t`` terms over every targeted bond instead of the loss bond's
+alone, for an array whose bonds are all tuned at once
+(:class:`qdlib.tuning.physics.LatticeObjective`); with one bond it is ``"hubbard"``.
 ``loss="paper"`` is the paper's uncapped single-``t`` loss (``config/paper.yaml``). The
 detuning is not a loss term: :mod:`qdlib.tuning.physics` removes it inside each trial with the
 virtual plunger gates, so only the target check reads it.
@@ -89,7 +92,7 @@ DEFAULT_TOLERANCE = 0.01
 
 MODES: tuple[str, ...] = ("penalty", "constraint")
 
-LOSSES: tuple[str, ...] = ("hubbard", "paper")
+LOSSES: tuple[str, ...] = ("hubbard", "paper", "lattice")
 
 
 def loss(t_meV: ArrayLike, t_target_meV: float) -> float | np.ndarray:
@@ -280,7 +283,7 @@ class Targets:
     detuning_tolerance_meV
         Largest ``max_ij |e_i - e_j|`` (meV), or ``None`` for no detuning target.
     loss
-        ``"hubbard"`` (module docstring) or ``"paper"``.
+        ``"hubbard"``, ``"lattice"`` (module docstring) or ``"paper"``.
     """
 
     t_meV: np.ndarray
@@ -339,7 +342,11 @@ class Targets:
 
     def loss_of(self, ev: Evaluation) -> float:
         """The study loss of an accepted evaluation."""
-        f = float(loss(ev.t_meV[self.bond], self.t_meV[self.bond]))
+        if self.loss == "lattice":
+            targeted = ~np.isnan(self.t_meV)
+            f = float(np.sum(loss(ev.t_meV[targeted] / self.t_meV[targeted], 1.0)))
+        else:
+            f = float(loss(ev.t_meV[self.bond], self.t_meV[self.bond]))
         if self.loss == "paper":
             return f
         if self.U_meV is not None:
@@ -377,13 +384,16 @@ class Targets:
         return ok
 
 
-def check_evaluation(ev: Evaluation, targets: np.ndarray) -> None:
+def check_evaluation(ev: Evaluation, targets: np.ndarray, n_dots: int | None = None) -> None:
+    """Sizes of an accepted evaluation: ``t`` on every bond, ``U`` and ``e`` on ``n_dots``
+    dots (default ``n_bond + 1``, a chain's)."""
     n_bond = len(targets)
+    n_dots = n_bond + 1 if n_dots is None else int(n_dots)
     sizes = {
         "t_meV": (n_bond,),
         "J_meV": (0, n_bond),
-        "U_meV": (0, n_bond + 1),
-        "e_meV": (0, n_bond + 1),
+        "U_meV": (0, n_dots),
+        "e_meV": (0, n_dots),
     }
     for name, allowed in sizes.items():
         if getattr(ev, name).size not in allowed:

@@ -94,13 +94,14 @@ class DotArray:
     def hubbard_at(
         self,
         tuned_V: Sequence[float],
-        pitch_nm: float | Sequence[float],
+        pitch_nm: float | Sequence[float] | None,
         n_dots: int | None = None,
     ):
         """Hubbard parameters at the tuned voltages and pitch(es); raises ``WellError``.
 
         ``n_dots`` limits the model to the first dots (every gate still sets the potential);
-        ``pitch_nm`` then holds one pitch for each of their bonds (or one for all).
+        ``pitch_nm`` then holds one pitch for each of their bonds (or one for all); ``None``
+        keeps the design as drawn.
         """
         translated = self.window_at(tuned_V, pitch_nm, n_dots)
         return hubbard_parameters(
@@ -119,7 +120,7 @@ class DotArray:
     def window_at(
         self,
         tuned_V: Sequence[float],
-        pitch_nm: float | Sequence[float],
+        pitch_nm: float | Sequence[float] | None,
         n_dots: int | None = None,
     ) -> TranslatedPotential:
         """The Schrodinger window of the first ``n_dots`` dots (all by default) at the tuned
@@ -152,7 +153,7 @@ class DotArray:
     def onsite_at(
         self,
         tuned_V: Sequence[float],
-        pitch_nm: float | Sequence[float],
+        pitch_nm: float | Sequence[float] | None,
         source: str = "wannier",
         n_dots: int | None = None,
         gates: Sequence[str] | None = None,
@@ -176,7 +177,7 @@ class DotArray:
     def equalised(
         self,
         tuned_V: Sequence[float],
-        pitch_nm: float | Sequence[float],
+        pitch_nm: float | Sequence[float] | None,
         tol_meV: float,
         n_dots: int | None = None,
     ) -> Equalised:
@@ -255,6 +256,76 @@ class TwoDotObjective:
             projection_weight=hp.projection_weight,
             voltages_V=v,
         )
+
+
+@dataclass(frozen=True, eq=False)
+class LatticeObjective:
+    """``evaluate(voltages_V, pitch_nm) -> Evaluation`` for a dot array on its lattice.
+
+    The ``N``-site model of every dot of ``dots`` at the design as drawn (``pitch_nm`` is not
+    used: an array study's pitch is fixed at the design's, see
+    :meth:`qdlib.tuning.space.SearchSpace.fixed_pitch`), with ``t`` and ``J`` read on
+    ``bonds`` (the lattice's nearest-neighbour pairs, :func:`qdlib.arrays.array_bonds`) and,
+    with ``equalise_tol_meV``, the plungers first corrected to equal on-site energies.
+
+    There is no SVM: the model's own validity check (separate wells, every dot's s-orbital
+    in the ``N`` lowest states, :class:`~qdlib.hubbard.WellError`) judges every ``X``, at the
+    cost of one Schrodinger solve per trial. ``decision`` is the margin of that check,
+    ``min_i w_i - w_min`` (the smallest projection weight over the settings'
+    ``min_projection_weight``): positive for a valid model, negative for an invalid one
+    (at most -1e-3 when the weights pass but another check fails, -1 where no weights were
+    computed, e.g. a missing well). The penalty then rises with the distance from validity,
+    constraint mode models it, and a Newton step keeps part of the base's margin
+    (:class:`qdlib.tuning.refine.Refinement`'s ``margin``).
+    """
+
+    dots: DotArray
+    bonds: tuple[tuple[int, int], ...]
+    equalise_tol_meV: float | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.dots.centres_nm)
+        pairs = np.asarray(self.bonds, dtype=int)
+        if pairs.ndim != 2 or pairs.shape[1] != 2 or len(pairs) == 0:
+            raise ValueError(f"bonds must be a non-empty list of dot pairs, got {self.bonds!r}")
+        if pairs.min() < 0 or pairs.max() >= n or np.any(pairs[:, 0] == pairs[:, 1]):
+            raise ValueError(f"bonds {pairs.tolist()} must join two different dots of {n}")
+        tol = self.equalise_tol_meV
+        if tol is not None and not tol > 0:
+            raise ValueError(f"equalise_tol_meV must be > 0 or None, got {tol!r}")
+
+    def __call__(self, voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
+        v = np.asarray(voltages_V, dtype=float)
+        self.dots.voltages(v)  # bounds check before anything else
+        try:
+            if self.equalise_tol_meV is not None:
+                v = self.dots.equalised(v, None, self.equalise_tol_meV).voltages_V
+            hp = self.dots.hubbard_at(v, None)
+        except WellError as err:
+            weights = _weights(err)
+            margin = self._margin(weights) if weights.size else -1.0
+            return Evaluation(
+                accepted=False,
+                decision=min(margin, -1e-3),
+                invalid_reason=str(err),
+                projection_weight=weights,
+                voltages_V=v,
+            )
+        pairs = tuple(np.asarray(self.bonds, dtype=int).T)
+        return Evaluation(
+            accepted=True,
+            decision=max(self._margin(hp.projection_weight), 1e-9),  # valid: w_i >= w_min
+            t_meV=hp.t_meV[pairs],
+            U_meV=hp.U_meV,
+            e_meV=hp.e_meV,
+            J_meV=hp.J_meV[pairs],
+            projection_weight=hp.projection_weight,
+            voltages_V=v,
+        )
+
+
+    def _margin(self, weights: np.ndarray) -> float:
+        return float(np.min(weights)) - float(self.dots.hubbard.min_projection_weight)
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,8 +20,11 @@ Step (:func:`newton_point`). In coordinates scaled to the search box, ``z = (x -
 low)``, the Jacobian ``J = d rho / d z`` comes from forward differences of a *probe*: the same
 physics as the trials (SVM, plunger equalisation) with a deterministic ``U`` quadrature, since
 a vegas estimate's noise would swamp the differences. The step is the minimum-norm solution of
-``J dz = -rho``: there are more parameters than targets, the solution manifold is a surface,
-and the smallest move onto it is the one to take (the SVD is truncated at :data:`RCOND`). It
+``J dz = -rho`` on the targets outside half their tolerance (``|rho_k| > 1/2``,
+:data:`BAND`): there are more parameters than targets, the solution manifold is a surface, and
+the smallest move onto it is the one to take (the SVD is truncated at :data:`RCOND`). A target
+within that band is held there (``rho_k = +-1/2``) only where the step would carry it beyond,
+as far as the missed targets allow. It
 is damped by ``2^-k`` on the ``k``-th try from the same base, capped at ``trust`` of the box
 per parameter, and clipped to the box; a parameter on its bound that the step pushes outward
 stays there while the others solve without it. The targets often lie near the SVM's boundary (large
@@ -60,6 +63,14 @@ __all__ = [
     "newton_point",
     "residuals",
 ]
+
+STEP_RULE = "missed targets, the others held within half their tolerance"
+"""What :func:`newton_point` solves for (stored with a study's settings)."""
+
+BAND = 0.5
+"""A target is solved for when ``|rho| > BAND`` (half its tolerance), and one within it is
+held at ``+-BAND`` where the step would carry it beyond: margin for the nonlinearity and for
+the vegas noise of ``U`` that the probe does not see."""
 
 DEFAULT_BASIN = 1.0
 """A trial Newton starts from has every target within a factor ``1 + basin``."""
@@ -109,8 +120,10 @@ class Refinement:
             raise ValueError(f"margin must be in [0, 1], got {self.margin!r}")
 
     def as_dict(self) -> dict[str, Any]:
+        """The settings as stored with a study, with the rule the step follows (``solve``):
+        a study stored under another rule is not resumed with this one."""
         return {"basin": self.basin, "max_tries": self.max_tries, "trust": self.trust,
-                "step": self.step, "margin": self.margin}
+                "step": self.step, "margin": self.margin, "solve": STEP_RULE}
 
 
 def residuals(targets: Targets, t_meV: Sequence[float], U_meV: Sequence[float]) -> np.ndarray:
@@ -181,21 +194,43 @@ def newton_point(
         return None
     rho0 = np.asarray(rho0, dtype=float)
     z0 = (x0 - low) / span
-    free = np.ones(x0.size, dtype=bool)
     margin = settings.margin * start.decision
+    # Targets well within tolerance are inequalities, not equalities: solve for the others
+    # and hold one back at half its tolerance only where the step would carry it beyond (as
+    # least-squares rows: where they conflict with the missed targets, a compromise). Pinning
+    # every residual to 0 would waste the freedom the tolerances leave, and where fewer
+    # parameters act than there are targets (an array's U and t both follow its barriers once
+    # the plungers are equalised) it would stop the step halfway to the missed targets.
+    rows = np.abs(rho0) > BAND
+    if not rows.any():
+        rows[:] = True
+    # A missed target is solved for; one within its tolerance but beyond the band only back to
+    # the band's edge, so that it pulls no harder than it must against the missed ones.
+    goal = np.where(np.abs(rho0) > 1.0, -rho0, BAND * np.sign(rho0) - rho0)
+    goal[np.abs(rho0) <= BAND] = -rho0[np.abs(rho0) <= BAND]  # all within the band: to 0
     while True:
-        a, g = jac * free, grad * free
-        dz = _min_norm(a, -rho0)
-        if start.decision + g @ dz < margin:
-            # The step would leave the SVM's accepted region: take the smallest step that
-            # meets the targets with the decision kept at the margin (one active constraint).
-            dz = _min_norm(np.vstack([a, g]), np.append(-rho0, margin - start.decision))
-        # A parameter on its bound that the step pushes outward stays there, and the others
-        # solve without it (an active set: clipping alone would lose what they can do).
-        pushed = free & (((z0 <= 0) & (dz < 0)) | ((z0 >= 1) & (dz > 0)))
-        if not pushed.any():
+        free = np.ones(x0.size, dtype=bool)
+        while True:
+            a, g = jac[rows] * free, grad * free
+            dz = _min_norm(a, goal[rows])
+            if start.decision + g @ dz < margin:
+                # The step would leave the SVM's accepted region: take the smallest step that
+                # meets the targets with the decision kept at the margin (one active
+                # constraint).
+                dz = _min_norm(np.vstack([a, g]), np.append(goal[rows], margin - start.decision))
+            # A parameter on its bound that the step pushes outward stays there, and the
+            # others solve without it (an active set: clipping alone would lose what they
+            # can do).
+            pushed = free & (((z0 <= 0) & (dz < 0)) | ((z0 >= 1) & (dz > 0)))
+            if not pushed.any():
+                break
+            free &= ~pushed
+        predicted = rho0 + jac @ dz
+        leaving = ~rows & (np.abs(predicted) > BAND)
+        if not leaving.any():
             break
-        free &= ~pushed
+        rows |= leaving
+        goal[leaving] = BAND * np.sign(predicted[leaving]) - rho0[leaving]
     largest = np.max(np.abs(dz))
     if largest == 0:
         return None

@@ -152,6 +152,7 @@ def trial_table(study: optuna.Study) -> TrialTable:
     """Arrays of the COMPLETE trials of a study made by :func:`run_study`."""
     settings = stored_settings(study)
     n_bond = len(settings["t_target_meV"])
+    n_dot = settings.get("n_dots", n_bond + 1)  # a chain's unless stored (an array's lattice)
     trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     trials = sorted(trials, key=lambda t: t.number)
     n_gate = len(settings["space"]["gates"])
@@ -180,12 +181,12 @@ def trial_table(study: optuna.Study) -> TrialTable:
             [t.constraints.get(CONSTRAINT_KEY, np.nan) for t in trials], dtype=float
         ),
         t_meV=matrix("t_meV", n_bond),
-        U_meV=matrix("U_meV", n_bond + 1),
-        e_meV=matrix("e_meV", n_bond + 1),
+        U_meV=matrix("U_meV", n_dot),
+        e_meV=matrix("e_meV", n_dot),
         J_meV=matrix("J_meV", n_bond),
-        projection_weight=matrix("projection_weight", n_bond + 1)
+        projection_weight=matrix("projection_weight", n_dot)
         if _all_have(trials, "projection_weight")
-        else np.full((len(trials), n_bond + 1), np.nan),
+        else np.full((len(trials), n_dot), np.nan),
         loss=column("loss"),
         sample_time_s=column("sample_time_s"),
         eval_time_s=column("eval_time_s"),
@@ -278,7 +279,7 @@ def study_dataset(
         "iteration": np.arange(1, n + 1),
         "gate": list(space["gates"]),
         "bond": np.arange(n_bond),
-        "dot": np.arange(n_bond + 1),
+        "dot": np.arange(table.U_meV.shape[1]),
         "voltage": table.voltages_V,
         "suggested_voltage": table.suggested_V,
         "pitch": table.pitch_nm,

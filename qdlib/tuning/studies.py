@@ -1,7 +1,10 @@
-"""One entry point per kind of study, from plain config slices: two-dot studies and chains.
+"""One entry point per kind of study, from plain config slices: two-dot studies, chains and
+arrays on their lattice.
 
 :func:`tune_study` serves the ``bo_study`` rule, ``qdlib tune`` and ``benchmarks/bo.py``;
-:func:`tune_chain` the ``chain`` rule. Both take the workflow outputs a study needs
+:func:`tune_chain` the ``chain`` rule; :func:`tune_lattice` the ``lattice_study`` rule (a 2D
+array's plungers and bond barriers, no SVM, started from its lattice table, with its inputs in
+:class:`LatticeInputs`). The first two take the workflow outputs a study needs
 (:class:`StudyInputs`) and the config blocks as they stand (a study's entry of
 ``bo.studies`` or a chain's of ``chains``, the ``bo`` settings, the voltage box, the label the
 SVM was trained on, the Hubbard settings and the material), set up the physics
@@ -31,6 +34,7 @@ import xarray as xr
 from threadpoolctl import threadpool_limits
 
 from qdlib import __version__, io, svm
+from qdlib.arrays import array_bonds, diagonal_pairs, tuned_gates
 from qdlib.design import DesignRecord, design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
@@ -39,22 +43,32 @@ from qdlib.svm import VoltageFilter
 from qdlib.tuning.card import simulator_card
 from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_chain
 from qdlib.tuning.engine import MismatchPolicy, run_study, stored_targets
-from qdlib.tuning.loss import Targets
-from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
+from qdlib.tuning.loss import Evaluator, Targets
+from qdlib.tuning.physics import ChainPhysics, DotArray, LatticeObjective, TwoDotObjective
 from qdlib.tuning.refine import Refinement
 from qdlib.tuning.results import select_trial, study_dataset, study_summary
 from qdlib.tuning.space import SearchSpace
-from qdlib.tuning.warm_start import chain_warm_start, start_pitch_nm, warm_start_points
+from qdlib.tuning.warm_start import (
+    chain_warm_start,
+    lattice_warm_start,
+    start_pitch_nm,
+    warm_start_points,
+)
 
 __all__ = [
     "INPUT_FILES",
+    "LATTICE_LABEL",
+    "LatticeInputs",
     "StudyInputs",
     "file_digests",
     "inputs_digest",
     "provenance_differences",
+    "read_inputs",
     "study_provenance",
     "study_stem",
+    "tune",
     "tune_chain",
+    "tune_lattice",
     "tune_study",
 ]
 
@@ -250,19 +264,59 @@ def tune_study(
         pitch_nm=start_pitch_nm(record, bo["pitch_bounds_nm"]),
         lowest_barrier_fraction=float(bo["warm_start_fraction"]),
     )
+    equalise = bo["equalise_tol_meV"]
+    return _run_and_describe(
+        TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise),
+        TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise),
+        space=SearchSpace.box(
+            window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
+        ),
+        initial=initial,
+        t_target_meV=float(study["t_target_meV"]),
+        loss_name=bo["loss"],
+        electrostatics=inputs.electrostatics(hubbard),
+        record=inputs_digest(inputs.file_digests, hubbard=hubbard, material=material),
+        name=name, study=study, bo=bo, bounds_V=bounds_V, label=label, mode=mode, seed=seed,
+        storage=storage, progress=progress, on_mismatch=on_mismatch,
+    )
+
+
+def _run_and_describe(
+    objective: Evaluator,
+    probe: Evaluator,
+    *,
+    space: SearchSpace,
+    initial: Sequence[Mapping[str, float]],
+    t_target_meV: float | np.ndarray,
+    loss_name: str,
+    electrostatics: DeviceElectrostatics | None,
+    record: Mapping[str, Any],
+    name: str,
+    study: Mapping[str, Any],
+    bo: Mapping[str, Any],
+    bounds_V: Sequence[float],
+    label: str,
+    mode: str,
+    seed: int,
+    storage: Storage,
+    progress: bool,
+    on_mismatch: MismatchPolicy,
+    lattice: tuple[Sequence[tuple[int, int]], Sequence[tuple[int, int]]] | None = None,
+) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
+    """The engine on a study's physics (``objective``, its deterministic ``probe``), then its
+    dataset, summary and the pick's simulator card. ``lattice`` (an array's bonds and
+    diagonals): the card reads ``t`` there, at the design as drawn; ``None``: a chain's
+    bonds at the pick's pitch."""
     U_target = study["U_target_meV"]
     tolerance = float(study["tolerance"] or bo["tolerance"])
     n_trials = study["n_trials"] if study["n_trials"] is not None else bo["n_trials"]
-    record = inputs_digest(inputs.file_digests, hubbard=hubbard, material=material)
-    equalise = bo["equalise_tol_meV"]
+    dots = objective.dots
     with threadpool_limits(limits=1):
         result = run_study(
-            TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise),
-            space=SearchSpace.box(
-                window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
-            ),
+            objective,
+            space=space,
             n_trials=int(n_trials),
-            t_target_meV=float(study["t_target_meV"]),
+            t_target_meV=t_target_meV,
             seed=seed,
             storage=bo["storage"] or storage,
             study_name=f"{name}-{mode}-s{seed}",
@@ -271,7 +325,7 @@ def tune_study(
             U_target_meV=U_target,
             U_tolerance=study["U_tolerance"],
             detuning_tolerance_meV=study["detuning_tolerance_meV"],
-            loss_name=bo["loss"],
+            loss_name=loss_name,
             sampler=study["sampler"],
             n_startup_trials=int(bo["n_startup_trials"]),
             initial_points=initial,
@@ -281,17 +335,18 @@ def tune_study(
             on_mismatch=on_mismatch,
             refine=refinement(bo),
             heartbeat_s=int(bo["heartbeat_s"]),
-            probe=TwoDotObjective(dots=dots.deterministic(), svm=inputs.model,
-                                  equalise_tol_meV=equalise),
+            probe=probe,
+            n_dots=None if lattice is None else len(dots.centres_nm),
         )
     dataset = study_dataset(result, tolerance=tolerance, U_target_meV=U_target)
     summary = study_summary(result, tolerance=tolerance, U_target_meV=U_target)
     pick = select_trial(result, tolerance=tolerance, U_target_meV=U_target)
     summary["card"] = None
     if np.all(np.isfinite(pick.t_meV)):  # an accepted pick: a simulator to describe
+        where = {} if lattice is None else {"bonds": lattice[0], "diagonals": lattice[1]}
         card, arrays = simulator_card(
-            dots, pick.voltages_V, pick.pitch_nm, targets=stored_targets(result),
-            electrostatics=inputs.electrostatics(hubbard),
+            dots, pick.voltages_V, pick.pitch_nm if lattice is None else None,
+            targets=stored_targets(result), electrostatics=electrostatics, **where,
         )
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
@@ -394,3 +449,125 @@ def tune_chain(
         chain=dict(chain), bo={k: v for k, v in bo.items() if k != "studies"}, inputs=record
     )
     return result, dataset, summary
+
+
+@dataclass(frozen=True, eq=False)
+class LatticeInputs:
+    """The workflow outputs an array's study needs: its unit potentials, its record
+    (``design.nc``: gates, dot centres, stack) and its lattice table (``hubbard_lattice.nc``:
+    the array's shape, the voltages of its fixed gates and the valid rows it starts from)."""
+
+    unit: xr.Dataset
+    design: xr.Dataset
+    table: xr.Dataset
+    file_digests: Mapping[str, str] = field(default_factory=dict)
+    """SHA-256 of each file read; empty for inputs built by hand."""
+
+    @classmethod
+    def read(
+        cls, *, unit: str | os.PathLike, design: str | os.PathLike, table: str | os.PathLike
+    ) -> LatticeInputs:
+        """Load ``unit_potentials.nc``, ``design.nc`` and ``hubbard_lattice.nc`` and digest
+        them."""
+        return cls(
+            unit=io.load(unit),
+            design=io.load(design),
+            table=io.load(table),
+            file_digests=file_digests({"unit": unit, "design": design, "table": table}),
+        )
+
+
+def tune_lattice(
+    inputs: LatticeInputs,
+    *,
+    name: str,
+    study: Mapping[str, Any],
+    bo: Mapping[str, Any],
+    bounds_V: Sequence[float],
+    hubbard: HubbardSettings,
+    material: Material,
+    mode: str,
+    seed: int,
+    storage: Storage,
+    progress: bool = False,
+    on_mismatch: MismatchPolicy = "raise",
+) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
+    """Run (or resume) the study ``name`` of a 2D array on its lattice, in one mode and seed.
+
+    Tuned: every plunger and every bond's barrier (:func:`qdlib.arrays.tuned_gates`); every
+    other gate (closing bars, screens) at the lattice table's voltages. ``t`` is targeted on
+    every bond and scored on all of them (``loss="lattice"``), the plungers are equalised in
+    every trial (``bo.equalise_tol_meV``), the pitch is the design's as drawn, and the first
+    trials are the table's valid rows closest to the target (:func:`lattice_warm_start`, at
+    most ``bo.warm_start_trials``; with the Newton refinement only those within its basin, or
+    the closest). Returns as :func:`tune_study`; the summary's card holds ``t`` on the
+    lattice's bonds.
+    """
+    if bo["loss"] == "paper":
+        raise ValueError("bo.loss 'paper' scores one bond; a study of an array scores every "
+                         "bond of its lattice: use bo.loss 'hubbard'")
+    table, unit = inputs.table, inputs.unit
+    shape = [int(k) for k in np.atleast_1d(table.attrs["shape"])]
+    bonds = tuple(b.dots for b in array_bonds(shape))
+    tuned = tuned_gates(shape)
+    base = np.asarray(table.attrs["base_voltages_V"], dtype=float)
+    gates = [str(g) for g in unit["gate"].values]
+    if list(np.atleast_1d(table.attrs["gates"])) != gates:
+        raise ValueError("the lattice table was made on other gates than the unit potentials")
+    low, high = bounds_V
+    dots = DotArray(
+        unit=unit,
+        tuned=tuned,
+        fixed_V={g: float(v) for g, v in zip(gates, base, strict=True) if g not in tuned},
+        centres_nm=inputs.design["dot_centre_nm"].values,
+        bounds_V=(low, high),
+        material=material,
+        hubbard=hubbard,
+        seed=seed,
+    )
+    t_target = abs(float(study["t_target_meV"]))
+    refine = refinement(bo)
+    initial = lattice_warm_start(table, tuned, n=int(bo["warm_start_trials"]),
+                                 t_target_meV=t_target,
+                                 within=None if refine is None else 1 + refine.basin)
+    if not initial:
+        raise ValueError(f"study {name!r}: the lattice table has no valid row to start from; "
+                         "sweep its barriers where the array holds a valid model")
+    pitch = design_record(inputs.design).nominal_pitch_nm
+    equalise = bo["equalise_tol_meV"]
+    return _run_and_describe(
+        LatticeObjective(dots=dots, bonds=bonds, equalise_tol_meV=equalise),
+        LatticeObjective(dots=dots.deterministic(), bonds=bonds, equalise_tol_meV=equalise),
+        space=SearchSpace.box(tuned, voltage_bounds_V=(low, high),
+                              pitch_bounds_nm=(pitch, pitch)),
+        initial=initial,
+        t_target_meV=np.full(len(bonds), t_target),
+        loss_name="lattice",
+        electrostatics=device_electrostatics(inputs.design, hubbard.well_width_nm),
+        record=inputs_digest(inputs.file_digests, hubbard=hubbard, material=material),
+        name=name, study=study, bo=bo, bounds_V=bounds_V, label=LATTICE_LABEL, mode=mode,
+        seed=seed, storage=storage, progress=progress, on_mismatch=on_mismatch,
+        lattice=(bonds, diagonal_pairs(shape)),
+    )
+
+
+LATTICE_LABEL = "lattice"
+"""What a study of an array records for the SVM label it was gated by: none, its lattice."""
+
+
+def read_inputs(files: Mapping[str, str | os.PathLike]) -> StudyInputs | LatticeInputs:
+    """A study's inputs from its files by keyword (a rule's input, ``qdlib.cli.study_files``):
+    an array's (the files hold its lattice ``table``), else a two-dot study's."""
+    if "table" in files:
+        return LatticeInputs.read(**files)
+    return StudyInputs.read(**files)
+
+
+def tune(
+    inputs: StudyInputs | LatticeInputs, *, label: str | None, **kwargs: Any
+) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
+    """:func:`tune_lattice` for an array's inputs (no SVM, so no ``label``), else
+    :func:`tune_study` with ``label``; ``kwargs`` are theirs."""
+    if isinstance(inputs, LatticeInputs):
+        return tune_lattice(inputs, **kwargs)
+    return tune_study(inputs, label=label, **kwargs)

@@ -1,4 +1,5 @@
-"""Warm starts: the first trials of a study or chain from the accepted training samples.
+"""Warm starts: the first trials of a study or chain from the accepted training samples, and
+of an array's study from the valid rows of its lattice table.
 
 Why: most accepted samples are isolated dots behind high barriers, where ``|t|`` is negligible
 and the loss is flat at its ``t -> 0`` value, so uniform or arbitrary accepted starts tell the
@@ -15,6 +16,7 @@ import numpy as np
 import xarray as xr
 
 from qdlib.design import DesignRecord
+from qdlib.lattice import row_voltages
 from qdlib.tuning.chain import StepStart
 from qdlib.tuning.space import PITCH
 
@@ -109,6 +111,45 @@ def chain_warm_start(
         ]
 
     return start
+
+
+def lattice_warm_start(
+    table: xr.Dataset,
+    tuned: Sequence[str],
+    *,
+    n: int,
+    t_target_meV: float,
+    within: float | None = None,
+) -> list[dict[str, float]]:
+    """Up to ``n`` valid rows of an array's lattice table (:func:`qdlib.lattice.lattice_vs_barrier`)
+    as start points of the tuned gates, those with ``|t|`` closest to ``t_target_meV`` first
+    (the mean ``|ln(|t|/|t~|)|`` over the bonds; ties in table order). With ``within``, only
+    the rows with every bond's ``|t|`` within that factor of the target, or the closest row if
+    none is: a Newton step starts from the best of them once they have run, so rows outside
+    its basin would only delay it.
+
+    A row's plungers are its equalised ones, its swept barriers the row's voltage and every
+    other gate the table's base voltage: points known to hold a valid ``N``-site model, the
+    array's counterpart of accepted training samples (no SVM screens an array's trials).
+
+    Raises
+    ------
+    KeyError
+        For a tuned gate the table's design does not have.
+    """
+    gates = list(np.atleast_1d(table.attrs["gates"]).tolist())
+    unknown = sorted(set(tuned) - set(gates))
+    if unknown:
+        raise KeyError(f"no gate named {unknown} in the lattice table's design ({gates})")
+    valid = np.flatnonzero(table["valid"].values.astype(bool))
+    with np.errstate(divide="ignore"):
+        log_miss = np.abs(np.log(table["abs_t"].values[valid] / abs(t_target_meV)))
+    order = np.argsort(log_miss.mean(axis=1), kind="stable")
+    if within is not None:
+        inside = order[log_miss[order].max(axis=1) <= np.log(within)]
+        order = inside if inside.size else order[:1]
+    rows = valid[order[: max(int(n), 0)]]
+    return [{g: row_voltages(table, int(i))[g] for g in tuned} for i in rows]
 
 
 def _share(fraction: float, size: int) -> int:

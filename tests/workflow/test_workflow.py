@@ -86,10 +86,26 @@ def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
     assert t[1, 0] > t[0, 0] > 0  # 0.6 V couples more than 0.5 V
     assert list(table["bond_barrier"].values) == ["BH0_1", "BH1_1", "BV1_0", "BV1_1"]
     assert table.attrs["barrier_gates"] == list(table["bond_barrier"].values)  # the default
-    # Not yet in the two-dot window pipeline: no training set, SVM or Fig. 1 panel.
+    # Not in the two-dot window pipeline: no training set, SVM or Fig. 1 panel.
     assert not (folder / "trainset.nc").exists() and not (folder / "svm.joblib").exists()
     figure = workdir / "results" / "figures" / "lattice_plaquette.png"
     assert figure.stat().st_size > 20_000
+
+
+def test_the_plaquette_study_tunes_all_four_bonds(workdir):
+    import json
+
+    stem = workdir / "results" / "plaquette" / "bo" / "plaq-constraint-s0"
+    summary = json.loads(stem.with_suffix(".json").read_text())
+    card = summary["card"]
+    assert summary["trials_to_target"] is not None and card["meets_targets"], summary
+    assert len(card["t_meV"]) == 4 and all(abs(abs(t) / 0.04 - 1) <= 0.05 for t in card["t_meV"])
+    assert card["detuning_meV"] <= 0.004 and len(card["U_screened_meV"]) == 4
+    ds = io.load(stem.with_suffix(".nc"))
+    assert ds.attrs["loss"] == "lattice" and ds.sizes["bond"] == ds.sizes["dot"] == 4
+    assert float(ds["pitch_low"]) == float(ds["pitch_high"]) == 105.0  # the design as drawn
+    log = (workdir / "logs" / "figures" / "lattice_plaquette.log").read_text()
+    assert "showing the study's pick, tuned (plaq-constraint-s0)" in log
 
 
 def test_rerun_does_nothing(workdir):
@@ -216,8 +232,9 @@ def test_bo_studies_and_resume(workdir):
                                                           card["U_meV"], strict=True))
             assert all(m < 0 for m in parts["metal"])  # grounded metal lowers U
     rows = json.loads((workdir / "results" / "bo_summary.json").read_text())
-    assert [(r["study"], r["mode"]) for r in rows] == [("tiny", "penalty"), ("tiny", "constraint")]
-    for row in rows:
+    assert [(r["study"], r["mode"]) for r in rows] == [
+        ("tiny", "penalty"), ("tiny", "constraint"), ("plaq", "constraint")]
+    for row in rows[:2]:
         summary = json.loads(
             (workdir / "results" / "model" / "bo" / f"tiny-{row['mode']}-s0.json").read_text()
         )
@@ -286,6 +303,23 @@ def test_cli_tune_resumes_a_workflow_study(workdir):
     run = tune("--n-trials", str(n_trials + 1))
     assert run.returncode == 0, run.stderr[-3000:]
     assert io.load(path).sizes["trial"] == n_trials + 1
+
+
+def test_cli_tune_resumes_a_plaquette_study(workdir):
+    """`qdlib tune` on a study of an array: the lattice inputs, the study already on target."""
+    import json
+
+    stem = workdir / "results" / "plaquette" / "bo" / "plaq-constraint-s0"
+    before = io.load(stem.with_suffix(".nc"))
+    run = subprocess.run(
+        [sys.executable, "-m", "qdlib.cli", "tune", str(TEST_CONFIG), "--study", "plaq",
+         "--mode", "constraint", "--results", str(workdir / "results")],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    after = io.load(stem.with_suffix(".nc"))
+    np.testing.assert_array_equal(after["voltage"].values, before["voltage"].values)
+    assert json.loads(stem.with_suffix(".json").read_text())["card"]["meets_targets"]
 
 
 def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_path):

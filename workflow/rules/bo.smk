@@ -19,6 +19,8 @@ rule bo_study:
         logfile("{design}/bo/{study}-{mode}-s{seed}.log"),
     benchmark:
         benchfile("{design}/bo/{study}-{mode}-s{seed}.tsv")
+    wildcard_constraints:
+        design=one_of(WINDOW_DESIGNS),
     conda:
         "../envs/qdlib.yaml"
     threads: 1
@@ -30,6 +32,44 @@ rule bo_study:
         bo=BO_SETTINGS,
         bounds=config["trainset"]["bounds_V"],
         label=SVM_LABEL,
+        hubbard=config["hubbard"],
+        material=config["material"],
+        database=lambda wc: f"{study_stem('results', wc.design, wc.study, wc.mode, wc.seed)}.db",
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/bo_study.py"
+
+
+rule lattice_study:
+    """One study of a 2D array on its lattice: every plunger and bond barrier, t on every bond.
+
+    No SVM: the N-site model's own validity check judges each trial, and the first trials are
+    the valid rows of the design's lattice table (qdlib.tuning.studies.tune_lattice). Its
+    database resumes and is set aside like a two-dot study's.
+    """
+    input:
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
+        table=result("{design}/hubbard_lattice.nc"),
+    output:
+        dataset=result("{design}/bo/{study}-{mode}-s{seed}.nc"),
+        summary=result("{design}/bo/{study}-{mode}-s{seed}.json"),
+    log:
+        logfile("{design}/bo/{study}-{mode}-s{seed}.log"),
+    benchmark:
+        benchfile("{design}/bo/{study}-{mode}-s{seed}.tsv")
+    wildcard_constraints:
+        design=one_of(LATTICE_DESIGNS),
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=120,
+    params:
+        study=study_config,
+        bo=BO_SETTINGS,
+        bounds=config["trainset"]["bounds_V"],
         hubbard=config["hubbard"],
         material=config["material"],
         database=lambda wc: f"{study_stem('results', wc.design, wc.study, wc.mode, wc.seed)}.db",
@@ -57,7 +97,7 @@ rule chain:
     benchmark:
         benchfile("{chain}/chain_bo.tsv")
     wildcard_constraints:
-        chain="|".join(config["chains"]) if config["chains"] else "(?!)",
+        chain=one_of(config["chains"]),
     conda:
         "../envs/qdlib.yaml"
     threads: 1

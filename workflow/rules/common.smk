@@ -4,7 +4,13 @@ from qdlib.config import ConfigError, resolve_path, run_dir, run_studies
 from qdlib.config import effective as effective_config
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
-from qdlib.design import all_designs, runs_window, validation_designs, variant_designs
+from qdlib.design import (
+    all_designs,
+    on_lattice,
+    runs_window,
+    validation_designs,
+    variant_designs,
+)
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
@@ -50,6 +56,8 @@ DESIGNS = list(config["designs"])
 # The designs the two-dot window pipeline (training set, SVM, studies, Fig. 1) applies to:
 # all but 2D arrays and columns, which are solved (design, unit potentials) only so far.
 WINDOW_DESIGNS = [d for d in DESIGNS if runs_window(config["designs"][d])]
+# The others: tuned on their lattice (rule lattice_study), no SVM.
+LATTICE_DESIGNS = [d for d in DESIGNS if on_lattice(config["designs"][d])]
 # Every design with a Poisson solve: the configured ones plus the geometry variants,
 # re-spaced copies and chains that the tables and chain studies need (validated above).
 DESIGN_SPECS = all_designs(config)
@@ -69,8 +77,13 @@ MODEL_CHECK = {
 }
 
 
+def one_of(names):
+    """A wildcard pattern matching exactly ``names`` (none: nothing)."""
+    return "|".join(names) if names else "(?!)"
+
+
 wildcard_constraints:
-    design="|".join(DESIGN_SPECS) if DESIGN_SPECS else "(?!)",
+    design=one_of(DESIGN_SPECS),
     study="[A-Za-z][A-Za-z0-9]*",
     mode="penalty|constraint",
     seed="[0-9]+",
@@ -180,6 +193,16 @@ def figure_study_file(design):
     return f"{RESULTS}{design}/bo/{name}-{mode}-s{seed}.nc"
 
 
+def lattice_figure_study(wildcards):
+    """The summary (its simulator card) of the study figure_study(design) an array's lattice
+    figure shows, as ``{"summary": path}``; empty for an array without a study."""
+    if figure_study(wildcards.design) is None:
+        return {}
+    return {
+        "summary": figure_study_file(wildcards.design).removesuffix(".nc") + ".json"
+    }
+
+
 def figure_svm_design():
     """The design of Fig. 2: the first model design (the paper's), else the first design."""
     models = [d for d in WINDOW_DESIGNS if config["designs"][d]["kind"] == "model"]
@@ -187,8 +210,9 @@ def figure_svm_design():
 
 
 def figure_bo_designs():
-    """Designs with a study, model designs first (Fig. 5 uses the first, Fig. 6 all)."""
-    with_study = [d for d in DESIGNS if figure_study(d) is not None]
+    """Two-dot designs with a study, model designs first (Fig. 5 uses the first, Fig. 6
+    all); an array's study is drawn on its lattice figure."""
+    with_study = [d for d in WINDOW_DESIGNS if figure_study(d) is not None]
     return sorted(with_study, key=lambda d: config["designs"][d]["kind"] != "model")
 
 
@@ -197,20 +221,29 @@ def figure_table_designs(key):
     return [d for d in DESIGNS if tables(d).get(key)]
 
 
+def window_studies():
+    """The configured studies of two-dot designs, by name: those the samplers compare."""
+    return {
+        name: study
+        for name, study in config["bo"]["studies"].items()
+        if study["design"] in WINDOW_DESIGNS
+    }
+
+
 def figure_sampler_configs():
-    """Distinct sampler-mode pairs of the configured studies."""
+    """Distinct sampler-mode pairs of the two-dot studies."""
     return {
         (study["sampler"], mode)
-        for study in config["bo"]["studies"].values()
+        for study in window_studies().values()
         for mode in study["modes"]
     }
 
 
 def figure_study_summaries():
-    """Summary JSON of every configured study, mode and seed."""
+    """Summary JSON of every two-dot study, mode and seed."""
     return [
         f"{RESULTS}{study['design']}/bo/{name}-{mode}-s{seed}.json"
-        for name, study in config["bo"]["studies"].items()
+        for name, study in window_studies().items()
         for mode in study["modes"]
         for seed in study["seeds"]
     ]

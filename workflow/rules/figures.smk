@@ -313,8 +313,10 @@ rule fig_samplers:
 
 
 rule fig_lattice:
-    """An array's layout, potential and Hubbard model on its lattice (hubbard_lattice)."""
+    """An array's layout, potential and Hubbard model on its lattice (hubbard_lattice), and
+    the model its first study tuned (first seed), if it has a study."""
     input:
+        unpack(lattice_figure_study),
         design=result("{design}/design.nc"),
         unit=result("{design}/unit_potentials.nc"),
         table=result("{design}/hubbard_lattice.nc"),

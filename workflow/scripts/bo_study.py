@@ -1,4 +1,5 @@
-"""Rule `bo_study`: one (resumable) Optuna study -> {study}-{mode}-s{seed}.nc and .json.
+"""Rules `bo_study` and `lattice_study`: one (resumable) Optuna study -> {study}-{mode}-s{seed}.nc
+and .json; a study of an array (its inputs hold the lattice `table`) is tuned on its lattice.
 
 A database made with other settings or inputs is set aside (renamed .db.stale-<UTC time>,
 with a warning in the log) and the study started afresh: Snakemake reran the job because
@@ -8,17 +9,17 @@ they changed.
 from qdlib import io, runlog
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
-from qdlib.tuning.studies import StudyInputs, tune_study
+from qdlib.tuning.studies import read_inputs, tune
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
-_, dataset, summary = tune_study(
-    StudyInputs.read(**sm.input),
+_, dataset, summary = tune(
+    read_inputs(dict(sm.input.items())),
+    label=getattr(sm.params, "label", None),  # none for an array (rule lattice_study)
     name=sm.wildcards.study,
     study=sm.params.study,
     bo=sm.params.bo,
     bounds_V=sm.params.bounds,
-    label=sm.params.label,
     hubbard=HubbardSettings.from_config(sm.params.hubbard),
     material=Material.from_config(sm.params.material),
     mode=sm.wildcards.mode,
@@ -28,5 +29,5 @@ _, dataset, summary = tune_study(
     on_mismatch="set_aside",
 )
 log.info("summary: %s", summary)
-io.save(dataset, sm.output.dataset)  # its provenance: tune_study's study_provenance
+io.save(dataset, sm.output.dataset)  # its provenance: the tune function's study_provenance
 io.save_json(summary, sm.output.summary)
