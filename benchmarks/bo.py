@@ -142,15 +142,16 @@ class RealStudy:
 
 def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: int,
              tolerance: float) -> optuna.Study:
-    """One configured study through :func:`qdlib.tuning.studies.tune_study`, in memory."""
+    """One configured study through :func:`qdlib.tuning.studies.tune` (a two-dot study's
+    :func:`~qdlib.tuning.studies.tune_study`, an array's ``tune_lattice``), in memory."""
     from qdlib.cli import load_study_inputs
     from qdlib.hubbard import HubbardSettings
     from qdlib.material import Material
-    from qdlib.tuning.studies import tune_study
+    from qdlib.tuning.studies import tune
 
     cfg = real.config(sampler, max_trials, tolerance)
     inputs = load_study_inputs(cfg, real.study, real.results, configfile=real.config_path)
-    study, _, _ = tune_study(
+    study, _, _ = tune(
         inputs, name=real.study, study=cfg["bo"]["studies"][real.study], bo=cfg["bo"],
         bounds_V=cfg["trainset"]["bounds_V"],
         label=cfg["labels"]["label"],

@@ -32,6 +32,7 @@ import optuna
 import yaml
 
 from qdlib import config as qconfig
+from qdlib.cli import study_files
 from qdlib.tuning.engine import open_storage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,8 +56,8 @@ def run(args: argparse.Namespace, k: int, seed: int, url: str, work: Path) -> di
     results = work / f"k{k}-s{seed}"
     design = qconfig.load(args.config)["bo"]["studies"][args.study]["design"]
     (results / design).mkdir(parents=True)
-    for f in ("design.nc", "svm.joblib", "trainset.nc", "unit_potentials.nc"):
-        (results / design / f).symlink_to(Path(args.results, design, f).resolve())
+    for f in study_files(qconfig.load(args.config), args.study, args.results).values():
+        (results / design / f.name).symlink_to(f.resolve())
     user = yaml.safe_load(Path(args.config).read_text()) or {}
     user.setdefault("bo", {})["storage"] = url
     config = work / f"k{k}-s{seed}.yaml"

@@ -37,6 +37,15 @@ def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
     assert "no study 'nope'" in capsys.readouterr().err
 
 
+def test_tune_of_an_array_study_needs_the_lattice_table_not_an_svm(tmp_path, capsys):
+    config = str(PROJECT_ROOT / "config" / "test.yaml")
+    assert main(["tune", config, "--study", "plaq", "--mode", "constraint",
+                 "--results", str(tmp_path / "results")]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path}/results/plaquette/hubbard_lattice.nc" in err and "svm" not in err
+    assert "snakemake results/plaquette/hubbard_lattice.nc --cores 2 " in err
+
+
 def test_tune_of_a_named_run_reads_its_own_folder(tmp_path, capsys, monkeypatch):
     named = tmp_path / "named.yaml"
     named.write_text((PROJECT_ROOT / "config" / "test.yaml").read_text()
