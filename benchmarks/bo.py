@@ -155,7 +155,8 @@ def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: in
         inputs, name=real.study, study=cfg["bo"]["studies"][real.study], bo=cfg["bo"],
         bounds_V=cfg["trainset"]["bounds_V"],
         label=cfg["labels"]["label"],
-        hubbard=HubbardSettings.from_config(cfg["hubbard"]),
+        hubbard=HubbardSettings.from_config(
+            qconfig.design_hubbard(cfg, cfg["bo"]["studies"][real.study]["design"])),
         material=Material.from_config(cfg["material"]), mode=mode, seed=seed,
         storage=optuna.storages.InMemoryStorage(),
     )

@@ -10,6 +10,7 @@ designs:
     shape: [3, 3]
     barrier_length_nm: 60.0
     grid: {spacing_nm: 5.0, size_nm: [500.0, 500.0]}
+    hubbard: {method: grid}   # as the default plaquette's: LCHO is not converged for arrays
     lattice_table:
       voltages_V: {BH0_0: -2.0, P0_0: 1.2, BH0_1: 0.55, P0_1: 1.2, BH0_2: 0.55, P0_2: 1.2,
                    BH0_3: -2.0, BH1_0: -2.0, P1_0: 1.2, BH1_1: 0.55, P1_1: 1.2, BH1_2: 0.55,

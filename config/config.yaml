@@ -101,6 +101,7 @@ designs:                      # each name becomes results/{name}/
     shape: [2, 2]
     barrier_length_nm: 60.0   # + 15 nm width < the pitch: bars of rows and columns apart
     grid: {spacing_nm: 5.0, size_nm: [400.0, 400.0]}   # square, centred: C4 holds
+    hubbard: {method: grid}   # the LCHO basis (n_shell 6) puts t 9 % low here (docs/design.md)
     lattice_table:            # the bond bars swept together, plungers equalised from 1.2 V;
       # the closing bars stay at -2 V here and in the study, which starts from these rows
       voltages_V: {BH0_0: -2.0, P0_0: 1.2, BH0_1: 0.55, P0_1: 1.2, BH0_2: -2.0, BH1_0: -2.0,

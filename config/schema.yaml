@@ -150,6 +150,17 @@ $defs:
         description: >
           Diameter of a screening disc at the centre of every cell of four dots (nm); null:
           none.
+      hubbard:
+        type: [object, "null"]
+        additionalProperties: false
+        default: null
+        description: >
+          The basis of this array's Hubbard evaluation, over the hubbard block (its table,
+          studies and cards): the LCHO basis converged for a two-dot design may not be for an
+          array (docs/design.md, "Tuning a plaquette"). null: the hubbard block as it is.
+        properties:
+          method: {enum: [lcho, grid], description: "lcho (the hubbard block's) or grid."}
+          n_shell: {type: integer, minimum: 0, description: Highest LCHO shell n + m.}
       lattice_table:
         type: [object, "null"]
         additionalProperties: false

@@ -54,6 +54,7 @@ designs:
     shape: [2, 2]
     barrier_length_nm: 60.0
     grid: {spacing_nm: 10.0, size_nm: [300.0, 300.0]}
+    hubbard: {method: grid}
     lattice_table:
       voltages_V: {BH0_0: -2.0, P0_0: 1.2, BH0_1: 0.6, P0_1: 1.2, BH0_2: -2.0,
                    BH1_0: -2.0, P1_0: 1.2, BH1_1: 0.6, P1_1: 1.2, BH1_2: -2.0,

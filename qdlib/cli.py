@@ -24,7 +24,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from qdlib.config import PROJECT_ROOT, ConfigError, load, run_dir
+from qdlib.config import PROJECT_ROOT, ConfigError, design_hubbard, load, run_dir
 
 MAX_SEED = 2**32 - 1  # NumPy's and Optuna's samplers take 32-bit seeds
 
@@ -193,7 +193,7 @@ def _tune(args: argparse.Namespace) -> int:
         "mode": args.mode,
         "seed": args.seed,
     }
-    hubbard = HubbardSettings.from_config(config["hubbard"])
+    hubbard = HubbardSettings.from_config(design_hubbard(config, study["design"]))
     material = Material.from_config(config["material"])
     record = inputs_digest(file_digests(files), hubbard=hubbard, material=material)
     _check_results(

@@ -220,6 +220,12 @@ def run_dir(config: dict, root: str = "results") -> str:
     return f"{root}/{name}/" if name else f"{root}/"
 
 
+def design_hubbard(config: dict, design: str) -> dict:
+    """The ``hubbard`` block a design is evaluated with: the run's, with an array design's own
+    ``hubbard`` keys (its basis) laid over it."""
+    return {**config["hubbard"], **(config["designs"][design].get("hubbard") or {})}
+
+
 def run_studies(config: dict) -> dict:
     """The studies a run makes, by name: every configured study, except those marked
     ``baseline`` unless ``run.baselines`` is on."""

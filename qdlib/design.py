@@ -108,6 +108,16 @@ def runs_window(spec: Mapping[str, Any]) -> bool:
     return spec["kind"] != "array" or int(spec["shape"][0]) == 1
 
 
+EVALUATION_KEYS = ("tables", "lattice_table", "hubbard")
+"""Keys of a design's entry that say what to compute on it, not what it is."""
+
+
+def geometry_spec(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """A design's entry without :data:`EVALUATION_KEYS`: what its design record and unit
+    potentials depend on (editing a table does not re-solve Poisson)."""
+    return {k: v for k, v in spec.items() if k not in EVALUATION_KEYS}
+
+
 def on_lattice(spec: Mapping[str, Any]) -> bool:
     """Whether a design's studies tune it on its lattice (every plunger and bond barrier, no
     SVM, :func:`qdlib.tuning.studies.tune_lattice`): the designs :func:`runs_window` leaves

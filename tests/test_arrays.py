@@ -18,7 +18,7 @@ from qdlib.arrays import (
     diagonal_pairs,
     tuned_gates,
 )
-from qdlib.config import ConfigError, validate
+from qdlib.config import ConfigError, design_hubbard, validate
 from qdlib.design import build_design, design_dataset, resolve_record, runs_window
 from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure
@@ -222,6 +222,15 @@ def _with_plaquette(**change) -> dict:
                                  "grid": {"spacing_nm": 10.0, "size_nm": [300.0, 300.0]},
                                  **change}
     return config
+
+
+def test_an_array_may_set_the_basis_of_its_hubbard_evaluation():
+    config = validate(_with_plaquette(hubbard={"method": "grid"}))
+    own = design_hubbard(config, "plaq")
+    assert own == {**config["hubbard"], "method": "grid"} and config["hubbard"]["method"] == "lcho"
+    assert design_hubbard(config, "model") == config["hubbard"]  # no block: the run's
+    with pytest.raises(ConfigError, match=r"designs.plaq.hubbard"):
+        validate(_with_plaquette(hubbard={"coulomb": "fourier"}))  # the basis only
 
 
 def test_a_plaquette_config_builds_the_plaquette():

@@ -135,3 +135,16 @@ def test_poisson_grid_coverage_round_trips_through_design_nc(tmp_path):
                        design.grid)
     with pytest.raises(ValueError, match="refine must be an integer"):
         build_design(MODEL, GRID, refine=0)
+
+
+def test_a_designs_tables_are_not_its_geometry():
+    from qdlib.design import geometry_spec
+
+    designs = load(PROJECT_ROOT / "config" / "config.yaml")["designs"]
+    spec = designs["plaquette"]
+    geometry = geometry_spec(spec)
+    assert {"lattice_table", "hubbard"} <= set(spec) and not {"lattice_table", "hubbard"} & set(
+        geometry)
+    assert geometry["shape"] == [2, 2] and geometry["grid"] == spec["grid"]
+    model = designs["model"]
+    assert "tables" not in geometry_spec(model) and geometry_spec(model)["window_gates"]

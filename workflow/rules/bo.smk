@@ -70,7 +70,7 @@ rule lattice_study:
         study=study_config,
         bo=BO_SETTINGS,
         bounds=config["trainset"]["bounds_V"],
-        hubbard=config["hubbard"],
+        hubbard=lambda wc: design_hubbard(config, wc.design),
         material=config["material"],
         database=lambda wc: f"{study_stem('results', wc.design, wc.study, wc.mode, wc.seed)}.db",
         version=QDLIB_VERSION,

@@ -1,11 +1,12 @@
 # Shared helpers: validated config, design list, wildcard constraints.
 import qdlib
-from qdlib.config import ConfigError, resolve_path, run_dir, run_studies
+from qdlib.config import ConfigError, design_hubbard, resolve_path, run_dir, run_studies
 from qdlib.config import effective as effective_config
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
 from qdlib.design import (
     all_designs,
+    geometry_spec,
     on_lattice,
     runs_window,
     validation_designs,

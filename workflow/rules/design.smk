@@ -15,7 +15,7 @@ rule design:
         mem_mb=2000,
         runtime=10,
     params:
-        spec=lambda wc: DESIGN_SPECS[wc.design],
+        spec=lambda wc: geometry_spec(DESIGN_SPECS[wc.design]),
         grid=config["grid"],
         poisson_refine=config["poisson"]["lateral_refine"],
         heterostructure=config["heterostructure"],

@@ -338,7 +338,7 @@ rule fig_lattice:
         runtime=5,
     params:
         material=config["material"],
-        hubbard=config["hubbard"],
+        hubbard=lambda wc: design_hubbard(config, wc.design),
         version=QDLIB_VERSION,
     script:
         "../scripts/fig_lattice.py"

@@ -127,7 +127,7 @@ rule hubbard_lattice:
             key: config["designs"][wc.design][key]
             for key in ("shape", "lattice_table")
         },
-        hubbard=config["hubbard"],
+        hubbard=lambda wc: design_hubbard(config, wc.design),
         material=config["material"],
         seed=config["seed"],
         bounds=config["trainset"]["bounds_V"],
