@@ -909,7 +909,7 @@ def plot_lattice(
     if pick is not None:
         _potential_map(ax_V, potential, design, None, f"{name}, {pick_label}")
         _lattice_graph(ax_lattice, pick, centres)
-        ax_lattice.set_title(f"{pick_label}: e, U (meV) on the sites, |t| (meV) on the bonds")
+        ax_lattice.set_title(f"{pick_label}: e, U on sites, |t| on bonds (meV)")
         ax_t.plot(pick["barrier_V"].values, np.abs(pick["t"].values), "*", ms=12,
                   color=TARGET_COLOUR, mec="k", label=f"|t| {pick_label}", zorder=5)
     elif point is None:
