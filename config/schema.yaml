@@ -611,7 +611,8 @@ properties:
         default: 6
         description: >
           Highest oscillator shell n + m of the LCHO basis on every dot (paper: 4; 6 with
-          fd_order 4 keeps t within 2 % of its converged value down to 0.05 meV).
+          fd_order 4 keeps t within 2 % of its converged value down to 0.05 meV on two-dot
+          designs, not on arrays, whose designs set their own basis: docs/design.md).
       fd_order:
         enum: [2, 4]
         default: 4
