@@ -34,6 +34,7 @@ rule all:
             ],
         ),
         hubbard_targets(),
+        svm_pitch_targets(),
         study_targets(),
         [result("bo_summary.json")] if config["bo"]["studies"] else [],
         expand(

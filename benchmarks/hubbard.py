@@ -7,7 +7,8 @@ solved at 5 nm: the Poisson refinement changes the potential, not this cost) at 
 parallel study and shard rules), after a warm-up call that builds the cached grid operators, for the
 default settings (``n_shell`` 6, fourth-order stencil) and the paper's (``n_shell`` 4, 5-point).
 Targets: lcho + vegas under 0.5 s at 1 % precision of U, and the default within 1.5x of the paper's
-settings (issue 12: the converged ``t`` may not cost more).
+settings (issue 12: the converged ``t`` may not cost more). The window at a pitch is timed both by
+translation and from a stack of re-placed solves (``qdlib.pitch``, the default pitch).
 
 Run: ``.venv/bin/python benchmarks/hubbard.py [--repeat N]``.
 """
@@ -25,6 +26,7 @@ from qdlib.gates import LateralGrid, model_design
 from qdlib.heterostructure import Heterostructure, Layer
 from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
 from qdlib.material import Material
+from qdlib.pitch import PitchStack
 from qdlib.poisson import PoissonProblem, unit_potentials
 
 VOLTAGES = {"B0": -2.0, "P0": 1.2, "B1": 0.72, "P1": 1.2, "B2": -2.0}
@@ -72,6 +74,20 @@ def main() -> None:
         )
         print(f"window {window.potential.shape}; potential_at_pitch (translated): "
               f"{1e3 * med:.1f} ms")
+        # The re-placed pitch: a stack of 6 knots (copies of this solve: the cost is the
+        # spline's, whatever the potentials), each call at a new pitch (no cache hit).
+        knots = (90.0, 100.0, 105.0, 110.0, 120.0, 130.0)
+        replaced = PitchStack.from_solves(knots, [unit] * len(knots),
+                                          [design.dot_centres_nm] * len(knots),
+                                          nominal_pitch_nm=105.0)
+        pitches = iter(np.linspace(91.0, 129.0, 10 * (args.repeat + 1)))
+        spline, _ = seconds_per_call(
+            lambda: potential_at_pitch(replaced, VOLTAGES, centres_nm=design.dot_centres_nm,
+                                       material=material, pitch_nm=next(pitches)),
+            args.repeat,
+        )
+        print(f"potential_at_pitch (re-placed gates, spline at a new pitch): {1e3 * spline:.1f} ms"
+              f" ({spline / med:.2f}x translation)")
         print(f"{'settings':>8} {'method':>6} {'coulomb':>8} {'median':>9} {'min':>9} "
               f"{'t (meV)':>10} {'U (meV)':>8} {'sdev/U':>8}")
         lcho_vegas = {}

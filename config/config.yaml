@@ -83,7 +83,8 @@ designs:                      # each name becomes results/{name}/
         - {plunger_diameter_nm: 60.0}
         - {plunger_diameter_nm: 80.0}
         - {barrier_width_nm: 25.0}
-      validation_pitches_nm: [95, 105, 120]   # gates re-placed: tests the translation
+      validation_pitches_nm: [95, 115, 125]   # re-solved between the stack's pitches:
+      # tests translation and the spline against gates re-placed there
   experimental:               # lithography-style image drawn for qdlib (not the paper's micrograph)
     kind: image
     image: config/designs/experimental.png
@@ -112,7 +113,9 @@ designs:                      # each name becomes results/{name}/
 bo:                           # Bayesian optimisation (Optuna GPSampler), paper section IV
   n_trials: 200               # per study at most; a study stops once it meets all its targets
   tolerance: 0.01             # |t/t~ - 1| on target, for studies that give no tolerance
-  pitch_bounds_nm: [90.0, 130.0]   # dot pitch a, realised by translation (paper)
+  pitch_bounds_nm: [90.0, 130.0]   # dot pitch a
+  pitch_method: replaced      # gates re-placed at a (Poisson every 10 nm, splined); paper: translation
+  pitch_spacing_nm: 10.0
   n_startup_trials: 10        # start-up trials before the GP
   warm_start_trials: 10       # ...taken from accepted training samples (0: uniform, paper)
   warm_start_fraction: 0.1    # ...among the 10 % with the lowest tunnel barrier (1: any)

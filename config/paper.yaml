@@ -47,6 +47,7 @@ bo:                           # the paper's BO: constant penalty, uniform start,
   penalty_slope: 0.0
   warm_start_trials: 0
   loss: paper
+  pitch_method: translation   # the paper's pitch: the nominal potential's dots moved apart
   equalise_tol_meV: null
   refine: null               # no Newton refinement (the paper)
   studies:

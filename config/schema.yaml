@@ -594,6 +594,14 @@ properties:
         default: [1000, 3000, 10000, 40000]
         description: Training-set sizes of the learning curve (capped at the training split).
       n_jobs: {type: integer, minimum: 1, default: 2, description: Parallel CV fits.}
+      pitch_check_samples:
+        type: integer
+        minimum: 0
+        default: 300
+        description: >
+          Accepted and as many rejected training samples relabelled at every solved pitch of
+          a design's pitch stack, against the SVM's one verdict (svm_vs_pitch.nc: how the
+          filter trained at the nominal pitch does at the others); 0: no check.
 
   hubbard:
     type: object
@@ -667,6 +675,25 @@ properties:
         description: >
           Bounds of the dot pitch a (nm); equal bounds fix the pitch, which is then no
           parameter of the studies and chains.
+      pitch_method:
+        enum: [replaced, translation]
+        default: replaced
+        description: >
+          How a pitch is realised. replaced: a model design's gates are re-placed at the
+          pitch, Poisson solved at knots pitch_spacing_nm apart spanning pitch_bounds_nm
+          (and at the nominal pitch) and splined in a per grid node (qdlib.pitch); its tables
+          and studies use them, and a design whose gates qdlib cannot re-place (image, gds)
+          keeps its drawn pitch in its studies. translation: the paper's approximation, the
+          nominal potential's dot strips moved apart (qdlib.translation). Chains take one
+          pitch per bond, by translation in either case.
+      pitch_spacing_nm:
+        type: number
+        exclusiveMinimum: 0
+        default: 10.0
+        description: >
+          Spacing of the solved pitches of bo.pitch_method replaced (nm): at 10 nm the
+          spline is within 1 % of direct solves in t (docs/design.md, "Pitch by re-placed
+          gates").
       n_startup_trials: {type: integer, minimum: 1, default: 10,
                          description: Start-up trials before the GP takes over.}
       penalty_slope:

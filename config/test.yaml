@@ -32,6 +32,7 @@ svm:
   class_weight_grid: [balanced]
   cv_max_samples: 1000
   learning_curve_sizes: [600, 1200]
+  pitch_check_samples: 15
 
 designs:
   model:
@@ -48,7 +49,7 @@ designs:
       barrier_pitches_nm: [100, 110]
       convergence_barrier_V: [0.72]
       variants: [{plunger_diameter_nm: 60.0}]
-      validation_pitches_nm: [95, 105]
+      validation_pitches_nm: [100, 110]   # between the stack's pitches 95, 105, 115
   plaquette:                  # 2x2 array: solved, tabled and tuned on its lattice
     kind: array
     shape: [2, 2]

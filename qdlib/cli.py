@@ -64,6 +64,8 @@ def study_files(
         files["table"] = folder / "hubbard_lattice.nc"
     else:
         files |= {"svm_model": folder / "svm.joblib", "trainset": folder / "trainset.nc"}
+        if _has_stack(config, design):
+            files["stack"] = folder / "unit_potentials_vs_pitch.nc"
     missing = [str(p) for p in files.values() if not p.is_file()]
     if missing:
         raise FileNotFoundError(
@@ -90,8 +92,10 @@ def _make_hint(
     here = Path.cwd().absolute()
     snakemake = ["snakemake"] if shutil.which("snakemake") else [sys.executable, "-m", "snakemake"]
     # The target first: --configfile takes every word after it.
-    last = "hubbard_lattice.nc" if _on_lattice(config, design) else "svm.joblib"
-    cmd = [*snakemake, f"{prefix}/{design}/{last}", "--cores", "2"]
+    last = ["hubbard_lattice.nc"] if _on_lattice(config, design) else ["svm.joblib"]
+    if _has_stack(config, design):
+        last.append("unit_potentials_vs_pitch.nc")
+    cmd = [*snakemake, *(f"{prefix}/{design}/{name}" for name in last), "--cores", "2"]
     config_arg = "<your config>" if configfile is None else str(configfile)
     if workdir != here or not (here / "Snakefile").is_file():
         cmd += ["--snakefile", str(PROJECT_ROOT / "Snakefile"), "--directory", str(workdir)]
@@ -101,6 +105,13 @@ def _make_hint(
     fresh = workdir / prefix
     then = "rerun" if fresh == given else f"rerun with --results {fresh}"
     return f"make them with `{shlex.join(cmd)}`, then {then}"
+
+
+def _has_stack(config: Mapping[str, Any], design: str) -> bool:
+    from qdlib.design import pitch_designs
+
+    spec = config["designs"].get(design)
+    return spec is not None and bool(pitch_designs(design, spec, config["bo"]))
 
 
 def _on_lattice(config: Mapping[str, Any], design: str) -> bool:

@@ -30,6 +30,7 @@ from qdlib.design import (
     derived_designs,
     lateral_grid,
     on_lattice,
+    pitch_designs,
     window_spec,
 )
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
@@ -468,15 +469,16 @@ def _check_derived(
         base = f"designs.{name}"
         derived = _attempt(
             issues, f"{base}.tables", "remove variants and validation_pitches_nm, or use a "
-            "model design", derived_designs, name, spec,
+            "model design", derived_designs, name, spec, config["bo"],
         )
+        _check_stack_pitches(name, spec, config["bo"], issues)
         for derived_name, derived_spec in (derived or {}).items():
             kind, k = derived_name[len(name) + 1], int(derived_name[len(name) + 2 :])
-            path = (
-                f"{base}.tables.variants.{k - 1}"
-                if kind == "v"
-                else f"{base}.tables.validation_pitches_nm.{k}"
-            )
+            path = {
+                "v": f"{base}.tables.variants.{k - 1}",
+                "a": f"{base}.tables.validation_pitches_nm.{k}",
+                "p": "bo.pitch_bounds_nm",
+            }[kind]
             if derived_name in config["designs"]:
                 issues.append(
                     Issue(f"designs.{derived_name}", f"the name is taken by the design {path} "
@@ -486,6 +488,37 @@ def _check_derived(
                 issues, path, "choose sizes whose gates stay separate and inside the grid",
                 build_design, derived_spec, config["grid"],
             )
+
+
+def _check_stack_pitches(
+    name: str, spec: Mapping[str, Any], bo: Mapping[str, Any], issues: list[Issue]
+) -> None:
+    """With gates re-placed at the pitch, a model design's table pitches lie within its stack
+    (there is no extrapolation), and its validation pitches between knots (a knot is its own
+    solve: nothing would be validated)."""
+    try:
+        knots = sorted(pitch_designs(name, spec, bo))
+    except ValueError:
+        return  # the bounds are reported with bo.pitch_bounds_nm
+    if not knots:
+        return
+    tables = spec.get("tables") or {}
+    base = f"designs.{name}.tables"
+    for key in ("pitches_nm", "barrier_pitches_nm", "validation_pitches_nm"):
+        for k, a in enumerate(tables.get(key) or []):
+            if not knots[0] <= float(a) <= knots[-1]:
+                issues.append(
+                    Issue(f"{base}.{key}.{k}", f"pitch {a} nm lies outside the pitches solved "
+                          f"with re-placed gates, [{knots[0]:g}, {knots[-1]:g}] nm "
+                          "(bo.pitch_bounds_nm)", "choose a pitch within bo.pitch_bounds_nm, "
+                          "or widen them")
+                )
+            elif key == "validation_pitches_nm" and float(a) in knots:
+                issues.append(
+                    Issue(f"{base}.{key}.{k}", f"pitch {a} nm is a solved pitch of the stack "
+                          f"({', '.join(f'{p:g}' for p in knots)} nm), where the spline is the "
+                          "solve itself", "choose validation pitches between the solved ones")
+                )
 
 
 # --------------------------------------------------------------------------- BO
@@ -608,7 +641,7 @@ def _check_chains(
     taken = set(config["designs"])
     for name, spec in config["designs"].items():
         try:
-            taken |= set(derived_designs(name, spec))
+            taken |= set(derived_designs(name, spec, config["bo"]))
         except ValueError:
             pass  # reported by _check_derived
     for name, chain in config["chains"].items():

@@ -8,7 +8,8 @@ design's resolved record (:class:`DesignRecord`: tuned window, fixed voltages, n
 pitch), worked out once from the config here and read by every later stage.
 
 Derived designs are named here too (:func:`derived_designs`, :func:`chain_design`,
-:func:`validation_designs`), so the workflow and the scripts share one naming.
+:func:`validation_designs`, :func:`pitch_designs`), so the workflow and the scripts share one
+naming.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from qdlib.gates import (
 from qdlib.gds import Layout, gds_design
 from qdlib.heterostructure import Heterostructure, StackGrid
 from qdlib.io import Variable, build_dataset
+from qdlib.pitch import stack_pitches
 
 
 def lateral_grid(grid_cfg: dict[str, Any], refine: int = 1) -> LateralGrid:
@@ -317,12 +319,15 @@ def window_spec(spec: dict[str, Any], gate_names: list[str]) -> tuple[list[str],
     return window, fixed
 
 
-def derived_designs(name: str, spec: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """Extra model designs a base design's tables need, by name.
+def derived_designs(
+    name: str, spec: Mapping[str, Any], bo: Mapping[str, Any] | None = None
+) -> dict[str, dict[str, Any]]:
+    """Extra model designs a base design's tables and studies need, by name.
 
     ``{name}-v{k}``: the geometry variants of ``tables.variants`` (k from 1);
     ``{name}-a{k}``: the design re-solved at ``tables.validation_pitches_nm[k]`` (k from 0),
-    except at the nominal pitch, which is the design itself (:func:`validation_designs`).
+    except at the nominal pitch, which is the design itself (:func:`validation_designs`);
+    ``{name}-p{k}``: the knots of its pitch stack (:func:`pitch_designs`, with ``bo``).
     """
     tables = spec.get("tables") or {}
     if spec["kind"] != "model":
@@ -334,10 +339,30 @@ def derived_designs(name: str, spec: Mapping[str, Any]) -> dict[str, dict[str, A
         return {}
     base = {k: v for k, v in spec.items() if k != "tables"}
     out = {variant: {**base, **change} for variant, change in variant_designs(name, spec).items()}
-    for pitch, design in validation_designs(name, spec).items():
+    for pitch, design in (validation_designs(name, spec) | pitch_designs(name, spec, bo)).items():
         if design != name:
             out[design] = {**base, "pitch_nm": pitch}
     return out
+
+
+def pitch_designs(
+    name: str, spec: Mapping[str, Any], bo: Mapping[str, Any] | None
+) -> dict[float, str]:
+    """Knot of the pitch stack (nm) -> the design solved with its gates re-placed there.
+
+    ``{name}-p{k}`` for the ``k``-th knot of :func:`qdlib.pitch.stack_pitches` (over
+    ``bo.pitch_bounds_nm``, ``bo.pitch_spacing_nm`` apart), ``name`` itself at the nominal
+    pitch. Empty where no stack realises the pitch: no ``bo``, ``bo.pitch_method:
+    translation``, a design that is not a model one (qdlib cannot re-place drawn gates), or a
+    box that holds no pitch but the nominal.
+    """
+    if bo is None or bo["pitch_method"] != "replaced" or spec["kind"] != "model":
+        return {}
+    nominal = float(spec["pitch_nm"])
+    knots = stack_pitches(bo["pitch_bounds_nm"], nominal, bo["pitch_spacing_nm"])
+    if len(knots) < 2:
+        return {}
+    return {a: name if a == nominal else f"{name}-p{k}" for k, a in enumerate(knots)}
 
 
 def variant_designs(name: str, spec: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -375,7 +400,7 @@ def all_designs(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     designs = dict(config["designs"])
     out = dict(designs)
     for name, spec in designs.items():
-        out.update(derived_designs(name, spec))
+        out.update(derived_designs(name, spec, config.get("bo")))
     for name, chain in config.get("chains", {}).items():
         if name in out:
             raise ValueError(f"chain {name!r} has the name of a design")

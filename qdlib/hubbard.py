@@ -22,10 +22,11 @@ about its orbital spacing, whose s-orbital has left the ``N`` lowest states for 
 p-orbital) :func:`hubbard_parameters` raises :class:`WellError`, as for a missing well, before
 any Coulomb integral.
 
-Pitch enters through :func:`potential_at_pitch` (superposition of the unit potentials, then
+Pitch enters through :func:`potential_at_pitch` (superposition of the unit potentials at the
+pitch, from a design's stack of re-placed solves (:mod:`qdlib.pitch`) or by
 :func:`qdlib.translation.translate_pitch`, then a window around the dots). The tables
 :func:`table_vs_pitch` and :func:`table_vs_barrier` (paper Fig. 3) and the validation
-:func:`translation_vs_exact` return :class:`xarray.Dataset` objects whose variables and
+:func:`pitch_validation` return :class:`xarray.Dataset` objects whose variables and
 coordinates all carry ``units`` and ``long_name``.
 
 Assumption: the carrier's ``z`` extent. The heterostructure's quantum well (130 nm in the
@@ -61,6 +62,7 @@ from qdlib.lcho import (
     lcho_matrices,
 )
 from qdlib.material import Material
+from qdlib.pitch import PitchStack, Units, at_pitch, gate_names
 from qdlib.potential import potential_energy_meV, voltage_vector
 from qdlib.schrodinger import FD_ORDERS, crop_window, grid_spacing_nm
 from qdlib.translation import TranslatedPotential, translate_pitch
@@ -82,10 +84,11 @@ __all__ = [
     "lever_arms",
     "n_site_model",
     "onsite_levels",
+    "pitch_method",
+    "pitch_validation",
     "potential_at_pitch",
     "table_vs_barrier",
     "table_vs_pitch",
-    "translation_vs_exact",
 ]
 
 Method = Literal["lcho", "grid"]
@@ -121,7 +124,10 @@ DEFAULT_MARGIN_NM = 120.0
 
 _METHODS = ("lcho", "grid")
 _COULOMB = ("vegas", "fourier")
-_TRANSLATION = "translation of the nominal potential (qdlib.translation)"
+_REALISATION = {
+    "translation": "translation of the nominal potential (qdlib.translation)",
+    "replaced": "gates re-placed at the pitch: Poisson solves splined in the pitch (qdlib.pitch)",
+}
 
 _CHAIN_COORDS = {
     "pitch": Variable(("pitch",), "nm", "dot pitch a"),
@@ -166,30 +172,35 @@ _BARRIER_VARIABLES = {
 
 _EXACT_VARIABLES = {
     "t": Variable(
-        ("geometry", "source", "pitch", "bond"), "meV", "hopping t between dots k and k+1"
+        ("pitch_method", "source", "pitch", "bond"), "meV", "hopping t between dots k and k+1"
     ),
-    "translation_error": Variable(
-        ("source", "pitch", "bond"),
+    "t_rel_error": Variable(
+        ("compared", "pitch", "bond"),
         "1",
-        "relative error of t by translation: t_translation / t_exact - 1",
+        "relative error of t (the settings' method) against the direct re-placed solve: "
+        "t / t_replaced - 1",
     ),
     "lcho_error": Variable(
-        ("geometry", "pitch", "bond"), "1", "relative error of the LCHO t: t_lcho / t_grid - 1"
+        ("pitch_method", "pitch", "bond"), "1",
+        "relative error of the LCHO t: t_lcho / t_grid - 1",
     ),
-    "geometry": Variable(
-        ("geometry",), "1", "pitch realised by translation or by the exact design"
+    "pitch_method": Variable(
+        ("pitch_method",), "1",
+        "pitch realised by translation, by the splined re-placed solves (interpolated), or "
+        "by the design re-solved at that pitch (replaced, the reference)",
     ),
+    "compared": Variable(("compared",), "1", "pitch method compared with the direct solve"),
     "projection_weight": Variable(
-        ("geometry", "source", "pitch", "dot"), "1",
+        ("pitch_method", "source", "pitch", "dot"), "1",
         "weight of the dot's s-orbital in the N lowest states",
     ),
     "valid": Variable(
-        ("geometry", "source", "pitch"), "1", "the N-site model holds (1) or not (0)"
+        ("pitch_method", "source", "pitch"), "1", "the N-site model holds (1) or not (0)"
     ),
     "source": Variable(("source",), "1", "eigenvector source (method)"),
     **_CHAIN_COORDS,
 }
-"""The variables of :func:`translation_vs_exact`."""
+"""The variables of :func:`pitch_validation`."""
 
 
 @dataclass(frozen=True)
@@ -463,7 +474,7 @@ def check_projection_weight(weight: ArrayLike, minimum: float) -> None:
 
 
 def potential_at_pitch(
-    unit: xr.Dataset,
+    unit: Units,
     voltages: Voltages,
     *,
     centres_nm: ArrayLike,
@@ -475,23 +486,28 @@ def potential_at_pitch(
     """Potential energy for ``voltages`` at pitch ``pitch_nm``, cropped around the dots.
 
     ``V = q (phi_0 + sum_g Z_g phi_g)`` (:func:`qdlib.potential.potential_energy_meV`) on the
-    full plane, translated to the pitch (:func:`qdlib.translation.translate_pitch`; the
-    nominal geometry for ``pitch_nm=None``), then cut to the window reaching ``margin_nm``
-    beyond the new centres (:func:`qdlib.schrodinger.crop_window`).
+    full plane at the pitch, then cut to the window reaching ``margin_nm`` beyond the new
+    centres (:func:`qdlib.schrodinger.crop_window`). The pitch is realised by the gates
+    re-placed there when ``unit`` is a :class:`qdlib.pitch.PitchStack` (its splined solves and
+    centres), else by translating the one geometry's potential
+    (:func:`qdlib.translation.translate_pitch`); ``pitch_nm=None`` is the design as drawn.
 
     Parameters
     ----------
     unit
-        Unit potentials: ``phi`` (gate, y, x) V/V and ``phi0`` (y, x) V at the 2DEG.
+        Unit potentials: ``phi`` (gate, y, x) V/V and ``phi0`` (y, x) V at the 2DEG, or a
+        design's stack of them (:class:`qdlib.pitch.PitchStack`).
     voltages
         Gate voltages (V): a mapping naming every gate, or one value per gate in ``unit``
         order.
     centres_nm
-        ``(N, 2)`` nominal dot centres ``(x, y)`` (nm), increasing in ``x``.
+        ``(N, 2)`` nominal dot centres ``(x, y)`` (nm), increasing in ``x`` (with a stack,
+        only their number is read).
     material
         Fixes the carrier sign.
     pitch_nm
-        One pitch for every bond or one a bond (nm); ``None`` keeps the nominal geometry.
+        One pitch for every bond or one a bond (nm; a stack takes only one); ``None`` keeps
+        the nominal geometry.
     margin_nm
         Window margin beyond the outermost centres (nm), >= 0.
     min_pitch_fraction
@@ -502,6 +518,7 @@ def potential_at_pitch(
     TranslatedPotential
         The windowed ``V`` (meV) and the dot centres at that pitch.
     """
+    unit, centres_nm, pitch_nm = at_pitch(unit, centres_nm, pitch_nm)
     V = potential_energy_meV(unit, voltages, material=material)
     if pitch_nm is None:
         moved = TranslatedPotential(V, np.asarray(centres_nm, dtype=float))
@@ -537,7 +554,7 @@ class OnSite:
 
 
 def onsite_levels(
-    unit: xr.Dataset,
+    unit: Units,
     voltages: Voltages,
     *,
     gates: Sequence[str],
@@ -556,7 +573,7 @@ def onsite_levels(
     """
     if source not in ("wannier", "oscillator"):
         raise ValueError(f"source must be 'wannier' or 'oscillator', got {source!r}")
-    names = [str(g) for g in unit["gate"].values]
+    names = gate_names(unit)
     unknown = sorted(set(gates) - set(names))
     if unknown:
         raise KeyError(f"no gate named {unknown}; gates are {names}")
@@ -600,7 +617,7 @@ def onsite_levels(
 
 
 def density_lever_arms(
-    unit: xr.Dataset,
+    unit: Units,
     density: np.ndarray,
     x_nm: np.ndarray,
     y_nm: np.ndarray,
@@ -613,8 +630,10 @@ def density_lever_arms(
     """``(N, n_gate)`` first-order lever arms ``q sum_nodes rho_i phi_g`` (meV/V) of the dot
     densities ``density`` (``(N, ny, nx)``, each summing to 1 on the window's nodes
     ``x_nm``, ``y_nm``: ``h^2 w_i^2`` of the orbitals). With ``pitch_nm`` each ``phi_g`` is
-    first translated like the potential (``centres_nm`` the nominal centres)."""
+    at that pitch like the potential (:func:`potential_at_pitch`; ``centres_nm`` the nominal
+    centres)."""
     window = {"x": x_nm, "y": y_nm}
+    unit, centres_nm, pitch_nm = at_pitch(unit, centres_nm, pitch_nm)
     arms = np.empty((density.shape[0], len(gates)))
     for k, g in enumerate(gates):
         phi_g = unit["phi"].sel(gate=g).transpose("y", "x")
@@ -627,7 +646,7 @@ def density_lever_arms(
 
 
 def lever_arms(
-    unit: xr.Dataset,
+    unit: Units,
     voltages: Voltages,
     *,
     centres_nm: ArrayLike,
@@ -651,8 +670,8 @@ def lever_arms(
     of ``t`` times the change of the dots' mixing angle a volt; zero for an isolated dot),
     and the drift of the fitted ``(0, 0)`` orbitals that define ``w_i``. Measured against
     central differences of ``e_i`` (``tests/test_hubbard.py``): within 3e-4 of the largest
-    arm with ``t`` comparable to the detuning. Translation is linear, so at a pitch the
-    translated ``phi_g`` are used.
+    arm with ``t`` comparable to the detuning. Translation and the stack's spline are linear,
+    so at a pitch the ``phi_g`` at that pitch are used.
 
     Parameters
     ----------
@@ -670,7 +689,7 @@ def lever_arms(
         positive plunger lowers the level (the conventional lever arm is
         ``alpha = -(d e / d Z) / e``, in eV/V).
     """
-    names = [str(g) for g in unit["gate"].values]
+    names = gate_names(unit)
     chosen = names if gates is None else [str(g) for g in gates]
     levels = onsite_levels(
         unit,
@@ -695,7 +714,7 @@ def lever_arms(
 
 
 def table_vs_pitch(
-    unit: xr.Dataset,
+    unit: Units,
     voltages: Voltages,
     pitches_nm: ArrayLike,
     *,
@@ -707,7 +726,8 @@ def table_vs_pitch(
 ) -> xr.Dataset:
     """Hubbard parameters against the pitch ``a`` (paper Fig. 3a, b), at fixed voltages.
 
-    Every bond gets the same pitch ``a`` (translation of the nominal potential). A pitch
+    Every bond gets the same pitch ``a`` (gates re-placed with a stack for ``unit``, else
+    translation of the nominal potential: :func:`potential_at_pitch`). A pitch
     where the wells are missing or merged (:class:`WellError`) gives NaN and
     ``valid = False``, its reason in the ``failures`` attribute.
 
@@ -790,7 +810,7 @@ def table_vs_pitch(
         "dot": np.arange(n),
         "level": np.arange(n),
     }
-    attrs = _settings(settings) | {
+    attrs = _settings(settings, unit) | {
         "coulomb": settings.coulomb,
         "well_width_nm": float(settings.well_width_nm),
         "neval": int(settings.neval),
@@ -801,7 +821,7 @@ def table_vs_pitch(
 
 
 def table_vs_barrier(
-    unit: xr.Dataset,
+    unit: Units,
     base_voltages: Voltages,
     barrier_gate: str,
     barrier_values_V: ArrayLike,
@@ -839,7 +859,7 @@ def table_vs_barrier(
         ``e``, ``valid``.
     """
     method, n_shell, margin_nm = settings.method, settings.n_shell, settings.margin_nm
-    names = [str(g) for g in unit["gate"].values]
+    names = gate_names(unit)
     if barrier_gate not in names:
         raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
     base = voltage_vector(names, base_voltages)
@@ -894,7 +914,7 @@ def table_vs_barrier(
     table["barrier_voltage"] = replace(
         table["barrier_voltage"], long_name=f"voltage on barrier gate {barrier_gate}"
     )
-    attrs = _settings(settings) | {
+    attrs = _settings(settings, unit) | {
         "barrier_gate": barrier_gate,
         "base_voltages_V": base.tolist(),
         "gates": names,
@@ -903,7 +923,7 @@ def table_vs_barrier(
     return build_dataset(table, data, attrs=attrs)
 
 
-def translation_vs_exact(
+def pitch_validation(
     unit_at_pitch: Callable[[float], xr.Dataset],
     voltages: Voltages,
     pitches_nm: ArrayLike,
@@ -911,12 +931,15 @@ def translation_vs_exact(
     nominal_pitch_nm: float,
     material: Material,
     settings: HubbardSettings = DEFAULT_SETTINGS,
+    stack: PitchStack | None = None,
 ) -> xr.Dataset:
-    """Validate pitch by translation against exact geometries of the model chain.
+    """Validate the pitch methods against the design re-solved at each pitch (model chain).
 
     For each pitch ``a``, ``t`` of every bond from (i) the nominal potential translated to
-    ``a`` and (ii) the potential of the design re-solved at pitch ``a``, each with the
-    ``lcho`` and the ``grid`` method, at the same voltages.
+    ``a``, (ii) with ``stack``, its splined solves at ``a`` (:class:`qdlib.pitch.PitchStack`;
+    ``a`` should be no knot of it, or (ii) is (iii) itself) and (iii) the potential of the
+    design re-solved with its gates re-placed at ``a``, each with the ``lcho`` and the
+    ``grid`` method, at the same voltages.
 
     Parameters
     ----------
@@ -934,18 +957,23 @@ def translation_vs_exact(
     material
         As in :func:`table_vs_pitch`.
     settings
-        Its ``n_shell``, ``fd_order`` and ``margin_nm`` (the window); both methods are run.
+        Its ``n_shell``, ``fd_order`` and ``margin_nm`` (the window); both methods are run,
+        ``method`` chooses the one of ``t_rel_error``.
+    stack
+        The design's stack of re-placed solves; ``None``: translation only.
 
     Returns
     -------
     xarray.Dataset
-        ``t`` (geometry, source, pitch, bond) with geometry ``translation`` / ``exact`` and
-        source (the ``method`` of :func:`hubbard_parameters`; a dim cannot be named
-        ``method``, which :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``;
-        ``translation_error`` = ``t_translation / t_exact - 1`` (source, pitch, bond);
-        ``lcho_error`` = ``t_lcho / t_grid - 1`` (geometry, pitch, bond); every dot's
-        ``projection_weight`` and ``valid``. A point below ``settings.min_projection_weight``
-        or without the dots' wells is NaN, with its reason in the ``failures`` attribute.
+        ``t`` (pitch_method, source, pitch, bond) with pitch_method ``translation``,
+        ``interpolated`` (with a stack) and ``replaced`` (the reference) and source (the
+        ``method`` of :func:`hubbard_parameters`; a dim cannot be named ``method``, which
+        :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``; ``t_rel_error`` =
+        ``t / t_replaced - 1`` (compared, pitch, bond) in ``settings.method``, compared the
+        methods but ``replaced``; ``lcho_error`` = ``t_lcho / t_grid - 1`` (pitch_method,
+        pitch, bond); every dot's ``projection_weight`` and ``valid``. A point below
+        ``settings.min_projection_weight`` or without the dots' wells is NaN, with its reason
+        in the ``failures`` attribute.
     """
     n_shell, margin_nm = settings.n_shell, settings.margin_nm
     pitches = _positive_1d(pitches_nm, "pitches_nm")
@@ -954,28 +982,30 @@ def translation_vs_exact(
     n = (len(gates) - 1) // 2
     if n < 2 or gates != model_gate_names(n):
         raise ValueError(f"unit_at_pitch must return a model chain of >= 2 dots, got {gates}")
-    t = np.full((2, 2, pitches.size, n - 1), np.nan)
-    weight = np.full((2, 2, pitches.size, n), np.nan)
-    valid = np.zeros((2, 2, pitches.size), dtype=bool)
+    if stack is not None and stack.gates != list(gates):
+        raise ValueError(f"the stack's gates {stack.gates} are not the design's {list(gates)}")
+    methods = ("translation", *(("interpolated",) if stack is not None else ()), "replaced")
+    t = np.full((len(methods), 2, pitches.size, n - 1), np.nan)
+    weight = np.full((len(methods), 2, pitches.size, n), np.nan)
+    valid = np.zeros((len(methods), 2, pitches.size), dtype=bool)
     failures = []
-    geometries = ("translation", "exact")
+    nominal_centres = _chain_centres(n, nominal_pitch_nm)
     for p, a in enumerate(pitches):
-        translated = potential_at_pitch(
-            nominal,
-            voltages,
-            centres_nm=_chain_centres(n, nominal_pitch_nm),
-            material=material,
-            pitch_nm=float(a),
-            margin_nm=margin_nm,
-        )
-        exact = potential_at_pitch(
-            unit_at_pitch(float(a)),
-            voltages,
-            centres_nm=_chain_centres(n, float(a)),
-            material=material,
-            margin_nm=margin_nm,
-        )
-        for i, moved in enumerate((translated, exact)):
+        sources = {
+            "translation": (nominal, float(a)),
+            "interpolated": (stack, float(a)),
+            "replaced": (unit_at_pitch(float(a)), None),
+        }
+        for i, name in enumerate(methods):
+            unit, pitch = sources[name]
+            moved = potential_at_pitch(
+                unit,
+                voltages,
+                centres_nm=nominal_centres if name != "replaced" else _chain_centres(n, a),
+                material=material,
+                pitch_nm=pitch,
+                margin_nm=margin_nm,
+            )
             for m, method in enumerate(_METHODS):
                 try:
                     _, dots = _dot_hamiltonian(
@@ -991,24 +1021,32 @@ def translation_vs_exact(
                         dots.projection_weight, settings.min_projection_weight
                     )
                 except WellError as err:
-                    failures.append(f"{geometries[i]}, {method}, pitch {a} nm: {err}")
+                    failures.append(f"{name}, {method}, pitch {a} nm: {err}")
                     continue
                 valid[i, m, p] = True
                 t[i, m, p] = _bonds(dots.t_meV)
+    chosen = t[:, _METHODS.index(settings.method)]
     data = {
         "t": t,
-        "translation_error": t[0] / t[1] - 1,
+        "t_rel_error": chosen[:-1] / chosen[-1] - 1,
         "lcho_error": t[:, 0] / t[:, 1] - 1,
         "projection_weight": weight,
         "valid": valid,
-        "geometry": list(geometries),
+        "pitch_method": list(methods),
+        "compared": list(methods[:-1]),
         "source": list(_METHODS),
         "pitch": pitches,
         "bond": np.arange(n - 1),
         "dot": np.arange(n),
     }
     attrs = _settings(settings, method="lcho, grid") | {
-        "pitch_realisation": f"{_TRANSLATION} vs the design re-solved at each pitch",
+        "error_method": settings.method,
+        "pitch_realisation": "; ".join(
+            f"{name}: {_REALISATION.get(name, 'the design re-solved at the pitch')}"
+            for name in ("translation", "replaced")
+        ) + ("; interpolated: the stack's spline at pitches that are not its knots"
+             if stack is not None else ""),
+        "stack_pitches_nm": [] if stack is None else stack.pitches_nm.tolist(),
         "nominal_pitch_nm": float(nominal_pitch_nm),
         "voltages_V": voltage_vector(gates, voltages).tolist(),
         "gates": list(gates),
@@ -1070,9 +1108,19 @@ def _positive_1d(values: ArrayLike, name: str) -> np.ndarray:
     return a
 
 
-def _settings(settings: HubbardSettings, method: str | None = None) -> dict[str, object]:
-    return {
-        "pitch_realisation": _TRANSLATION,
+def pitch_method(unit: Units) -> str:
+    """``"replaced"`` for a stack (:class:`qdlib.pitch.PitchStack`), else ``"translation"``."""
+    return "translation" if isinstance(unit, xr.Dataset) else "replaced"
+
+
+def _settings(
+    settings: HubbardSettings, unit: Units | None = None, method: str | None = None
+) -> dict[str, object]:
+    realised = {} if unit is None else {
+        "pitch_method": pitch_method(unit),
+        "pitch_realisation": _REALISATION[pitch_method(unit)],
+    }
+    return realised | {
         "method": method or settings.method,
         "n_shell": int(settings.n_shell),
         "fd_order": int(settings.fd_order),

@@ -30,6 +30,7 @@ import json
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -49,6 +50,7 @@ __all__ = [
     "compute_shard",
     "evaluate_samples",
     "gather",
+    "label_settings",
     "potential_window",
     "sample_voltages",
     "shard_rows",
@@ -519,6 +521,17 @@ def evaluate_samples(
         "carrier": material.carrier,
     }
     return build_dataset(_TRAINSET_VARIABLES, data, attrs=attrs).set_coords(_DOT_CENTRES)
+
+
+def label_settings(labels: Mapping[str, Any]) -> dict[str, Any]:
+    """The label keywords of :func:`evaluate_samples` from the ``labels`` config block."""
+    return {
+        "n0": int(labels["n0"]),
+        "p0": float(labels["p0"]),
+        "radius_nm": float(labels["radius_nm"]),
+        "mu_meV": float(labels["mu_meV"]),
+        "min_barrier_meV": float(labels["min_barrier_meV"]),
+    }
 
 
 def compute_shard(

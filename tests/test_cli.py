@@ -25,7 +25,9 @@ def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
     assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path / "results")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"qdlib: missing {tmp_path}/results/model/unit_potentials.nc, ")
-    assert "snakemake results/model/svm.joblib --cores 2 " in err
+    assert ("snakemake results/model/svm.joblib results/model/unit_potentials_vs_pitch.nc "
+            "--cores 2 ") in err
+    assert f"{tmp_path}/results/model/unit_potentials_vs_pitch.nc" in err  # the pitch stack
     assert f"--directory {tmp_path} --configfile {config}`, then rerun\n" in err
     # a results folder the workflow cannot write: make it where it can, then point there
     assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path / "out")]) == 2
@@ -54,7 +56,7 @@ def test_tune_of_a_named_run_reads_its_own_folder(tmp_path, capsys, monkeypatch)
     assert main(["tune", str(named), "--study", "tiny"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("qdlib: missing results/trial1/model/unit_potentials.nc, ")
-    assert "snakemake results/trial1/model/svm.joblib --cores 2 " in err
+    assert "snakemake results/trial1/model/svm.joblib results/trial1/model/unit_" in err
     assert not any(p.name != "named.yaml" for p in tmp_path.iterdir())
 
 
@@ -82,7 +84,9 @@ def tiny_config(tmp_path, **bo) -> str:
     del config["designs"]["experimental"]
     config["hubbard"] = {"coulomb": "fourier", "margin_nm": 80.0}
     config["labels"] = {"label": "strict"}  # the tiny synthetic training set has no model label
-    config["bo"] |= {"n_trials": 3, "n_startup_trials": 2, "warm_start_trials": 1, **bo}
+    # The synthetic inputs are one geometry (no pitch stack): pitch by translation.
+    config["bo"] |= {"n_trials": 3, "n_startup_trials": 2, "warm_start_trials": 1,
+                     "pitch_method": "translation", **bo}
     config["bo"]["studies"]["tiny"] |= {"n_trials": 3, "sampler": "random"}
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(config))

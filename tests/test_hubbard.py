@@ -20,12 +20,13 @@ from qdlib.hubbard import (
     WellError,
     hubbard_parameters,
     lever_arms,
+    pitch_validation,
     potential_at_pitch,
     table_vs_barrier,
     table_vs_pitch,
-    translation_vs_exact,
 )
 from qdlib.material import Material
+from qdlib.pitch import PitchStack
 from qdlib.poisson import PoissonProblem, unit_potentials
 
 FOURIER = HubbardSettings(coulomb="fourier")
@@ -36,9 +37,10 @@ CENTRES = np.array([[-PITCH / 2, 0.0], [PITCH / 2, 0.0]])
 Z0 = {"B0": -0.05, "P0": 0.1, "B1": 0.0, "P1": 0.1, "B2": -0.05}
 
 
-def unit_chain(pitch: float, n_dots: int = 2) -> xr.Dataset:
-    """Synthetic unit potentials of the model chain ``B0 P0 ... B{N}`` at ``pitch``."""
-    half_x = (n_dots - 1) / 2 * pitch + 160.0
+def unit_chain(pitch: float, n_dots: int = 2, half_x_nm: float | None = None) -> xr.Dataset:
+    """Synthetic unit potentials of the model chain ``B0 P0 ... B{N}`` at ``pitch``, on a
+    window reaching 160 nm beyond the outer dots (or ``half_x_nm`` either side of 0)."""
+    half_x = (n_dots - 1) / 2 * pitch + 160.0 if half_x_nm is None else half_x_nm
     x = np.arange(-np.floor(half_x / H) * H, half_x + H / 2, H)
     y = np.arange(-80.0, 80.0 + H / 2, H)
     X, Y = np.meshgrid(x, y)
@@ -305,22 +307,50 @@ def test_table_vs_barrier_contract(unit: xr.Dataset, tmp_path) -> None:
         table_vs_barrier(unit, Z0, "B9", barrier, [70.0], centres_nm=CENTRES, material=MAT)
 
 
-def test_translation_vs_exact_contract() -> None:
-    ds = translation_vs_exact(unit_chain, Z0, [62.0, 70.0, 80.0], nominal_pitch_nm=70.0,
-                              material=MAT, settings=HubbardSettings(n_shell=6))
-    assert ds.t.dims == ("geometry", "source", "pitch", "bond")
-    assert list(ds.geometry.values) == ["translation", "exact"]
+def fixed_chain(pitch: float) -> xr.Dataset:
+    """:func:`unit_chain` on one window for every pitch, as a stack's solves share a grid."""
+    return unit_chain(pitch, half_x_nm=220.0)
+
+
+def chain_stack(pitches) -> PitchStack:
+    return PitchStack.from_solves(
+        pitches, [fixed_chain(a) for a in pitches],
+        [[[-a / 2, 0.0], [a / 2, 0.0]] for a in pitches], nominal_pitch_nm=PITCH,
+    )
+
+
+def test_pitch_validation_contract() -> None:
+    stack = chain_stack([60.0, 65.0, 70.0, 75.0, 80.0, 85.0])
+    ds = pitch_validation(fixed_chain, Z0, [62.5, 70.0, 77.5], nominal_pitch_nm=70.0,
+                          material=MAT, settings=HubbardSettings(n_shell=6), stack=stack)
+    assert ds.t.dims == ("pitch_method", "source", "pitch", "bond")
+    assert list(ds.pitch_method.values) == ["translation", "interpolated", "replaced"]
+    assert list(ds.compared.values) == ["translation", "interpolated"]
     assert list(ds.source.values) == ["lcho", "grid"]
+    assert ds.t_rel_error.dims == ("compared", "pitch", "bond")
     assert_cf_attrs(ds)
-    assert np.all(ds.translation_error.sel(pitch=70.0).values == 0)  # a = a_nom is exact
+    assert np.all(ds.t_rel_error.sel(pitch=70.0).values == 0)  # a = a_nom, a knot: exact
+    # The spline of these Gaussian gates against the gates at the pitch (measured 2e-5 and
+    # 5e-5); translation keeps the nominal barrier ridge, which the pitch moves (-56 %, +191 %).
+    interpolated = np.abs(ds.t_rel_error.sel(compared="interpolated").values)
+    translated = np.abs(ds.t_rel_error.sel(compared="translation", pitch=[62.5, 77.5]).values)
+    assert np.all(interpolated < 5e-4)
+    assert np.all(translated > 0.3)
     assert np.all(np.abs(ds.lcho_error) < 0.05)  # n_shell = 4 would be 15 % off at 80 nm
     assert np.all(ds.t < 0) and np.all(np.diff(np.abs(ds.t.values), axis=2) < 0)
     assert ds.valid.values.all() and ds.attrs["failures"] == ""
+    assert ds.attrs["stack_pitches_nm"] == [60.0, 65.0, 70.0, 75.0, 80.0, 85.0]
     assert np.all(ds.projection_weight >= 0.9)
+    # Without a stack, translation alone is compared.
+    alone = pitch_validation(fixed_chain, Z0, [62.5], nominal_pitch_nm=70.0, material=MAT,
+                             settings=HubbardSettings(n_shell=6))
+    assert list(alone.compared.values) == ["translation"]
+    assert_allclose(alone.t_rel_error.values, ds.t_rel_error.sel(compared=["translation"],
+                                                                 pitch=[62.5]).values)
     # A point whose s-orbitals are not the lowest states holds no model: NaN, with its reason.
     lowest = float(ds.projection_weight.min())
-    strict = translation_vs_exact(
-        unit_chain, Z0, [62.0, 70.0, 80.0], nominal_pitch_nm=70.0, material=MAT,
+    strict = pitch_validation(
+        fixed_chain, Z0, [62.5, 70.0, 77.5], nominal_pitch_nm=70.0, material=MAT,
         settings=HubbardSettings(n_shell=6, min_projection_weight=lowest + 1e-9),
     )
     bad = ~strict.valid.values
@@ -328,8 +358,8 @@ def test_translation_vs_exact_contract() -> None:
     assert np.isnan(strict.t.values[bad]).all() and np.isfinite(strict.t.values[~bad]).all()
     assert "s-orbital" in strict.attrs["failures"]
     with pytest.raises(ValueError, match="model chain"):
-        translation_vs_exact(lambda a: unit_chain(a).isel(gate=[0, 1, 2]), Z0, [70.0],
-                             nominal_pitch_nm=70.0, material=MAT)
+        pitch_validation(lambda a: unit_chain(a).isel(gate=[0, 1, 2]), Z0, [70.0],
+                         nominal_pitch_nm=70.0, material=MAT)
 
 
 def test_every_table_uses_the_settings_stencil(unit: xr.Dataset) -> None:
@@ -344,8 +374,8 @@ def test_every_table_uses_the_settings_stencil(unit: xr.Dataset) -> None:
                                 settings=settings)
         barrier = table_vs_barrier(unit, Z0, "B1", [Z0["B1"]], [PITCH], centres_nm=CENTRES,
                                    material=MAT, settings=settings)
-        check = translation_vs_exact(unit_chain, Z0, [PITCH], nominal_pitch_nm=PITCH,
-                                     material=MAT, settings=settings)
+        check = pitch_validation(unit_chain, Z0, [PITCH], nominal_pitch_nm=PITCH,
+                                 material=MAT, settings=settings)
         t[fd_order] = hp.t_meV[0, 1]
         assert_allclose(barrier.abs_t.values.ravel(), abs(t[fd_order]), rtol=1e-9)
         assert_allclose(check.t.sel(source="lcho").values.ravel(), t[fd_order], rtol=1e-9)

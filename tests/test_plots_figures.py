@@ -148,15 +148,18 @@ def test_fig8(accepted, polish, levels, tmp_path):
 
 
 def test_validation(tmp_path):
-    a = np.array([95.0, 105.0])
-    t = np.array([[[[0.7], [0.3]], [[0.72], [0.3]]], [[[1.2], [0.3]], [[1.25], [0.31]]]])
+    a = np.array([95.0, 115.0])
+    t = np.array([[[[0.7], [0.3]], [[0.72], [0.3]]], [[[1.0], [0.31]], [[1.02], [0.3]]],
+                  [[[1.2], [0.3]], [[1.25], [0.31]]]])
     ds = xr.Dataset(
-        {"t": (("geometry", "source", "pitch", "bond"), t),
-         "translation_error": (("source", "pitch", "bond"), t[0] / t[1] - 1),
-         "lcho_error": (("geometry", "pitch", "bond"), t[:, 0] / t[:, 1] - 1)},
-        coords={"geometry": ["translation", "exact"], "source": ["lcho", "grid"], "pitch": a,
-                "bond": [0]},
-        attrs={"nominal_pitch_nm": 105.0},
+        {"t": (("pitch_method", "source", "pitch", "bond"), t),
+         "t_rel_error": (("compared", "pitch", "bond"), t[:2, 0] / t[2, 0] - 1),
+         "lcho_error": (("pitch_method", "pitch", "bond"), t[:, 0] / t[:, 1] - 1)},
+        coords={"pitch_method": ["translation", "interpolated", "replaced"],
+                "compared": ["translation", "interpolated"], "source": ["lcho", "grid"],
+                "pitch": a, "bond": [0]},
+        attrs={"nominal_pitch_nm": 105.0, "stack_pitches_nm": [90.0, 105.0, 130.0],
+               "error_method": "lcho"},
     )
     assert_nontrivial(figures.plot_validation({"model": ds}), tmp_path)
     assert_nontrivial(figures.plot_validation({}), tmp_path / "empty", min_kb=2)

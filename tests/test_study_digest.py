@@ -41,7 +41,8 @@ STUDY = {"design": "model", "t_target_meV": 0.5, "U_target_meV": None, "sampler"
          "U_tolerance": None, "detuning_tolerance_meV": None}
 BO = {"n_trials": 2, "n_startup_trials": 2, "pitch_bounds_nm": [95.0, 115.0], "tolerance": 0.01,
       "warm_start_trials": 1, "warm_start_fraction": 1.0, "penalty_slope": 0.5, "storage": None,
-      "loss": "hubbard", "equalise_tol_meV": 1e-3, "refine": None, "heartbeat_s": 60}
+      "loss": "hubbard", "equalise_tol_meV": 1e-3, "refine": None, "heartbeat_s": 60,
+      "pitch_method": "translation"}  # the synthetic inputs are one geometry
 
 
 def write_tiny_inputs(folder: Path) -> dict[str, Path]:

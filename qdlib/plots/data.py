@@ -29,6 +29,7 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 from qdlib.hubbard import HubbardSettings, potential_at_pitch
 from qdlib.lattice import row_voltages
 from qdlib.material import Material
+from qdlib.pitch import PitchStack, Units
 from qdlib.potential import potential_energy_meV
 from qdlib.schrodinger import solve_states
 from qdlib.svm import VoltageFilter, train_test_rows
@@ -616,8 +617,10 @@ def loss_objective(
     material: Material,
     hubbard: HubbardSettings,
     seed: int,
+    stack: PitchStack | None = None,
 ) -> TwoDotObjective:
-    """The BO study's objective ``evaluate(voltages_V, pitch_nm)``, for scanning its loss.
+    """The BO study's objective ``evaluate(voltages_V, pitch_nm)``, for scanning its loss
+    (``stack``: the design's re-placed solves, as the study had them).
 
     As the study's, except that ``U`` comes from the deterministic Fourier quadrature instead
     of vegas: ``U`` does not enter the loss, and a scan makes hundreds of evaluations.
@@ -632,6 +635,7 @@ def loss_objective(
             material=material,
             hubbard=dataclasses.replace(hubbard, coulomb="fourier"),
             seed=seed,
+            stack=stack,
         ),
         svm=model,
     )
@@ -720,7 +724,7 @@ def trial_voltages(
 
 
 def levels_at_pitch(
-    unit: xr.Dataset,
+    unit: Units,
     voltages: Mapping[str, float],
     *,
     centres_nm: ArrayLike,
@@ -747,7 +751,7 @@ def levels_at_pitch(
 
 def selected_trial_levels(
     study: xr.Dataset,
-    unit: xr.Dataset,
+    unit: Units,
     centres_nm: ArrayLike,
     *,
     window: Sequence[str],

@@ -440,18 +440,25 @@ def plot_fig3(
         else:
             _t_vs_barrier(ax, table, name)
     fig.suptitle("Fig. 3  Hubbard parameters vs dot pitch a and barrier voltage "
-                 f"({pitch_tables[names[0]].attrs.get('method', '?')}, pitch by translation)")
+                 f"({pitch_tables[names[0]].attrs.get('method', '?')}; legends: how the pitch "
+                 "is realised)")
     return fig
+
+
+_PITCH_WORDS = {"replaced": "gates re-placed", "translation": "translation"}
 
 
 def _u_over_t(ax: Axes, ds: xr.Dataset, name: str) -> None:
     a = ds["pitch"].values
     drawn = 0
-    for variant in ds["variant"].values:
+    methods = (ds["variant_pitch_method"].values if "variant_pitch_method" in ds.coords
+               else [ds.attrs.get("pitch_method", "translation")] * ds.sizes["variant"])
+    for variant, method in zip(ds["variant"].values, methods, strict=True):
         for b in ds["bond"].values:
             sel = ds.sel(variant=variant, bond=b)
             ok = sel["valid"].values.astype(bool) & np.isfinite(sel["U_over_t"].values)
-            label = str(variant) + (f", bond {b}" if ds.sizes["bond"] > 1 else "")
+            label = (f"{variant} ({_PITCH_WORDS.get(str(method), method)})"
+                     + (f", bond {b}" if ds.sizes["bond"] > 1 else ""))
             line, = ax.plot(a[ok], np.abs(sel["U_over_t"].values[ok]), "o-", label=label)
             drawn += int(ok.sum())
             if variant == ds["variant"].values[0] and "U_screened_over_t" in sel:
@@ -489,7 +496,8 @@ def _t_vs_barrier(ax: Axes, ds: xr.Dataset, name: str) -> None:
     else:
         _empty(ax, "no valid point")
     ax.set(xlabel=f"middle barrier voltage {gate} (V)", ylabel="|t| (meV)",
-           title=f"{name}: |t| vs {gate} for several pitches")
+           title=f"{name}: |t| vs {gate} for several pitches "
+                 f"({_PITCH_WORDS.get(ds.attrs.get('pitch_method', 'translation'), '?')})")
     ax.grid(alpha=0.3, which="both")
 
 
@@ -835,11 +843,12 @@ def plot_fig8(chain: xr.Dataset, final: xr.Dataset | None, *, title: str = "") -
 
 @_styled
 def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
-    """Pitch by translation vs re-solved geometry, and LCHO vs grid eigenvectors.
+    """The pitch methods against the design re-solved at each pitch, and LCHO vs grid.
 
-    One row a design (``hubbard_validation.nc``): ``|t|`` vs pitch for every geometry and
-    source; the relative errors ``translation_error`` (translated / exact - 1) and
-    ``lcho_error`` (lcho / grid - 1) in percent.
+    One row a design (``hubbard_validation.nc``): ``|t|`` vs pitch for every pitch method
+    (``translation``, ``interpolated`` from the stack's re-placed solves, ``replaced``: the
+    direct solve) and source; the relative errors ``t_rel_error`` (method / replaced - 1) and
+    ``lcho_error`` (lcho / grid - 1) in percent, with the stack's solved pitches dotted.
     """
     names = list(validations)
     fig = _figure(13, 4.8 * max(len(names), 1))
@@ -848,35 +857,41 @@ def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
                                   "tables.validation_pitches_nm)", blank=True)
         return fig
     axes = np.atleast_2d(fig.subplots(len(names), 2))
+    styles = {"translation": "--", "interpolated": "-", "replaced": ":"}
     for (ax, ax2), name in zip(axes, names, strict=True):
         ds = validations[name]
         a = ds["pitch"].values
         b = ds["bond"].values[0]
-        for geometry, ls in zip(ds["geometry"].values, ("-", "--"), strict=False):
+        for method in ds["pitch_method"].values:
             for source, marker in zip(ds["source"].values, ("o", "s"), strict=False):
-                t = np.abs(ds["t"].sel(geometry=geometry, source=source, bond=b).values)
-                ax.plot(a, t, ls=ls, marker=marker, label=f"{geometry}, {source}")
-        nominal = ds.attrs.get("nominal_pitch_nm")
+                t = np.abs(ds["t"].sel(pitch_method=method, source=source, bond=b).values)
+                ax.plot(a, t, ls=styles.get(str(method), "-"), marker=marker,
+                        label=f"{method}, {source}")
+        knots = np.atleast_1d(ds.attrs.get("stack_pitches_nm", []))
         for axis in (ax, ax2):
-            if nominal is not None:
-                axis.axvline(float(nominal), color="0.5", ls=":", lw=1)
+            for knot in knots:
+                axis.axvline(float(knot), color="0.6", ls=":", lw=0.8)
         ax.set_yscale("log")
         ax.set(xlabel="dot pitch a (nm)", ylabel="|t| (meV)",
-               title=f"{name}: |t| by translation vs re-solved gates (dotted: nominal a)")
+               title=f"{name}: |t| at the validation pitches (dotted: solved pitches)")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, which="both")
-        for source in ds["source"].values:
-            ax2.plot(a, 100 * ds["translation_error"].sel(source=source, bond=b), "o-",
-                     label=f"translation error ({source})")
-        for geometry in ds["geometry"].values:
-            ax2.plot(a, 100 * ds["lcho_error"].sel(geometry=geometry, bond=b), "s--",
-                     label=f"LCHO vs grid ({geometry})")
+        error_method = ds.attrs.get("error_method", "")
+        for method in ds["compared"].values:
+            ax2.plot(a, 100 * ds["t_rel_error"].sel(compared=method, bond=b), "o-",
+                     label=f"{method} / replaced - 1 ({error_method})")
+        ax2.plot(a, 100 * ds["lcho_error"].sel(pitch_method="replaced", bond=b), "s--",
+                 label="LCHO / grid - 1 (replaced)")
         ax2.axhline(0, color="k", lw=0.8)
+        for level in (-2, 2):
+            ax2.axhline(level, color="0.5", lw=0.8, ls="--")
+        ax2.set_yscale("symlog", linthresh=2.0)
         ax2.set(xlabel="dot pitch a (nm)", ylabel="relative error of t (%)",
-                title=f"{name}: translated/exact - 1 and lcho/grid - 1")
+                title=f"{name}: error against the re-solved design (dashed: +-2 %)")
         ax2.legend(fontsize=8)
         ax2.grid(alpha=0.3)
-    fig.suptitle("Validation of the pitch-by-translation approximation and of the LCHO basis")
+    fig.suptitle("Pitch by translation and by re-placed gates (splined) against a direct solve "
+                 "at the pitch; LCHO basis against the grid")
     return fig
 
 

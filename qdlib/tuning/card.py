@@ -108,6 +108,16 @@ def virtual_gate_matrix(
     return jac
 
 
+def _pitch_method(dots: DotArray, pitch_nm: float | Sequence[float] | None, n: int) -> str:
+    if pitch_nm is None:
+        return "as drawn"
+    if dots.stack is not None:
+        return "replaced"
+    drawn = np.diff(dots.centres_nm[:n, 0])
+    same = np.allclose(np.broadcast_to(np.asarray(pitch_nm, dtype=float), drawn.shape), drawn)
+    return "as drawn" if same else "translation"
+
+
 def simulator_card(
     dots: DotArray,
     tuned_V: Sequence[float],
@@ -125,8 +135,10 @@ def simulator_card(
     ``bonds`` (default a chain's ``(j, j + 1)``) are the pairs whose ``t`` and ``J`` the card
     gives, with ``pitch_nm`` ``None``: a 2D array on its lattice, as drawn. Keys:
     ``voltages_V`` (every gate), ``pitch_nm`` (per bond: the pitch, or the bond's length as
-    drawn), ``bonds`` (the dot pairs), ``diagonals`` and ``t_diagonal_meV`` (the
-    next-nearest pairs given, an array's), ``e_meV``, ``t_meV`` (per bond),
+    drawn), ``pitch_method`` (``"as drawn"``, ``"replaced"``: the gates re-placed at the
+    pitch, or ``"translation"``), ``bonds`` (the dot pairs), ``diagonals`` and
+    ``t_diagonal_meV`` (the next-nearest pairs given, an array's), ``e_meV``, ``t_meV`` (per
+    bond),
     ``U_meV``, ``U_screened_meV`` and ``U_screened_parts_meV`` (``bare``, ``stack``, ``metal``
     per dot: :mod:`qdlib.screening`, in ``electrostatics``; ``None`` without it),
     ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
@@ -161,7 +173,8 @@ def simulator_card(
     matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V, bonds=pairs)
     screened = None
     if electrostatics is not None:
-        # each orbital back under its own gates: pitch by translation moved the dots only
+        # The design's own electrostatics, each orbital moved back under its own gates: at
+        # another pitch the dots moved (translation), or the dots and their gates (re-placed).
         screened = electrostatics.screened_U(
             hp.orbitals, hp.x_nm, hp.y_nm, material=dots.material,
             shift_nm=dots.centres_nm[:n] - window.centres_nm,
@@ -169,6 +182,7 @@ def simulator_card(
     card = {
         "voltages_V": dots.voltages(v),
         "pitch_nm": pitches,
+        "pitch_method": _pitch_method(dots, pitch_nm, n),
         "bonds": pairs,
         "diagonals": np.asarray(diagonals, dtype=int).reshape(-1, 2),
         "t_diagonal_meV": hp.t_meV[tuple(np.asarray(diagonals, dtype=int).reshape(-1, 2).T)],

@@ -1,7 +1,8 @@
 """The physics behind one trial: the SVM verdict and the Hubbard parameters of an ``X``.
 
 ``X = (window voltages, pitch a)`` -> SVM verdict -> carrier potential (superposition of the
-unit potentials, then the paper's pitch by translation) -> Hubbard parameters. The objects here
+unit potentials at pitch a: the gates re-placed there, :mod:`qdlib.pitch`, or the paper's
+translation) -> Hubbard parameters. The objects here
 are the callables that :func:`qdlib.tuning.engine.run_study` and
 :func:`qdlib.tuning.chain.run_chain` drive.
 
@@ -29,6 +30,7 @@ from qdlib.hubbard import (
     potential_at_pitch,
 )
 from qdlib.material import Material
+from qdlib.pitch import PitchStack, Units
 from qdlib.svm import VoltageFilter
 from qdlib.translation import TranslatedPotential
 from qdlib.tuning.chain import ChainEvaluation
@@ -52,6 +54,9 @@ class DotArray:
         ``(N, 2)`` nominal dot centres.
     bounds_V
         ``(low, high)`` allowed for every tuned gate (the SVM's training box).
+    stack
+        The design's stack of re-placed solves (:class:`qdlib.pitch.PitchStack`): a pitch is
+        then the gates re-placed there; ``None``: the pitch by translating ``unit``.
     """
 
     unit: xr.Dataset
@@ -62,15 +67,23 @@ class DotArray:
     material: Material = field(default_factory=Material)
     hubbard: HubbardSettings = field(default_factory=HubbardSettings)
     seed: int = 0
+    stack: PitchStack | None = None
 
     def __post_init__(self) -> None:
         gates = [str(g) for g in self.unit["gate"].values]
+        if self.stack is not None and self.stack.gates != gates:
+            raise ValueError(f"the stack's gates {self.stack.gates} are not the design's {gates}")
         unknown = sorted((set(self.tuned) | set(self.fixed_V)) - set(gates))
         if unknown:
             raise KeyError(f"no gate named {unknown}; the design has {gates}")
         missing = [g for g in gates if g not in self.tuned and g not in self.fixed_V]
         if missing:
             raise ValueError(f"gates {missing} are neither tuned nor fixed")
+
+    @property
+    def units(self) -> Units:
+        """What a pitch is realised from: the stack, else the unit potentials (translation)."""
+        return self.unit if self.stack is None else self.stack
 
     def voltages(self, tuned_V: Sequence[float]) -> dict[str, float]:
         """All gate voltages for the tuned values; out-of-box values are an error."""
@@ -127,7 +140,7 @@ class DotArray:
         voltages and pitch(es), with their centres."""
         centres = self.centres_nm if n_dots is None else self.centres_nm[: int(n_dots)]
         return potential_at_pitch(
-            self.unit,
+            self.units,
             self.voltages(tuned_V),
             centres_nm=centres,
             material=self.material,
@@ -164,7 +177,7 @@ class DotArray:
         if gates is None:
             gates = [self.tuned[i] for i in self.plungers(n_dots)]
         return onsite_levels(
-            self.unit,
+            self.units,
             self.voltages(tuned_V),
             gates=list(gates),
             centres_nm=centres,

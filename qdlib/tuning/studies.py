@@ -38,6 +38,7 @@ from qdlib.arrays import array_bonds, diagonal_pairs, tuned_gates
 from qdlib.design import DesignRecord, design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
+from qdlib.pitch import PitchStack
 from qdlib.screening import DeviceElectrostatics, device_electrostatics
 from qdlib.svm import VoltageFilter
 from qdlib.tuning.card import simulator_card
@@ -64,6 +65,7 @@ __all__ = [
     "inputs_digest",
     "provenance_differences",
     "read_inputs",
+    "study_pitch_bounds",
     "study_provenance",
     "study_stem",
     "tune",
@@ -89,11 +91,13 @@ class StudyInputs:
     model: VoltageFilter
     trainset: xr.Dataset
     file_digests: Mapping[str, str] = field(default_factory=dict)
-    """SHA-256 of each file read (:data:`INPUT_FILES`); empty for inputs built by hand, whose
-    files a resumed study then cannot check."""
+    """SHA-256 of each file read (:data:`INPUT_FILES`, and ``stack`` where read); empty for
+    inputs built by hand, whose files a resumed study then cannot check."""
     design: xr.Dataset | None = None
     """The design record (``design.nc``) with its gates and stack, for the screened ``U`` of
     the pick's card (:func:`qdlib.screening.device_electrostatics`); ``None``: none."""
+    stack: PitchStack | None = None
+    """The design's re-placed solves (``unit_potentials_vs_pitch.nc``) where it has them."""
 
     def electrostatics(self, hubbard: HubbardSettings) -> DeviceElectrostatics | None:
         """The carrier's image charges in this design, or ``None`` (no record, or
@@ -110,10 +114,12 @@ class StudyInputs:
         design: str | os.PathLike,
         svm_model: str | os.PathLike,
         trainset: str | os.PathLike,
+        stack: str | os.PathLike | None = None,
     ) -> StudyInputs:
         """Load the four files (``unit_potentials.nc``, ``design.nc``, ``svm.joblib``,
-        ``trainset.nc``) and digest them."""
+        ``trainset.nc``) and the design's ``stack`` where given, and digest them."""
         ds = io.load(design)
+        files = {"unit": unit, "design": design, "svm_model": svm_model, "trainset": trainset}
         return cls(
             unit=io.load(unit),
             centres_nm=ds["dot_centre_nm"].values,
@@ -121,9 +127,8 @@ class StudyInputs:
             design=ds,
             model=svm.load_model(svm_model),
             trainset=io.load(trainset),
-            file_digests=file_digests(
-                {"unit": unit, "design": design, "svm_model": svm_model, "trainset": trainset}
-            ),
+            stack=None if stack is None else PitchStack(io.load(stack)),
+            file_digests=file_digests(files | ({} if stack is None else {"stack": stack})),
         )
 
 
@@ -255,22 +260,22 @@ def tune_study(
         material=material,
         hubbard=hubbard,
         seed=seed,
+        stack=inputs.stack,
     )
+    pitch_bounds = study_pitch_bounds(bo, record, inputs.stack)
     initial = warm_start_points(
         inputs.trainset,
         n=int(bo["warm_start_trials"]),
         label=label,
         seed=seed,
-        pitch_nm=start_pitch_nm(record, bo["pitch_bounds_nm"]),
+        pitch_nm=start_pitch_nm(record, pitch_bounds),
         lowest_barrier_fraction=float(bo["warm_start_fraction"]),
     )
     equalise = bo["equalise_tol_meV"]
     return _run_and_describe(
         TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise),
         TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise),
-        space=SearchSpace.box(
-            window, voltage_bounds_V=(low, high), pitch_bounds_nm=bo["pitch_bounds_nm"]
-        ),
+        space=SearchSpace.box(window, voltage_bounds_V=(low, high), pitch_bounds_nm=pitch_bounds),
         initial=initial,
         t_target_meV=float(study["t_target_meV"]),
         loss_name=bo["loss"],
@@ -279,6 +284,32 @@ def tune_study(
         name=name, study=study, bo=bo, bounds_V=bounds_V, label=label, mode=mode, seed=seed,
         storage=storage, progress=progress, on_mismatch=on_mismatch,
     )
+
+
+def study_pitch_bounds(
+    bo: Mapping[str, Any], record: DesignRecord, stack: PitchStack | None
+) -> tuple[float, float]:
+    """The pitch box a two-dot study searches (nm).
+
+    ``bo.pitch_bounds_nm`` by translation (``bo.pitch_method: translation``) or over the
+    design's stack of re-placed solves; a design without a stack under ``replaced`` (an image
+    or GDSII layout, whose gates qdlib cannot re-place) keeps the pitch it is drawn with, so
+    that no study pretends to vary it.
+
+    Raises ``ValueError`` for a box the stack does not cover.
+    """
+    low, high = (float(b) for b in bo["pitch_bounds_nm"])
+    if bo["pitch_method"] == "translation":
+        return low, high
+    if stack is None:
+        return record.nominal_pitch_nm, record.nominal_pitch_nm
+    s_low, s_high = stack.bounds_nm
+    if low < s_low - 1e-9 or high > s_high + 1e-9:
+        raise ValueError(
+            f"bo.pitch_bounds_nm [{low}, {high}] reach beyond the design's solved pitches "
+            f"[{s_low}, {s_high}] nm: rerun its pitch stack for these bounds"
+        )
+    return low, high
 
 
 def _run_and_describe(

@@ -101,6 +101,7 @@ def test_the_plaquette_study_tunes_all_four_bonds(workdir):
     assert summary["trials_to_target"] is not None and card["meets_targets"], summary
     assert len(card["t_meV"]) == 4 and all(abs(abs(t) / 0.04 - 1) <= 0.05 for t in card["t_meV"])
     assert card["detuning_meV"] <= 0.004 and len(card["U_screened_meV"]) == 4
+    assert card["pitch_method"] == "as drawn"
     ds = io.load(stem.with_suffix(".nc"))
     assert ds.attrs["loss"] == "lattice" and ds.sizes["bond"] == ds.sizes["dot"] == 4
     assert float(ds["pitch_low"]) == float(ds["pitch_high"]) == 105.0  # the design as drawn
@@ -144,6 +145,13 @@ def test_hubbard_tables(workdir):
     pitch = io.load(workdir / "results" / "model" / "hubbard_vs_pitch.nc")
     assert pitch["t"].dims == ("variant", "pitch", "bond")
     assert list(pitch["variant"].values) == ["nominal", "plunger_diameter_nm=60"]
+    # The nominal geometry has its gates re-placed at every pitch; a variant is one solve.
+    assert list(pitch["variant_pitch_method"].values) == ["replaced", "translation"]
+    stack = io.load(workdir / "results" / "model" / "unit_potentials_vs_pitch.nc")
+    assert list(stack["pitch"].values) == [95.0, 105.0, 115.0]  # bo.pitch_bounds_nm, 10 apart
+    for a, name in ((95.0, "model-p0"), (105.0, "model"), (115.0, "model-p2")):
+        solve = io.load(workdir / "results" / name / "unit_potentials.nc")
+        assert np.array_equal(stack["phi"].sel(pitch=a).values, solve["phi"].values)
     assert bool(pitch["valid"].sel(variant="nominal").all())
     # An invalid point (the 60 nm plungers at 115 nm: weights 0.896 on this coarse grid) is
     # NaN and named with its reason, whichever variant it is in.
@@ -161,9 +169,25 @@ def test_hubbard_tables(workdir):
     # A more positive middle barrier lowers it for electrons: |t| grows with its voltage.
     assert np.all(np.diff(barrier["abs_t"].values[..., 0], axis=0) > 0)
     validation = io.load(workdir / "results" / "model" / "hubbard_validation.nc")
-    assert set(validation["pitch"].values) == {95.0, 105.0}
-    # At the nominal pitch translation is the identity.
-    assert np.all(validation["translation_error"].sel(pitch=105.0).values == 0.0)
+    assert set(validation["pitch"].values) == {100.0, 110.0}  # between the stack's pitches
+    assert list(validation["compared"].values) == ["translation", "interpolated"]
+    assert validation["t_rel_error"].dims == ("compared", "pitch", "bond")
+    assert np.all(np.isfinite(validation["t_rel_error"].values))
+    barrier_methods = barrier.attrs["pitch_method"], pitch.attrs["pitch_method"]
+    assert barrier_methods == ("replaced", "replaced")
+    # The SVM at the solved pitches: relabelled at the nominal one, its samples keep the
+    # training set's labels (the same geometry); the scores are those of the labels.
+    check = io.load(workdir / "results" / "model" / "svm_vs_pitch.nc")
+    trainset = io.load(workdir / "results" / "model" / "trainset.nc")
+    assert list(check["pitch"].values) == [95.0, 105.0, 115.0]
+    rows = [int(np.flatnonzero((trainset["voltage"].values == v).all(axis=1))[0])
+            for v in check["voltage"].values]
+    np.testing.assert_array_equal(check["label"].sel(pitch=105.0).values,
+                                  trainset["label_model"].values[rows])
+    assert 0.3 < float(check["accepted_fraction"].sel(pitch=105.0)) < 0.7  # balanced
+    y, yhat = check["label"].values.astype(bool), check["predicted"].values.astype(bool)
+    np.testing.assert_allclose(check["accuracy"], (y == yhat).mean(axis=1))
+    np.testing.assert_allclose(check["recall"], (y & yhat).sum(axis=1) / y.sum(axis=1))
     assert (workdir / "results" / "experimental" / "hubbard_vs_pitch.nc").is_file()
     conv = io.load(workdir / "results" / "model" / "t_convergence.nc")
     assert conv["t_rel_error"].dims == ("case", "basis", "spacing")
@@ -221,7 +245,10 @@ def test_bo_studies_and_resume(workdir):
         assert summary["mode"] == mode and summary["seed"] == 0
         assert ds.sizes["trial"] <= n_trials
         assert stem.with_suffix(".db").is_file()  # the resumable study database
+        # the pitch over the whole box: the design's stack covers it
+        assert (float(ds["pitch_low"]), float(ds["pitch_high"])) == (95.0, 115.0)
         card = summary["card"]
+        assert card is None or card["pitch_method"] == "replaced"
         if card is not None:  # the screened U of the pick, in the test design's box
             parts = card["U_screened_parts_meV"]
             np.testing.assert_allclose(

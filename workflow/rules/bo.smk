@@ -8,6 +8,7 @@ rule bo_study:
     afresh, with a warning in the log.
     """
     input:
+        unpack(stack_input),
         unit=result("{design}/unit_potentials.nc"),
         design=result("{design}/design.nc"),
         svm_model=result("{design}/svm.joblib"),

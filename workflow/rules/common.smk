@@ -8,6 +8,7 @@ from qdlib.design import (
     all_designs,
     geometry_spec,
     on_lattice,
+    pitch_designs,
     runs_window,
     validation_designs,
     variant_designs,
@@ -67,6 +68,8 @@ QDLIB_VERSION = qdlib.__version__
 # changing one study does not rerun the others.
 BO_SETTINGS = {k: v for k, v in config["bo"].items() if k != "studies"}
 SVM_LABEL = config["labels"]["label"]
+# What fitting the SVM reads of the svm block: the pitch check's sample count does not refit.
+SVM_FIT = {k: v for k, v in config["svm"].items() if k != "pitch_check_samples"}
 # The label criteria without the choice of SVM label: every label is stored in the training
 # set, so choosing another one retrains the SVM but does not relabel the samples.
 LABEL_CRITERIA = {k: v for k, v in config["labels"].items() if k != "label"}
@@ -107,6 +110,38 @@ def tables(design):
     return config["designs"][design].get("tables") or {}
 
 
+def pitch_knots(design):
+    """Knot (nm) -> the design solved there, for a design whose pitch is its gates re-placed
+    (empty otherwise: bo.pitch_method translation, or gates qdlib cannot re-place)."""
+    if design not in config["designs"]:
+        return {}  # a derived design (variant, re-placed copy, chain): solved as drawn
+    return pitch_designs(design, config["designs"][design], config["bo"])
+
+
+def stack_solves(wildcards):
+    """Unit potentials and design records of a design's pitch knots, in order."""
+    names = pitch_knots(wildcards.design).values()
+    return {
+        "units": [f"{RESULTS}{name}/unit_potentials.nc" for name in names],
+        "designs": [f"{RESULTS}{name}/design.nc" for name in names],
+    }
+
+
+def stack_file(design):
+    """The pitch stack of a design (rule pitch_stack)."""
+    return f"{RESULTS}{design}/unit_potentials_vs_pitch.nc"
+
+
+def stack_input(wildcards):
+    """``{"stack": path}`` of a design with a pitch stack (its pitch is its gates re-placed),
+    else empty (translation, or the pitch as drawn)."""
+    return stack_input_of(wildcards.design)
+
+
+def stack_input_of(design):
+    return {"stack": stack_file(design)} if pitch_knots(design) else {}
+
+
 def validation_units(wildcards):
     """Unit potentials of a model design re-solved at each validation pitch, in order."""
     pitches = validation_designs(wildcards.design, config["designs"][wildcards.design])
@@ -123,6 +158,13 @@ def variant_records(wildcards):
     """Design records (gates, stack) of the geometry variants, in the same order."""
     variants = variant_designs(wildcards.design, config["designs"][wildcards.design])
     return [f"{RESULTS}{name}/design.nc" for name in variants]
+
+
+def svm_pitch_targets():
+    """The SVM's check at the solved pitches of every two-dot design with a pitch stack."""
+    if not config["svm"]["pitch_check_samples"]:
+        return []
+    return [f"{RESULTS}{d}/svm_vs_pitch.nc" for d in WINDOW_DESIGNS if pitch_knots(d)]
 
 
 def hubbard_targets():
@@ -272,7 +314,7 @@ def fig2_inputs(wildcards):
 def fig5_inputs(wildcards):
     """Study, unit potentials, design and SVM of the first design with a study (Fig. 5)."""
     design = figure_bo_designs()[0]
-    return {
+    return stack_input_of(design) | {
         "study": figure_study_file(design),
         "unit": f"{RESULTS}{design}/unit_potentials.nc",
         "design": f"{RESULTS}{design}/design.nc",

@@ -70,7 +70,7 @@ rule fig2:
         runtime=10,
     params:
         name=lambda wc: figure_svm_design(),
-        svm=config["svm"],
+        svm=SVM_FIT,
         trainset=config["trainset"],
         label=SVM_LABEL,
         labels=config["labels"],
@@ -186,6 +186,7 @@ rule fig6:
     input:
         study=[figure_study_file(d) for d in figure_bo_designs()],
         unit=expand(result("{design}/unit_potentials.nc"), design=figure_bo_designs()),
+        stacks=[stack_file(d) for d in figure_bo_designs() if pitch_knots(d)],
         design=expand(result("{design}/design.nc"), design=figure_bo_designs()),
     output:
         report(
@@ -205,6 +206,7 @@ rule fig6:
         runtime=10,
     params:
         names=figure_bo_designs(),
+        stacked=[d for d in figure_bo_designs() if pitch_knots(d)],
         studies=[figure_study(d) for d in figure_bo_designs()],
         t_targets=[figure_t_target(d) for d in figure_bo_designs()],
         bo=BO_SETTINGS,

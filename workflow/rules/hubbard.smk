@@ -2,6 +2,7 @@ rule hubbard_vs_pitch:
     """t, U (bare and screened), U/t, e and J against the dot pitch (paper Fig. 3a, b),
     nominal + variants."""
     input:
+        unpack(stack_input),
         nominal=result("{design}/unit_potentials.nc"),
         design=result("{design}/design.nc"),
         variants=variant_units,
@@ -31,6 +32,7 @@ rule hubbard_vs_pitch:
 rule hubbard_vs_barrier:
     """|t| against one barrier voltage for several pitches (paper Fig. 3c, d)."""
     input:
+        unpack(stack_input),
         unit=result("{design}/unit_potentials.nc"),
         design=result("{design}/design.nc"),
     output:
@@ -55,9 +57,12 @@ rule hubbard_vs_barrier:
 
 
 rule hubbard_validation:
-    """Pitch by translation vs gates re-placed at the pitch; lcho vs grid (model designs)."""
+    """Pitch by translation and by the stack's spline vs gates re-placed at the pitch; lcho
+    vs grid (model designs)."""
     input:
+        unpack(stack_input),
         design=result("{design}/design.nc"),
+        nominal=result("{design}/unit_potentials.nc"),
         exact=validation_units,
     output:
         result("{design}/hubbard_validation.nc"),

@@ -21,3 +21,28 @@ rule unit_potentials:
         version=QDLIB_VERSION,
     script:
         "../scripts/unit_potentials.py"
+
+
+rule pitch_stack:
+    """A model design's unit potentials solved with its gates re-placed at each knot of the
+    pitch box, stacked for the spline in the pitch (qdlib.pitch)."""
+    input:
+        unpack(stack_solves),
+    output:
+        result("{design}/unit_potentials_vs_pitch.nc"),
+    log:
+        logfile("{design}/pitch_stack.log"),
+    benchmark:
+        benchfile("{design}/pitch_stack.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        pitches=lambda wc: list(pitch_knots(wc.design)),
+        nominal=lambda wc: DESIGN_SPECS[wc.design]["pitch_nm"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/pitch_stack.py"

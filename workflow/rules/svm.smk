@@ -16,7 +16,7 @@ rule svm:
         mem_mb=4000,
         runtime=60,
     params:
-        svm=config["svm"],
+        svm=SVM_FIT,
         label=SVM_LABEL,
         seed=config["seed"],
         version=QDLIB_VERSION,
@@ -41,9 +41,42 @@ rule learning_curve:
         mem_mb=4000,
         runtime=60,
     params:
-        svm=config["svm"],
+        svm=SVM_FIT,
         label=SVM_LABEL,
         seed=config["seed"],
         version=QDLIB_VERSION,
     script:
         "../scripts/learning_curve.py"
+
+
+rule svm_vs_pitch:
+    """The SVM (trained at the nominal pitch) against labels with the gates re-placed at each
+    solved pitch (qdlib.svm_pitch)."""
+    input:
+        stack=result("{design}/unit_potentials_vs_pitch.nc"),
+        design=result("{design}/design.nc"),
+        trainset=result("{design}/trainset.nc"),
+        svm_model=result("{design}/svm.joblib"),
+    output:
+        result("{design}/svm_vs_pitch.nc"),
+    log:
+        logfile("{design}/svm_vs_pitch.log"),
+    benchmark:
+        benchfile("{design}/svm_vs_pitch.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        n=config["svm"]["pitch_check_samples"],
+        trainset=config["trainset"],
+        labels=LABEL_CRITERIA,
+        label=SVM_LABEL,
+        hubbard=MODEL_CHECK,
+        material=config["material"],
+        seed=config["seed"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/svm_vs_pitch.py"

@@ -4,10 +4,12 @@ from qdlib import io, runlog, svm
 from qdlib.design import design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
+from qdlib.pitch import PitchStack
 from qdlib.plots.data import chosen_trial_title, fig5_data, loss_objective
 from qdlib.plots.figures import plot_fig5, save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
+stack = getattr(sm.input, "stack", None)  # a design whose pitch is its gates re-placed
 log = runlog.setup(sm.log[0])
 study, unit = io.load(sm.input.study), io.load(sm.input.unit)
 design = io.load(sm.input.design)
@@ -18,6 +20,7 @@ objective = loss_objective(
     window=window, fixed_V=record.fixed_voltages_V, bounds_V=tuple(sm.params.bounds),
     material=Material.from_config(sm.params.material),
     hubbard=HubbardSettings.from_config(sm.params.hubbard), seed=int(sm.params.study[2]),
+    stack=None if stack is None else PitchStack.read(stack),
 )
 t_target = float(sm.params.t_target)
 plane, line = fig5_data(study, objective, window=window, t_target_meV=t_target,

@@ -3,6 +3,7 @@
 from qdlib import io, runlog
 from qdlib.design import design_record
 from qdlib.material import Material
+from qdlib.pitch import PitchStack
 from qdlib.plots.data import selected_trial_levels
 from qdlib.plots.figures import plot_fig6, save_png
 
@@ -10,8 +11,10 @@ sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])
 material = Material.from_config(sm.params.material)
 studies, chosen = {}, {}
+stacks = dict(zip(sm.params.stacked, sm.input.stacks, strict=True))
 for k, name in enumerate(sm.params.names):
-    study, unit = io.load(sm.input.study[k]), io.load(sm.input.unit[k])
+    study = io.load(sm.input.study[k])
+    unit = PitchStack.read(stacks[name]) if name in stacks else io.load(sm.input.unit[k])
     studies[name] = study
     design = io.load(sm.input.design[k])
     record = design_record(design)

@@ -4,13 +4,14 @@ from qdlib import io, runlog
 from qdlib.design import design_record
 from qdlib.hubbard import HubbardSettings, table_vs_barrier
 from qdlib.material import Material
+from qdlib.pitch import read_units
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 tables, cfg = sm.params.tables, sm.params.hubbard
 design = io.load(sm.input.design)
 ds = table_vs_barrier(
-    io.load(sm.input.unit),
+    read_units(sm.input.unit, getattr(sm.input, "stack", None)),
     design_record(design).voltages(tables["voltages_V"]),
     tables["barrier_gate"],
     tables["barrier_V"],

@@ -6,8 +6,9 @@ import xarray as xr
 
 from qdlib import io, runlog
 from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings, table_vs_pitch
+from qdlib.hubbard import HubbardSettings, pitch_method, table_vs_pitch
 from qdlib.material import Material
+from qdlib.pitch import read_units
 from qdlib.screening import device_electrostatics
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -23,13 +24,18 @@ labels = ["nominal"] + [
 ]
 settings = HubbardSettings.from_config(cfg)
 records = [sm.input.design, *sm.input.variant_designs]
-units = [sm.input.nominal, *sm.input.variants]
+# The nominal geometry at its stack's re-placed gates where it has one; each variant is one
+# solve, so its pitch is by translation.
+units = [
+    read_units(sm.input.nominal, getattr(sm.input, "stack", None)),
+    *(io.load(path) for path in sm.input.variants),
+]
 parts = []
-for label, path, record in zip(labels, units, records, strict=True):
-    log.info("%s: t, U vs pitch at %s", label, voltages)
+for label, unit, record in zip(labels, units, records, strict=True):
+    log.info("%s: t, U vs pitch at %s (%s)", label, voltages, pitch_method(unit))
     parts.append(
         table_vs_pitch(
-            io.load(path),
+            unit,
             voltages,
             tables["pitches_nm"],
             centres_nm=centres,
@@ -56,6 +62,11 @@ ds = ds.assign_coords(
         "variant",
         labels,
         {"units": "1", "long_name": "gate geometry (nominal or the changed parameter)"},
-    )
+    ),
+    variant_pitch_method=(
+        "variant",
+        [part.attrs["pitch_method"] for part in parts],
+        {"units": "1", "long_name": "how the pitch is realised: replaced gates or translation"},
+    ),
 )
 io.save(ds, sm.output[0], provenance_json=io.provenance(tables=tables, hubbard=cfg))

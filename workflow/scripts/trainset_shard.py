@@ -4,7 +4,7 @@ from qdlib import io, runlog
 from qdlib.design import design_record
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
-from qdlib.trainset import compute_shard
+from qdlib.trainset import compute_shard, label_settings
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -35,11 +35,7 @@ ds = compute_shard(
     window_margin_nm=float(cfg["window_margin_nm"]),
     fixed_voltages=fixed,
     material=Material.from_config(sm.params.material),
-    n0=int(labels["n0"]),
-    p0=float(labels["p0"]),
-    radius_nm=float(labels["radius_nm"]),
-    mu_meV=float(labels["mu_meV"]),
-    min_barrier_meV=float(labels["min_barrier_meV"]),
+    **label_settings(labels),
     hubbard=HubbardSettings.from_config(sm.params.hubbard),
     progress=True,
 )

@@ -1,0 +1,190 @@
+"""Pitch by re-placed gates: the stack's knots, its spline, and the BO's pitch box.
+
+The analytic references are the synthetic model chain of ``tests/test_hubbard.py`` (Gaussian
+gates at any pitch: the "re-placed" potential is known everywhere) and, for the issue's claim,
+Poisson solves of the model design with its gates re-placed at each pitch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+from numpy.testing import assert_allclose
+from test_hubbard import MAT, PITCH, Z0, chain_stack, fixed_chain
+
+from qdlib.design import pitch_designs, resolve_record
+from qdlib.gates import LateralGrid, model_design
+from qdlib.heterostructure import Heterostructure
+from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+from qdlib.pitch import PitchStack, at_pitch, read_units, stack_pitches
+from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
+from qdlib.tuning.physics import DotArray
+from qdlib.tuning.studies import study_pitch_bounds
+
+KNOTS = [60.0, 65.0, 70.0, 75.0, 80.0, 85.0]
+FOURIER = HubbardSettings(coulomb="fourier", n_shell=6)
+
+
+def test_knots_span_the_box_and_hold_the_nominal_pitch() -> None:
+    assert stack_pitches([90.0, 130.0], 105.0, 10.0) == (90.0, 100.0, 105.0, 110.0, 120.0, 130.0)
+    assert stack_pitches([90.0, 130.0], 105.0, 15.0) == (90.0, 105.0, 120.0, 130.0)
+    assert stack_pitches([95.0, 115.0], 105.0, 10.0) == (95.0, 105.0, 115.0)
+    assert stack_pitches([90.0, 100.0], 105.0, 10.0) == (90.0, 100.0)  # nominal outside
+    assert stack_pitches([100.0, 100.0], 105.0, 10.0) == (100.0,)  # a fixed pitch
+    for bounds, spacing in (([0.0, 100.0], 10.0), ([110.0, 100.0], 10.0), ([90.0, 130.0], 0.0)):
+        with pytest.raises(ValueError, match="pitch"):
+            stack_pitches(bounds, 105.0, spacing)
+
+
+def test_a_model_design_names_its_knots() -> None:
+    spec = {"kind": "model", "pitch_nm": 105.0}
+    bo = {"pitch_method": "replaced", "pitch_bounds_nm": [95.0, 115.0], "pitch_spacing_nm": 10.0}
+    assert pitch_designs("m", spec, bo) == {95.0: "m-p0", 105.0: "m", 115.0: "m-p2"}
+    assert pitch_designs("m", spec, bo | {"pitch_method": "translation"}) == {}
+    assert pitch_designs("m", {"kind": "image"}, bo) == {}  # drawn gates stay where drawn
+    assert pitch_designs("m", spec, bo | {"pitch_bounds_nm": [105.0, 105.0]}) == {}
+    assert pitch_designs("m", spec, None) == {}
+
+
+def test_the_stack_is_its_solves_at_the_knots_and_smooth_between() -> None:
+    stack = chain_stack(KNOTS)
+    for a in KNOTS:
+        unit, centres = stack.at(a)
+        assert np.array_equal(unit["phi"].values, fixed_chain(a)["phi"].values)  # bit for bit
+        assert_allclose(centres, [[-a / 2, 0.0], [a / 2, 0.0]], atol=0)
+    # Between knots: the centres are linear in a, which the spline keeps.
+    assert_allclose(stack.at(72.3)[1], [[-36.15, 0.0], [36.15, 0.0]], atol=1e-12)
+    # A cubic spline: halving the knot spacing cuts the error at the midpoints by more than 10
+    # (16 for a smooth cubic; a linear interpolation would give 4). Measured from 10 nm to
+    # 5 nm and 2.5 nm: 8.1e-3, 4.6e-4, 2.9e-5 V/V.
+    errors = []
+    for step in (10.0, 5.0):
+        knots = np.arange(60.0, 90.0 + step / 2, step)
+        coarse = chain_stack(knots)
+        mids = 0.5 * (knots[1:] + knots[:-1])
+        errors.append(max(
+            float(np.abs(coarse.at(a)[0]["phi"] - fixed_chain(a)["phi"]).max()) for a in mids
+        ))
+    assert errors[0] / errors[1] > 10
+    assert errors[1] < 1e-3  # of phi's 0.3 V/V peaks
+
+
+def test_the_stack_refuses_what_it_cannot_give() -> None:
+    stack = chain_stack(KNOTS)
+    with pytest.raises(ValueError, match="outside the solved pitches"):
+        stack.at(59.0)
+    with pytest.raises(ValueError, match="differ between bonds"):
+        stack.at([65.0, 70.0])
+    assert_allclose(stack.at([65.0, 65.0])[1], stack.at(65.0)[1])  # one pitch for all is one
+    with pytest.raises(ValueError, match="share gates and grid"):
+        PitchStack.from_solves([60.0, 70.0], [fixed_chain(60.0), fixed_chain(70.0).isel(x=[0, 1])],
+                               [[[-30, 0], [30, 0]], [[-35, 0], [35, 0]]], nominal_pitch_nm=70.0)
+    with pytest.raises(ValueError, match="increasing"):
+        PitchStack(stack.units.isel(pitch=[0]))
+    with pytest.raises(ValueError, match="nominal_pitch_nm"):
+        PitchStack(stack.units.assign_attrs(nominal_pitch_nm=None).drop_attrs())
+
+
+def test_at_pitch_with_a_stack_or_one_geometry(tmp_path) -> None:
+    stack = chain_stack(KNOTS)
+    unit, centres, left = at_pitch(stack, [[-35.0, 0.0], [35.0, 0.0]], None)
+    assert left is None and unit.attrs["pitch_nm"] == PITCH  # None: the nominal pitch
+    assert_allclose(centres, [[-35.0, 0.0], [35.0, 0.0]])
+    one = fixed_chain(PITCH)
+    same, centres, left = at_pitch(one, [[-35.0, 0.0], [35.0, 0.0]], 72.0)
+    assert same is one and left == 72.0  # translation is left to translate_pitch
+    stack.units.to_netcdf(tmp_path / "stack.nc")  # the synthetic chain has no CF attrs
+    again = read_units(tmp_path / "unit.nc", tmp_path / "stack.nc")
+    assert isinstance(again, PitchStack) and again.nominal_pitch_nm == PITCH
+    assert_allclose(again.at(71.0)[0]["phi"], stack.at(71.0)[0]["phi"], rtol=1e-12)
+
+
+def test_a_dot_array_with_a_stack_is_the_re_placed_chain() -> None:
+    """Every pitch-dependent quantity of a study (window, on-site energies, lever arms)
+    comes from the stack: at a knot it is the direct solve's exactly."""
+    stack = chain_stack(KNOTS)
+    nominal = fixed_chain(PITCH)
+    gates = [str(g) for g in nominal["gate"].values]
+    dots = DotArray(unit=nominal, tuned=tuple(gates), fixed_V={},
+                    centres_nm=np.array([[-35.0, 0.0], [35.0, 0.0]]), bounds_V=(-1.0, 1.0),
+                    material=MAT, hubbard=FOURIER, stack=stack)
+    z = [Z0[g] for g in gates]
+    direct = fixed_chain(80.0)
+    w = potential_at_pitch(direct, Z0, centres_nm=[[-40.0, 0.0], [40.0, 0.0]], material=MAT,
+                           margin_nm=FOURIER.margin_nm)
+    ref = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT, settings=FOURIER)
+    hp = dots.hubbard_at(z, 80.0)
+    assert_allclose(hp.t_meV, ref.t_meV, rtol=1e-12)
+    on = dots.onsite_at(z, 80.0)
+    moved = DotArray(unit=direct, tuned=tuple(gates), fixed_V={},
+                     centres_nm=np.array([[-40.0, 0.0], [40.0, 0.0]]), bounds_V=(-1.0, 1.0),
+                     material=MAT, hubbard=FOURIER)
+    assert_allclose(on.arms_meV_per_V, moved.onsite_at(z, None).arms_meV_per_V, rtol=1e-10)
+    assert_allclose(dots.hubbard_at(z, None).t_meV, dots.hubbard_at(z, PITCH).t_meV, rtol=0)
+    with pytest.raises(ValueError, match="stack's gates"):
+        DotArray(unit=nominal.isel(gate=[0, 1, 2, 3]), tuned=tuple(gates[:4]), fixed_V={},
+                 centres_nm=dots.centres_nm, bounds_V=(-1.0, 1.0), stack=stack)
+
+
+def test_a_study_searches_only_the_pitches_it_can_realise() -> None:
+    record = resolve_record({"kind": "model", "pitch_nm": 105.0},
+                            model_design(LateralGrid.from_size(10.0, (400.0, 300.0))))
+    stack = chain_stack(KNOTS)
+    bo = {"pitch_bounds_nm": [62.0, 84.0], "pitch_method": "replaced"}
+    assert study_pitch_bounds(bo, record, stack) == (62.0, 84.0)
+    # No stack (an image or GDSII layout): the pitch as drawn, no parameter of the study.
+    assert study_pitch_bounds(bo, record, None) == (105.0, 105.0)
+    assert study_pitch_bounds(bo | {"pitch_method": "translation"}, record, None) == (62.0, 84.0)
+    with pytest.raises(ValueError, match="beyond the design's solved pitches"):
+        study_pitch_bounds(bo | {"pitch_bounds_nm": [55.0, 84.0]}, record, stack)
+
+
+def _layers():
+    from conftest import _paper_layers
+
+    return _paper_layers(60.0)
+
+
+@pytest.fixture(scope="module")
+def replaced_solves() -> dict[float, tuple[xr.Dataset, np.ndarray]]:
+    """The model design solved with its gates re-placed at 95, 100, 105 and 115 nm, on a small
+    box: Poisson at 2.5 nm laterally (the default refinement), kept at the 5 nm nodes
+    (~1.5 s a solve)."""
+    grid = LateralGrid.from_size(5.0, (400.0, 240.0))
+    fine = LateralGrid.from_size(2.5, (400.0, 240.0))
+    layers = Heterostructure(_layers(), "gates", 70.0).grid(5.0)
+    out = {}
+    for a in (95.0, 100.0, 105.0, 115.0):
+        unit = unit_potentials(PoissonProblem(model_design(fine, pitch_nm=a), layers))
+        out[a] = (at_nodes_of(unit, grid), model_design(grid, pitch_nm=a).dot_centres_nm)
+    return out
+
+
+def test_the_spline_of_re_placed_solves_is_a_direct_solve_between_them(replaced_solves) -> None:
+    """The issue's claim at the default knot spacing (10 nm): the stack of 95, 105 and 115 nm
+    at 100 nm against the design re-solved at 100 nm. Unit potentials within 0.5 % of their
+    peak (measured 0.21 %), t within 2 % (measured 0.21 % and 0.13 % at |t| = 0.19 and 1.2
+    meV), while translating the 105 nm solve misses by more than 10 %."""
+    knots = (95.0, 105.0, 115.0)
+    stack = PitchStack.from_solves(knots, [replaced_solves[a][0] for a in knots],
+                                   [replaced_solves[a][1] for a in knots], nominal_pitch_nm=105.0)
+    direct, centres = replaced_solves[100.0]
+    unit, at = stack.at(100.0)
+    assert_allclose(at, centres, atol=1e-9)
+    peak = float(np.abs(direct["phi"]).max())
+    assert float(np.abs(unit["phi"] - direct["phi"]).max()) < 5e-3 * peak
+    settings = HubbardSettings(coulomb="fourier", margin_nm=80.0)
+    nominal = replaced_solves[105.0]
+    for b1 in (0.55, 0.72):
+        voltages = {"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0}
+        t = {}
+        for name, source, pitch in (("stack", stack, 100.0), ("direct", direct, None),
+                                    ("translation", nominal[0], 100.0)):
+            w = potential_at_pitch(source, voltages, centres_nm=nominal[1] if name !=
+                                   "direct" else centres, material=MAT, pitch_nm=pitch,
+                                   margin_nm=80.0)
+            t[name] = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                                         settings=settings).t_meV[0, 1]
+        assert abs(t["stack"] / t["direct"] - 1) < 0.02, (b1, t)
+        assert abs(t["translation"] / t["direct"] - 1) > 0.1, (b1, t)
