@@ -684,8 +684,10 @@ properties:
           (and at the nominal pitch) and splined in a per grid node (qdlib.pitch); its tables
           and studies use them, and a design whose gates qdlib cannot re-place (image, gds)
           keeps its drawn pitch in its studies. translation: the paper's approximation, the
-          nominal potential's dot strips moved apart (qdlib.translation). Chains take one
-          pitch per bond, by translation in either case.
+          nominal potential's dot strips moved apart (qdlib.translation). A chain's bonds
+          would each need their own pitch: under replaced a chain keeps its drawn pitch
+          (neither translation nor each gate's potential moved with it reproduces re-placed
+          solves, docs/design.md), under translation it takes one a bond.
       pitch_spacing_nm:
         type: number
         exclusiveMinimum: 0

@@ -62,7 +62,7 @@ from qdlib.lcho import (
     lcho_matrices,
 )
 from qdlib.material import Material
-from qdlib.pitch import PitchStack, Units, at_pitch, gate_names
+from qdlib.pitch import MovedGates, PitchStack, Units, at_pitch, gate_names
 from qdlib.potential import potential_energy_meV, voltage_vector
 from qdlib.schrodinger import FD_ORDERS, crop_window, grid_spacing_nm
 from qdlib.translation import TranslatedPotential, translate_pitch
@@ -127,6 +127,7 @@ _COULOMB = ("vegas", "fourier")
 _REALISATION = {
     "translation": "translation of the nominal potential (qdlib.translation)",
     "replaced": "gates re-placed at the pitch: Poisson solves splined in the pitch (qdlib.pitch)",
+    "moved": "each gate's unit potential moved with the gate (qdlib.pitch.MovedGates)",
 }
 
 _CHAIN_COORDS = {
@@ -186,8 +187,9 @@ _EXACT_VARIABLES = {
     ),
     "pitch_method": Variable(
         ("pitch_method",), "1",
-        "pitch realised by translation, by the splined re-placed solves (interpolated), or "
-        "by the design re-solved at that pitch (replaced, the reference)",
+        "pitch realised by translation, by each gate's potential moved with it (moved), by "
+        "the splined re-placed solves (interpolated), or by the design re-solved at that "
+        "pitch (replaced, the reference)",
     ),
     "compared": Variable(("compared",), "1", "pitch method compared with the direct solve"),
     "projection_weight": Variable(
@@ -936,10 +938,11 @@ def pitch_validation(
     """Validate the pitch methods against the design re-solved at each pitch (model chain).
 
     For each pitch ``a``, ``t`` of every bond from (i) the nominal potential translated to
-    ``a``, (ii) with ``stack``, its splined solves at ``a`` (:class:`qdlib.pitch.PitchStack`;
-    ``a`` should be no knot of it, or (ii) is (iii) itself) and (iii) the potential of the
-    design re-solved with its gates re-placed at ``a``, each with the ``lcho`` and the
-    ``grid`` method, at the same voltages.
+    ``a``, (ii) the nominal solve with every gate's unit potential moved with its gate
+    (:class:`qdlib.pitch.MovedGates`), (iii) with ``stack``, its splined solves at ``a``
+    (:class:`qdlib.pitch.PitchStack`; ``a`` should be no knot of it, or (iii) is (iv)
+    itself) and (iv) the potential of the design re-solved with its gates re-placed at
+    ``a``, each with the ``lcho`` and the ``grid`` method, at the same voltages.
 
     Parameters
     ----------
@@ -966,7 +969,8 @@ def pitch_validation(
     -------
     xarray.Dataset
         ``t`` (pitch_method, source, pitch, bond) with pitch_method ``translation``,
-        ``interpolated`` (with a stack) and ``replaced`` (the reference) and source (the
+        ``moved``, ``interpolated`` (with a stack) and ``replaced`` (the reference) and
+        source (the
         ``method`` of :func:`hubbard_parameters`; a dim cannot be named ``method``, which
         :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``; ``t_rel_error`` =
         ``t / t_replaced - 1`` (compared, pitch, bond) in ``settings.method``, compared the
@@ -984,7 +988,8 @@ def pitch_validation(
         raise ValueError(f"unit_at_pitch must return a model chain of >= 2 dots, got {gates}")
     if stack is not None and stack.gates != list(gates):
         raise ValueError(f"the stack's gates {stack.gates} are not the design's {list(gates)}")
-    methods = ("translation", *(("interpolated",) if stack is not None else ()), "replaced")
+    methods = ("translation", "moved", *(("interpolated",) if stack is not None else ()),
+               "replaced")
     t = np.full((len(methods), 2, pitches.size, n - 1), np.nan)
     weight = np.full((len(methods), 2, pitches.size, n), np.nan)
     valid = np.zeros((len(methods), 2, pitches.size), dtype=bool)
@@ -993,6 +998,7 @@ def pitch_validation(
     for p, a in enumerate(pitches):
         sources = {
             "translation": (nominal, float(a)),
+            "moved": (MovedGates(nominal, nominal_centres), float(a)),
             "interpolated": (stack, float(a)),
             "replaced": (unit_at_pitch(float(a)), None),
         }
@@ -1042,10 +1048,9 @@ def pitch_validation(
     attrs = _settings(settings, method="lcho, grid") | {
         "error_method": settings.method,
         "pitch_realisation": "; ".join(
-            f"{name}: {_REALISATION.get(name, 'the design re-solved at the pitch')}"
-            for name in ("translation", "replaced")
+            f"{name}: {_REALISATION[name]}" for name in ("translation", "moved")
         ) + ("; interpolated: the stack's spline at pitches that are not its knots"
-             if stack is not None else ""),
+             if stack is not None else "") + "; replaced: the design re-solved at the pitch",
         "stack_pitches_nm": [] if stack is None else stack.pitches_nm.tolist(),
         "nominal_pitch_nm": float(nominal_pitch_nm),
         "voltages_V": voltage_vector(gates, voltages).tolist(),
@@ -1109,7 +1114,10 @@ def _positive_1d(values: ArrayLike, name: str) -> np.ndarray:
 
 
 def pitch_method(unit: Units) -> str:
-    """``"replaced"`` for a stack (:class:`qdlib.pitch.PitchStack`), else ``"translation"``."""
+    """``"replaced"`` for a stack (:class:`qdlib.pitch.PitchStack`), ``"moved"`` for
+    :class:`qdlib.pitch.MovedGates`, else ``"translation"``."""
+    if isinstance(unit, MovedGates):
+        return "moved"
     return "translation" if isinstance(unit, xr.Dataset) else "replaced"
 
 

@@ -33,8 +33,11 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 
+from qdlib.translation import new_centres_x, pitches, sample_columns
+
 __all__ = [
     "PITCH_METHODS",
+    "MovedGates",
     "PitchStack",
     "Units",
     "at_pitch",
@@ -235,12 +238,84 @@ class PitchStack:
         return [str(g) for g in self.units["gate"].values]
 
 
-Units = xr.Dataset | PitchStack
-"""Unit potentials of one geometry (pitch by translation) or a design's stack (re-placed)."""
+@dataclass(frozen=True, eq=False)
+class MovedGates:
+    """Pitch by moving every gate's own unit potential with the gate (a model chain).
+
+    One solve, many pitches, one a bond: gate ``g`` moved by ``d_g`` along the chain,
+
+    .. math::
+
+        \\phi'_g(x, y) = \\phi_g(x - d_g, y),
+
+    with plunger ``P_j`` moving with dot ``j`` (the new centres keep the centroid, as in
+    :func:`qdlib.translation.translate_pitch`), an inner barrier ``B_k`` staying midway
+    between dots ``k - 1`` and ``k``, and the outer barriers half their bond's pitch beyond the
+    outer dots, as :func:`qdlib.gates.model_design` draws them. It neglects how the other
+    gates' metal, moved too, screens each gate differently; ``hubbard_validation.nc``
+    measures that against the design re-solved at the pitch.
+
+    Attributes
+    ----------
+    unit
+        Unit potentials of the model chain ``B0 P0 ... B{N}`` at its nominal pitch.
+    centres_nm
+        ``(N, 2)`` its nominal dot centres, increasing in ``x``.
+    """
+
+    unit: xr.Dataset
+    centres_nm: np.ndarray
+
+    def __post_init__(self) -> None:
+        names = [str(g) for g in self.unit["gate"].values]
+        n = len(np.asarray(self.centres_nm).reshape(-1, 2))
+        expected = [f"{role}{k}" for k in range(n + 1) for role in ("B", "P")][:-1]
+        if names != expected:
+            raise ValueError(f"moved gates need the model chain's gates {expected}, got {names}")
+
+    @property
+    def gates(self) -> list[str]:
+        """The gate names, in the unit potentials' order."""
+        return [str(g) for g in self.unit["gate"].values]
+
+    def shifts_nm(self, pitch_nm: float | Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """``(d_g per gate, new centres (N, 2))`` for one pitch or one a bond (nm)."""
+        centres = np.asarray(self.centres_nm, dtype=float)
+        x = centres[:, 0]
+        a = pitches(pitch_nm, len(x) - 1)
+        new_x = new_centres_x(x, a)
+        old_bars = np.concatenate([[x[0] - (x[1] - x[0]) / 2], (x[1:] + x[:-1]) / 2,
+                                   [x[-1] + (x[-1] - x[-2]) / 2]])
+        new_bars = np.concatenate([[new_x[0] - a[0] / 2], (new_x[1:] + new_x[:-1]) / 2,
+                                   [new_x[-1] + a[-1] / 2]])
+        shift = np.empty(2 * len(x) + 1)
+        shift[0::2], shift[1::2] = new_bars - old_bars, new_x - x
+        return shift, np.column_stack([new_x, centres[:, 1]])
+
+    def at(self, pitch_nm: float | Sequence[float]) -> tuple[xr.Dataset, np.ndarray]:
+        """Unit potentials (``phi``, ``phi0``) with every gate moved, and the new centres."""
+        shift, centres = self.shifts_nm(pitch_nm)
+        phi = self.unit["phi"].transpose("gate", "y", "x")
+        x = np.asarray(phi["x"].values, dtype=float)
+        moved = np.stack([
+            sample_columns(phi.values[g], x, x - d) if d != 0 else phi.values[g]
+            for g, d in enumerate(shift)
+        ])
+        unit = xr.Dataset(
+            {"phi": (("gate", "y", "x"), moved, phi.attrs), "phi0": self.unit["phi0"]},
+            coords={name: self.unit[name] for name in ("gate", "y", "x")},
+            attrs={"pitch_method": "moved"},
+        )
+        return unit, centres
+
+
+Units = xr.Dataset | PitchStack | MovedGates
+"""Unit potentials of one geometry (pitch by translation), a design's stack (re-placed), or
+one geometry whose gates move with the pitch."""
 
 
 def gate_names(unit: Units) -> list[str]:
-    """The gates of unit potentials or of a stack, in order."""
+    """The gates of unit potentials, a stack or moved gates, in order."""
     return [str(g) for g in unit["gate"].values] if isinstance(unit, xr.Dataset) else unit.gates
 
 
@@ -250,13 +325,19 @@ def at_pitch(
     """``(unit potentials, dot centres, pitch left to translate)`` for a pitch.
 
     A stack gives its potentials and centres at ``pitch_nm`` (its nominal pitch for
-    ``None``), the first ``len(centres_nm)`` centres, and nothing left to translate; unit
+    ``None``), the first ``len(centres_nm)`` centres, and nothing left to translate; moved
+    gates the same (``None``: as drawn); unit
     potentials of one geometry come back as they are, with ``centres_nm`` and ``pitch_nm``
     for :func:`qdlib.translation.translate_pitch`.
     """
     centres = np.asarray(centres_nm, dtype=float)
     if isinstance(unit, xr.Dataset):
         return unit, centres, pitch_nm
+    if isinstance(unit, MovedGates):
+        if pitch_nm is None:
+            return unit.unit, centres, None
+        ds, at = unit.at(pitch_nm)
+        return ds, at[: len(centres)], None
     ds, at = unit.at(unit.nominal_pitch_nm if pitch_nm is None else pitch_nm)
     return ds, at[: len(centres)], None
 

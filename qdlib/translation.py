@@ -60,7 +60,7 @@ from scipy.interpolate import CubicSpline
 
 from qdlib.schrodinger import grid_spacing_nm
 
-__all__ = ["TranslatedPotential", "translate_pitch"]
+__all__ = ["TranslatedPotential", "new_centres_x", "pitches", "sample_columns", "translate_pitch"]
 
 # A sample within this fraction of h of a node takes the node value: keeps zero and whole-step
 # shifts exact although x - d is rounded.
@@ -136,7 +136,7 @@ def translate_pitch(
         )
     if not 0 < min_pitch_fraction <= 1:
         raise ValueError(f"min_pitch_fraction must be in (0, 1], got {min_pitch_fraction!r}")
-    pitch = _pitches(pitch_nm, nominal.size)
+    pitch = pitches(pitch_nm, nominal.size)
     too_small = pitch < min_pitch_fraction * nominal
     if np.any(too_small):
         k = int(np.argmax(too_small))
@@ -145,8 +145,7 @@ def translate_pitch(
             f"{nominal[k]} nm: the strips would overlap into the wells"
         )
 
-    new_x = np.concatenate([[0.0], np.cumsum(pitch)])
-    new_x += centres[:, 0].mean() - new_x.mean()
+    new_x = new_centres_x(centres[:, 0], pitch)
     outside = (new_x < x[0]) | (new_x > x[-1])
     if np.any(outside):
         raise ValueError(
@@ -180,7 +179,23 @@ def translate_pitch(
     )
 
 
-def _pitches(pitch_nm: float | Sequence[float], n_bonds: int) -> np.ndarray:
+def new_centres_x(centres_x_nm: np.ndarray, pitch_nm: np.ndarray) -> np.ndarray:
+    """Dot centres ``x`` (nm) at the bond pitches ``pitch_nm``, keeping the centroid."""
+    new_x = np.concatenate([[0.0], np.cumsum(pitch_nm)])
+    return new_x + (np.mean(centres_x_nm) - new_x.mean())
+
+
+def sample_columns(V: np.ndarray, x: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """``V(source_j, y)`` for every column ``j`` of ``V`` (``(ny, nx)`` on the uniform ``x``),
+    ``source`` clipped into the window: node copies where possible, else the not-a-knot cubic
+    spline along ``x``."""
+    h = float(x[1] - x[0])
+    return _sample_columns(V, x, np.clip(source, x[0], x[-1]), h)
+
+
+def pitches(pitch_nm: float | Sequence[float], n_bonds: int) -> np.ndarray:
+    """One pitch a bond (nm): ``pitch_nm`` broadcast to ``n_bonds``; refuses the wrong count
+    and pitches that are not finite and > 0."""
     p = np.asarray(pitch_nm, dtype=float)
     if p.ndim == 0:
         p = np.full(n_bonds, float(p))

@@ -324,8 +324,8 @@ def test_pitch_validation_contract() -> None:
     ds = pitch_validation(fixed_chain, Z0, [62.5, 70.0, 77.5], nominal_pitch_nm=70.0,
                           material=MAT, settings=HubbardSettings(n_shell=6), stack=stack)
     assert ds.t.dims == ("pitch_method", "source", "pitch", "bond")
-    assert list(ds.pitch_method.values) == ["translation", "interpolated", "replaced"]
-    assert list(ds.compared.values) == ["translation", "interpolated"]
+    assert list(ds.pitch_method.values) == ["translation", "moved", "interpolated", "replaced"]
+    assert list(ds.compared.values) == ["translation", "moved", "interpolated"]
     assert list(ds.source.values) == ["lcho", "grid"]
     assert ds.t_rel_error.dims == ("compared", "pitch", "bond")
     assert_cf_attrs(ds)
@@ -336,6 +336,9 @@ def test_pitch_validation_contract() -> None:
     translated = np.abs(ds.t_rel_error.sel(compared="translation", pitch=[62.5, 77.5]).values)
     assert np.all(interpolated < 5e-4)
     assert np.all(translated > 0.3)
+    # These gates are exactly the nominal ones moved, so moving them is exact but for the
+    # spline in x (measured 1e-6).
+    assert np.all(np.abs(ds.t_rel_error.sel(compared="moved").values) < 1e-4)
     assert np.all(np.abs(ds.lcho_error) < 0.05)  # n_shell = 4 would be 15 % off at 80 nm
     assert np.all(ds.t < 0) and np.all(np.diff(np.abs(ds.t.values), axis=2) < 0)
     assert ds.valid.values.all() and ds.attrs["failures"] == ""
@@ -344,9 +347,9 @@ def test_pitch_validation_contract() -> None:
     # Without a stack, translation alone is compared.
     alone = pitch_validation(fixed_chain, Z0, [62.5], nominal_pitch_nm=70.0, material=MAT,
                              settings=HubbardSettings(n_shell=6))
-    assert list(alone.compared.values) == ["translation"]
-    assert_allclose(alone.t_rel_error.values, ds.t_rel_error.sel(compared=["translation"],
-                                                                 pitch=[62.5]).values)
+    assert list(alone.compared.values) == ["translation", "moved"]
+    assert_allclose(alone.t_rel_error.values,
+                    ds.t_rel_error.sel(compared=["translation", "moved"], pitch=[62.5]).values)
     # A point whose s-orbitals are not the lowest states holds no model: NaN, with its reason.
     lowest = float(ds.projection_weight.min())
     strict = pitch_validation(

@@ -846,9 +846,10 @@ def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
     """The pitch methods against the design re-solved at each pitch, and LCHO vs grid.
 
     One row a design (``hubbard_validation.nc``): ``|t|`` vs pitch for every pitch method
-    (``translation``, ``interpolated`` from the stack's re-placed solves, ``replaced``: the
-    direct solve) and source; the relative errors ``t_rel_error`` (method / replaced - 1) and
-    ``lcho_error`` (lcho / grid - 1) in percent, with the stack's solved pitches dotted.
+    (``translation``, ``moved`` gates, ``interpolated`` from the stack's re-placed solves,
+    ``replaced``: the direct solve) and source; the relative errors ``t_rel_error`` (method /
+    replaced - 1) and ``lcho_error`` (lcho / grid - 1) in percent, with the stack's solved
+    pitches dotted.
     """
     names = list(validations)
     fig = _figure(13, 4.8 * max(len(names), 1))
@@ -857,7 +858,7 @@ def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
                                   "tables.validation_pitches_nm)", blank=True)
         return fig
     axes = np.atleast_2d(fig.subplots(len(names), 2))
-    styles = {"translation": "--", "interpolated": "-", "replaced": ":"}
+    styles = {"translation": "--", "moved": "-.", "interpolated": "-", "replaced": ":"}
     for (ax, ax2), name in zip(axes, names, strict=True):
         ds = validations[name]
         a = ds["pitch"].values

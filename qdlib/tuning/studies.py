@@ -289,12 +289,13 @@ def tune_study(
 def study_pitch_bounds(
     bo: Mapping[str, Any], record: DesignRecord, stack: PitchStack | None
 ) -> tuple[float, float]:
-    """The pitch box a two-dot study searches (nm).
+    """The pitch box a two-dot study or a chain searches (nm).
 
     ``bo.pitch_bounds_nm`` by translation (``bo.pitch_method: translation``) or over the
     design's stack of re-placed solves; a design without a stack under ``replaced`` (an image
-    or GDSII layout, whose gates qdlib cannot re-place) keeps the pitch it is drawn with, so
-    that no study pretends to vary it.
+    or GDSII layout, whose gates qdlib cannot re-place, or a chain, whose bonds would each
+    need their own pitch) keeps the pitch it is drawn with, so that no study pretends to vary
+    it.
 
     Raises ``ValueError`` for a box the stack does not cover.
     """
@@ -423,12 +424,15 @@ def tune_chain(
     physics = ChainPhysics(dots=dots, svm=inputs.model, equalise_tol_meV=bo["equalise_tol_meV"])
     probe = ChainPhysics(dots=dots.deterministic(), svm=inputs.model,
                          equalise_tol_meV=bo["equalise_tol_meV"])
+    # A pitch a bond: no stack realises it, so under bo.pitch_method replaced the chain keeps
+    # its drawn pitch (study_pitch_bounds).
+    pitch_bounds = study_pitch_bounds(bo, inputs.record, None)
     start = chain_warm_start(
         inputs.trainset,
         physics.decisions,
         n=int(bo["warm_start_trials"]),
         label=label,
-        pitch_nm=start_pitch_nm(inputs.record, bo["pitch_bounds_nm"]),
+        pitch_nm=start_pitch_nm(inputs.record, pitch_bounds),
         seed=seed,
         lowest_barrier_fraction=float(bo["warm_start_fraction"]),
     )
@@ -440,7 +444,7 @@ def tune_chain(
             n_dots=int(chain["n_dots"]),
             n_trials=int(chain["n_trials"]),
             t_target_meV=float(chain["t_target_meV"]),
-            pitch_bounds_nm=bo["pitch_bounds_nm"],
+            pitch_bounds_nm=pitch_bounds,
             voltage_bounds_V=bounds_V,
             seed=seed,
             storage=bo["storage"] or storage,

@@ -170,7 +170,7 @@ def test_hubbard_tables(workdir):
     assert np.all(np.diff(barrier["abs_t"].values[..., 0], axis=0) > 0)
     validation = io.load(workdir / "results" / "model" / "hubbard_validation.nc")
     assert set(validation["pitch"].values) == {100.0, 110.0}  # between the stack's pitches
-    assert list(validation["compared"].values) == ["translation", "interpolated"]
+    assert list(validation["compared"].values) == ["translation", "moved", "interpolated"]
     assert validation["t_rel_error"].dims == ("compared", "pitch", "bond")
     assert np.all(np.isfinite(validation["t_rel_error"].values))
     barrier_methods = barrier.attrs["pitch_method"], pitch.attrs["pitch_method"]
@@ -305,6 +305,9 @@ def test_chain(workdir):
         assert steps[2]["within_tolerance"] or steps[2]["trials_used"] == 6
     ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)
+    # No stack gives a chain a pitch a bond: under bo.pitch_method replaced it keeps its own.
+    assert np.all(ds["pitch_low"].values == 105.0) and np.all(ds["pitch_high"].values == 105.0)
+    assert summary["card"] is None or summary["card"]["pitch_method"] == "as drawn"
     n = int(ds["n_trials"].sel(step=1))
     step1 = ds["voltage"].sel(step=1).isel(trial=slice(0, n))
     np.testing.assert_array_equal(step1.sel(gate="B2"), step1.sel(gate="B1"))  # step 0's tie
