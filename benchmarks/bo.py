@@ -18,7 +18,7 @@ spanning nine decades over the accepted box (median 5e-3 meV), so that, as in th
 probability 1.2e-4.
 
 Real physics: ``--config config/config.yaml --study model`` runs the configured study
-through :func:`qdlib.tuning.studies.tune_study` (SVM, superposition, translation, LCHO + vegas, and
+through :func:`qdlib.tuning.studies.tune_study` (SVM, superposition at the pitch, LCHO + vegas, and
 the config's warm start and penalty slope) on the workflow's outputs under ``--results``
 (``make run`` first), with the sampler and mode of each benchmark configuration and
 ``--max-trials`` as ``bo.n_trials``. ``--set bo.warm_start_fraction=1`` (dotted key, YAML

@@ -83,8 +83,8 @@ designs:                      # each name becomes results/{name}/
         - {plunger_diameter_nm: 60.0}
         - {plunger_diameter_nm: 80.0}
         - {barrier_width_nm: 25.0}
-      validation_pitches_nm: [95, 115, 125]   # re-solved between the stack's pitches:
-      # tests translation and the spline against gates re-placed there
+      validation_pitches_nm: [95, 107.3, 116.2, 125]   # re-solved between the stack's
+      # pitches (107.3, 116.2: gate edges off the Poisson nodes), against the pitch methods
   experimental:               # lithography-style image drawn for qdlib (not the paper's micrograph)
     kind: image
     image: config/designs/experimental.png

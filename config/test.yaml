@@ -49,7 +49,7 @@ designs:
       barrier_pitches_nm: [100, 110]
       convergence_barrier_V: [0.72]
       variants: [{plunger_diameter_nm: 60.0}]
-      validation_pitches_nm: [100, 110]   # between the stack's pitches 95, 105, 115
+      validation_pitches_nm: [100, 108.7]   # between the stack's pitches 95, 105, 115
   plaquette:                  # 2x2 array: solved, tabled and tuned on its lattice
     kind: array
     shape: [2, 2]

@@ -92,7 +92,7 @@ def check(config: Mapping[str, Any]) -> list[Issue]:
             _check_window(name, spec, design, box if bounds_ok and pitch_ok else None, issues)
             if spec.get("lattice_table"):
                 _check_lattice_table(f"designs.{name}.lattice_table", spec, design, issues)
-    _check_derived(config, designs, issues)
+    _check_derived(config, designs, config["bo"] if pitch_ok else None, issues)
     _check_studies(config, issues)
     _check_chains(config, designs, issues)
     return issues
@@ -461,17 +461,22 @@ def _check_tables(
 
 
 def _check_derived(
-    config: Mapping[str, Any], designs: Mapping[str, GateDesign], issues: list[Issue]
+    config: Mapping[str, Any],
+    designs: Mapping[str, GateDesign],
+    bo: Mapping[str, Any] | None,
+    issues: list[Issue],
 ) -> None:
-    """The geometry variants and re-spaced copies the tables of the built designs re-solve."""
+    """The geometry variants and re-spaced copies the tables and pitch stacks of the built
+    designs re-solve (``bo``: ``None`` when its pitch bounds are reported already)."""
     for name in designs:
         spec = config["designs"][name]
         base = f"designs.{name}"
         derived = _attempt(
             issues, f"{base}.tables", "remove variants and validation_pitches_nm, or use a "
-            "model design", derived_designs, name, spec, config["bo"],
+            "model design", derived_designs, name, spec, bo,
         )
-        _check_stack_pitches(name, spec, config["bo"], issues)
+        if bo is not None:
+            _check_stack_pitches(name, spec, bo, issues)
         for derived_name, derived_spec in (derived or {}).items():
             kind, k = derived_name[len(name) + 1], int(derived_name[len(name) + 2 :])
             path = {

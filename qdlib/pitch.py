@@ -9,9 +9,11 @@ in ``a``:
 
     \\phi_g(x, y; a) = S_{g, x, y}(a), \\qquad S(a_k) = \\phi_g(x, y; a_k),
 
-C2 in ``a`` (the GP surrogate and the virtual-gate Jacobian differentiate through it), exact at
-the knots, with an error that falls as the fourth power of the knot spacing where the solves
-are smooth in ``a`` (``docs/design.md``, "Pitch by re-placed gates"). The dot centres are
+C2 in ``a`` (the GP's surrogate of the loss is smooth in ``a``, and the Newton step's finite
+differences in ``(voltages, a)`` meet no kink), exact at the knots, with an error that falls as
+the fourth power of the knot spacing where the solves are smooth in ``a`` (with 4 or more
+knots; 3 give the parabola, 2 the line; ``docs/design.md``, "Pitch by re-placed gates"). The
+dot centres are
 splined the same way (a model design's are linear in ``a``, which the spline reproduces).
 
 Unlike translation (:mod:`qdlib.translation`), the barrier between the dots is the one of gates
@@ -60,9 +62,12 @@ def stack_pitches(
     bounds_nm: Sequence[float], nominal_nm: float, spacing_nm: float
 ) -> tuple[float, ...]:
     """The knots of a design's stack: ``low, low + s, ...`` up to ``high`` (``high`` itself
-    always a knot, the last step shorter if ``s`` does not divide the box), plus the nominal
-    pitch, which is solved anyway (the design itself), when it lies inside the box. A fixed
-    pitch (``low = high``) is one knot, with the nominal if it differs.
+    always a knot, the last step shorter if ``s`` does not divide the box), and the nominal
+    pitch, which is solved anyway (the design itself) and is what ``pitch_nm=None`` means.
+    A grid knot within ``s/4`` of the nominal one is dropped: two knots that close would
+    carry their solves' rasterisation noise into the spline amplified (a weight of ~13 for
+    knots ``s/20`` apart, against < 2 for these). A fixed pitch (``low = high``) is one knot,
+    with the nominal if it differs.
 
     Raises ``ValueError`` for a box that is not ``0 < low <= high`` or a spacing that is not
     > 0.
@@ -73,10 +78,12 @@ def stack_pitches(
     if not spacing_nm > 0:
         raise ValueError(f"the pitch spacing must be > 0 nm, got {spacing_nm!r}")
     n = int(np.ceil((high - low) / spacing_nm - 1e-9))
-    knots = {round(low + k * spacing_nm, 9) for k in range(n)} | {high}
-    if low <= nominal_nm <= high:
-        knots.add(float(nominal_nm))
-    return tuple(sorted(knots))
+    grid = {round(low + k * spacing_nm, 9) for k in range(n)} | {high}
+    nominal = float(nominal_nm)
+    close = {a for a in grid if 0 < abs(a - nominal) < spacing_nm / 4}
+    if low == high:
+        close = set()  # the fixed pitch itself is what the studies evaluate
+    return tuple(sorted((grid - close) | {nominal}))
 
 
 @dataclass(frozen=True, eq=False)

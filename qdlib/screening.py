@@ -239,8 +239,9 @@ class DeviceElectrostatics:
         material
             Gives ``k = e^2/(4 pi eps0)`` (its ``eps_r`` cancels).
         shift_nm
-            ``(N, 2)`` displacement that puts each orbital under its own gates: for a pitch
-            by translation, nominal minus translated dot centre. Default: none.
+            ``(N, 2)`` displacement that puts each orbital under its own gates of this
+            (nominal) design: for a pitch other than its own, nominal minus the dot centre
+            at that pitch. Default: none.
         """
         w = np.asarray(orbitals, dtype=float)
         if w.ndim != 3:

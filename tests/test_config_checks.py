@@ -174,6 +174,12 @@ CASES = [
     ("validation pitch whose gates touch",
      _set("designs.model.tables.validation_pitches_nm", [60.0]),
      "designs.model.tables.validation_pitches_nm.0"),
+    ("table pitch beyond the pitch stack",
+     _set("designs.model.tables.pitches_nm", [95.0, 105.0, 125.0]),
+     "designs.model.tables.pitches_nm.2"),
+    ("validation pitch on a solved pitch",
+     _set("designs.model.tables.validation_pitches_nm", [100.0, 115.0]),
+     "designs.model.tables.validation_pitches_nm.1"),
     ("variants of an image design", _set("designs.experimental.tables.variants", [
         {"plunger_diameter_nm": 60.0}]), "designs.experimental.tables"),
     ("model gates touching", _set("designs.model.pitch_nm", 80.0), "designs.model.pitch_nm"),

@@ -30,8 +30,13 @@ def test_knots_span_the_box_and_hold_the_nominal_pitch() -> None:
     assert stack_pitches([90.0, 130.0], 105.0, 10.0) == (90.0, 100.0, 105.0, 110.0, 120.0, 130.0)
     assert stack_pitches([90.0, 130.0], 105.0, 15.0) == (90.0, 105.0, 120.0, 130.0)
     assert stack_pitches([95.0, 115.0], 105.0, 10.0) == (95.0, 105.0, 115.0)
-    assert stack_pitches([90.0, 100.0], 105.0, 10.0) == (90.0, 100.0)  # nominal outside
-    assert stack_pitches([100.0, 100.0], 105.0, 10.0) == (100.0,)  # a fixed pitch
+    # The nominal pitch is always a knot: what pitch None means, the design itself.
+    assert stack_pitches([90.0, 100.0], 105.0, 10.0) == (90.0, 100.0, 105.0)
+    assert stack_pitches([100.0, 100.0], 105.0, 10.0) == (100.0, 105.0)  # a fixed pitch
+    assert stack_pitches([105.0, 105.0], 105.0, 10.0) == (105.0,)
+    # A grid knot within s/4 of the nominal would amplify the solves' noise: dropped.
+    assert stack_pitches([90.0, 130.0], 100.5, 10.0) == (90.0, 100.5, 110.0, 120.0, 130.0)
+    assert stack_pitches([90.0, 130.0], 131.0, 10.0) == (90.0, 100.0, 110.0, 120.0, 131.0)
     for bounds, spacing in (([0.0, 100.0], 10.0), ([110.0, 100.0], 10.0), ([90.0, 130.0], 0.0)):
         with pytest.raises(ValueError, match="pitch"):
             stack_pitches(bounds, 105.0, spacing)
@@ -44,6 +49,8 @@ def test_a_model_design_names_its_knots() -> None:
     assert pitch_designs("m", spec, bo | {"pitch_method": "translation"}) == {}
     assert pitch_designs("m", {"kind": "image"}, bo) == {}  # drawn gates stay where drawn
     assert pitch_designs("m", spec, bo | {"pitch_bounds_nm": [105.0, 105.0]}) == {}
+    assert pitch_designs("m", spec, bo | {"pitch_bounds_nm": [100.0, 100.0]}) == {
+        100.0: "m-p0", 105.0: "m"}  # a fixed pitch away from the nominal is solved there
     assert pitch_designs("m", spec, None) == {}
 
 
@@ -146,45 +153,67 @@ def _layers():
     return _paper_layers(60.0)
 
 
+DEFAULT_KNOTS = (90.0, 100.0, 105.0, 110.0, 120.0, 130.0)  # config/config.yaml's stack
+OFF_NODE = (97.3, 107.3)  # gate edges between the Poisson grid's nodes
+
+
 @pytest.fixture(scope="module")
 def replaced_solves() -> dict[float, tuple[xr.Dataset, np.ndarray]]:
-    """The model design solved with its gates re-placed at 95, 100, 105 and 115 nm, on a small
-    box: Poisson at 2.5 nm laterally (the default refinement), kept at the 5 nm nodes
-    (~1.5 s a solve)."""
+    """The model design solved with its gates re-placed at the default stack's pitches and two
+    pitches between them, on a small box: Poisson at 2.5 nm laterally (the default
+    refinement), kept at the 5 nm nodes (~1.5 s a solve)."""
     grid = LateralGrid.from_size(5.0, (400.0, 240.0))
     fine = LateralGrid.from_size(2.5, (400.0, 240.0))
     layers = Heterostructure(_layers(), "gates", 70.0).grid(5.0)
     out = {}
-    for a in (95.0, 100.0, 105.0, 115.0):
+    for a in (*DEFAULT_KNOTS, *OFF_NODE):
         unit = unit_potentials(PoissonProblem(model_design(fine, pitch_nm=a), layers))
         out[a] = (at_nodes_of(unit, grid), model_design(grid, pitch_nm=a).dot_centres_nm)
     return out
 
 
 def test_the_spline_of_re_placed_solves_is_a_direct_solve_between_them(replaced_solves) -> None:
-    """The issue's claim at the default knot spacing (10 nm): the stack of 95, 105 and 115 nm
-    at 100 nm against the design re-solved at 100 nm. Unit potentials within 0.5 % of their
-    peak (measured 0.21 %), t within 2 % (measured 0.21 % and 0.13 % at |t| = 0.19 and 1.2
-    meV), while translating the 105 nm solve misses by more than 10 %."""
-    knots = (95.0, 105.0, 115.0)
-    stack = PitchStack.from_solves(knots, [replaced_solves[a][0] for a in knots],
-                                   [replaced_solves[a][1] for a in knots], nominal_pitch_nm=105.0)
-    direct, centres = replaced_solves[100.0]
-    unit, at = stack.at(100.0)
-    assert_allclose(at, centres, atol=1e-9)
-    peak = float(np.abs(direct["phi"]).max())
-    assert float(np.abs(unit["phi"] - direct["phi"]).max()) < 5e-3 * peak
+    """The issue's claim for the default stack (10 nm apart and the nominal 105 nm): splined
+    at 97.3 and 107.3 nm against the design re-solved there. Unit potentials within 0.5 % of
+    their peak (measured 0.18 %, 0.16 %), t within 2 % (+1.5 % and +0.8 % at |t| = 0.61 and
+    1.5 meV, 97.3 nm; +1.9 % and +1.2 % at 0.056 and 0.38 meV, 107.3 nm), while translating
+    the 105 nm solve misses by 28-54 %. Knots 5 nm apart give the same errors to 0.02 %:
+    they are the direct solve's own gate edges between the Poisson nodes, not the spline's.
+    """
+    stack = PitchStack.from_solves(DEFAULT_KNOTS, [replaced_solves[a][0] for a in DEFAULT_KNOTS],
+                                   [replaced_solves[a][1] for a in DEFAULT_KNOTS],
+                                   nominal_pitch_nm=105.0)
     settings = HubbardSettings(coulomb="fourier", margin_nm=80.0)
     nominal = replaced_solves[105.0]
-    for b1 in (0.55, 0.72):
-        voltages = {"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0}
-        t = {}
-        for name, source, pitch in (("stack", stack, 100.0), ("direct", direct, None),
-                                    ("translation", nominal[0], 100.0)):
-            w = potential_at_pitch(source, voltages, centres_nm=nominal[1] if name !=
-                                   "direct" else centres, material=MAT, pitch_nm=pitch,
-                                   margin_nm=80.0)
-            t[name] = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
-                                         settings=settings).t_meV[0, 1]
-        assert abs(t["stack"] / t["direct"] - 1) < 0.02, (b1, t)
-        assert abs(t["translation"] / t["direct"] - 1) > 0.1, (b1, t)
+    for a in OFF_NODE:
+        direct, centres = replaced_solves[a]
+        unit, at = stack.at(a)
+        assert_allclose(at, centres, atol=1e-9)
+        peak = float(np.abs(direct["phi"]).max())
+        assert float(np.abs(unit["phi"] - direct["phi"]).max()) < 5e-3 * peak, a
+        for b1 in (0.6, 0.72):
+            voltages = {"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0}
+            t = {}
+            for name, source, pitch in (("stack", stack, a), ("direct", direct, None),
+                                        ("translation", nominal[0], a)):
+                w = potential_at_pitch(source, voltages, centres_nm=nominal[1] if name !=
+                                       "direct" else centres, material=MAT, pitch_nm=pitch,
+                                       margin_nm=80.0)
+                t[name] = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                                             settings=settings).t_meV[0, 1]
+            assert abs(t["stack"] / t["direct"] - 1) < 0.02, (a, b1, t)
+            assert abs(t["translation"] / t["direct"] - 1) > 0.2, (a, b1, t)
+
+
+def test_balanced_samples_draw_both_labels_without_repeats() -> None:
+    from qdlib.svm_pitch import balanced_samples
+
+    label = np.zeros(50, dtype=np.int8)
+    label[[3, 7, 11]] = 1
+    trainset = xr.Dataset({"voltage": (("sample", "gate"), np.arange(100.0).reshape(50, 2)),
+                           "label_strict": ("sample", label)})
+    z = balanced_samples(trainset, label="strict", n=5, seed=0)
+    rows = (z[:, 0] / 2).astype(int)
+    assert len(z) == 8 and len(set(rows)) == 8  # all 3 accepted, 5 of the rejected
+    assert set(rows[label[rows] == 1]) == {3, 7, 11}
+    assert np.array_equal(z, balanced_samples(trainset, label="strict", n=5, seed=0))

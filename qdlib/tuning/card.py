@@ -173,8 +173,9 @@ def simulator_card(
     matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V, bonds=pairs)
     screened = None
     if electrostatics is not None:
-        # The design's own electrostatics, each orbital moved back under its own gates: at
-        # another pitch the dots moved (translation), or the dots and their gates (re-placed).
+        # The nominal design's electrostatics, each orbital moved back under its own gates.
+        # At another pitch its neighbours' metal stays where the nominal design has it: an
+        # approximation, not measured (re-placed gates moved all the metal).
         screened = electrostatics.screened_U(
             hp.orbitals, hp.x_nm, hp.y_nm, material=dots.material,
             shift_nm=dots.centres_nm[:n] - window.centres_nm,

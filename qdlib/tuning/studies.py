@@ -260,9 +260,9 @@ def tune_study(
         material=material,
         hubbard=hubbard,
         seed=seed,
-        stack=inputs.stack,
+        stack=inputs.stack if bo["pitch_method"] == "replaced" else None,
     )
-    pitch_bounds = study_pitch_bounds(bo, record, inputs.stack)
+    pitch_bounds = study_pitch_bounds(bo, record, dots.stack)
     initial = warm_start_points(
         inputs.trainset,
         n=int(bo["warm_start_trials"]),
@@ -292,10 +292,11 @@ def study_pitch_bounds(
     """The pitch box a two-dot study or a chain searches (nm).
 
     ``bo.pitch_bounds_nm`` by translation (``bo.pitch_method: translation``) or over the
-    design's stack of re-placed solves; a design without a stack under ``replaced`` (an image
-    or GDSII layout, whose gates qdlib cannot re-place, or a chain, whose bonds would each
-    need their own pitch) keeps the pitch it is drawn with, so that no study pretends to vary
-    it.
+    design's stack of re-placed solves; a design without a stack under ``replaced`` (an image,
+    shapes or GDSII layout, whose gates qdlib cannot re-place, or a chain, whose bonds would
+    each need their own pitch) keeps the pitch it is drawn with, so that no study pretends to
+    vary it. The workflow and ``qdlib tune`` pass a model design's stack (``study_files``);
+    a library caller who leaves it out gets the drawn pitch too, and the card says so.
 
     Raises ``ValueError`` for a box the stack does not cover.
     """

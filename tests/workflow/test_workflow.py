@@ -169,12 +169,12 @@ def test_hubbard_tables(workdir):
     # A more positive middle barrier lowers it for electrons: |t| grows with its voltage.
     assert np.all(np.diff(barrier["abs_t"].values[..., 0], axis=0) > 0)
     validation = io.load(workdir / "results" / "model" / "hubbard_validation.nc")
-    assert set(validation["pitch"].values) == {100.0, 110.0}  # between the stack's pitches
+    assert set(validation["pitch"].values) == {100.0, 108.7}  # between the stack's pitches
     assert list(validation["compared"].values) == ["translation", "moved", "interpolated"]
     assert validation["t_rel_error"].dims == ("compared", "pitch", "bond")
     assert np.all(np.isfinite(validation["t_rel_error"].values))
-    barrier_methods = barrier.attrs["pitch_method"], pitch.attrs["pitch_method"]
-    assert barrier_methods == ("replaced", "replaced")
+    assert barrier.attrs["pitch_method"] == "replaced"
+    assert "pitch_method" not in pitch.attrs  # per variant, above
     # The SVM at the solved pitches: relabelled at the nominal one, its samples keep the
     # training set's labels (the same geometry); the scores are those of the labels.
     check = io.load(workdir / "results" / "model" / "svm_vs_pitch.nc")

@@ -250,7 +250,7 @@ rule fig8:
 
 
 rule fig_validation:
-    """Translation vs re-solved geometry and LCHO vs grid eigenvectors (hubbard_validation)."""
+    """Pitch methods vs the re-solved geometry and LCHO vs grid eigenvectors (hubbard_validation)."""
     input:
         expand(
             result("{design}/hubbard_validation.nc"),

@@ -57,6 +57,9 @@ failures = [
 for failure in failures:
     log.warning("no valid model at %s", failure)
 ds.attrs["failures"] = "; ".join(failures)
+# The geometries differ in how their pitch is realised: each says so in variant_pitch_method.
+for key in ("pitch_method", "pitch_realisation"):
+    ds.attrs.pop(key, None)
 ds = ds.assign_coords(
     variant=(
         "variant",
