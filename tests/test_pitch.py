@@ -217,3 +217,45 @@ def test_balanced_samples_draw_both_labels_without_repeats() -> None:
     assert len(z) == 8 and len(set(rows)) == 8  # all 3 accepted, 5 of the rejected
     assert set(rows[label[rows] == 1]) == {3, 7, 11}
     assert np.array_equal(z, balanced_samples(trainset, label="strict", n=5, seed=0))
+
+
+def test_on_a_finer_poisson_grid_the_spline_is_the_direct_solve(replaced_solves) -> None:
+    """Where the spline and the direct solve differ at 2.5 nm (116.2 nm: gate edges between
+    the Poisson nodes), the difference is the direct solve's: with Poisson at 1.25 nm the
+    stack splined at 116.2 nm is within 1 % of the design re-solved there (measured +0.41 %
+    and +0.53 % at |t| = 0.051 and 0.0033 meV), while the 2.5 nm direct solve is 4.6 % and
+    6.2 % below it, and the 2.5 nm spline 1.3 % and 1.9 % (measured 2026-12-23; ~45 s of
+    Poisson)."""
+    grid = LateralGrid.from_size(5.0, (400.0, 240.0))
+    layers = Heterostructure(_layers(), "gates", 70.0).grid(5.0)
+
+    def solve(a: float, refine: int) -> xr.Dataset:
+        fine = LateralGrid.from_size(5.0 / refine, (400.0, 240.0))
+        return at_nodes_of(unit_potentials(PoissonProblem(model_design(fine, pitch_nm=a),
+                                                          layers)), grid)
+
+    a = 116.2
+    centres = [replaced_solves[k][1] for k in DEFAULT_KNOTS]
+    stacks = {
+        2: PitchStack.from_solves(DEFAULT_KNOTS, [replaced_solves[k][0] for k in DEFAULT_KNOTS],
+                                  centres, nominal_pitch_nm=105.0),
+        4: PitchStack.from_solves(DEFAULT_KNOTS, [solve(k, 4) for k in DEFAULT_KNOTS], centres,
+                                  nominal_pitch_nm=105.0),
+    }
+    direct = {2: solve(a, 2), 4: solve(a, 4)}
+    at = model_design(grid, pitch_nm=a).dot_centres_nm
+    settings = HubbardSettings(coulomb="fourier", margin_nm=80.0)
+
+    def t_of(source, pitch, dots, b1: float) -> float:
+        voltages = {"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0}
+        w = potential_at_pitch(source, voltages, centres_nm=dots, material=MAT, pitch_nm=pitch,
+                               margin_nm=80.0)
+        return hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT,
+                                  settings=settings).t_meV[0, 1]
+
+    for b1 in (0.6, 0.72):
+        reference = t_of(direct[4], None, at, b1)
+        assert abs(t_of(stacks[4], a, centres[2], b1) / reference - 1) < 0.01, b1
+        coarse_direct = t_of(direct[2], None, at, b1) / reference - 1
+        coarse_spline = t_of(stacks[2], a, centres[2], b1) / reference - 1
+        assert coarse_direct < -0.03 and abs(coarse_spline) < abs(coarse_direct), b1
