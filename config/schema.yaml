@@ -682,7 +682,7 @@ properties:
           How a pitch is realised. replaced: a model design's gates are re-placed at the
           pitch, Poisson solved at knots pitch_spacing_nm apart spanning pitch_bounds_nm
           (and at the nominal pitch) and splined in a per grid node (qdlib.pitch); its tables
-          and studies use them, and a design whose gates qdlib cannot re-place (image, gds)
+          and studies use them, and a design whose gates qdlib cannot re-place (image, shapes, gds, array)
           keeps its drawn pitch in its studies. translation: the paper's approximation, the
           nominal potential's dot strips moved apart (qdlib.translation). A chain's bonds
           would each need their own pitch: under replaced a chain keeps its drawn pitch
