@@ -995,10 +995,11 @@ def pitch_validation(
     valid = np.zeros((len(methods), 2, pitches.size), dtype=bool)
     failures = []
     nominal_centres = _chain_centres(n, nominal_pitch_nm)
+    moved_gates = MovedGates(nominal, nominal_centres)
     for p, a in enumerate(pitches):
         sources = {
             "translation": (nominal, float(a)),
-            "moved": (MovedGates(nominal, nominal_centres), float(a)),
+            "moved": (moved_gates, float(a)),
             "interpolated": (stack, float(a)),
             "replaced": (unit_at_pitch(float(a)), None),
         }

@@ -38,7 +38,6 @@ from scipy.interpolate import CubicSpline
 from qdlib.translation import new_centres_x, pitches, sample_columns
 
 __all__ = [
-    "PITCH_METHODS",
     "MovedGates",
     "PitchStack",
     "Units",
@@ -47,10 +46,6 @@ __all__ = [
     "read_units",
     "stack_pitches",
 ]
-
-PITCH_METHODS = ("replaced", "translation")
-"""``bo.pitch_method``: gates re-placed at the pitch (a :class:`PitchStack`), or the paper's
-translation of the nominal potential."""
 
 _FIELDS = ("phi", "phi0")
 # A pitch within this many nm of a knot takes the knot's solve itself (bit for bit).

@@ -3,7 +3,7 @@
 from qdlib import io, runlog
 from qdlib.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
+from qdlib.pitch import read_units
 from qdlib.plots.data import selected_trial_levels
 from qdlib.plots.figures import plot_fig6, save_png
 
@@ -14,7 +14,7 @@ studies, chosen = {}, {}
 stacks = dict(zip(sm.params.stacked, sm.input.stacks, strict=True))
 for k, name in enumerate(sm.params.names):
     study = io.load(sm.input.study[k])
-    unit = PitchStack.read(stacks[name]) if name in stacks else io.load(sm.input.unit[k])
+    unit = read_units(sm.input.unit[k], stacks.get(name))
     studies[name] = study
     design = io.load(sm.input.design[k])
     record = design_record(design)
