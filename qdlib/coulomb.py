@@ -28,6 +28,7 @@ Lepage, J. Comput. Phys. 439, 110386 (2021) (vegas).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -261,6 +262,7 @@ def coulomb_fourier(
     material: Material,
     *,
     tol: float = 1e-14,
+    kernel: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> float:
     """On-site U of a gridded orbital, deterministic, in Fourier space (meV).
 
@@ -299,6 +301,10 @@ def coulomb_fourier(
         Gives ``a_B*`` and ``Ry*``.
     tol
         Relative size of the radial integrand at which the q integration stops.
+    kernel
+        The interaction at wavenumbers ``q`` (nm^-1) relative to the strictly 2D law
+        ``2 * 2 pi / q``, in place of ``F(qW)`` (a layered medium:
+        :mod:`qdlib.screening`); it must fall off no slower than ``F``.
     """
     if not 0 < tol < 1e-3:
         raise ValueError(f"tol must be in (0, 1e-3), got {tol!r}")
@@ -334,7 +340,8 @@ def coulomb_fourier(
         re = np.sum(cyw * cx - syw * sx, axis=1)
         im = np.sum(cyw * sx + syw * cx, axis=1)
         angular = (re**2 + im**2).reshape(q.size, n_phi).sum(axis=1) * (np.pi / n_phi)
-        radial = angular * z_form_factor(q * width)
+        form = z_form_factor(q * width) if kernel is None else kernel(q / material.bohr_radius_nm)
+        radial = angular * form
         total += 0.5 * (q_hi - q_lo) * float(weights @ radial)
         if np.max(np.abs(radial)) < tol * np.pi:  # the integrand starts at pi (q = 0)
             break

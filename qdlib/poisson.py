@@ -116,9 +116,19 @@ class PoissonProblem:
     theta_min
         Smallest allowed edge fraction ``theta``; a link whose edge lies closer to the free
         node is clamped, bounding the conditioning at a relative edge error of ``theta_min h``.
+    grounded_sides
+        Dirichlet nodes on the four sides too, in place of the Neumann sides (for fields that
+        vanish far away, :mod:`qdlib.screening`); the unit potentials keep Neumann sides.
     """
 
-    def __init__(self, design: GateDesign, stack: StackGrid, *, theta_min: float = 1e-3) -> None:
+    def __init__(
+        self,
+        design: GateDesign,
+        stack: StackGrid,
+        *,
+        theta_min: float = 1e-3,
+        grounded_sides: bool = False,
+    ) -> None:
         self.design = design
         self.stack = stack
         ny, nx = design.grid.shape
@@ -134,6 +144,8 @@ class PoissonProblem:
         owner[k0 : k1 + 1] = owner2d
         dirichlet = owner >= 0
         dirichlet[0] = dirichlet[-1] = True
+        if grounded_sides:
+            dirichlet[:, [0, -1], :] = dirichlet[:, :, [0, -1]] = True
         faces_with_gates = [k for k in (0, nz - 1) if k0 <= k <= k1]
         owner_interior = owner.copy()
         owner_interior[[0, nz - 1]] = -1
@@ -328,7 +340,8 @@ class PoissonProblem:
         self, values: np.ndarray, *, rtol: float = 1e-8, max_iter: int = 200
     ) -> list[PoissonResult]:
         """Fields for arbitrary Dirichlet data: ``values`` is ``(n_rhs, n_fixed)``, the value
-        at every node of :attr:`fixed` (gate nodes and the top and bottom faces), in any
+        at every node of :attr:`fixed` (gate nodes, the top and bottom faces and any grounded
+        sides), in any
         unit; the field comes back in the same unit. The carrier's image charges
         (:mod:`qdlib.screening`) need it: their Dirichlet data vary from node to node.
 

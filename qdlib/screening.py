@@ -1,10 +1,11 @@
 """On-site U in the device's own electrostatics: the carrier's image charges.
 
 The bare ``U`` of :mod:`qdlib.coulomb` puts the carrier in one infinite medium. In the device
-it sits in the Poisson box of the unit potentials: below a layered dielectric (vacuum, eps 10,
-eps 16 by default), under metal gates (at fixed voltages, so for the carrier's own field they
-are grounded), between the box's grounded top and bottom faces, inside its Neumann sides. Its
-own field is split as
+it sits below a layered dielectric (vacuum, eps 10, eps 16 by default) under metal gates (at
+fixed voltages, so for the carrier's own field they are grounded), with the grounded top face
+of the Poisson box above. Below, the substrate is a half-space: the box's grounded bottom face
+(130 nm below the 2DEG by default) is a truncation of the unit potentials, not a back gate, and
+as an image plane it would move ``U`` by 1-3 %. The carrier's own field is split as
 
 .. math::
 
@@ -13,32 +14,38 @@ own field is split as
 
 with ``rho(r) = |w(x, y)|^2 xi^2(z)`` the carrier's density:
 
-1. ``phi_stack``: the box without metal (layers, faces, sides). The sides make it a cosine
-   series in ``x`` and ``y`` (modes ``q_mn = pi (m/L_x, n/L_y)``, a DCT-I of the density on
-   the lateral grid), and per mode the 1D problem
+1. ``phi_stack``: the layers without metal, laterally unbounded, grounded on top, the bottom
+   layer continued to infinity. Per lateral wavenumber ``q`` the 1D problem
 
    .. math:: -(\\epsilon \\phi')' + \\epsilon q^2 \\phi = 4 \\pi \\xi^2(z),
-             \\qquad \\phi = 0 \\text{ on both faces},
+             \\qquad \\phi(0) = 0, \\qquad
+             \\epsilon_b \\phi'(z_b) = -\\epsilon_b q\\, \\phi(z_b),
 
-   solved by finite volumes on a fine ``z`` grid (cells of 0.25 nm at the carrier) and
-   splined in ``q``. ``U_stack = k sum_mn (w_m w_n / (L_x L_y)) rho_mn^2 G(q_mn)``,
-   ``G(q) = int xi^2 phi``, ``w = 1`` for the first and last mode, 2 between.
+   the last condition being exact for the decay ``exp(-q (z - z_b))`` into the substrate
+   below the box's bottom ``z_b``. It is solved by finite volumes on a fine ``z`` grid (cells
+   of 0.25 nm at the carrier), ``G(q) = int xi^2 phi``, and
+   ``U_stack = k/(2 pi)^2 int d^2q |rho(q)|^2 G(q)``, the polar quadrature of
+   :func:`qdlib.coulomb.coulomb_fourier` with the kernel ``G eps_slab q / (2 pi)`` in place of
+   the well's form factor. Translation-invariant, it needs no lateral box.
 2. ``phi_metal``: harmonic in the box (the layered operator of
    :class:`qdlib.poisson.PoissonProblem`), ``-phi_stack`` on the gate nodes (the total is zero
-   on metal), zero on the faces, Neumann on the sides: both parts meet the same boundary
-   conditions, so the split is exact. Its sources lie on the gates, a spacer away from the
-   carrier, so the lateral grid resolves it.
+   on metal), zero on the faces and on the sides, in a box ``margin_nm`` wider on every side
+   than the design's (each gate's edge coverage continued: the leads run on,
+   :func:`widened`) and ``depth_nm`` deep below the 2DEG (the bottom layer continued in
+   growing cells, :func:`deepened`). ``phi_stack`` on the gate planes is a zero-padded FFT of
+   the density (period twice the box; below a grounded top the field along a plane falls off
+   as ``r^-3``, so the periodic copies add little). The sides are grounded, not Neumann as for
+   the unit potentials: ``phi_stack`` belongs to one carrier in an unbounded plane, and
+   Neumann sides would mirror it into a lattice of carriers whose mean potential the gates
+   then carry (a spurious term of order ``1/area`` that grows with the depth); the grounded
+   sides' odd images cancel at long range. The metal's sources are the charges the carrier
+   induces on the gates next to the grounded top face: dipoles. ``docs/design.md`` measures
+   the margin and the depth.
 
 The report splits ``U = bare + stack image + metal``: ``bare`` is the free-space ``U`` in the
 carrier layer's permittivity (:func:`qdlib.coulomb.coulomb_fourier`), the stack image is
-``U_stack - bare``.
-
-The box's grounded bottom face (130 nm below the 2DEG by default) is a truncation, not a back
-gate: ``depth_nm`` deepens the box below the carrier (the bottom layer continued, cells
-growing geometrically) for this calculation, faces and sides staying grounded and Neumann, so
-``U`` rises monotonically with the depth (fewer conductors, higher self-energy: Thomson's
-theorem) towards the value of a deep box with these Neumann sides; ``docs/design.md`` measures
-how far it moves.
+``U_stack - bare``: both by the same quadrature, so their difference carries no
+discretisation of the singular bare part.
 
 The carrier's ``z`` profile is the lowest state of an infinite square well of width ``W``,
 ``xi^2(z) = (2/W) sin^2(pi (z - z_2DEG)/W)`` on ``[z_2DEG, z_2DEG + W]``: just below the 2DEG
@@ -57,17 +64,24 @@ import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 from scipy import linalg, ndimage
-from scipy.fft import dctn
+from scipy.fft import irfft2, rfft2
 from scipy.interpolate import CubicSpline
 
 from qdlib.coulomb import coulomb_fourier
 from qdlib.design import from_dataset
-from qdlib.gates import GateDesign
+from qdlib.gates import GateDesign, LateralGrid
 from qdlib.heterostructure import CarrierSlab, StackGrid, carrier_slab
 from qdlib.material import Material
 from qdlib.poisson import PoissonProblem
 
-__all__ = ["DeviceElectrostatics", "ScreenedU", "deepened", "device_electrostatics"]
+__all__ = [
+    "METAL_DEPTH_NM",
+    "METAL_MARGIN_NM",
+    "DeviceElectrostatics", "ScreenedU",
+    "deepened",
+    "device_electrostatics",
+    "widened",
+]
 
 DZ_FINE_NM = 0.25
 """Largest cell of the 1D ``z`` grid in and next to the carrier's slab (nm)."""
@@ -79,8 +93,17 @@ are smooth exponentials)."""
 DEEP_RATIO = 1.25
 """Growth of the cells :func:`deepened` adds below the box."""
 
+METAL_DEPTH_NM = 1000.0
+"""Default bottom face of the metal part's box below the 2DEG (nm)."""
+
+METAL_MARGIN_NM = 100.0
+"""Default margin the metal part's box adds on every side of the design's (nm)."""
+
 _Q_TABLE = 1025
-"""Nodes of the uniform ``q`` table the 1D solutions are splined on."""
+"""Nodes of the uniform ``q`` table the fields on the gate planes are splined on."""
+
+_FFT_PAD = 2
+"""Period of the FFT of the gate-plane field, in box widths."""
 
 
 def deepened(stack: StackGrid, depth_nm: float) -> StackGrid:
@@ -98,13 +121,29 @@ def deepened(stack: StackGrid, depth_nm: float) -> StackGrid:
     return replace(stack, z_nm=np.asarray(z), eps_segment=eps)
 
 
+def widened(design: GateDesign, margin_nm: float) -> GateDesign:
+    """``design`` on a lateral grid ``margin_nm`` (rounded up to whole cells) wider on every
+    side, each gate's coverage on the box's edge continued outwards: gates that reach the
+    edge run on as leads, the others stay inside."""
+    grid = design.grid
+    h = grid.spacing_nm
+    n = int(np.ceil(float(margin_nm) / h - 1e-9))
+    if n == 0:
+        return design
+    steps = h * np.arange(1, n + 1)
+    x = np.concatenate([grid.x_nm[0] - steps[::-1], grid.x_nm, grid.x_nm[-1] + steps])
+    y = np.concatenate([grid.y_nm[0] - steps[::-1], grid.y_nm, grid.y_nm[-1] + steps])
+    coverage = np.pad(design.coverage, ((0, 0), (n, n), (n, n)), mode="edge")
+    return replace(design, coverage=coverage, grid=LateralGrid(x_nm=x, y_nm=y))
+
+
 @dataclass(frozen=True)
 class ScreenedU:
     """On-site ``U`` per dot in the device's electrostatics (meV, module docstring).
 
     ``U_meV = bare_meV + stack_meV + metal_meV``: the free-space ``U`` in the carrier layer's
-    permittivity, the image part of the box without metal (dielectric interfaces, faces,
-    sides), and the gates' part.
+    permittivity, the image part of the layers without metal (dielectric interfaces, the top
+    face), and the gates' part.
     """
 
     U_meV: np.ndarray
@@ -114,11 +153,12 @@ class ScreenedU:
 
 
 class _LayeredKernel:
-    """The per-mode 1D problem of the box without metal (module docstring, item 1)."""
+    """The per-wavenumber 1D problem of the layers without metal (module docstring, item 1)."""
 
     def __init__(self, stack: StackGrid, slab: CarrierSlab) -> None:
         self.z, self.eps = _fine_grid(stack, slab)
         self.dz = np.diff(self.z)
+        self.eps_slab = slab.eps_r
         # The source: xi^2 at the nodes times the dual width, renormalised to 1.
         dual = np.zeros(self.z.size)
         dual[:-1] += self.dz / 2
@@ -129,24 +169,31 @@ class _LayeredKernel:
         self.stack_nodes = np.searchsorted(self.z, stack.z_nm - 1e-9)
 
     def field(self, q: float) -> np.ndarray:
-        """``phi(q; z)`` (nm) on the fine nodes, zero on both faces, for ``q`` (nm^-1)."""
+        """``phi(q; z)`` (nm) on the fine nodes for ``q`` (nm^-1): zero on the top face,
+        decaying as ``exp(-q z)`` into the substrate below the last node."""
         g = self.eps / self.dz
         mass = self.eps * self.dz / 2 * q * q
         diag = np.zeros(self.z.size)
         diag[:-1] += g + mass
         diag[1:] += g + mass
-        ab = np.zeros((2, self.z.size - 2))
-        ab[0, 1:] = -g[1:-1]
-        ab[1] = diag[1:-1]
+        diag[-1] += self.eps[-1] * q  # the flux -eps phi' into the half-space below
+        ab = np.zeros((2, self.z.size - 1))
+        ab[0, 1:] = -g[1:]
+        ab[1] = diag[1:]
         phi = np.zeros(self.z.size)
-        phi[1:-1] = linalg.solveh_banded(ab, 4 * np.pi * self.source[1:-1], check_finite=False)
+        phi[1:] = linalg.solveh_banded(ab, 4 * np.pi * self.source[1:], check_finite=False)
         return phi
 
-    def splines(self, q_max: float, nodes: np.ndarray) -> tuple[CubicSpline, CubicSpline]:
-        """``G(q) = int xi^2 phi`` and ``phi(q; z_nodes)``, cubic splines on ``[0, q_max]``."""
+    def relative(self, q: np.ndarray) -> np.ndarray:
+        """``G(q) eps_slab q / (2 pi)``: the kernel relative to the strictly 2D law in the
+        slab's permittivity, for :func:`qdlib.coulomb.coulomb_fourier`."""
+        G = np.array([self.source @ self.field(qi) for qi in np.ravel(q)])
+        return G.reshape(np.shape(q)) * self.eps_slab * np.asarray(q) / (2 * np.pi)
+
+    def at_nodes(self, q_max: float, nodes: np.ndarray) -> CubicSpline:
+        """``phi(q; z_nodes)``, a cubic spline on ``[0, q_max]``."""
         q = np.linspace(0.0, q_max, _Q_TABLE)
-        fields = np.array([self.field(qi) for qi in q])
-        return CubicSpline(q, fields @ self.source), CubicSpline(q, fields[:, nodes], axis=0)
+        return CubicSpline(q, np.array([self.field(qi)[nodes] for qi in q]), axis=0)
 
 
 def _fine_grid(stack: StackGrid, slab: CarrierSlab) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +225,10 @@ class DeviceElectrostatics:
     well_width_nm
         The carrier's ``W`` (``hubbard.well_width_nm``), > 0.
     depth_nm
-        Bottom face this far below the 2DEG (:func:`deepened`); ``None``: the box's own.
+        Bottom face of the metal part's box this far below the 2DEG (:func:`deepened`);
+        ``None``: the box's own.
+    margin_nm
+        The metal part's box this much wider on every side (:func:`widened`).
     rtol
         Relative residual of the metal part's Poisson solve.
     """
@@ -189,35 +239,32 @@ class DeviceElectrostatics:
         stack: StackGrid,
         *,
         well_width_nm: float,
-        depth_nm: float | None = None,
+        depth_nm: float | None = METAL_DEPTH_NM,
+        margin_nm: float = METAL_MARGIN_NM,
         rtol: float = 1e-8,
     ) -> None:
-        self.design = design
+        self.design = widened(design, margin_nm)
         self.slab = carrier_slab(stack, well_width_nm)
         self.stack = stack if depth_nm is None else deepened(stack, depth_nm)
         self.rtol = float(rtol)
-        grid = design.grid
-        ny, nx = grid.shape
-        h = grid.spacing_nm
-        qx = np.pi * np.arange(nx) / ((nx - 1) * h)
-        qy = np.pi * np.arange(ny) / ((ny - 1) * h)
-        self._q = np.hypot(qy[:, None], qx[None, :])
-        wx, wy = (np.where(np.arange(m) % (m - 1) == 0, 1.0, 2.0) for m in (nx, ny))
-        self._area = (nx - 1) * h * (ny - 1) * h
-        self._mode_weight = np.outer(wy, wx) / self._area
-        k0, k1 = self.stack.gate_k
-        self._planes = np.arange(max(k0, 1), min(k1, self.stack.nz - 2) + 1)
-        kernel = _LayeredKernel(self.stack, self.slab)
-        G, at_planes = kernel.splines(float(self._q.max()), kernel.stack_nodes[self._planes])
-        self._G = G(self._q)  # (ny, nx)
-        self._G_planes = at_planes(self._q)  # (ny, nx, plane)
+        self._kernel = _LayeredKernel(stack, self.slab)
+        ny, nx = self.design.grid.shape
+        h = self.design.grid.spacing_nm
+        self._fft_shape = (_FFT_PAD * ny, _FFT_PAD * nx)
+        qy = 2 * np.pi * np.fft.fftfreq(self._fft_shape[0], h)
+        qx = 2 * np.pi * np.fft.rfftfreq(self._fft_shape[1], h)
+        q = np.hypot(qy[:, None], qx[None, :])
+        k0, k1 = stack.gate_k
+        self._planes = np.arange(max(k0, 1), min(k1, stack.nz - 2) + 1)
+        at_planes = self._kernel.at_nodes(float(q.max()), self._kernel.stack_nodes[self._planes])
+        self._G_planes = at_planes(q)  # (2 ny, nx + 1, plane)
         self._problem: PoissonProblem | None = None
 
     @property
     def problem(self) -> PoissonProblem:
-        """The design's Poisson operator on this box (built on first use)."""
+        """The design's Poisson operator on the metal part's box (built on first use)."""
         if self._problem is None:
-            self._problem = PoissonProblem(self.design, self.stack)
+            self._problem = PoissonProblem(self.design, self.stack, grounded_sides=True)
         return self._problem
 
     def screened_U(
@@ -241,7 +288,7 @@ class DeviceElectrostatics:
         shift_nm
             ``(N, 2)`` displacement that puts each orbital under its own gates of this
             (nominal) design: for a pitch other than its own, nominal minus the dot centre
-            at that pitch. Default: none.
+            at that pitch. Default: none. Only the metal part depends on it.
         """
         w = np.asarray(orbitals, dtype=float)
         if w.ndim != 3:
@@ -252,14 +299,14 @@ class DeviceElectrostatics:
         shifts = np.zeros((n, 2)) if shift_nm is None else np.asarray(shift_nm, dtype=float)
         k_coulomb = 2 * material.rydberg_meV * material.bohr_radius_nm * material.eps_r
         in_slab = replace(material, eps_r=self.slab.eps_r)
-        bare = np.array([coulomb_fourier(wi, h, self.slab.width_nm, in_slab) for wi in w])
+        width = self.slab.width_nm
+        bare = np.array([coulomb_fourier(wi, h, width, in_slab) for wi in w])
+        layered = np.array(
+            [coulomb_fourier(wi, h, width, in_slab, kernel=self._kernel.relative) for wi in w]
+        )
         densities = [self._on_poisson_grid(wi, x, y, s) for wi, s in zip(w, shifts, strict=True)]
-        # rho_mn = int rho cos(q_m x) cos(q_n y): the DCT-I is twice the trapezoid per axis
-        spectra = [dctn(rho, type=1) * (self.design.grid.spacing_nm**2 / 4) for rho in densities]
-        layered = np.array([np.sum(self._mode_weight * r * r * self._G) for r in spectra])
-        metal = self._metal(densities, spectra)
-        stack = k_coulomb * layered - bare
-        return ScreenedU(bare + stack + k_coulomb * metal, bare, stack, k_coulomb * metal)
+        metal = k_coulomb * self._metal(densities)
+        return ScreenedU(layered + metal, bare, layered - bare, metal)
 
     def _on_poisson_grid(
         self, orbital: np.ndarray, x_nm: np.ndarray, y_nm: np.ndarray, shift: np.ndarray
@@ -292,16 +339,26 @@ class DeviceElectrostatics:
         rho = np.clip(rho, 0.0, None)
         return rho / (float(rho.sum()) * grid.spacing_nm**2)
 
-    def _metal(self, densities: list[np.ndarray], spectra: list[np.ndarray]) -> np.ndarray:
+    def _gate_field(self, density: np.ndarray) -> np.ndarray:
+        """``phi_stack / k`` (nm^-1) of ``density`` on the gate planes, ``(ny, nx, plane)``:
+        ``int d^2q/(2 pi)^2 rho(q) phi(q; z) exp(i q.r)`` as a zero-padded FFT."""
+        ny, nx = density.shape
+        h = self.design.grid.spacing_nm
+        spectrum = rfft2(density * h * h, s=self._fft_shape)
+        field = irfft2(spectrum[:, :, None] * self._G_planes, s=self._fft_shape, axes=(0, 1))
+        return field[:ny, :nx] / (h * h)
+
+    def _metal(self, densities: list[np.ndarray]) -> np.ndarray:
         """``U_metal / k`` (nm^-1) of each density: one Poisson solve each."""
         problem, grid = self.problem, self.design.grid
         z_idx, j_idx, i_idx = np.unravel_index(problem.fixed, problem.shape)
-        on_gate = np.isin(z_idx, self._planes)
+        ny, nx = grid.shape
+        inside = (j_idx % (ny - 1) != 0) & (i_idx % (nx - 1) != 0)
+        on_gate = np.isin(z_idx, self._planes) & inside
         plane_of = np.searchsorted(self._planes, z_idx[on_gate])
         values = np.zeros((len(densities), problem.fixed.size))
-        for d, spectrum in enumerate(spectra):
-            # phi_j = sum_m (w_m / L) rho_m G_m cos(q_m x_j): a DCT-I weighs its terms w_m
-            field = dctn(spectrum[:, :, None] * self._G_planes, type=1, axes=(0, 1)) / self._area
+        for d, density in enumerate(densities):
+            field = self._gate_field(density)
             values[d, on_gate] = -field[j_idx[on_gate], i_idx[on_gate], plane_of]
         solutions = problem.solve_dirichlet(values, rtol=self.rtol)
         # int xi^2(z) sum_xy rho h^2 phi_metal(x, y, z) dz, phi linear between the planes

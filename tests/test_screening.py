@@ -97,12 +97,12 @@ def plane_device(size_nm: float, h_nm: float, coverage: float = 1.0):
 def test_a_gate_over_the_whole_box_is_a_grounded_plane():
     """The metal part on the 3D grid plus the box modes: a plane 20 nm above the slab."""
     design, grid_z, grid = plane_device(500.0, 5.0)
-    device = DeviceElectrostatics(design, grid_z, well_width_nm=W, depth_nm=3000.0)
+    device = DeviceElectrostatics(design, grid_z, well_width_nm=W)
     w = gaussian(grid, 10.0)
     s = device.screened_U(w[None], grid.x_nm, grid.y_nm, material=MAT)
     assert_allclose(s.U_meV, s.bare_meV + s.stack_meV + s.metal_meV)
     exact = plane_image_meV(10.0, 20.0, 16.0)
-    assert_allclose(s.U_meV - s.bare_meV, exact, rtol=0.01)
+    assert_allclose(s.U_meV - s.bare_meV, exact, rtol=2e-3)  # measured 1e-4
     # the metal carries what the top face 40 nm up does not: both parts matter
     assert s.metal_meV[0] < 0.3 * exact
 
@@ -127,27 +127,76 @@ def test_the_metal_part_converges_at_off_node_gate_edges():
     assert_allclose(metal[0], metal[1], rtol=0.01)
 
 
-def test_thomson_fewer_conductors_raise_U():
-    """Electrostatic self-energy falls with every conductor added (Thomson's theorem): a
-    deeper bottom face raises U, a larger gate lowers it."""
+def test_thomson_a_larger_gate_lowers_U():
+    """Electrostatic self-energy falls with every conductor added (Thomson's theorem)."""
     values = {}
     for coverage in (0.3, 1.0):
         design, grid_z, grid = plane_device(200.0, 5.0, coverage)
+        device = DeviceElectrostatics(design, grid_z, well_width_nm=W)
+        values[coverage] = device.screened_U(
+            gaussian(grid, 10.0)[None], grid.x_nm, grid.y_nm, material=MAT
+        ).U_meV[0]
+    assert values[1.0] < values[0.3]
+
+
+def layered_device(size_nm: float, gate_nm: float = 60.0):
+    """A square gate (10-20 nm deep) under 10 nm of vacuum, eps 10 down to 50 nm, eps 16
+    below: the box's bottom 130 nm under the 2DEG, as in the default stack."""
+    from qdlib.gates import coverage_rectangle
+
+    grid = LateralGrid.from_size(5.0, (size_nm, size_nm))
+    half = gate_nm / 2
+    cov = coverage_rectangle(grid, (-half, half), (-half, half))[None]
+    design = GateDesign(names=("G",), roles=("plunger",), coverage=cov,
+                        dot_centres_nm=np.zeros((1, 2)), grid=grid)
+    z = np.arange(0.0, 181.0, 2.0)
+    eps = np.where(z[1:] <= 10 + 1e-9, 1.0, np.where(z[1:] <= 50 + 1e-9, 10.0, 16.0))
+    return design, stack(z, eps, 50.0, gate_nm=(10.0, 20.0)), grid
+
+
+def test_neither_the_box_bottom_nor_its_sides_are_image_planes():
+    """The carrier's image charges belong to one carrier over a half-space substrate: the
+    metal part is converged in the depth of its box and in its width, where the grounded
+    bottom 130 nm down moves it by more (measured 4 %) and Neumann sides would mirror the
+    carrier into a lattice (measured: a 200 nm box then gives a metal part 2x the wide box's)."""
+    metal = {}
+    for size, depths in ((200.0, (1000.0,)), (400.0, (None, 1000.0, 3000.0))):
+        design, grid_z, grid = layered_device(size)
         w = gaussian(grid, 10.0)[None]
-        for depth in (None, 100.0):
+        for depth in depths:
             device = DeviceElectrostatics(design, grid_z, well_width_nm=W, depth_nm=depth)
-            values[coverage, depth] = device.screened_U(
+            metal[size, depth] = device.screened_U(
                 w, grid.x_nm, grid.y_nm, material=MAT
-            ).U_meV[0]
-    assert values[0.3, None] < values[0.3, 100.0]
-    assert values[1.0, None] < values[1.0, 100.0]
-    assert values[1.0, None] < values[0.3, None]
-    assert values[1.0, 100.0] < values[0.3, 100.0]
+            ).metal_meV[0]
+    assert metal[400.0, 1000.0] < -0.5
+    assert_allclose(metal[400.0, 3000.0], metal[400.0, 1000.0], rtol=1e-3)
+    assert abs(metal[400.0, None] / metal[400.0, 1000.0] - 1) > 0.01
+    assert_allclose(metal[200.0, 1000.0], metal[400.0, 1000.0], rtol=0.01)
+
+
+def test_a_dielectric_interface_images_the_carrier_by_its_closed_form():
+    """No metal: a Gaussian carrier ``d`` below an interface to eps 10 that runs far up to
+    the top face, in eps 16 with the box's bottom only 20 nm below the slab. The image part is
+    ``(eps - eps_a)/(eps + eps_a)`` times a grounded plane's, negated (Jackson 4.4): the
+    substrate below is a half-space, whatever the box's depth."""
+    grid = LateralGrid.from_size(5.0, (200.0, 200.0))
+    corner = np.zeros((1, *grid.shape))
+    corner[0, 0, 0] = 1.0  # a gate on the grounded top face: no metal below it
+    design = GateDesign(names=("G",), roles=("plunger",), coverage=corner,
+                        dot_centres_nm=np.zeros((1, 2)), grid=grid)
+    d, c = 12.0, 1e5
+    z = np.concatenate([c - np.geomspace(c, 1.0, 80), [c], c + np.arange(1.0, d + W + 21.0)])
+    eps = np.where(z[1:] <= c + 1e-9, 10.0, 16.0)
+    device = DeviceElectrostatics(design, stack(z, eps, c + d), well_width_nm=W, depth_nm=None)
+    s = device.screened_U(gaussian(grid, 10.0)[None], grid.x_nm, grid.y_nm, material=MAT)
+    R = (16.0 - 10.0) / (16.0 + 10.0)
+    assert s.metal_meV[0] == 0.0
+    assert_allclose(s.stack_meV[0], -R * plane_image_meV(10.0, d, 16.0), rtol=0.01)
 
 
 def test_shift_moves_the_density_under_its_gates():
     design, grid_z, grid = plane_device(200.0, 5.0, 0.3)
-    device = DeviceElectrostatics(design, grid_z, well_width_nm=W)
+    device = DeviceElectrostatics(design, grid_z, well_width_nm=W, margin_nm=0.0)
     x, y = grid.x_nm, grid.y_nm
     X, Y = np.meshgrid(x, y)
     w = np.exp(-((X - 12.5) ** 2 + Y**2) / 200.0)

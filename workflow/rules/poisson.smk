@@ -8,6 +8,9 @@ rule unit_potentials:
         logfile("{design}/unit_potentials.log"),
     benchmark:
         benchfile("{design}/unit_potentials.tsv")
+    # Ahead of any ready study: a one-thread study started first would hold a core while a
+    # two-thread solve, and every study behind it, waits.
+    priority: 10
     conda:
         "../envs/qdlib.yaml"
     threads: lambda wc: config["poisson"]["workers"]
