@@ -14,7 +14,8 @@ stencil whose link conductances are
 
 Boundary conditions: Dirichlet ``phi = 0`` on the top and bottom faces; ``phi = V_g`` inside
 gate ``g``; homogeneous Neumann on the four sides (half dual cells there, the symmetric form of
-a mirror ghost node).
+a mirror ghost node), or with ``grounded_sides`` Dirichlet there too (the carrier's image
+charges, :mod:`qdlib.screening`).
 
 Gate edges sit anywhere inside cells. A node is inside a gate when the gate covers half or
 more of its dual cell (``c >= 1/2``, :mod:`qdlib.gates`). A lateral link from a free node ``i``

@@ -5,7 +5,7 @@ it sits below a layered dielectric (vacuum, eps 10, eps 16 by default) under met
 fixed voltages, so for the carrier's own field they are grounded), with the grounded top face
 of the Poisson box above. Below, the substrate is a half-space: the box's grounded bottom face
 (130 nm below the 2DEG by default) is a truncation of the unit potentials, not a back gate, and
-as an image plane it would move ``U`` by 1-3 %. The carrier's own field is split as
+as an image plane it would move ``U`` by about 1 %. The carrier's own field is split as
 
 .. math::
 
@@ -77,7 +77,8 @@ from qdlib.poisson import PoissonProblem
 __all__ = [
     "METAL_DEPTH_NM",
     "METAL_MARGIN_NM",
-    "DeviceElectrostatics", "ScreenedU",
+    "DeviceElectrostatics",
+    "ScreenedU",
     "deepened",
     "device_electrostatics",
     "widened",
@@ -125,6 +126,8 @@ def widened(design: GateDesign, margin_nm: float) -> GateDesign:
     """``design`` on a lateral grid ``margin_nm`` (rounded up to whole cells) wider on every
     side, each gate's coverage on the box's edge continued outwards: gates that reach the
     edge run on as leads, the others stay inside."""
+    if not (np.isfinite(margin_nm) and margin_nm >= 0):
+        raise ValueError(f"margin_nm must be finite and >= 0, got {margin_nm!r}")
     grid = design.grid
     h = grid.spacing_nm
     n = int(np.ceil(float(margin_nm) / h - 1e-9))
@@ -243,6 +246,7 @@ class DeviceElectrostatics:
         margin_nm: float = METAL_MARGIN_NM,
         rtol: float = 1e-8,
     ) -> None:
+        self.box = design.grid  # the design's own box, where the dots must stay
         self.design = widened(design, margin_nm)
         self.slab = carrier_slab(stack, well_width_nm)
         self.stack = stack if depth_nm is None else deepened(stack, depth_nm)
@@ -317,13 +321,13 @@ class DeviceElectrostatics:
         Raises
         ------
         ValueError
-            More than 1e-3 of the density would land outside the Poisson box.
+            More than 1e-3 of the density would land outside the design's box.
         """
-        grid = self.design.grid
+        box, grid = self.box, self.design.grid
         h_w = float(x_nm[1] - x_nm[0])
         density = orbital**2
-        inside_x = (x_nm + shift[0] >= grid.x_nm[0]) & (x_nm + shift[0] <= grid.x_nm[-1])
-        inside_y = (y_nm + shift[1] >= grid.y_nm[0]) & (y_nm + shift[1] <= grid.y_nm[-1])
+        inside_x = (x_nm + shift[0] >= box.x_nm[0]) & (x_nm + shift[0] <= box.x_nm[-1])
+        inside_y = (y_nm + shift[1] >= box.y_nm[0]) & (y_nm + shift[1] <= box.y_nm[-1])
         outside = 1.0 - float(density[np.ix_(inside_y, inside_x)].sum() / density.sum())
         if outside > 1e-3:
             raise ValueError(
@@ -350,6 +354,8 @@ class DeviceElectrostatics:
 
     def _metal(self, densities: list[np.ndarray]) -> np.ndarray:
         """``U_metal / k`` (nm^-1) of each density: one Poisson solve each."""
+        if self._planes.size == 0:  # every gate on the grounded top face
+            return np.zeros(len(densities))
         problem, grid = self.problem, self.design.grid
         z_idx, j_idx, i_idx = np.unravel_index(problem.fixed, problem.shape)
         ny, nx = grid.shape

@@ -11,7 +11,7 @@ from qdlib.coulomb import z_form_factor
 from qdlib.gates import GateDesign, LateralGrid
 from qdlib.heterostructure import StackGrid, carrier_slab
 from qdlib.material import Material
-from qdlib.screening import DeviceElectrostatics, _LayeredKernel, deepened
+from qdlib.screening import DeviceElectrostatics, _LayeredKernel, deepened, widened
 
 MAT = Material()
 K_MEV_NM = 2 * MAT.rydberg_meV * MAT.bohr_radius_nm * MAT.eps_r  # e^2 / (4 pi eps0)
@@ -33,7 +33,7 @@ def stack(z_nm: np.ndarray, eps: np.ndarray, z_2deg: float, gate_nm=(0.0, 0.0)) 
                                                          (1.0, 40.0, 3.0)])
 def test_layer_kernel_matches_the_reflection_of_a_grounded_dielectric_layer(eps_above, c_nm, d_nm):
     """Slab ``d`` below an interface to ``eps_above`` of thickness ``c`` on a grounded plane
-    (``c = 0``: the plane itself), in eps 16 down to a far grounded bottom:
+    (``c = 0``: the plane itself), in eps 16 down to a half-space:
     ``G = 2 pi/(eps q) [F(qW) + R(q) exp(-2 q d) L(qW)^2]``,
     ``R = (eps - eps_a coth(q c)) / (eps + eps_a coth(q c))`` (Jackson 4.4, summed)."""
     eps = 16.0
@@ -95,7 +95,8 @@ def plane_device(size_nm: float, h_nm: float, coverage: float = 1.0):
 
 
 def test_a_gate_over_the_whole_box_is_a_grounded_plane():
-    """The metal part on the 3D grid plus the box modes: a plane 20 nm above the slab."""
+    """The metal part on the 3D grid plus the layered part: a plane 20 nm above the slab.
+    The box's bottom lies 10 nm under the slab: a grounded bottom would fail this."""
     design, grid_z, grid = plane_device(500.0, 5.0)
     device = DeviceElectrostatics(design, grid_z, well_width_nm=W)
     w = gaussian(grid, 10.0)
@@ -109,7 +110,7 @@ def test_a_gate_over_the_whole_box_is_a_grounded_plane():
 
 def test_the_metal_part_converges_at_off_node_gate_edges():
     """A 46 x 62 nm gate whose edges miss the nodes: the metal part at h = 5 nm is within
-    1 % of h = 2.5 nm (measured 0.23 %; 0.26 % from h = 1.25 nm)."""
+    1 % of h = 2.5 nm (measured 0.07 %; 0.04 % from h = 1.25 nm)."""
     from qdlib.gates import coverage_rectangle
 
     metal = []
@@ -157,8 +158,10 @@ def layered_device(size_nm: float, gate_nm: float = 60.0):
 def test_neither_the_box_bottom_nor_its_sides_are_image_planes():
     """The carrier's image charges belong to one carrier over a half-space substrate: the
     metal part is converged in the depth of its box and in its width, where the grounded
-    bottom 130 nm down moves it by more (measured 4 %) and Neumann sides would mirror the
-    carrier into a lattice (measured: a 200 nm box then gives a metal part 2x the wide box's)."""
+    bottom 130 nm down moves it by more (measured 4 %), and in its width (the 200 and 400 nm
+    boxes, 400 and 600 nm with the default margin: 0.5 % apart), where Neumann sides would
+    mirror the carrier into a lattice (measured: a 200 nm box without margin then gives a
+    metal part 2x an 800 nm box's)."""
     metal = {}
     for size, depths in ((200.0, (1000.0,)), (400.0, (None, 1000.0, 3000.0))):
         design, grid_z, grid = layered_device(size)
@@ -230,3 +233,60 @@ def test_deepened_keeps_the_box_and_adds_growing_cells():
     assert deep.z_nm[-1] >= 1040.0 > deep.z_nm[-2]
     assert_allclose(np.diff(deep.z_nm)[z.size - 1 :] / np.diff(deep.z_nm)[z.size - 2 : -1], 1.25)
     assert np.array_equal(deepened(grid, 10.0).z_nm, z)
+
+
+def test_widened_continues_the_edge_coverage_outwards():
+    grid = LateralGrid.from_size(5.0, (40.0, 30.0))
+    cov = np.zeros((2, *grid.shape))
+    cov[0, :, :3] = 1.0  # a lead through the left edge
+    cov[1, 2:4, 3:5] = 1.0  # a gate inside
+    design = GateDesign(names=("L", "G"), roles=("screening", "plunger"), coverage=cov,
+                        dot_centres_nm=np.zeros((1, 2)), grid=grid)
+    wide = widened(design, 12.0)  # rounded up to 3 cells
+    assert_allclose(wide.grid.x_nm[[0, -1]], [-35.0, 35.0])
+    assert_allclose(wide.grid.y_nm[[0, -1]], [-30.0, 30.0])
+    assert_allclose(np.diff(wide.grid.x_nm), 5.0)
+    assert np.array_equal(wide.coverage[:, 3:-3, 3:-3], cov)
+    assert np.all(wide.coverage[0, :, :6] == 1.0) and not wide.coverage[0, :, 6:].any()
+    assert wide.coverage[1].sum() == cov[1].sum()
+    assert widened(design, 0.0) is design
+    with pytest.raises(ValueError, match="margin_nm"):
+        widened(design, -5.0)
+
+
+def test_grounded_sides_hold_the_field_at_zero_there():
+    """A unit gate in a box with grounded sides: zero on the sides, positive inside, below
+    the Neumann box's field everywhere (the sides take flux)."""
+    from qdlib.gates import coverage_rectangle
+    from qdlib.poisson import PoissonProblem
+
+    grid = LateralGrid.from_size(5.0, (100.0, 100.0))
+    cov = coverage_rectangle(grid, (-20.0, 20.0), (-20.0, 20.0))[None]
+    design = GateDesign(names=("G",), roles=("plunger",), coverage=cov,
+                        dot_centres_nm=np.zeros((1, 2)), grid=grid)
+    z = np.arange(0.0, 61.0, 2.0)
+    grid_z = stack(z, np.full(z.size - 1, 16.0), 40.0, gate_nm=(10.0, 20.0))
+    fields = {}
+    for grounded in (False, True):
+        problem = PoissonProblem(design, grid_z, grounded_sides=grounded)
+        (result,) = problem.solve_dirichlet(problem.unit_dirichlet.copy(), rtol=1e-10)
+        fields[grounded] = result.phi
+    phi = fields[True]
+    for side in (phi[:, 0], phi[:, -1], phi[:, :, 0], phi[:, :, -1]):
+        assert np.all(side == 0.0)
+    k = 20  # the 2DEG plane
+    assert phi[k, 10, 10] > 0.05
+    assert np.all(phi[1:-1, 1:-1, 1:-1] <= fields[False][1:-1, 1:-1, 1:-1] + 1e-12)
+
+
+def test_the_default_kernel_is_the_well_form_factor():
+    """``coulomb_fourier(kernel=F(qW))`` is the default, and U is linear in the kernel."""
+    from qdlib.coulomb import coulomb_fourier
+
+    grid = LateralGrid.from_size(2.0, (80.0, 80.0))
+    w = gaussian(grid, 8.0)
+    default = coulomb_fourier(w, 2.0, W, MAT)
+    given = coulomb_fourier(w, 2.0, W, MAT, kernel=lambda q: z_form_factor(q * W))
+    assert_allclose(given, default, rtol=1e-14)  # q W in nm or in a_B: round-off only
+    halved = coulomb_fourier(w, 2.0, W, MAT, kernel=lambda q: 0.5 * z_form_factor(q * W))
+    assert_allclose(halved, default / 2, rtol=1e-12)
