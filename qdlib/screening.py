@@ -347,10 +347,10 @@ class DeviceElectrostatics:
         """``phi_stack / k`` (nm^-1) of ``density`` on the gate planes, ``(ny, nx, plane)``:
         ``int d^2q/(2 pi)^2 rho(q) phi(q; z) exp(i q.r)`` as a zero-padded FFT."""
         ny, nx = density.shape
-        h = self.design.grid.spacing_nm
-        spectrum = rfft2(density * h * h, s=self._fft_shape)
+        # rho(q) = h^2 DFT and d^2q/(2 pi)^2 = 1/(N h^2): the h^2 cancel
+        spectrum = rfft2(density, s=self._fft_shape)
         field = irfft2(spectrum[:, :, None] * self._G_planes, s=self._fft_shape, axes=(0, 1))
-        return field[:ny, :nx] / (h * h)
+        return field[:ny, :nx]
 
     def _metal(self, densities: list[np.ndarray]) -> np.ndarray:
         """``U_metal / k`` (nm^-1) of each density: one Poisson solve each."""
