@@ -148,6 +148,8 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.05,
            detuning_tolerance_meV: 0.01, n_trials: 300, mode: constraint}
-  chain4: {svm_design: model, n_dots: 4, t_target_meV: 0.1, tolerance: 0.05,
+  # At the model's 105 nm the 4-site model's outer dots lose their s-orbital weight (0.9)
+  # before the outer bonds reach 0.1 meV (docs/design.md, "Chains"): its gates placed at 90 nm.
+  chain4: {svm_design: model, n_dots: 4, pitch_nm: 90.0, t_target_meV: 0.1, tolerance: 0.05,
            detuning_tolerance_meV: 0.01, n_trials: 300, mode: constraint}
   # uniform_barriers and mirror_start default to true (schema)

@@ -853,6 +853,13 @@ properties:
           type: string
           description: Model design whose two-dot SVM classifies every window; its geometry is reused.
         n_dots: {type: integer, minimum: 2, description: Number of dots N.}
+        pitch_nm:
+          type: [number, "null"]
+          exclusiveMinimum: 0
+          default: null
+          description: >
+            The chain's gates placed at this pitch (nm) and solved there (its own Poisson
+            solve, every bond the same pitch); null: the svm_design's pitch_nm.
         t_target_meV: {type: number, exclusiveMinimum: 0, description: "Target |t| of every bond (meV)."}
         tolerance: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.1,
                     description: "Every bond within |t/t~ - 1| <= tolerance (paper 10 %; below 1)."}

@@ -665,10 +665,17 @@ def _check_chains(
                       f"model designs are {models}", "name a model design of 'designs'")
             )
         elif chain["svm_design"] in designs:
-            _attempt(
-                issues, f"{base}.n_dots", "choose fewer dots or enlarge the grid",
-                build_design, chain_design(svm_spec, chain["n_dots"]), config["grid"],
-            )
+            try:
+                build_design(chain_design(svm_spec, chain["n_dots"], chain["pitch_nm"]),
+                             config["grid"])
+            except _CHECKED_ERRORS as err:
+                message = _message(err)
+                if re.search(r"pitch_nm", message) and chain["pitch_nm"] is not None:
+                    issues.append(Issue(f"{base}.pitch_nm", message,
+                                        "choose a pitch that leaves gaps between the gates"))
+                else:
+                    issues.append(Issue(f"{base}.n_dots", message, "choose fewer dots (or a "
+                                        "smaller pitch_nm), or enlarge the grid"))
         _check_startup(f"{base}.n_trials", chain["n_trials"], f"{base}.n_trials (per step)",
                        config, issues)
         if chain["polish_trials"] and config["bo"]["refine"] is None:

@@ -384,10 +384,16 @@ def validation_designs(name: str, spec: Mapping[str, Any]) -> dict[float, str]:
     }
 
 
-def chain_design(svm_spec: Mapping[str, Any], n_dots: int) -> dict[str, Any]:
-    """The N-dot chain of a model design: its geometry with ``n_dots`` dots, every gate tuned."""
+def chain_design(
+    svm_spec: Mapping[str, Any], n_dots: int, pitch_nm: float | None = None
+) -> dict[str, Any]:
+    """The N-dot chain of a model design: its gate sizes with ``n_dots`` dots, every gate
+    tuned, the gates placed at ``pitch_nm`` (None: the model design's drawn pitch)."""
     dropped = ("tables", "window_gates", "fixed_voltages_V")
-    return {k: v for k, v in svm_spec.items() if k not in dropped} | {"n_dots": int(n_dots)}
+    out = {k: v for k, v in svm_spec.items() if k not in dropped} | {"n_dots": int(n_dots)}
+    if pitch_nm is not None:
+        out["pitch_nm"] = float(pitch_nm)
+    return out
 
 
 def all_designs(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -410,5 +416,5 @@ def all_designs(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
                 f"at 'chains.{name}.svm_design': {chain['svm_design']!r} is not a model "
                 "design of 'designs'"
             )
-        out[name] = chain_design(base, chain["n_dots"])
+        out[name] = chain_design(base, chain["n_dots"], chain.get("pitch_nm"))
     return out

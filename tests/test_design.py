@@ -85,9 +85,16 @@ def test_derived_design_names_are_made_in_one_place():
                                 "validation_pitches_nm": [95, 105, 120]}}
     assert validation_designs("m", spec) == {95.0: "m-a0", 105.0: "m", 120.0: "m-a2"}
     config = {"designs": {"m": spec},
-              "chains": {"c3": {"svm_design": "m", "n_dots": 3}}}
+              "chains": {"c3": {"svm_design": "m", "n_dots": 3},
+                         "c4": {"svm_design": "m", "n_dots": 4, "pitch_nm": 95.0}}}
     designs = all_designs(config)
-    assert sorted(designs) == ["c3", "m", "m-a0", "m-a2", "m-v1"]
+    assert sorted(designs) == ["c3", "c4", "m", "m-a0", "m-a2", "m-v1"]
+    assert designs["c3"]["pitch_nm"] == MODEL["pitch_nm"] and designs["c4"]["pitch_nm"] == 95.0
+    # The chain's own pitch is its gates re-placed: the same design as the model's at it.
+    c4 = build_design(designs["c4"], GRID)
+    np.testing.assert_array_equal(
+        c4.coverage, build_design({**MODEL, "n_dots": 4, "pitch_nm": 95.0}, GRID).coverage)
+    np.testing.assert_allclose(np.diff(c4.dot_centres_nm[:, 0]), 95.0)
     assert designs["m-v1"]["plunger_diameter_nm"] == 60.0
     assert designs["m-a2"]["pitch_nm"] == 120.0 and "tables" not in designs["m-a2"]
     assert designs["c3"]["n_dots"] == 3 and "tables" not in designs["c3"]
