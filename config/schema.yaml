@@ -524,8 +524,18 @@ properties:
           The Poisson problem is solved on a lateral grid this many times finer than
           grid.spacing_nm (the same box) and the unit potentials are kept at the grid's nodes.
           At 5 nm, t depends by 5-15 % on where gate edges fall in a cell, and 2 (2.5 nm)
-          makes it smooth in the gate positions (0.1-0.3 % rms); t is then 1-3 % below a
-          1.25 nm solve (docs/design.md, "Pitch by re-placed gates").
+          makes it smooth in the gate positions (0.1-0.3 % rms); t is then 2-5 % below its
+          Poisson h, dz -> 0 value (docs/design.md, "Convergence of t in the Poisson grid").
+      richardson:
+        type: boolean
+        default: false
+        description: >
+          Also solve every design at half the lateral and half the vertical Poisson spacing
+          and keep the Richardson extrapolation of the three (qdlib.poisson.extrapolated):
+          t then within 0.15 % of its Poisson h, dz -> 0 value (model design, 0.06-1 meV),
+          for about 7x the Poisson time and 4x its memory (15 GB for a five-gate design on
+          the default grid). For a cluster (docs/design.md, "Convergence of t in the Poisson
+          grid").
 
   labels:
     type: object

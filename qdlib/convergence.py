@@ -8,11 +8,26 @@ block). The reference is the Richardson extrapolation of the grid method's two f
 ``t_ref = (4 t(h/2) - t(h)) / 3`` for its O(h^2) error; the extrapolation from the two coarsest is
 kept beside it (``t_reference_coarse``), and their agreement says whether the O(h^2) law holds. The
 potential itself (the Poisson spacing) is not refined here.
+
+:func:`poisson_convergence` is the other half: the potential. It solves the design's unit
+potentials again with the Poisson grid refined laterally (spacing ``h_P / 2``, and ``2 h_P`` when
+that is still a whole refinement of the design grid) and vertically (``dz / 2``, ``dz / 4``),
+keeps the design grid's nodes and the configured Hubbard settings, and extrapolates each axis by
+Richardson's rule for an O(h^2) error. The two errors add (they come from different links of
+the finite-volume operator), so the reference is
+
+``t_ref = t + 4/3 (t(h_P/2) - t) + [t(dz/4) + (t(dz/4) - t(dz/2)) / 3 - t]``
+
+with ``t`` at the configured ``(h_P, dz)``. The ratios of successive differences are stored
+beside it (4 for an O(h^2) error) to say whether the law holds, and so is ``t`` of the unit
+potentials extrapolated from the default, ``h_P/2`` and ``dz/2`` solves
+(:func:`qdlib.poisson.extrapolated`, ``poisson.richardson``), against the same reference.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -20,11 +35,19 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from scipy.interpolate import RectBivariateSpline
 
-from qdlib.hubbard import DEFAULT_SETTINGS, HubbardSettings, hubbard_parameters
+from qdlib.gates import GateDesign
+from qdlib.heterostructure import Heterostructure
+from qdlib.hubbard import (
+    DEFAULT_SETTINGS,
+    HubbardSettings,
+    hubbard_parameters,
+    potential_at_pitch,
+)
 from qdlib.io import Variable, build_dataset
 from qdlib.material import Material
+from qdlib.poisson import extrapolated, unit_potentials_at
 
-__all__ = ["refined", "t_convergence"]
+__all__ = ["poisson_convergence", "refined", "t_convergence"]
 
 _VARIABLES = {
     "t": Variable(("case", "basis", "spacing"), "meV", "hopping t of bond 0"),
@@ -130,3 +153,153 @@ def t_convergence(
         "default_fd_order": int(settings.fd_order),
     }
     return build_dataset(_VARIABLES, data, attrs=attrs)
+
+
+_POISSON_VARIABLES = {
+    "t": Variable(("case", "setting"), "meV", "hopping t of bond 0"),
+    "U": Variable(("case", "setting"), "meV", "on-site U, mean over the dots (Fourier)"),
+    "t_rel_error": Variable(
+        ("case", "setting"), "1", "t / t_reference - 1 (t_reference: Poisson h, dz -> 0)"
+    ),
+    "t_reference": Variable(
+        ("case",), "meV", "t with both Poisson spacings extrapolated to 0 (Richardson)"
+    ),
+    "lateral_share": Variable(
+        ("case",), "1", "t_reference share of the lateral extrapolation, over t_reference"
+    ),
+    "dz_share": Variable(
+        ("case",), "1", "t_reference share of the vertical extrapolation, over t_reference"
+    ),
+    "lateral_ratio": Variable(
+        ("case",), "1", "(t - t(2 h)) / (t(h/2) - t): 4 for an O(h^2) error (nan: no 2 h)"
+    ),
+    "dz_ratio": Variable(
+        ("case",), "1", "(t(dz/2) - t) / (t(dz/4) - t(dz/2)): 4 for an O(dz^2) error"
+    ),
+    "t_richardson": Variable(
+        ("case",), "meV", "t of the unit potentials extrapolated from default, h/2, dz/2"
+    ),
+    "t_richardson_rel_error": Variable(
+        ("case",), "1", "t_richardson / t_reference - 1 (poisson.richardson: true)"
+    ),
+    "poisson_spacing": Variable(("setting",), "nm", "lateral spacing of the Poisson grid"),
+    "dz": Variable(("setting",), "nm", "vertical target spacing of the Poisson grid"),
+    "n_nodes": Variable(("setting",), "1", "Poisson grid nodes"),
+    "solve_seconds": Variable(("setting",), "s", "wall time of the setting's unit potentials"),
+    "case": Variable(("case",), "1", "operating point (index)"),
+    "setting": Variable(
+        ("setting",), "1", "Poisson grid: default, h/2, 2h (lateral), dz/2, dz/4 (vertical)"
+    ),
+}
+
+
+def poisson_convergence(
+    rasterise: Callable[[int], GateDesign],
+    heterostructure: Heterostructure,
+    voltages: Sequence[Mapping[str, float]],
+    *,
+    refine: int,
+    dz_nm: float,
+    material: Material,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
+    rtol: float = 1e-8,
+    max_iter: int = 200,
+    workers: int = 1,
+    log: Callable[[str], None] | None = None,
+) -> xr.Dataset:
+    """``t`` and ``U`` of each operating point on refined Poisson grids, against ``t_reference``.
+
+    Parameters
+    ----------
+    rasterise
+        ``rasterise(r)``: the design on its lateral grid refined ``r`` times
+        (:func:`qdlib.design.build_design`); ``r = 1`` is the design grid, where ``t`` is
+        computed.
+    heterostructure
+        The layer stack; its vertical grid is made at ``dz_nm``, ``dz_nm / 2``, ``dz_nm / 4``.
+    voltages
+        One gate-voltage mapping (V) per case.
+    refine, dz_nm
+        The configured Poisson grid (``poisson.lateral_refine``, ``heterostructure.dz_nm``).
+    material, settings
+        Units and the configured Hubbard settings; ``U`` is the Fourier quadrature.
+    rtol, max_iter, workers
+        Poisson solver settings (:func:`qdlib.poisson.unit_potentials`).
+    log
+        Called with one line per solved setting.
+
+    Raises
+    ------
+    qdlib.hubbard.WellError
+        A case holds no valid model on some grid (choose another operating point).
+    """
+    grids = {"default": (refine, dz_nm), "h/2": (2 * refine, dz_nm)}
+    if refine % 2 == 0:
+        grids["2h"] = (refine // 2, dz_nm)
+    grids |= {"dz/2": (refine, dz_nm / 2), "dz/4": (refine, dz_nm / 4)}
+    nodes = rasterise(1)
+    these = replace(settings, coulomb="fourier")
+
+    def t_and_U(unit: xr.Dataset) -> np.ndarray:
+        out = []
+        for v in voltages:
+            moved = potential_at_pitch(
+                unit, v, centres_nm=nodes.dot_centres_nm, material=material,
+                margin_nm=these.margin_nm,
+            )
+            hp = hubbard_parameters(
+                moved.potential, centres_nm=moved.centres_nm, material=material, settings=these
+            )
+            out.append((hp.t_meV[0, 1], float(np.mean(hp.U_meV))))
+        return np.asarray(out)
+
+    t = np.full((len(voltages), len(grids)), np.nan)
+    U = np.full_like(t, np.nan)
+    seconds, n_nodes, spacing, units = [], [], [], {}
+    for s, (name, (r, dz)) in enumerate(grids.items()):
+        start = time.perf_counter()
+        fine, stack = rasterise(r), heterostructure.grid(dz)
+        units[name] = unit_potentials_at(
+            fine, stack, nodes.grid, rtol=rtol, max_iter=max_iter, workers=workers
+        )
+        seconds.append(time.perf_counter() - start)
+        n_nodes.append(int(np.prod(fine.grid.shape)) * stack.nz)
+        spacing.append(fine.grid.spacing_nm)
+        t[:, s], U[:, s] = t_and_U(units[name]).T
+        if log is not None:
+            log(f"{name}: h = {spacing[-1]:g} nm, dz = {dz:g} nm, {n_nodes[-1]} nodes, "
+                f"{seconds[-1]:.1f} s, t = {np.round(t[:, s], 5).tolist()} meV")
+    col = {name: t[:, i] for i, name in enumerate(grids)}
+    base = col["default"]
+    lateral = 4.0 / 3.0 * (col["h/2"] - base)
+    vertical = col["dz/4"] + (col["dz/4"] - col["dz/2"]) / 3.0 - base
+    reference = base + lateral + vertical
+    lateral_ratio = (base - col["2h"]) / (col["h/2"] - base) if "2h" in col else np.nan * base
+    t_richardson = t_and_U(extrapolated(units["default"], units["h/2"], units["dz/2"]))[:, 0]
+    data = {
+        "t": t,
+        "U": U,
+        "t_rel_error": t / reference[:, None] - 1,
+        "t_reference": reference,
+        "lateral_share": lateral / reference,
+        "dz_share": vertical / reference,
+        "lateral_ratio": lateral_ratio,
+        "dz_ratio": (col["dz/2"] - base) / (col["dz/4"] - col["dz/2"]),
+        "t_richardson": t_richardson,
+        "t_richardson_rel_error": t_richardson / reference - 1,
+        "poisson_spacing": np.asarray(spacing),
+        "dz": np.asarray([dz for _, dz in grids.values()]),
+        "n_nodes": np.asarray(n_nodes),
+        "solve_seconds": np.asarray(seconds),
+        "case": np.arange(len(voltages)),
+        "setting": list(grids),
+    }
+    attrs = {
+        "grid_spacing_nm": float(nodes.grid.spacing_nm),
+        "lateral_refine": int(refine),
+        "dz_nm": float(dz_nm),
+        "default_method": settings.method,
+        "default_n_shell": int(settings.n_shell),
+        "default_fd_order": int(settings.fd_order),
+    }
+    return build_dataset(_POISSON_VARIABLES, data, attrs=attrs)

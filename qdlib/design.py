@@ -30,9 +30,9 @@ from qdlib.gates import (
     shapes_design,
     subgrid_stride,
 )
-from qdlib.gds import Layout, gds_design
+from qdlib.gds import Layout, gds_design, read_layout
 from qdlib.heterostructure import Heterostructure, StackGrid
-from qdlib.io import Variable, build_dataset
+from qdlib.io import Variable, build_dataset, read_image, read_yaml
 from qdlib.pitch import stack_pitches
 
 
@@ -47,6 +47,20 @@ def lateral_grid(grid_cfg: dict[str, Any], refine: int = 1) -> LateralGrid:
         grid_cfg["size_nm"],
         grid_cfg.get("centre_nm", (0.0, 0.0)),
     )
+
+
+def read_design_files(spec: Mapping[str, Any], paths: Mapping[str, str]) -> dict[str, Any]:
+    """The ``image``, ``legend`` and ``layout`` arguments of :func:`build_design` for a design of
+    ``spec``'s kind, read from ``paths`` (keys ``image``, ``gds``, ``legend``: the workflow's
+    inputs of that design); empty for kinds that need no file."""
+    files: dict[str, Any] = {}
+    if spec["kind"] == "image":
+        files["image"] = read_image(paths["image"])
+    if spec["kind"] == "gds":
+        files["layout"] = read_layout(paths["gds"])
+    if spec["kind"] in ("image", "gds"):
+        files["legend"] = read_yaml(paths["legend"])
+    return files
 
 
 def build_design(

@@ -46,6 +46,7 @@ the columns of one block of right-hand sides.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -586,6 +587,35 @@ def unit_potentials(
     return _unit_potential_dataset(problem, solutions, j_cut, method)
 
 
+def unit_potentials_at(
+    design: GateDesign,
+    stack: StackGrid,
+    nodes: LateralGrid,
+    *,
+    rtol: float = 1e-8,
+    max_iter: int | None = None,
+    workers: int = 1,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> xr.Dataset:
+    """:func:`unit_potentials` of ``design`` (rasterised on its Poisson grid) over ``stack``,
+    kept at the nodes of ``nodes`` (:func:`at_nodes_of`); ``log`` gets the operator's size and
+    each gate's iterations and residual."""
+    start = time.perf_counter()
+    problem = PoissonProblem(design, stack)
+    if log is not None:
+        log(f"operator: {problem.A.shape[0]} free nodes, {problem.A.nnz} non-zeros "
+            f"(h = {design.grid.spacing_nm:g} nm, {stack.nz} planes; "
+            f"{time.perf_counter() - start:.1f} s)")
+    ds = unit_potentials(problem, rtol=rtol, max_iter=max_iter, workers=workers,
+                         progress=progress)
+    if log is not None:
+        for gate, n, r in zip(ds.gate.values, ds.n_iter.values, ds.residual.values, strict=True):
+            log(f"gate {gate}: {n} CG iterations, relative residual {r:.2e}")
+        log(f"all unit potentials in {time.perf_counter() - start:.1f} s")
+    return at_nodes_of(ds, nodes)
+
+
 def at_nodes_of(units: xr.Dataset, grid: LateralGrid) -> xr.Dataset:
     """Unit potentials solved on a finer Poisson grid, sampled at the nodes of ``grid``.
 
@@ -603,6 +633,45 @@ def at_nodes_of(units: xr.Dataset, grid: LateralGrid) -> xr.Dataset:
     for name in ("x", "y"):
         out[name].attrs = units[name].attrs
     out.attrs = {**units.attrs, "poisson_spacing_nm": fine.spacing_nm}
+    return out
+
+
+def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -> xr.Dataset:
+    """Unit potentials extrapolated to Poisson spacings ``h, dz -> 0`` (Richardson).
+
+    ``units`` is solved at lateral spacing ``h`` and vertical ``dz``, ``lateral`` at ``h/2``
+    and ``dz``, ``vertical`` at ``h`` and ``dz/2``, all kept at the same nodes
+    (:func:`at_nodes_of`). For errors ``C_h h^2 + C_z dz^2``, which add (they come from
+    different links of the operator),
+
+    ``phi_R = phi + 4/3 (phi_{h/2} - phi) + 4/3 (phi_{dz/2} - phi)``
+
+    is exact to higher order (``poisson.richardson``; its accuracy in t is measured in
+    ``docs/design.md``, "Convergence of t in the Poisson grid"). ``phi_xz`` stays the
+    ``(h, dz)`` solve's (the cuts' nodes differ); ``residual`` is the largest of the three
+    solves', ``n_iter`` and ``solve_seconds`` their sums.
+    """
+    for other, name in ((lateral, "lateral"), (vertical, "vertical")):
+        if list(other["gate"].values) != list(units["gate"].values) or not (
+            np.array_equal(other["x"].values, units["x"].values)
+            and np.array_equal(other["y"].values, units["y"].values)
+        ):
+            raise ValueError(f"the {name} solve has other gates or nodes than the base solve")
+    out = units.copy()
+    for key in ("phi", "phi0"):
+        out[key] = units[key] + 4.0 / 3.0 * (
+            (lateral[key] - units[key]) + (vertical[key] - units[key])
+        )
+        out[key].attrs = units[key].attrs
+    solves = (units, lateral, vertical)
+    for key, combine in (("residual", np.max), ("n_iter", np.sum), ("solve_seconds", np.sum)):
+        values = combine([ds[key].values for ds in solves], axis=0)
+        out[key] = (units[key].dims, values, units[key].attrs)
+    out.attrs = {
+        **units.attrs,
+        "richardson": "phi + 4/3 (phi(h/2) - phi) + 4/3 (phi(dz/2) - phi)",
+        "richardson_lateral_spacing_nm": lateral.attrs.get("poisson_spacing_nm", np.nan),
+    }
     return out
 
 

@@ -390,6 +390,16 @@ def test_snakemake_plans_the_default_run_for_a_partial_config(tmp_path):
                    "results/figures/fig8.png"):
         assert target in run.stdout, target
     assert "modelTPE" not in run.stdout and "modelRandom" not in run.stdout  # baselines
+    assert "poisson_convergence" not in run.stdout
+
+
+@pytest.mark.workflow
+def test_make_baselines_adds_the_studies_and_the_poisson_convergence(tmp_path):
+    run = run_snakemake({"run": {"baselines": True}}, tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    for target in ("results/model/bo/modelTPE-penalty-s0.nc",
+                   "results/model/poisson_convergence.nc"):
+        assert target in run.stdout, target
 
 
 def test_the_baselines_are_made_only_when_the_run_asks_for_them():

@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 from test_hubbard import CENTRES, MAT, Z0, unit_chain, window
 
-from qdlib.convergence import refined, t_convergence
+from qdlib.convergence import poisson_convergence, refined, t_convergence
 from qdlib.hubbard import DEFAULT_SETTINGS
 
 
@@ -48,3 +48,53 @@ def test_default_settings_reach_the_h_to_0_reference_on_the_poisson_grid(barrier
     assert abs(err[0]) < 0.005
     assert abs(err[1]) > 0.01
     assert ds.attrs["default_fd_order"] == 4
+
+
+def test_poisson_convergence_extrapolates_both_spacings_of_the_workflow_solve():
+    """The Poisson half of the study on the model design (small box, Poisson at 2.5 nm laterally
+    as by default, dz 5 nm; ~15 s): its ``default`` setting is the workflow's own solve bit for
+    bit, each axis's successive differences shrink by about the O(h^2) factor 4 (measured 3.4
+    and 4.8 laterally, 3.7 and 3.4 vertically) and the reference is their Richardson sum.
+    Here t is 6-9 % below it at |t| = 0.17 and 0.79 meV."""
+    from conftest import _paper_layers
+
+    from qdlib.gates import LateralGrid, model_design
+    from qdlib.heterostructure import Heterostructure
+    from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+    from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
+
+    het = Heterostructure(_paper_layers(60.0), "gates", 70.0)
+
+    def rasterise(r: int):
+        return model_design(LateralGrid.from_size(5.0 / r, (300.0, 200.0)), pitch_nm=105.0)
+
+    settings = HubbardSettings(coulomb="fourier", margin_nm=80.0)
+    voltages = [{"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0} for b1 in (0.6, 0.72)]
+    ds = poisson_convergence(rasterise, het, voltages, refine=2, dz_nm=5.0, material=MAT,
+                             settings=settings)
+    assert list(ds.setting.values) == ["default", "h/2", "2h", "dz/2", "dz/4"]
+    assert_allclose(ds.poisson_spacing.values, [2.5, 1.25, 5.0, 2.5, 2.5])
+    assert_allclose(ds.dz.values, [5.0, 5.0, 5.0, 2.5, 1.25])
+
+    nodes = rasterise(1)
+    unit = at_nodes_of(unit_potentials(PoissonProblem(rasterise(2), het.grid(5.0))), nodes.grid)
+    w = potential_at_pitch(unit, voltages[1], centres_nm=nodes.dot_centres_nm, material=MAT,
+                           margin_nm=80.0)
+    hp = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=MAT, settings=settings)
+    assert float(ds.t.sel(setting="default")[1]) == hp.t_meV[0, 1]
+
+    assert np.all((ds.lateral_ratio > 2.5) & (ds.lateral_ratio < 6)), ds.lateral_ratio.values
+    assert np.all((ds.dz_ratio > 2) & (ds.dz_ratio < 6)), ds.dz_ratio.values
+    t = ds.t.values
+    lateral = 4 / 3 * (t[:, 1] - t[:, 0])
+    vertical = t[:, 4] + (t[:, 4] - t[:, 3]) / 3 - t[:, 0]
+    assert_allclose(ds.t_reference.values, t[:, 0] + lateral + vertical, rtol=1e-12)
+    assert_allclose(ds.t_rel_error.sel(setting="default").values,
+                    -(ds.lateral_share + ds.dz_share).values, rtol=1e-9)
+    assert np.all(ds.t_rel_error.sel(setting="default") < -0.03)
+    # The finest grids are closer to the reference than the default is.
+    err = np.abs(ds.t_rel_error.values)
+    assert np.all(err[:, 1] < err[:, 0]) and np.all(err[:, 4] < err[:, 3])
+    # poisson.richardson: the unit potentials extrapolated from default, h/2 and dz/2.
+    richardson = np.abs(ds.t_richardson_rel_error.values)
+    assert np.all(richardson < 0.01) and np.all(richardson < err[:, 1] / 2), richardson

@@ -311,3 +311,27 @@ def test_finer_poisson_grid_sampled_at_the_design_nodes_converges(paper_layers):
     assert np.abs(phi[2] - phi[4]).max() < coarse_error / 3
     with pytest.raises(ValueError, match="does not hold every node"):
         at_nodes_of(units, LateralGrid.from_size(10.0, (300.0, 200.0), (1.0, 0.0)))
+
+
+def test_richardson_extrapolation_removes_both_second_order_errors(model_unit):
+    """``extrapolated``: for unit potentials with errors ``C_h h^2 + C_z dz^2`` (the model
+    design's solve as the exact field, two arbitrary error fields) the three solves at
+    (h, dz), (h/2, dz), (h, dz/2) give the exact field back; mismatched solves are refused."""
+    from qdlib.poisson import extrapolated
+
+    rng = np.random.default_rng(0)
+    exact = model_unit
+    c_h, c_z = (rng.normal(size=exact["phi"].shape) for _ in range(2))
+
+    def solve(h: float, dz: float):
+        ds = exact.copy()
+        ds["phi"] = exact["phi"] + 1e-3 * (c_h * h**2 + c_z * dz**2)
+        return ds
+
+    out = extrapolated(solve(5.0, 2.0), solve(2.5, 2.0), solve(5.0, 1.0))
+    assert_allclose(out["phi"].values, exact["phi"].values, atol=1e-12)
+    assert out["phi"].attrs == exact["phi"].attrs
+    assert_allclose(out["residual"].values, exact["residual"].values)
+    assert_allclose(out["n_iter"].values, 3 * exact["n_iter"].values)
+    with pytest.raises(ValueError, match="lateral solve has other gates"):
+        extrapolated(exact, exact.isel(gate=slice(1, None)), exact)

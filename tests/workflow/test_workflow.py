@@ -124,10 +124,12 @@ def test_the_baselines_add_their_studies_to_the_run(workdir):
     plan = subprocess.run(run, capture_output=True, text=True, timeout=300)
     assert plan.returncode == 0, plan.stderr[-3000:]
     jobs = dict(re.findall(r"^(\w+)\s+(\d+)$", plan.stdout, flags=re.MULTILINE))
-    # Only the baseline study and what shows every study are (re)made; nothing upstream.
+    # Only the baseline study, what shows every study and the Poisson convergence study are
+    # (re)made; nothing upstream.
     assert jobs == {"all": "1", "bo_study": "1", "bo_table": "1", "fig_samplers": "1",
-                    "total": "4"}, plan.stdout
+                    "poisson_convergence": "1", "total": "5"}, plan.stdout
     assert "tinyRandom-penalty-s0.nc" in plan.stdout
+    assert "results/model/poisson_convergence.nc" in plan.stdout
 
 
 def test_bad_config_fails_before_any_job_naming_the_key(tmp_path):
@@ -425,7 +427,7 @@ def test_failed_job_log_holds_the_traceback(tmp_path):
     assert "Error in rule unit_potentials" in run.stdout + run.stderr
     log = (tmp_path / "logs" / "model" / "unit_potentials.log").read_text()
     assert "CRITICAL" in log and "Traceback (most recent call last)" in log
-    assert "design_ds = io.load(sm.input[0])" in log  # the script's failing line
+    assert "design_ds = io.load(sm.input.design)" in log  # the script's failing line
     assert "design.nc" in log.rstrip().splitlines()[-1]  # the exception itself, last
 
 
@@ -485,3 +487,37 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert "IncompleteFilesException" not in rerun.stderr
     assert io.load(work / SHARD).sizes["sample"] > 0
+
+
+def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_path):
+    """``poisson.richardson: true``: the rule's unit potentials, of a model and of an image
+    design, are :func:`qdlib.poisson.extrapolated` of the design solved at (h, dz), (h/2, dz)
+    and (h, dz/2), computed here again from the config."""
+    from qdlib.config import effective, read, resolve_path
+    from qdlib.design import build_design, read_design_files
+    from qdlib.heterostructure import Heterostructure
+    from qdlib.poisson import extrapolated, unit_potentials_at
+
+    cfg = yaml.safe_load(TEST_CONFIG.read_text())
+    cfg["poisson"] = {**cfg.get("poisson", {}), "richardson": True}
+    path = tmp_path / "richardson.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    run = snakemake(tmp_path, path, "results/model/unit_potentials.nc",
+                    "results/experimental/unit_potentials.nc")
+    assert run.returncode == 0, run.stderr[-3000:]
+    full = effective(read(path))
+    het = Heterostructure.from_config(full["heterostructure"])
+    dz, refine = float(full["heterostructure"]["dz_nm"]), full["poisson"]["lateral_refine"]
+    for name in ("model", "experimental"):
+        spec = full["designs"][name]
+        paths = {k: str(resolve_path(spec[k])) for k in ("image", "legend") if k in spec}
+        files = read_design_files(spec, paths)
+        nodes = build_design(spec, full["grid"], **files).grid
+        solve = [unit_potentials_at(build_design(spec, full["grid"], refine=r, **files),
+                                    het.grid(d), nodes, workers=2)
+                 for r, d in ((refine, dz), (2 * refine, dz), (refine, dz / 2))]
+        expected = extrapolated(*solve)
+        got = io.load(tmp_path / "results" / name / "unit_potentials.nc")
+        assert "richardson" in got.attrs
+        np.testing.assert_allclose(got["phi"].values, expected["phi"].values, atol=1e-8)
+        assert np.abs(got["phi"].values - solve[0]["phi"].values).max() > 1e-4

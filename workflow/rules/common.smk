@@ -185,6 +185,8 @@ def hubbard_targets():
             out.append(f"{RESULTS}{name}/hubbard_validation.nc")
         if spec.get("convergence_barrier_V"):
             out.append(f"{RESULTS}{name}/t_convergence.nc")
+            if config["run"]["baselines"]:
+                out.append(f"{RESULTS}{name}/poisson_convergence.nc")
     return out
 
 

@@ -110,6 +110,38 @@ rule t_convergence:
         "../scripts/t_convergence.py"
 
 
+rule poisson_convergence:
+    """t against the Poisson grid's lateral and vertical spacing (issue 12; `make baselines`)."""
+    input:
+        unpack(design_files),
+        design=result("{design}/design.nc"),
+    output:
+        result("{design}/poisson_convergence.nc"),
+    log:
+        logfile("{design}/poisson_convergence.log"),
+    benchmark:
+        benchfile("{design}/poisson_convergence.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: lambda wc: config["poisson"]["workers"]
+    resources:
+        # the h/2 solve has four times the unit potentials' nodes (measured 15 GB at
+        # lateral_refine 2 for the model design's five gates)
+        mem_mb=4 * 3000 * config["poisson"]["lateral_refine"] ** 2,
+        runtime=60,
+    params:
+        spec=lambda wc: geometry_spec(DESIGN_SPECS[wc.design]),
+        grid=config["grid"],
+        poisson=config["poisson"],
+        heterostructure=config["heterostructure"],
+        tables=lambda wc: tables(wc.design),
+        hubbard=config["hubbard"],
+        material=config["material"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/poisson_convergence.py"
+
+
 rule hubbard_lattice:
     """Hubbard parameters of an array on its lattice, the bond barriers swept together."""
     input:

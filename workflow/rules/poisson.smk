@@ -1,7 +1,8 @@
 rule unit_potentials:
     """One unit-voltage potential per gate at the 2DEG (3D Poisson, line-multigrid batched CG)."""
     input:
-        result("{design}/design.nc"),
+        unpack(design_files),
+        design=result("{design}/design.nc"),
     output:
         result("{design}/unit_potentials.nc"),
     log:
@@ -16,11 +17,16 @@ rule unit_potentials:
     threads: lambda wc: config["poisson"]["workers"]
     resources:
         # Measured peak 4.8 GB at lateral_refine 2 on the default grid; unknowns grow as its
-        # square.
-        mem_mb=3000 * config["poisson"]["lateral_refine"] ** 2,
+        # square (and 4x for Richardson's h/2 solve).
+        mem_mb=3000
+        * config["poisson"]["lateral_refine"] ** 2
+        * (4 if config["poisson"]["richardson"] else 1),
         runtime=60,
     params:
         poisson=config["poisson"],
+        spec=lambda wc: geometry_spec(DESIGN_SPECS[wc.design]),
+        grid=config["grid"],
+        heterostructure=config["heterostructure"],
         version=QDLIB_VERSION,
     script:
         "../scripts/unit_potentials.py"

@@ -1,27 +1,18 @@
 """Rule `design`: gate masks, stack and grid -> results/{design}/design.nc."""
 
 from qdlib import io, runlog
-from qdlib.design import build_design, design_dataset, resolve_record
-from qdlib.gds import read_layout
+from qdlib.design import build_design, design_dataset, read_design_files, resolve_record
 from qdlib.heterostructure import Heterostructure
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 spec = sm.params.spec
-image = legend = layout = None
-if spec["kind"] == "image":
-    image = io.read_image(sm.input.image)
-if spec["kind"] == "gds":
-    layout = read_layout(sm.input.gds)
-if spec["kind"] in ("image", "gds"):
-    legend = io.read_yaml(sm.input.legend)
-design = build_design(spec, sm.params.grid, image=image, legend=legend, layout=layout)
+files = read_design_files(spec, dict(sm.input.items()))
+design = build_design(spec, sm.params.grid, **files)
 refine = int(sm.params.poisson_refine)
 poisson_design = None
 if refine > 1:
-    poisson_design = build_design(
-        spec, sm.params.grid, image=image, legend=legend, layout=layout, refine=refine
-    )
+    poisson_design = build_design(spec, sm.params.grid, refine=refine, **files)
 stack = Heterostructure.from_config(sm.params.heterostructure)
 stack_grid = stack.grid(float(sm.params.heterostructure["dz_nm"]))
 log.info(

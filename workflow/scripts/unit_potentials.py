@@ -1,43 +1,34 @@
 """Rule `unit_potentials`: design.nc -> results/{design}/unit_potentials.nc."""
 
-import time
-
 from qdlib import io, runlog
-from qdlib.design import from_dataset
-from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
+from qdlib.design import build_design, from_dataset, read_design_files
+from qdlib.heterostructure import Heterostructure
+from qdlib.poisson import extrapolated, unit_potentials_at
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 cfg = sm.params.poisson
-design_ds = io.load(sm.input[0])
+design_ds = io.load(sm.input.design)
 design, stack_grid = from_dataset(design_ds, poisson=True)
 nodes = from_dataset(design_ds)[0].grid
 refine = int(cfg["lateral_refine"])
 if abs(design.grid.spacing_nm * refine - nodes.spacing_nm) > 1e-9 * nodes.spacing_nm:
     raise ValueError(
-        f"{sm.input[0]} holds a Poisson grid of {design.grid.spacing_nm} nm, not "
+        f"{sm.input.design} holds a Poisson grid of {design.grid.spacing_nm} nm, not "
         f"grid.spacing_nm / poisson.lateral_refine = {nodes.spacing_nm / refine} nm: rerun "
         "its design rule"
     )
-start = time.perf_counter()
-problem = PoissonProblem(design, stack_grid)
-log.info(
-    "operator: %d free nodes, %d non-zeros (%.1f s)",
-    problem.A.shape[0],
-    problem.A.nnz,
-    time.perf_counter() - start,
-)
-ds = unit_potentials(
-    problem,
-    rtol=float(cfg["rtol"]),
-    max_iter=int(cfg["max_iter"]),
-    workers=min(int(cfg["workers"]), sm.threads),
-    progress=True,
-)
-for gate, n, r in zip(ds.gate.values, ds.n_iter.values, ds.residual.values, strict=True):
-    log.info("gate %s: %d CG iterations, relative residual %.2e", gate, n, r)
-log.info("all unit potentials in %.1f s", time.perf_counter() - start)
-ds = at_nodes_of(ds, nodes)
+solver = {"rtol": float(cfg["rtol"]), "max_iter": int(cfg["max_iter"]),
+          "workers": min(int(cfg["workers"]), sm.threads), "progress": True, "log": log.info}
+ds = unit_potentials_at(design, stack_grid, nodes, **solver)
+if cfg["richardson"]:
+    spec, het = sm.params.spec, sm.params.heterostructure
+    files = read_design_files(spec, dict(sm.input.items()))
+    finer = build_design(spec, sm.params.grid, refine=2 * refine, **files)
+    log.info("Richardson: the solves at h/2 and at dz/2")
+    lateral = unit_potentials_at(finer, stack_grid, nodes, **solver)
+    deeper = Heterostructure.from_config(het).grid(float(het["dz_nm"]) / 2)
+    ds = extrapolated(ds, lateral, unit_potentials_at(design, deeper, nodes, **solver))
 io.save(
     ds,
     sm.output[0],
