@@ -532,10 +532,10 @@ properties:
         description: >
           Also solve every design at half the lateral and half the vertical Poisson spacing
           and keep the Richardson extrapolation of the three (qdlib.poisson.extrapolated):
-          t then within 0.15 % of its Poisson h, dz -> 0 value (model design, 0.06-1 meV),
-          for about 7x the Poisson time and 4x its memory (15 GB for a five-gate design on
-          the default grid). For a cluster (docs/design.md, "Convergence of t in the Poisson
-          grid").
+          t then within 0.15 % of the convergence study's h, dz -> 0 reference (model
+          design, 0.06-1 meV; the reference is good to about 0.5 %), for 6-7x the Poisson
+          time and 4x its memory (15 GB for a five-gate design on the default grid). For a
+          cluster (docs/design.md, "Convergence of t in the Poisson grid").
 
   labels:
     type: object

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import RectBivariateSpline
 
 from qdlib.gates import GateDesign
-from qdlib.heterostructure import Heterostructure
+from qdlib.heterostructure import StackGrid
 from qdlib.hubbard import (
     DEFAULT_SETTINGS,
     HubbardSettings,
@@ -195,7 +195,7 @@ _POISSON_VARIABLES = {
 
 def poisson_convergence(
     rasterise: Callable[[int], GateDesign],
-    heterostructure: Heterostructure,
+    stack: StackGrid,
     voltages: Sequence[Mapping[str, float]],
     *,
     refine: int,
@@ -215,12 +215,14 @@ def poisson_convergence(
         ``rasterise(r)``: the design on its lateral grid refined ``r`` times
         (:func:`qdlib.design.build_design`); ``r = 1`` is the design grid, where ``t`` is
         computed.
-    heterostructure
-        The layer stack; its vertical grid is made at ``dz_nm``, ``dz_nm / 2``, ``dz_nm / 4``.
+    stack
+        The design's vertical grid (target spacing ``dz_nm``); every cell is split in 2 and 4
+        for ``dz/2`` and ``dz/4`` (:meth:`qdlib.heterostructure.StackGrid.refined`).
     voltages
         One gate-voltage mapping (V) per case.
     refine, dz_nm
-        The configured Poisson grid (``poisson.lateral_refine``, ``heterostructure.dz_nm``).
+        The configured Poisson grid (``poisson.lateral_refine``, ``heterostructure.dz_nm``);
+        ``dz_nm`` only labels the settings.
     material, settings
         Units and the configured Hubbard settings; ``U`` is the Fourier quadrature.
     rtol, max_iter, workers
@@ -233,10 +235,11 @@ def poisson_convergence(
     qdlib.hubbard.WellError
         A case holds no valid model on some grid (choose another operating point).
     """
-    grids = {"default": (refine, dz_nm), "h/2": (2 * refine, dz_nm)}
+    # setting -> (lateral refinement, vertical cell split)
+    grids = {"default": (refine, 1), "h/2": (2 * refine, 1)}
     if refine % 2 == 0:
-        grids["2h"] = (refine // 2, dz_nm)
-    grids |= {"dz/2": (refine, dz_nm / 2), "dz/4": (refine, dz_nm / 4)}
+        grids["2h"] = (refine // 2, 1)
+    grids |= {"dz/2": (refine, 2), "dz/4": (refine, 4)}
     nodes = rasterise(1)
     these = replace(settings, coulomb="fourier")
 
@@ -256,18 +259,18 @@ def poisson_convergence(
     t = np.full((len(voltages), len(grids)), np.nan)
     U = np.full_like(t, np.nan)
     seconds, n_nodes, spacing, units = [], [], [], {}
-    for s, (name, (r, dz)) in enumerate(grids.items()):
+    for s, (name, (r, split)) in enumerate(grids.items()):
         start = time.perf_counter()
-        fine, stack = rasterise(r), heterostructure.grid(dz)
+        fine, planes = rasterise(r), stack.refined(split)
         units[name] = unit_potentials_at(
-            fine, stack, nodes.grid, rtol=rtol, max_iter=max_iter, workers=workers
+            fine, planes, nodes.grid, rtol=rtol, max_iter=max_iter, workers=workers
         )
         seconds.append(time.perf_counter() - start)
-        n_nodes.append(int(np.prod(fine.grid.shape)) * stack.nz)
+        n_nodes.append(int(np.prod(fine.grid.shape)) * planes.nz)
         spacing.append(fine.grid.spacing_nm)
         t[:, s], U[:, s] = t_and_U(units[name]).T
         if log is not None:
-            log(f"{name}: h = {spacing[-1]:g} nm, dz = {dz:g} nm, {n_nodes[-1]} nodes, "
+            log(f"{name}: h = {spacing[-1]:g} nm, dz = {dz_nm / split:g} nm, {n_nodes[-1]} nodes, "
                 f"{seconds[-1]:.1f} s, t = {np.round(t[:, s], 5).tolist()} meV")
     col = {name: t[:, i] for i, name in enumerate(grids)}
     base = col["default"]
@@ -288,7 +291,7 @@ def poisson_convergence(
         "t_richardson": t_richardson,
         "t_richardson_rel_error": t_richardson / reference - 1,
         "poisson_spacing": np.asarray(spacing),
-        "dz": np.asarray([dz for _, dz in grids.values()]),
+        "dz": np.asarray([dz_nm / split for _, split in grids.values()]),
         "n_nodes": np.asarray(n_nodes),
         "solve_seconds": np.asarray(seconds),
         "case": np.arange(len(voltages)),

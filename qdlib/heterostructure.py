@@ -61,6 +61,23 @@ class StackGrid:
     def nz(self) -> int:
         return int(self.z_nm.size)
 
+    def refined(self, factor: int) -> StackGrid:
+        """Every segment split into ``factor`` equal ones: the spacing divided by ``factor``
+        everywhere (re-rounding each layer at ``dz / factor``, as :meth:`Heterostructure.grid`
+        would, need not divide every cell), the old nodes kept."""
+        if isinstance(factor, bool) or int(factor) != factor or factor < 1:
+            raise ValueError(f"factor must be an integer >= 1, got {factor!r}")
+        f = int(factor)
+        steps = np.diff(self.z_nm)
+        inner = self.z_nm[:-1, None] + steps[:, None] * np.arange(f)[None, :] / f
+        z_nm = np.append(inner.ravel(), self.z_nm[-1])
+        return StackGrid(
+            z_nm=z_nm,
+            eps_segment=np.repeat(self.eps_segment, f),
+            gate_k=(self.gate_k[0] * f, self.gate_k[1] * f),
+            k_2deg=self.k_2deg * f,
+        )
+
 
 @dataclass(frozen=True)
 class Heterostructure:

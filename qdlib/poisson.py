@@ -640,7 +640,8 @@ def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -
     """Unit potentials extrapolated to Poisson spacings ``h, dz -> 0`` (Richardson).
 
     ``units`` is solved at lateral spacing ``h`` and vertical ``dz``, ``lateral`` at ``h/2``
-    and ``dz``, ``vertical`` at ``h`` and ``dz/2``, all kept at the same nodes
+    and ``dz``, ``vertical`` at ``h`` and ``dz/2`` (every cell split in two:
+    :meth:`qdlib.heterostructure.StackGrid.refined`), all kept at the same nodes
     (:func:`at_nodes_of`). For errors ``C_h h^2 + C_z dz^2``, which add (they come from
     different links of the operator),
 
@@ -650,6 +651,11 @@ def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -
     ``docs/design.md``, "Convergence of t in the Poisson grid"). ``phi_xz`` stays the
     ``(h, dz)`` solve's (the cuts' nodes differ); ``residual`` is the largest of the three
     solves', ``n_iter`` and ``solve_seconds`` their sums.
+
+    Raises
+    ------
+    ValueError
+        The solves have other gates or nodes, or are not at ``h/2`` and ``dz/2``.
     """
     for other, name in ((lateral, "lateral"), (vertical, "vertical")):
         if list(other["gate"].values) != list(units["gate"].values) or not (
@@ -657,6 +663,13 @@ def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -
             and np.array_equal(other["y"].values, units["y"].values)
         ):
             raise ValueError(f"the {name} solve has other gates or nodes than the base solve")
+    h = float(units.attrs["poisson_spacing_nm"])
+    if not np.isclose(float(lateral.attrs["poisson_spacing_nm"]), h / 2, rtol=1e-9):
+        raise ValueError(f"the lateral solve is not at h/2 = {h / 2} nm")
+    if vertical.sizes["z"] != 2 * units.sizes["z"] - 1 or vertical.attrs[
+        "poisson_spacing_nm"
+    ] != units.attrs["poisson_spacing_nm"]:
+        raise ValueError("the vertical solve is not the base grid with every z cell halved")
     out = units.copy()
     for key in ("phi", "phi0"):
         out[key] = units[key] + 4.0 / 3.0 * (
@@ -670,7 +683,8 @@ def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -
     out.attrs = {
         **units.attrs,
         "richardson": "phi + 4/3 (phi(h/2) - phi) + 4/3 (phi(dz/2) - phi)",
-        "richardson_lateral_spacing_nm": lateral.attrs.get("poisson_spacing_nm", np.nan),
+        "richardson_lateral_spacing_nm": h / 2,
+        "richardson_vertical_planes": int(vertical.sizes["z"]),
     }
     return out
 

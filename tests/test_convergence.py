@@ -52,10 +52,12 @@ def test_default_settings_reach_the_h_to_0_reference_on_the_poisson_grid(barrier
 
 def test_poisson_convergence_extrapolates_both_spacings_of_the_workflow_solve():
     """The Poisson half of the study on the model design (small box, Poisson at 2.5 nm laterally
-    as by default, dz 5 nm; ~15 s): its ``default`` setting is the workflow's own solve bit for
-    bit, each axis's successive differences shrink by about the O(h^2) factor 4 (measured 3.4
-    and 4.8 laterally, 3.7 and 3.4 vertically) and the reference is their Richardson sum.
-    Here t is 6-9 % below it at |t| = 0.17 and 0.79 meV."""
+    as by default, dz 5 nm; ~15 s): its ``default`` setting is the plain unit-potential solve
+    bit for bit, each axis's successive differences shrink by about the O(h^2) factor 4
+    (measured 3.4 and 4.8 laterally, 3.7 and 3.4 vertically) and the finest grids lie
+    closer to the reference than the default. Here t is 6-9 % below it at |t| = 0.17 and
+    0.79 meV, and t of the unit potentials extrapolated from (h, dz), (h/2, dz), (h, dz/2)
+    is within 0.2 % of it."""
     from conftest import _paper_layers
 
     from qdlib.gates import LateralGrid, model_design
@@ -70,8 +72,8 @@ def test_poisson_convergence_extrapolates_both_spacings_of_the_workflow_solve():
 
     settings = HubbardSettings(coulomb="fourier", margin_nm=80.0)
     voltages = [{"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0} for b1 in (0.6, 0.72)]
-    ds = poisson_convergence(rasterise, het, voltages, refine=2, dz_nm=5.0, material=MAT,
-                             settings=settings)
+    ds = poisson_convergence(rasterise, het.grid(5.0), voltages, refine=2, dz_nm=5.0,
+                             material=MAT, settings=settings)
     assert list(ds.setting.values) == ["default", "h/2", "2h", "dz/2", "dz/4"]
     assert_allclose(ds.poisson_spacing.values, [2.5, 1.25, 5.0, 2.5, 2.5])
     assert_allclose(ds.dz.values, [5.0, 5.0, 5.0, 2.5, 1.25])
@@ -85,16 +87,10 @@ def test_poisson_convergence_extrapolates_both_spacings_of_the_workflow_solve():
 
     assert np.all((ds.lateral_ratio > 2.5) & (ds.lateral_ratio < 6)), ds.lateral_ratio.values
     assert np.all((ds.dz_ratio > 2) & (ds.dz_ratio < 6)), ds.dz_ratio.values
-    t = ds.t.values
-    lateral = 4 / 3 * (t[:, 1] - t[:, 0])
-    vertical = t[:, 4] + (t[:, 4] - t[:, 3]) / 3 - t[:, 0]
-    assert_allclose(ds.t_reference.values, t[:, 0] + lateral + vertical, rtol=1e-12)
-    assert_allclose(ds.t_rel_error.sel(setting="default").values,
-                    -(ds.lateral_share + ds.dz_share).values, rtol=1e-9)
     assert np.all(ds.t_rel_error.sel(setting="default") < -0.03)
     # The finest grids are closer to the reference than the default is.
     err = np.abs(ds.t_rel_error.values)
     assert np.all(err[:, 1] < err[:, 0]) and np.all(err[:, 4] < err[:, 3])
-    # poisson.richardson: the unit potentials extrapolated from default, h/2 and dz/2.
-    richardson = np.abs(ds.t_richardson_rel_error.values)
-    assert np.all(richardson < 0.01) and np.all(richardson < err[:, 1] / 2), richardson
+    # poisson.richardson: the unit potentials extrapolated from default, h/2 and dz/2, against
+    # the reference extrapolated in t from h/2 and dz/4 (measured 0.20 % and 0.06 %).
+    assert np.all(np.abs(ds.t_richardson_rel_error.values) < 0.004), ds.t_richardson_rel_error

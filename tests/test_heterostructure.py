@@ -46,3 +46,28 @@ def test_2deg_off_node_is_an_error(paper_layers):
         Heterostructure(paper_layers(), "gates", 71.5).grid(2.0)
     with pytest.raises(ValueError, match="thickness_nm must be >= 0"):
         Layer("x", -1.0, 2.0)
+
+
+def test_refined_splits_every_cell_and_keeps_the_planes():
+    """``StackGrid.refined``: a 5 nm layer gets 2 cells at dz 2 nm and 5 at dz 1 nm, so
+    ``grid(dz / 2)`` does not halve every cell; ``refined(2)`` does, keeping the old nodes,
+    the permittivities, the gate layer and the 2DEG plane at their depths."""
+    het = Heterostructure(
+        (Layer("vacuum", 10.0, 1.0), Layer("gates", 5.0, 10.0), Layer("spacer", 30.0, 10.0),
+         Layer("well", 20.0, 16.0)), "gates", 45.0)
+    base = het.grid(2.0)
+    assert het.grid(1.0).nz != 2 * base.nz - 1
+    for f in (2, 4):
+        fine = base.refined(f)
+        assert fine.nz == f * (base.nz - 1) + 1
+        np.testing.assert_allclose(fine.z_nm[::f], base.z_nm)
+        np.testing.assert_allclose(np.diff(fine.z_nm), np.repeat(np.diff(base.z_nm) / f, f))
+        mid = 0.5 * (fine.z_nm[1:] + fine.z_nm[:-1])
+        np.testing.assert_array_equal(fine.eps_segment, base.eps_segment[
+            np.searchsorted(base.z_nm, mid) - 1])
+        pairs = ((base.k_2deg, fine.k_2deg), *zip(base.gate_k, fine.gate_k, strict=True))
+        for k_base, k_fine in pairs:
+            assert fine.z_nm[k_fine] == base.z_nm[k_base]
+    np.testing.assert_array_equal(base.refined(1).z_nm, base.z_nm)
+    with pytest.raises(ValueError, match="integer >= 1"):
+        base.refined(0)

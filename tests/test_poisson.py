@@ -316,22 +316,33 @@ def test_finer_poisson_grid_sampled_at_the_design_nodes_converges(paper_layers):
 def test_richardson_extrapolation_removes_both_second_order_errors(model_unit):
     """``extrapolated``: for unit potentials with errors ``C_h h^2 + C_z dz^2`` (the model
     design's solve as the exact field, two arbitrary error fields) the three solves at
-    (h, dz), (h/2, dz), (h, dz/2) give the exact field back; mismatched solves are refused."""
+    (h, dz), (h/2, dz), (h, dz/2) give the exact field back; solves that are not at h/2 and
+    dz/2, or hold other gates, are refused."""
     from qdlib.poisson import extrapolated
 
     rng = np.random.default_rng(0)
     exact = model_unit
     c_h, c_z = (rng.normal(size=exact["phi"].shape) for _ in range(2))
+    z_half = np.linspace(exact.z.values[0], exact.z.values[-1], 2 * exact.sizes["z"] - 1)
 
-    def solve(h: float, dz: float):
+    def solve(h: float, dz: float, k: int):
         ds = exact.copy()
         ds["phi"] = exact["phi"] + 1e-3 * (c_h * h**2 + c_z * dz**2)
-        return ds
+        ds["residual"], ds["n_iter"] = exact["residual"] * k, exact["n_iter"] * k
+        if dz < 2.0:  # the vertical solve: twice the planes
+            ds = ds.drop_vars(["phi_xz", "z"]).assign_coords(z=z_half)
+        return ds.assign_attrs(poisson_spacing_nm=h)
 
-    out = extrapolated(solve(5.0, 2.0), solve(2.5, 2.0), solve(5.0, 1.0))
+    base, lateral, vertical = solve(5.0, 2.0, 1), solve(2.5, 2.0, 2), solve(5.0, 1.0, 3)
+    out = extrapolated(base, lateral, vertical)
     assert_allclose(out["phi"].values, exact["phi"].values, atol=1e-12)
     assert out["phi"].attrs == exact["phi"].attrs
-    assert_allclose(out["residual"].values, exact["residual"].values)
-    assert_allclose(out["n_iter"].values, 3 * exact["n_iter"].values)
+    assert_allclose(out["residual"].values, 3 * exact["residual"].values)
+    assert_allclose(out["n_iter"].values, 6 * exact["n_iter"].values)
+    assert out.sizes["z"] == exact.sizes["z"] and out.attrs["richardson_lateral_spacing_nm"] == 2.5
     with pytest.raises(ValueError, match="lateral solve has other gates"):
-        extrapolated(exact, exact.isel(gate=slice(1, None)), exact)
+        extrapolated(base, lateral.isel(gate=slice(1, None)), vertical)
+    with pytest.raises(ValueError, match="not at h/2"):
+        extrapolated(base, base, vertical)
+    with pytest.raises(ValueError, match="every z cell halved"):
+        extrapolated(base, lateral, base)

@@ -494,8 +494,10 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
     design, are :func:`qdlib.poisson.extrapolated` of the design solved at (h, dz), (h/2, dz)
     and (h, dz/2), computed here again from the config."""
     from qdlib.config import effective, read, resolve_path
-    from qdlib.design import build_design, read_design_files
+    from qdlib.design import build_design, design_record, read_design_files
     from qdlib.heterostructure import Heterostructure
+    from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+    from qdlib.material import Material
     from qdlib.poisson import extrapolated, unit_potentials_at
 
     cfg = yaml.safe_load(TEST_CONFIG.read_text())
@@ -503,7 +505,8 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
     path = tmp_path / "richardson.yaml"
     path.write_text(yaml.safe_dump(cfg))
     run = snakemake(tmp_path, path, "results/model/unit_potentials.nc",
-                    "results/experimental/unit_potentials.nc")
+                    "results/experimental/unit_potentials.nc",
+                    "results/model/poisson_convergence.nc")
     assert run.returncode == 0, run.stderr[-3000:]
     full = effective(read(path))
     het = Heterostructure.from_config(full["heterostructure"])
@@ -514,10 +517,26 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
         files = read_design_files(spec, paths)
         nodes = build_design(spec, full["grid"], **files).grid
         solve = [unit_potentials_at(build_design(spec, full["grid"], refine=r, **files),
-                                    het.grid(d), nodes, workers=2)
-                 for r, d in ((refine, dz), (2 * refine, dz), (refine, dz / 2))]
+                                    het.grid(dz).refined(split), nodes, workers=2)
+                 for r, split in ((refine, 1), (2 * refine, 1), (refine, 2))]
         expected = extrapolated(*solve)
         got = io.load(tmp_path / "results" / name / "unit_potentials.nc")
         assert "richardson" in got.attrs
         np.testing.assert_allclose(got["phi"].values, expected["phi"].values, atol=1e-8)
         assert np.abs(got["phi"].values - solve[0]["phi"].values).max() > 1e-4
+    # The convergence study's t_richardson is the t of the workflow's own unit potentials.
+    study = io.load(tmp_path / "results" / "model" / "poisson_convergence.nc")
+    assert study.attrs["workflow_potentials"] == "richardson"
+    tables = full["designs"]["model"]["tables"]
+    design = io.load(tmp_path / "results" / "model" / "design.nc")
+    unit = io.load(tmp_path / "results" / "model" / "unit_potentials.nc")
+    settings = HubbardSettings.from_config({**full["hubbard"], "coulomb": "fourier"})
+    material = Material.from_config(full["material"])
+    for case, b in enumerate(tables["convergence_barrier_V"]):
+        voltages = design_record(design).voltages({**tables["voltages_V"],
+                                                   tables["barrier_gate"]: b})
+        w = potential_at_pitch(unit, voltages, centres_nm=design["dot_centre_nm"].values,
+                               material=material, margin_nm=settings.margin_nm)
+        hp = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=material,
+                                settings=settings)
+        assert float(study.t_richardson[case]) == hp.t_meV[0, 1]

@@ -26,7 +26,6 @@ rule unit_potentials:
         poisson=config["poisson"],
         spec=lambda wc: geometry_spec(DESIGN_SPECS[wc.design]),
         grid=config["grid"],
-        heterostructure=config["heterostructure"],
         version=QDLIB_VERSION,
     script:
         "../scripts/unit_potentials.py"

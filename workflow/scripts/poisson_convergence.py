@@ -2,8 +2,7 @@
 
 from qdlib import io, runlog
 from qdlib.convergence import poisson_convergence
-from qdlib.design import build_design, design_record, read_design_files
-from qdlib.heterostructure import Heterostructure
+from qdlib.design import build_design, design_record, from_dataset, read_design_files
 from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
 
@@ -11,12 +10,13 @@ sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
 spec, tables, cfg = sm.params.spec, sm.params.tables, sm.params.poisson
 files = read_design_files(spec, dict(sm.input.items()))
-record = design_record(io.load(sm.input.design))
+design_ds = io.load(sm.input.design)
+record, stack = design_record(design_ds), from_dataset(design_ds, poisson=True)[1]
 gate, values = tables["barrier_gate"], tables["convergence_barrier_V"]
 log.info("Poisson convergence at %s = %s V", gate, values)
 ds = poisson_convergence(
     lambda r: build_design(spec, sm.params.grid, refine=r, **files),
-    Heterostructure.from_config(sm.params.heterostructure),
+    stack,
     [record.voltages({**tables["voltages_V"], gate: v}) for v in values],
     refine=int(cfg["lateral_refine"]),
     dz_nm=float(sm.params.heterostructure["dz_nm"]),
@@ -27,6 +27,8 @@ ds = poisson_convergence(
     workers=min(int(cfg["workers"]), sm.threads),
     log=log.info,
 )
+# which column's potentials the workflow itself uses
+ds.attrs["workflow_potentials"] = "richardson" if cfg["richardson"] else "default"
 ds["barrier_voltage"] = ("case", list(values), {"units": "V", "long_name": f"voltage on {gate}"})
 log.info("t_rel_error (case, setting):\n%s", ds["t_rel_error"].round(4).to_series())
 io.save(ds, sm.output[0], provenance_json=io.provenance(

@@ -2,7 +2,6 @@
 
 from qdlib import io, runlog
 from qdlib.design import build_design, from_dataset, read_design_files
-from qdlib.heterostructure import Heterostructure
 from qdlib.poisson import extrapolated, unit_potentials_at
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
@@ -22,13 +21,13 @@ solver = {"rtol": float(cfg["rtol"]), "max_iter": int(cfg["max_iter"]),
           "workers": min(int(cfg["workers"]), sm.threads), "progress": True, "log": log.info}
 ds = unit_potentials_at(design, stack_grid, nodes, **solver)
 if cfg["richardson"]:
-    spec, het = sm.params.spec, sm.params.heterostructure
-    files = read_design_files(spec, dict(sm.input.items()))
-    finer = build_design(spec, sm.params.grid, refine=2 * refine, **files)
+    spec = sm.params.spec
+    finer = build_design(spec, sm.params.grid, refine=2 * refine,
+                         **read_design_files(spec, dict(sm.input.items())))
     log.info("Richardson: the solves at h/2 and at dz/2")
     lateral = unit_potentials_at(finer, stack_grid, nodes, **solver)
-    deeper = Heterostructure.from_config(het).grid(float(het["dz_nm"]) / 2)
-    ds = extrapolated(ds, lateral, unit_potentials_at(design, deeper, nodes, **solver))
+    vertical = unit_potentials_at(design, stack_grid.refined(2), nodes, **solver)
+    ds = extrapolated(ds, lateral, vertical)
 io.save(
     ds,
     sm.output[0],
