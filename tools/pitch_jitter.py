@@ -24,7 +24,7 @@ from qdlib.design import build_design
 from qdlib.heterostructure import Heterostructure
 from qdlib.hubbard import HubbardSettings, WellError, hubbard_parameters, potential_at_pitch
 from qdlib.material import Material
-from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
+from qdlib.poisson import unit_potentials_at
 
 
 def main() -> None:
@@ -50,13 +50,14 @@ def main() -> None:
     for p, a in enumerate(pitches):
         design = build_design(spec | {"pitch_nm": float(a)}, cfg["grid"])
         fine = build_design(spec | {"pitch_nm": float(a)}, cfg["grid"], refine=refine)
-        unit = unit_potentials(
-            PoissonProblem(fine, stack),
+        unit = unit_potentials_at(
+            fine,
+            stack,
+            design.grid,
             rtol=float(cfg["poisson"]["rtol"]),
             max_iter=int(cfg["poisson"]["max_iter"]),
             workers=int(cfg["poisson"]["workers"]),
         )
-        unit = at_nodes_of(unit, design.grid)
         for b, barrier in enumerate(args.barrier):
             voltages = {"B0": -2.0, "P0": 1.2, "B1": barrier, "P1": 1.2, "B2": -2.0}
             moved = potential_at_pitch(
