@@ -28,6 +28,8 @@ poisson:
   max_iter: 200               # CG iteration cap; reaching it stops the run with an error
   workers: 2                  # gates solved in parallel processes
   lateral_refine: 2           # Poisson laterally at grid.spacing_nm / 2, kept at the grid's nodes
+  richardson: true            # + h/2 and dz/2 solves near the dots, extrapolated to h, dz -> 0
+  richardson_margin_nm: 80.0  # their patch reaches this far beyond the dot centres
 
 labels:                       # tight-binding suitability of a sample (paper section II)
   n0: 6                       # number of lowest states N0

@@ -21,6 +21,7 @@ grid:
 poisson:
   workers: 2
   lateral_refine: 1           # the paper's 4 nm grid is the Poisson grid
+  richardson: false           # and the paper's plain solve on it
 
 labels:
   label: paper                # train on the paper's criteria as printed (p and mu only)

@@ -528,14 +528,22 @@ properties:
           Poisson h, dz -> 0 value (docs/design.md, "Convergence of t in the Poisson grid").
       richardson:
         type: boolean
-        default: false
+        default: true
         description: >
           Also solve every design at half the lateral and half the vertical Poisson spacing
-          and keep the Richardson extrapolation of the three (qdlib.poisson.extrapolated):
-          t then within 0.15 % of the convergence study's h, dz -> 0 reference (model
-          design, 0.06-1 meV; the reference is good to about 0.5 %), for 6-7x the Poisson
-          time and 4x its memory (15 GB for a five-gate design on the default grid). For a
-          cluster (docs/design.md, "Convergence of t in the Poisson grid").
+          and keep the Richardson extrapolation of the three
+          (qdlib.poisson.richardson_unit_potentials), on the patch of richardson_margin_nm
+          around the dots. Without it t is 2-5 % below its Poisson h, dz -> 0 value on the
+          default grid (docs/design.md, "Convergence of t in the Poisson grid").
+      richardson_margin_nm:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: 80.0
+        description: >
+          The h/2 and dz/2 solves cover only the lateral patch reaching this far beyond the
+          dot centres, its sides held at the (h, dz) solution (about 2x the plain Poisson
+          time and 1.3x its memory on the default grid). null: the whole box (6-7x the time,
+          4x the memory: 15 GB for a five-gate design on the default grid).
 
   labels:
     type: object

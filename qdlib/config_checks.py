@@ -22,6 +22,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from qdlib import gds, io
 from qdlib.arrays import array_bonds, tuned_gates
 from qdlib.design import (
@@ -36,6 +38,7 @@ from qdlib.design import (
 from qdlib.gates import Footprint, GateDesign, check_inside, image_design
 from qdlib.heterostructure import Heterostructure, carrier_slab
 from qdlib.lattice import swept_barriers
+from qdlib.poisson import Patch
 from qdlib.potential import voltage_vector
 from qdlib.trainset import sample_voltages, shard_rows
 from qdlib.tuning.space import SearchSpace
@@ -90,6 +93,7 @@ def check(config: Mapping[str, Any]) -> list[Issue]:
         if design is not None:
             designs[name] = design
             _check_window(name, spec, design, box if bounds_ok and pitch_ok else None, issues)
+            _check_patch(name, design, config["poisson"], issues)
             if spec.get("lattice_table"):
                 _check_lattice_table(f"designs.{name}.lattice_table", spec, design, issues)
     _check_derived(config, designs, config["bo"] if pitch_ok else None, issues)
@@ -358,6 +362,26 @@ FILE_DESIGNS: dict[str, tuple[tuple[str, str], Callable[..., Any]]] = {
     "gds": (("gds", "legend"), _gds_gates),
 }
 """Design kinds read from files: their file keys (the drawing, then its legend) and builder."""
+
+
+def _check_patch(
+    name: str, design: GateDesign, poisson: Mapping[str, Any], issues: list[Issue]
+) -> None:
+    """The Richardson patch of ``poisson.richardson_margin_nm`` around the design's dots: a
+    grid of 3 or more nodes a side, holding at least one gate."""
+    margin = poisson["richardson_margin_nm"]
+    if not poisson["richardson"] or margin is None:
+        return
+    path, fix = "poisson.richardson_margin_nm", (
+        "raise it (it must reach the gates around the dots; null solves the whole box)")
+    patch = Patch.around(design.dot_centres_nm, design.grid, float(margin))
+    iy, ix = patch.index(design.grid)
+    if min(iy.size, ix.size) < 3:
+        issues.append(Issue(path, f"the patch around the dots of design {name!r} holds "
+                                  f"{ix.size} x {iy.size} nodes, fewer than 3 a side", fix))
+    elif not np.any(design.coverage[:, iy][:, :, ix] >= 0.5):
+        issues.append(Issue(path, f"no gate of design {name!r} lies in the patch x "
+                                  f"{patch.x_nm}, y {patch.y_nm} nm", fix))
 
 
 def _check_window(

@@ -21,7 +21,10 @@ the finite-volume operator), so the reference is
 with ``t`` at the configured ``(h_P, dz)``. The ratios of successive differences are stored
 beside it (4 for an O(h^2) error) to say whether the law holds, and so is ``t`` of the unit
 potentials extrapolated from the default, ``h_P/2`` and ``dz/2`` solves
-(:func:`qdlib.poisson.extrapolated`, ``poisson.richardson``), against the same reference.
+(:func:`qdlib.poisson.extrapolated`, ``poisson.richardson`` over the whole box) and, with
+a ``patch_margin_nm``, of those extrapolated on the patch around the dots
+(:func:`qdlib.poisson.richardson_unit_potentials`, the workflow's default), against the same
+reference.
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ from qdlib.hubbard import (
 )
 from qdlib.io import Variable, build_dataset
 from qdlib.material import Material
-from qdlib.poisson import extrapolated, unit_potentials_at
+from qdlib.poisson import extrapolated, richardson_unit_potentials, unit_potentials_at
 
 __all__ = ["poisson_convergence", "refined", "t_convergence"]
 
@@ -180,7 +183,13 @@ _POISSON_VARIABLES = {
         ("case",), "meV", "t of the unit potentials extrapolated from default, h/2, dz/2"
     ),
     "t_richardson_rel_error": Variable(
-        ("case",), "1", "t_richardson / t_reference - 1 (poisson.richardson: true)"
+        ("case",), "1", "t_richardson / t_reference - 1 (poisson.richardson over the whole box)"
+    ),
+    "t_patch": Variable(
+        ("case",), "meV", "t of the unit potentials extrapolated on the patch around the dots"
+    ),
+    "t_patch_rel_error": Variable(
+        ("case",), "1", "t_patch / t_reference - 1 (poisson.richardson_margin_nm)"
     ),
     "poisson_spacing": Variable(("setting",), "nm", "lateral spacing of the Poisson grid"),
     "dz": Variable(("setting",), "nm", "vertical target spacing of the Poisson grid"),
@@ -205,6 +214,7 @@ def poisson_convergence(
     rtol: float = 1e-8,
     max_iter: int = 200,
     workers: int = 1,
+    patch_margin_nm: float | None = None,
     log: Callable[[str], None] | None = None,
 ) -> xr.Dataset:
     """``t`` and ``U`` of each operating point on refined Poisson grids, against ``t_reference``.
@@ -227,6 +237,9 @@ def poisson_convergence(
         Units and the configured Hubbard settings; ``U`` is the Fourier quadrature.
     rtol, max_iter, workers
         Poisson solver settings (:func:`qdlib.poisson.unit_potentials`).
+    patch_margin_nm
+        Also ``t_patch``: the Richardson extrapolation on the patch reaching this far beyond
+        the dot centres (``poisson.richardson_margin_nm``).
     log
         Called with one line per solved setting.
 
@@ -279,6 +292,15 @@ def poisson_convergence(
     reference = base + lateral + vertical
     lateral_ratio = (base - col["2h"]) / (col["h/2"] - base) if "2h" in col else np.nan * base
     t_richardson = t_and_U(extrapolated(units["default"], units["h/2"], units["dz/2"]))[:, 0]
+    patch = {}
+    if patch_margin_nm is not None:
+        t_patch = t_and_U(richardson_unit_potentials(
+            rasterise(refine), rasterise(2 * refine), stack, nodes.grid,
+            margin_nm=patch_margin_nm, rtol=rtol, max_iter=max_iter, workers=workers,
+        ))[:, 0]
+        patch = {"t_patch": t_patch, "t_patch_rel_error": t_patch / reference - 1}
+        if log is not None:
+            log(f"patch ({patch_margin_nm:g} nm): t = {np.round(t_patch, 5).tolist()} meV")
     data = {
         "t": t,
         "U": U,
@@ -290,6 +312,7 @@ def poisson_convergence(
         "dz_ratio": (col["dz/2"] - base) / (col["dz/4"] - col["dz/2"]),
         "t_richardson": t_richardson,
         "t_richardson_rel_error": t_richardson / reference - 1,
+        **patch,
         "poisson_spacing": np.asarray(spacing),
         "dz": np.asarray([dz_nm / split for _, split in grids.values()]),
         "n_nodes": np.asarray(n_nodes),
@@ -305,4 +328,6 @@ def poisson_convergence(
         "default_n_shell": int(settings.n_shell),
         "default_fd_order": int(settings.fd_order),
     }
+    if patch_margin_nm is not None:
+        attrs["patch_margin_nm"] = float(patch_margin_nm)
     return build_dataset(_POISSON_VARIABLES, data, attrs=attrs)

@@ -339,7 +339,7 @@ class PoissonProblem:
         return results
 
     def solve_dirichlet(
-        self, values: np.ndarray, *, rtol: float = 1e-8, max_iter: int = 200
+        self, values: np.ndarray, *, rtol: float = 1e-8, max_iter: int = 200, threads: int = 1
     ) -> list[PoissonResult]:
         """Fields for arbitrary Dirichlet data: ``values`` is ``(n_rhs, n_fixed)``, the value
         at every node of :attr:`fixed` (gate nodes, the top and bottom faces and any grounded
@@ -358,8 +358,9 @@ class PoissonProblem:
                 f"expected Dirichlet values of shape (n_rhs, {self.fixed.size}), got {U.shape}"
             )
         results: list[PoissonResult] = []
-        for s in range(0, U.shape[0], 8):
-            results += self._solve_gmg_fixed(U[s : s + 8], rtol, max_iter)
+        with kernel_threads(threads):
+            for s in range(0, U.shape[0], 8):
+                results += self._solve_gmg_fixed(U[s : s + 8], rtol, max_iter)
         return results
 
     def _solve_gmg(self, V: np.ndarray, rtol: float, max_iter: int) -> list[PoissonResult]:
@@ -581,7 +582,8 @@ def unit_potentials(
     """
     j_cut = _cut_index(problem, cut_y_nm)
     if method == "gmg":
-        solutions = _solve_units_batched(problem, rtol, max_iter, j_cut, workers, progress)
+        fields = _solve_batched(problem, rtol, max_iter, workers, progress)
+        solutions = _gate_solutions(problem, fields, j_cut)
     else:
         solutions = _solve_units_by_gate(problem, method, rtol, max_iter, j_cut, workers, progress)
     return _unit_potential_dataset(problem, solutions, j_cut, method)
@@ -601,19 +603,38 @@ def unit_potentials_at(
     """:func:`unit_potentials` of ``design`` (rasterised on its Poisson grid) over ``stack``,
     kept at the nodes of ``nodes`` (:func:`at_nodes_of`); ``log`` gets the operator's size and
     each gate's iterations and residual."""
+    return _unit_potentials_logged(
+        design, stack, nodes, rtol=rtol, max_iter=max_iter, workers=workers,
+        progress=progress, log=log,
+    )[0]
+
+
+def _unit_potentials_logged(
+    design: GateDesign,
+    stack: StackGrid,
+    nodes: LateralGrid,
+    *,
+    rtol: float,
+    max_iter: int | None,
+    workers: int,
+    progress: bool,
+    log: Callable[[str], None] | None,
+) -> tuple[xr.Dataset, list[PoissonResult]]:
+    """:func:`unit_potentials_at`, also returning each gate's whole field."""
     start = time.perf_counter()
     problem = PoissonProblem(design, stack)
     if log is not None:
         log(f"operator: {problem.A.shape[0]} free nodes, {problem.A.nnz} non-zeros "
             f"(h = {design.grid.spacing_nm:g} nm, {stack.nz} planes; "
             f"{time.perf_counter() - start:.1f} s)")
-    ds = unit_potentials(problem, rtol=rtol, max_iter=max_iter, workers=workers,
-                         progress=progress)
+    j_cut = _cut_index(problem, None)
+    fields = _solve_batched(problem, rtol, max_iter, workers, progress)
+    ds = _unit_potential_dataset(problem, _gate_solutions(problem, fields, j_cut), j_cut, "gmg")
     if log is not None:
         for gate, n, r in zip(ds.gate.values, ds.n_iter.values, ds.residual.values, strict=True):
             log(f"gate {gate}: {n} CG iterations, relative residual {r:.2e}")
         log(f"all unit potentials in {time.perf_counter() - start:.1f} s")
-    return at_nodes_of(ds, nodes)
+    return at_nodes_of(ds, nodes), fields
 
 
 def at_nodes_of(units: xr.Dataset, grid: LateralGrid) -> xr.Dataset:
@@ -689,6 +710,169 @@ def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -
     return out
 
 
+@dataclass(frozen=True)
+class Patch:
+    """A lateral sub-box ``x_nm[0] <= x <= x_nm[1]``, ``y_nm[0] <= y <= y_nm[1]`` of the
+    Poisson box, its sides on nodes of the design grid (so on every finer Poisson grid too)."""
+
+    x_nm: tuple[float, float]
+    y_nm: tuple[float, float]
+
+    @classmethod
+    def around(cls, centres_nm: np.ndarray, nodes: LateralGrid, margin_nm: float) -> Patch:
+        """The smallest patch on ``nodes`` reaching ``margin_nm`` beyond the dot centres on
+        every side, clipped to the box."""
+        centres = np.asarray(centres_nm, dtype=float).reshape(-1, 2)
+        if centres.size == 0:
+            raise ValueError("a patch around the dots needs the design's dot centres")
+        tol = 1e-9 * nodes.spacing_nm
+
+        def snap(axis: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+            i = max(int(np.searchsorted(axis, lo + tol, side="right")) - 1, 0)
+            j = min(int(np.searchsorted(axis, hi - tol, side="left")), axis.size - 1)
+            return float(axis[i]), float(axis[j])
+
+        lo, hi = centres.min(axis=0) - margin_nm, centres.max(axis=0) + margin_nm
+        return cls(snap(nodes.x_nm, lo[0], hi[0]), snap(nodes.y_nm, lo[1], hi[1]))
+
+    def index(self, grid: LateralGrid) -> tuple[np.ndarray, np.ndarray]:
+        """``(iy, ix)``: the nodes of ``grid`` inside the patch, its sides included."""
+        tol = 1e-9 * grid.spacing_nm
+
+        def inside(axis: np.ndarray, lo_hi: tuple[float, float]) -> np.ndarray:
+            return np.flatnonzero((axis >= lo_hi[0] - tol) & (axis <= lo_hi[1] + tol))
+
+        return inside(grid.y_nm, self.y_nm), inside(grid.x_nm, self.x_nm)
+
+
+def richardson_unit_potentials(
+    design: GateDesign,
+    finer: GateDesign,
+    stack: StackGrid,
+    nodes: LateralGrid,
+    *,
+    margin_nm: float | None,
+    rtol: float = 1e-8,
+    max_iter: int | None = None,
+    workers: int = 1,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> xr.Dataset:
+    """Unit potentials extrapolated to Poisson spacings ``h, dz -> 0`` (``poisson.richardson``).
+
+    ``design`` is rasterised on the Poisson grid (spacing ``h``), ``finer`` the same design at
+    ``h/2``; the result is kept at ``nodes`` (:func:`at_nodes_of`). With ``margin_nm = None``
+    the whole box is solved again at ``h/2`` and at ``dz/2`` (:func:`extrapolated`). With a
+    margin only the :class:`Patch` reaching ``margin_nm`` beyond the dot centres is: its sides
+    are Dirichlet nodes holding the ``(h, dz)`` solution (linear in the refined coordinate
+    between its nodes), and inside it
+
+    ``phi_R = phi + 4/3 (phi_{h/2} - phi) + 4/3 (phi_{dz/2} - phi)``,
+
+    outside it ``phi_R = phi`` (the correction vanishes on the sides, so ``phi_R`` stays
+    continuous). The discretisation error near the dots comes from the gate edges near them;
+    what the patch misses is the correction's value on its sides, carried inwards by a
+    harmonic decay over the margin (measured against the whole box in ``docs/design.md``,
+    "Convergence of t in the Poisson grid"). ``phi_xz`` stays the ``(h, dz)`` solve's;
+    ``residual`` is the largest of the three solves', ``n_iter`` and ``solve_seconds`` their
+    sums.
+    """
+    solver = {"rtol": rtol, "max_iter": max_iter, "workers": workers, "progress": progress,
+              "log": log}
+    units, fields = _unit_potentials_logged(design, stack, nodes, **solver)
+    if margin_nm is None:
+        if log is not None:
+            log("Richardson: the whole box solved at h/2 and at dz/2")
+        lateral = unit_potentials_at(finer, stack, nodes, **solver)
+        vertical = unit_potentials_at(design, stack.refined(2), nodes, **solver)
+        return extrapolated(units, lateral, vertical)
+    from scipy.interpolate import RegularGridInterpolator
+
+    start = time.perf_counter()
+    patch = Patch.around(design.dot_centres_nm, nodes, margin_nm)
+    grid = design.grid
+    phi3 = np.stack([res.phi for res in fields])  # (gate, z, y, x) of the (h, dz) solve
+    del fields
+    coarse = RegularGridInterpolator((stack.z_nm, grid.y_nm, grid.x_nm), np.moveaxis(phi3, 0, -1))
+    iy, ix = patch.index(nodes)
+    base = units["phi"].values[:, iy][:, :, ix]
+    correction = np.zeros_like(units["phi"].values)
+    diagnostics = []
+    for name, d, planes in (("h/2", finer, stack), ("dz/2", design, stack.refined(2))):
+        plane, res = _patch_solve(d, planes, patch, coarse, rtol, max_iter or 200, workers)
+        jy, jx = patch.index(d.grid)
+        r = subgrid_stride(LateralGrid(x_nm=d.grid.x_nm[jx], y_nm=d.grid.y_nm[jy]),
+                           LateralGrid(x_nm=nodes.x_nm[ix], y_nm=nodes.y_nm[iy]))
+        correction[:, iy[:, None], ix[None, :]] += 4.0 / 3.0 * (plane[:, ::r, ::r] - base)
+        diagnostics.append(res)
+        if log is not None:
+            log(f"Richardson patch at {name}: {plane.shape[2]} x {plane.shape[1]} nodes x "
+                f"{planes.nz} planes, CG iterations {[int(x.n_iter) for x in res]}")
+    out = units.copy()
+    out["phi"] = units["phi"] + correction
+    out["phi"].attrs = units["phi"].attrs
+    for key, attr, combine in (("residual", "residual", np.max), ("n_iter", "n_iter", np.sum),
+                               ("solve_seconds", "seconds", np.sum)):
+        rows = [units[key].values, *([getattr(x, attr) for x in res] for res in diagnostics)]
+        values = combine(np.asarray(rows), axis=0).astype(units[key].dtype)
+        out[key] = (units[key].dims, values, units[key].attrs)
+    out.attrs = {
+        **units.attrs,
+        "richardson": "phi + 4/3 (phi(h/2) - phi) + 4/3 (phi(dz/2) - phi) inside the patch, "
+        "its sides held at the (h, dz) solution",
+        "richardson_lateral_spacing_nm": grid.spacing_nm / 2,
+        "richardson_vertical_planes": int(2 * stack.nz - 1),
+        "richardson_margin_nm": float(margin_nm),
+        "richardson_patch_x_nm": list(patch.x_nm),
+        "richardson_patch_y_nm": list(patch.y_nm),
+    }
+    if log is not None:
+        log(f"Richardson patch x {patch.x_nm} nm, y {patch.y_nm} nm: "
+            f"{time.perf_counter() - start:.1f} s")
+    return out
+
+
+def _patch_solve(
+    design: GateDesign,
+    stack: StackGrid,
+    patch: Patch,
+    coarse: Callable[[np.ndarray], np.ndarray],
+    rtol: float,
+    max_iter: int,
+    threads: int,
+) -> tuple[np.ndarray, list[PoissonResult]]:
+    """Every gate of ``design`` at 1 V on the patch of its grid over ``stack``, the patch's
+    sides held at ``coarse((z, y, x))`` (one value per gate); the 2DEG planes
+    ``(gate, ny, nx)`` of the patch and the solves."""
+    iy, ix = patch.index(design.grid)
+    cov = design.coverage[:, iy][:, :, ix]
+    inside = np.flatnonzero(cov.max(axis=(1, 2)) >= 0.5)
+    if inside.size == 0:
+        raise ValueError(f"no gate of the design lies in the Richardson patch x {patch.x_nm}, "
+                         f"y {patch.y_nm} nm: raise poisson.richardson_margin_nm")
+    sub = GateDesign(
+        names=tuple(design.names[g] for g in inside),
+        roles=tuple(design.roles[g] for g in inside),
+        coverage=cov[inside],
+        dot_centres_nm=design.dot_centres_nm,
+        grid=LateralGrid(x_nm=design.grid.x_nm[ix], y_nm=design.grid.y_nm[iy]),
+    )
+    problem = PoissonProblem(sub, stack, grounded_sides=True)
+    values = np.zeros((len(design.names), problem.fixed.size))
+    values[inside] = problem.unit_dirichlet
+    # The sides' nodes that no gate holds, between the top and bottom faces.
+    side = np.zeros(problem.shape, dtype=bool)
+    side[1:-1, [0, -1], :] = side[1:-1, :, [0, -1]] = True
+    k0, k1 = stack.gate_k
+    side[k0 : k1 + 1] &= cov.max(axis=0) < 0.5
+    on_side = side.ravel()[problem.fixed]
+    k, j, i = np.unravel_index(problem.fixed[on_side], problem.shape)
+    points = np.stack([stack.z_nm[k], sub.grid.y_nm[j], sub.grid.x_nm[i]], axis=1)
+    values[:, on_side] = coarse(points).T
+    solved = problem.solve_dirichlet(values, rtol=rtol, max_iter=max_iter, threads=threads)
+    return np.stack([res.phi[stack.k_2deg] for res in solved]), solved
+
+
 def _cut_index(problem: PoissonProblem, cut_y_nm: float | None) -> int:
     """Row of the lateral grid nearest ``cut_y_nm`` (default: the dots' mean y, else 0)."""
     if cut_y_nm is None:
@@ -697,23 +881,25 @@ def _cut_index(problem: PoissonProblem, cut_y_nm: float | None) -> int:
     return int(np.argmin(np.abs(problem.design.grid.y_nm - cut_y_nm)))
 
 
-def _solve_units_batched(
-    problem: PoissonProblem,
-    rtol: float,
-    max_iter: int | None,
-    j_cut: int,
-    threads: int,
-    progress: bool,
-) -> list[_GateSolution]:
+def _solve_batched(
+    problem: PoissonProblem, rtol: float, max_iter: int | None, threads: int, progress: bool
+) -> list[PoissonResult]:
     """All gates at 1 V as one block of right-hand sides (``gmg``)."""
     from tqdm.auto import tqdm
 
-    n_gates, k_2deg = len(problem.design.names), problem.stack.k_2deg
+    n_gates = len(problem.design.names)
     with tqdm(total=n_gates, desc="Poisson: unit potentials", disable=not progress) as bar:
         solved = problem.solve_many(np.eye(n_gates), rtol=rtol, max_iter=max_iter, threads=threads)
         bar.update(n_gates)
+    return solved
+
+
+def _gate_solutions(
+    problem: PoissonProblem, solved: list[PoissonResult], j_cut: int
+) -> list[_GateSolution]:
+    k = problem.stack.k_2deg
     return [
-        (g, res.phi[k_2deg], res.phi[:, j_cut, :], res.residual, res.n_iter, res.seconds)
+        (g, res.phi[k], res.phi[:, j_cut, :], res.residual, res.n_iter, res.seconds)
         for g, res in enumerate(solved)
     ]
 

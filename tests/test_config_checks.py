@@ -211,6 +211,12 @@ CASES = [
      _set("bo.studies.tiny.detuning_tolerance_meV", 0.0005),
      "bo.studies.tiny.detuning_tolerance_meV"),
     ("study tolerance of 1", _set("bo.studies.tiny.tolerance", 1.0), "bo.studies.tiny.tolerance"),
+    (
+        "Richardson patch holding no gate",
+        lambda config: (_shapes(_set("dot_centres_nm", [[-52.5, 130.0], [52.5, 130.0]]))(config),
+                        _set("poisson.richardson_margin_nm", 10.0)(config)),
+        "poisson.richardson_margin_nm",
+    ),
 ]
 
 

@@ -346,3 +346,82 @@ def test_richardson_extrapolation_removes_both_second_order_errors(model_unit):
         extrapolated(base, base, vertical)
     with pytest.raises(ValueError, match="every z cell halved"):
         extrapolated(base, lateral, base)
+
+
+def test_patch_around_the_dots_snaps_outwards_to_nodes_and_clips_to_the_box():
+    from qdlib.poisson import Patch
+
+    grid = LateralGrid.from_size(5.0, (300.0, 200.0))
+    centres = np.array([[-52.5, 0.0], [52.5, 0.0]])
+    patch = Patch.around(centres, grid, 30.0)
+    assert patch == Patch((-85.0, 85.0), (-30.0, 30.0))
+    iy, ix = patch.index(grid)
+    assert_allclose(grid.x_nm[ix[[0, -1]]], [-85.0, 85.0])
+    assert ix.size == 35 and iy.size == 13
+    assert Patch.around(centres, grid, 500.0) == Patch((-150.0, 150.0), (-100.0, 100.0))
+    with pytest.raises(ValueError, match="dot centres"):
+        Patch.around(np.zeros((0, 2)), grid, 30.0)
+
+
+def test_patch_solve_on_the_same_grid_is_the_whole_box_solve(model_problem):
+    """The patch's equations are the box's inside it, so with its sides held at the box
+    solution it gives that solution back, for every gate: also for the outer barriers B0, B2,
+    which lie outside the patch and reach it through its sides only."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from qdlib.poisson import Patch, _patch_solve
+
+    p = model_problem
+    design, stack = p.design, p.stack
+    fields = np.stack([r.phi for r in p.solve_many(np.eye(5), rtol=1e-11, max_iter=400)])
+    coarse = RegularGridInterpolator((stack.z_nm, design.grid.y_nm, design.grid.x_nm),
+                                     np.moveaxis(fields, 0, -1))
+    patch = Patch.around(design.dot_centres_nm, design.grid, 30.0)
+    iy, ix = patch.index(design.grid)
+    assert np.all(design.coverage[[0, 4]][:, iy][:, :, ix] < 0.5)  # B0, B2 outside
+    plane, _ = _patch_solve(design, stack, patch, coarse, 1e-11, 400, 1)
+    box = fields[:, stack.k_2deg][:, iy][:, :, ix]
+    assert np.abs(box[[0, 4]]).max() > 0.01
+    assert_allclose(plane, box, atol=1e-9)
+
+
+def test_patch_richardson_converges_to_the_whole_box_in_its_margin(paper_layers):
+    """t of unit potentials extrapolated on a patch around the dots against the whole box
+    extrapolated (model design at pitch 105 nm, 400 x 300 nm box, Poisson at 5 nm with h/2 =
+    2.5 nm, dz 2.5 nm; ~20 s). What the patch misses, the correction on its sides, decays
+    into it: the error shrinks several-fold from a 60 to a 100 nm margin (measured -4.4 /
+    -3.0 % and -0.78 / -0.53 % at |t| = 0.11 / 0.60 meV; on the default grid, Poisson at 2.5
+    nm, 0.2-0.5 % at 80 nm: docs/design.md)."""
+    from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+    from qdlib.material import Material
+    from qdlib.poisson import richardson_unit_potentials
+
+    def rasterise(r: int):
+        return model_design(LateralGrid.from_size(5.0 / r, (400.0, 300.0)), pitch_nm=105.0)
+
+    stack = Heterostructure(paper_layers(60.0), "gates", 70.0).grid(2.5)
+    design, finer = rasterise(1), rasterise(2)
+    material = Material()
+    settings = HubbardSettings(coulomb="fourier", margin_nm=80.0)
+
+    def t(margin_nm):
+        unit = richardson_unit_potentials(design, finer, stack, design.grid,
+                                          margin_nm=margin_nm, workers=2)
+        out = []
+        for b1 in (0.6, 0.72):
+            v = {"B0": -2.0, "P0": 1.2, "B1": b1, "P1": 1.2, "B2": -2.0}
+            w = potential_at_pitch(unit, v, centres_nm=design.dot_centres_nm,
+                                   material=material, margin_nm=80.0)
+            hp = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=material,
+                                    settings=settings)
+            out.append(hp.t_meV[0, 1])
+        return np.array(out), unit
+
+    box, _ = t(None)
+    near, _ = t(60.0)
+    far, unit = t(100.0)
+    assert unit.attrs["richardson_patch_x_nm"] == [-155.0, 155.0]
+    assert unit.attrs["richardson_patch_y_nm"] == [-100.0, 100.0]
+    err_near, err_far = np.abs(near / box - 1), np.abs(far / box - 1)
+    assert np.all(err_far < 0.01), err_far
+    assert np.all(err_near > 3 * err_far), (err_near, err_far)

@@ -75,6 +75,42 @@ def test_design_and_unit_potentials(workdir, design):
     for j, (x, y) in enumerate(ds["dot_centre_nm"].values):
         at_dot = unit["phi"].sel(x=x, y=y, method="nearest")
         assert str(at_dot.idxmax("gate").values) == f"P{j}"
+    _check_patch_richardson(design, unit)
+
+
+def _check_patch_richardson(name: str, unit) -> None:
+    """The default ``poisson.richardson``: the design extrapolated on the patch reaching
+    ``richardson_margin_nm`` (80 nm) beyond its dots, computed here again from the config;
+    outside the patch the plain (h, dz) solve."""
+    from qdlib.config import effective, read, resolve_path
+    from qdlib.design import build_design, read_design_files
+    from qdlib.heterostructure import Heterostructure
+    from qdlib.poisson import Patch, richardson_unit_potentials, unit_potentials_at
+
+    full = effective(read(PROJECT_ROOT / "config" / "test.yaml"))
+    assert full["poisson"]["richardson"] and unit.attrs["richardson_margin_nm"] == 80.0
+    spec = full["designs"][name]
+    paths = {k: str(resolve_path(spec[k])) for k in ("image", "legend") if k in spec}
+    files = read_design_files(spec, paths)
+    nodes = build_design(spec, full["grid"], **files)
+    refine = full["poisson"]["lateral_refine"]
+    design, finer = (build_design(spec, full["grid"], refine=r, **files)
+                     for r in (refine, 2 * refine))
+    stack = Heterostructure.from_config(full["heterostructure"]).grid(
+        float(full["heterostructure"]["dz_nm"]))
+    expected = richardson_unit_potentials(design, finer, stack, nodes.grid, margin_nm=80.0,
+                                          workers=2)
+    np.testing.assert_array_equal(unit["phi"].values, expected["phi"].values)
+    plain = unit_potentials_at(design, stack, nodes.grid, workers=2)["phi"].values
+    iy, ix = Patch.around(nodes.dot_centres_nm, nodes.grid, 80.0).index(nodes.grid)
+    inside = np.zeros(plain.shape[1:], dtype=bool)
+    inside[iy[:, None], ix[None, :]] = True
+    change = np.abs(unit["phi"].values - plain)
+    assert change[:, ~inside].max() == 0.0 and change[:, inside].max() > 1e-4
+    # The correction vanishes on the patch's sides: the field stays continuous.
+    sides = np.concatenate([change[:, iy[[0, -1]]][:, :, ix], change[:, iy][:, :, ix[[0, -1]]]],
+                           axis=None)
+    assert sides.max() < 1e-9
 
 
 def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
@@ -490,9 +526,10 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
 
 
 def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_path):
-    """``poisson.richardson: true``: the rule's unit potentials, of a model and of an image
-    design, are :func:`qdlib.poisson.extrapolated` of the design solved at (h, dz), (h/2, dz)
-    and (h, dz/2), computed here again from the config."""
+    """``poisson.richardson`` over the whole box (``richardson_margin_nm: null``): the rule's
+    unit potentials, of a model and of an image design, are
+    :func:`qdlib.poisson.extrapolated` of the design solved at (h, dz), (h/2, dz) and
+    (h, dz/2), computed here again from the config."""
     from qdlib.config import effective, read, resolve_path
     from qdlib.design import build_design, design_record, read_design_files
     from qdlib.heterostructure import Heterostructure
@@ -501,7 +538,7 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
     from qdlib.poisson import extrapolated, unit_potentials_at
 
     cfg = yaml.safe_load(TEST_CONFIG.read_text())
-    cfg["poisson"] = {**cfg.get("poisson", {}), "richardson": True}
+    cfg["poisson"] = {**cfg.get("poisson", {}), "richardson": True, "richardson_margin_nm": None}
     path = tmp_path / "richardson.yaml"
     path.write_text(yaml.safe_dump(cfg))
     run = snakemake(tmp_path, path, "results/model/unit_potentials.nc",
@@ -527,6 +564,7 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
     # The convergence study's t_richardson is the t of the workflow's own unit potentials.
     study = io.load(tmp_path / "results" / "model" / "poisson_convergence.nc")
     assert study.attrs["workflow_potentials"] == "richardson"
+    assert "t_patch" not in study
     tables = full["designs"]["model"]["tables"]
     design = io.load(tmp_path / "results" / "model" / "design.nc")
     unit = io.load(tmp_path / "results" / "model" / "unit_potentials.nc")

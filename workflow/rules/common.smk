@@ -81,6 +81,14 @@ MODEL_CHECK = {
 }
 
 
+def richardson_memory_factor(poisson):
+    """Peak memory of a unit-potentials job under ``poisson.richardson`` over the plain one's,
+    as measured (docs/design.md, "The Richardson patch")."""
+    if not poisson["richardson"]:
+        return 1
+    return 4 if poisson["richardson_margin_nm"] is None else 1.5
+
+
 def one_of(names):
     """A wildcard pattern matching exactly ``names`` (none: nothing)."""
     return "|".join(names) if names else "(?!)"

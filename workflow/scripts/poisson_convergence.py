@@ -25,10 +25,13 @@ ds = poisson_convergence(
     rtol=float(cfg["rtol"]),
     max_iter=int(cfg["max_iter"]),
     workers=min(int(cfg["workers"]), sm.threads),
+    patch_margin_nm=cfg["richardson_margin_nm"],
     log=log.info,
 )
 # which column's potentials the workflow itself uses
-ds.attrs["workflow_potentials"] = "richardson" if cfg["richardson"] else "default"
+ds.attrs["workflow_potentials"] = (
+    ("richardson" if cfg["richardson_margin_nm"] is None else "patch")
+    if cfg["richardson"] else "default")
 ds["barrier_voltage"] = ("case", list(values), {"units": "V", "long_name": f"voltage on {gate}"})
 log.info("t_rel_error (case, setting):\n%s", ds["t_rel_error"].round(4).to_series())
 io.save(ds, sm.output[0], provenance_json=io.provenance(

@@ -2,7 +2,7 @@
 
 from qdlib import io, runlog
 from qdlib.design import build_design, from_dataset, read_design_files
-from qdlib.poisson import extrapolated, unit_potentials_at
+from qdlib.poisson import richardson_unit_potentials, unit_potentials_at
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -19,15 +19,14 @@ if abs(design.grid.spacing_nm * refine - nodes.spacing_nm) > 1e-9 * nodes.spacin
     )
 solver = {"rtol": float(cfg["rtol"]), "max_iter": int(cfg["max_iter"]),
           "workers": min(int(cfg["workers"]), sm.threads), "progress": True, "log": log.info}
-ds = unit_potentials_at(design, stack_grid, nodes, **solver)
 if cfg["richardson"]:
     spec = sm.params.spec
     finer = build_design(spec, sm.params.grid, refine=2 * refine,
                          **read_design_files(spec, dict(sm.input.items())))
-    log.info("Richardson: the solves at h/2 and at dz/2")
-    lateral = unit_potentials_at(finer, stack_grid, nodes, **solver)
-    vertical = unit_potentials_at(design, stack_grid.refined(2), nodes, **solver)
-    ds = extrapolated(ds, lateral, vertical)
+    ds = richardson_unit_potentials(design, finer, stack_grid, nodes,
+                                    margin_nm=cfg["richardson_margin_nm"], **solver)
+else:
+    ds = unit_potentials_at(design, stack_grid, nodes, **solver)
 io.save(
     ds,
     sm.output[0],
