@@ -374,7 +374,10 @@ def _check_patch(
         return
     path, fix = "poisson.richardson_margin_nm", (
         "raise it (it must reach the gates around the dots; null solves the whole box)")
-    patch = Patch.around(design.dot_centres_nm, design.grid, float(margin))
+    patch = _attempt(issues, path, "give the design dot centres, or set it to null",
+                     Patch.around, design.dot_centres_nm, design.grid, float(margin))
+    if patch is None:
+        return
     iy, ix = patch.index(design.grid)
     if min(iy.size, ix.size) < 3:
         issues.append(Issue(path, f"the patch around the dots of design {name!r} holds "

@@ -121,6 +121,8 @@ class PoissonProblem:
     grounded_sides
         Dirichlet nodes on the four sides too, in place of the Neumann sides (for fields that
         vanish far away, :mod:`qdlib.screening`); the unit potentials keep Neumann sides.
+        Four flags ``(x low, x high, y low, y high)`` choose side by side (the Richardson
+        patch, :func:`richardson_unit_potentials`).
     """
 
     def __init__(
@@ -129,7 +131,7 @@ class PoissonProblem:
         stack: StackGrid,
         *,
         theta_min: float = 1e-3,
-        grounded_sides: bool = False,
+        grounded_sides: bool | tuple[bool, bool, bool, bool] = False,
     ) -> None:
         self.design = design
         self.stack = stack
@@ -146,8 +148,15 @@ class PoissonProblem:
         owner[k0 : k1 + 1] = owner2d
         dirichlet = owner >= 0
         dirichlet[0] = dirichlet[-1] = True
-        if grounded_sides:
-            dirichlet[:, [0, -1], :] = dirichlet[:, :, [0, -1]] = True
+        x_lo, x_hi, y_lo, y_hi = (
+            (bool(grounded_sides),) * 4 if isinstance(grounded_sides, bool) else grounded_sides
+        )
+        for flag, side in ((x_lo, (slice(None), slice(None), 0)),
+                           (x_hi, (slice(None), slice(None), -1)),
+                           (y_lo, (slice(None), 0, slice(None))),
+                           (y_hi, (slice(None), -1, slice(None)))):
+            if flag:
+                dirichlet[side] = True
         faces_with_gates = [k for k in (0, nz - 1) if k0 <= k <= k1]
         owner_interior = owner.copy()
         owner_interior[[0, nz - 1]] = -1
@@ -744,6 +753,16 @@ class Patch:
 
         return inside(grid.y_nm, self.y_nm), inside(grid.x_nm, self.x_nm)
 
+    def sides_on_box(self, grid: LateralGrid) -> tuple[bool, bool, bool, bool]:
+        """Which sides ``(x low, x high, y low, y high)`` are the sides of ``grid``'s box."""
+        tol = 1e-9 * grid.spacing_nm
+        return (
+            abs(self.x_nm[0] - grid.x_nm[0]) < tol,
+            abs(self.x_nm[1] - grid.x_nm[-1]) < tol,
+            abs(self.y_nm[0] - grid.y_nm[0]) < tol,
+            abs(self.y_nm[1] - grid.y_nm[-1]) < tol,
+        )
+
 
 def richardson_unit_potentials(
     design: GateDesign,
@@ -765,7 +784,8 @@ def richardson_unit_potentials(
     the whole box is solved again at ``h/2`` and at ``dz/2`` (:func:`extrapolated`). With a
     margin only the :class:`Patch` reaching ``margin_nm`` beyond the dot centres is: its sides
     are Dirichlet nodes holding the ``(h, dz)`` solution (linear in the refined coordinate
-    between its nodes), and inside it
+    between its nodes), except where they are the box's own sides, which stay Neumann (a
+    patch as large as the box is the whole-box extrapolation); inside it
 
     ``phi_R = phi + 4/3 (phi_{h/2} - phi) + 4/3 (phi_{dz/2} - phi)``,
 
@@ -776,11 +796,23 @@ def richardson_unit_potentials(
     "Convergence of t in the Poisson grid"). ``phi_xz`` stays the ``(h, dz)`` solve's;
     ``residual`` is the largest of the three solves', ``n_iter`` and ``solve_seconds`` their
     sums.
+
+    Raises
+    ------
+    ValueError
+        ``finer`` holds other gates or is not at ``h/2``, or no gate lies in the patch.
     """
+    h = design.grid.spacing_nm
+    if tuple(finer.names) != tuple(design.names):
+        raise ValueError(f"the h/2 design has gates {list(finer.names)}, not "
+                         f"{list(design.names)}")
+    if not np.isclose(finer.grid.spacing_nm, h / 2, rtol=1e-9):
+        raise ValueError(f"the finer design is at {finer.grid.spacing_nm} nm, not h/2 = "
+                         f"{h / 2} nm")
     solver = {"rtol": rtol, "max_iter": max_iter, "workers": workers, "progress": progress,
               "log": log}
-    units, fields = _unit_potentials_logged(design, stack, nodes, **solver)
     if margin_nm is None:
+        units = unit_potentials_at(design, stack, nodes, **solver)
         if log is not None:
             log("Richardson: the whole box solved at h/2 and at dz/2")
         lateral = unit_potentials_at(finer, stack, nodes, **solver)
@@ -788,39 +820,49 @@ def richardson_unit_potentials(
         return extrapolated(units, lateral, vertical)
     from scipy.interpolate import RegularGridInterpolator
 
-    start = time.perf_counter()
     patch = Patch.around(design.dot_centres_nm, nodes, margin_nm)
-    grid = design.grid
-    phi3 = np.stack([res.phi for res in fields])  # (gate, z, y, x) of the (h, dz) solve
-    del fields
-    coarse = RegularGridInterpolator((stack.z_nm, grid.y_nm, grid.x_nm), np.moveaxis(phi3, 0, -1))
     iy, ix = patch.index(nodes)
+    strides = {}
+    for d in (design, finer):
+        jy, jx = patch.index(d.grid)
+        strides[d.grid.spacing_nm] = subgrid_stride(
+            LateralGrid(x_nm=d.grid.x_nm[jx], y_nm=d.grid.y_nm[jy]),
+            LateralGrid(x_nm=nodes.x_nm[ix], y_nm=nodes.y_nm[iy]),
+        )
+    units, fields = _unit_potentials_logged(design, stack, nodes, **solver)
+    start = time.perf_counter()
+    # The (h, dz) fields on the patch only: the sides' data come from there.
+    jy, jx = patch.index(design.grid)
+    block = np.stack([res.phi[:, jy[0] : jy[-1] + 1, jx[0] : jx[-1] + 1] for res in fields])
+    del fields
+    coarse = RegularGridInterpolator(
+        (stack.z_nm, design.grid.y_nm[jy], design.grid.x_nm[jx]), np.moveaxis(block, 0, -1)
+    )
+    box = patch.sides_on_box(nodes)
     base = units["phi"].values[:, iy][:, :, ix]
     correction = np.zeros_like(units["phi"].values)
     diagnostics = []
     for name, d, planes in (("h/2", finer, stack), ("dz/2", design, stack.refined(2))):
-        plane, res = _patch_solve(d, planes, patch, coarse, rtol, max_iter or 200, workers)
-        jy, jx = patch.index(d.grid)
-        r = subgrid_stride(LateralGrid(x_nm=d.grid.x_nm[jx], y_nm=d.grid.y_nm[jy]),
-                           LateralGrid(x_nm=nodes.x_nm[ix], y_nm=nodes.y_nm[iy]))
+        plane, solves = _patch_solve(d, planes, patch, coarse, box, rtol, max_iter or 200,
+                                     workers)
+        r = strides[d.grid.spacing_nm]
         correction[:, iy[:, None], ix[None, :]] += 4.0 / 3.0 * (plane[:, ::r, ::r] - base)
-        diagnostics.append(res)
+        diagnostics.append(solves)
         if log is not None:
             log(f"Richardson patch at {name}: {plane.shape[2]} x {plane.shape[1]} nodes x "
-                f"{planes.nz} planes, CG iterations {[int(x.n_iter) for x in res]}")
+                f"{planes.nz} planes, CG iterations {solves['n_iter'].tolist()}")
     out = units.copy()
     out["phi"] = units["phi"] + correction
     out["phi"].attrs = units["phi"].attrs
-    for key, attr, combine in (("residual", "residual", np.max), ("n_iter", "n_iter", np.sum),
-                               ("solve_seconds", "seconds", np.sum)):
-        rows = [units[key].values, *([getattr(x, attr) for x in res] for res in diagnostics)]
+    for key, combine in (("residual", np.max), ("n_iter", np.sum), ("solve_seconds", np.sum)):
+        rows = [units[key].values, *(solves[key] for solves in diagnostics)]
         values = combine(np.asarray(rows), axis=0).astype(units[key].dtype)
         out[key] = (units[key].dims, values, units[key].attrs)
     out.attrs = {
         **units.attrs,
         "richardson": "phi + 4/3 (phi(h/2) - phi) + 4/3 (phi(dz/2) - phi) inside the patch, "
-        "its sides held at the (h, dz) solution",
-        "richardson_lateral_spacing_nm": grid.spacing_nm / 2,
+        "its sides held at the (h, dz) solution (Neumann where they are the box's)",
+        "richardson_lateral_spacing_nm": finer.grid.spacing_nm,
         "richardson_vertical_planes": int(2 * stack.nz - 1),
         "richardson_margin_nm": float(margin_nm),
         "richardson_patch_x_nm": list(patch.x_nm),
@@ -837,13 +879,16 @@ def _patch_solve(
     stack: StackGrid,
     patch: Patch,
     coarse: Callable[[np.ndarray], np.ndarray],
+    on_box: tuple[bool, bool, bool, bool],
     rtol: float,
     max_iter: int,
     threads: int,
-) -> tuple[np.ndarray, list[PoissonResult]]:
-    """Every gate of ``design`` at 1 V on the patch of its grid over ``stack``, the patch's
-    sides held at ``coarse((z, y, x))`` (one value per gate); the 2DEG planes
-    ``(gate, ny, nx)`` of the patch and the solves."""
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Every gate of ``design`` at 1 V on the patch of its grid over ``stack``: the sides
+    that are the box's stay Neumann (``on_box``, :meth:`Patch.sides_on_box`), the others
+    hold ``coarse((z, y, x))`` (one value per gate). Returns the 2DEG planes
+    ``(gate, ny, nx)`` of the patch and each gate's ``residual``, ``n_iter`` and
+    ``solve_seconds``."""
     iy, ix = patch.index(design.grid)
     cov = design.coverage[:, iy][:, :, ix]
     inside = np.flatnonzero(cov.max(axis=(1, 2)) >= 0.5)
@@ -857,20 +902,39 @@ def _patch_solve(
         dot_centres_nm=design.dot_centres_nm,
         grid=LateralGrid(x_nm=design.grid.x_nm[ix], y_nm=design.grid.y_nm[iy]),
     )
-    problem = PoissonProblem(sub, stack, grounded_sides=True)
+    grounded = (not on_box[0], not on_box[1], not on_box[2], not on_box[3])
+    problem = PoissonProblem(sub, stack, grounded_sides=grounded)
+    shape = problem.shape
     values = np.zeros((len(design.names), problem.fixed.size))
     values[inside] = problem.unit_dirichlet
-    # The sides' nodes that no gate holds, between the top and bottom faces.
-    side = np.zeros(problem.shape, dtype=bool)
-    side[1:-1, [0, -1], :] = side[1:-1, :, [0, -1]] = True
+    # A face plane holding gates keeps every gate's coverage, also of the gates that own no
+    # node of the patch (as the box has it).
     k0, k1 = stack.gate_k
+    for k in (0, shape[0] - 1):
+        if k0 <= k <= k1:
+            at = np.searchsorted(problem.fixed, np.ravel_multi_index(
+                (np.full(shape[1:], k), *np.indices(shape[1:])), shape).ravel())
+            values[:, at] = cov.reshape(len(design.names), -1)
+    # The held sides' nodes that no gate holds, between the top and bottom faces.
+    side = np.zeros(shape, dtype=bool)
+    for flag, index in zip(grounded, ((slice(1, -1), slice(None), 0),
+                                      (slice(1, -1), slice(None), -1),
+                                      (slice(1, -1), 0, slice(None)),
+                                      (slice(1, -1), -1, slice(None))), strict=True):
+        if flag:
+            side[index] = True
     side[k0 : k1 + 1] &= cov.max(axis=0) < 0.5
     on_side = side.ravel()[problem.fixed]
-    k, j, i = np.unravel_index(problem.fixed[on_side], problem.shape)
+    k, j, i = np.unravel_index(problem.fixed[on_side], shape)
     points = np.stack([stack.z_nm[k], sub.grid.y_nm[j], sub.grid.x_nm[i]], axis=1)
     values[:, on_side] = coarse(points).T
     solved = problem.solve_dirichlet(values, rtol=rtol, max_iter=max_iter, threads=threads)
-    return np.stack([res.phi[stack.k_2deg] for res in solved]), solved
+    diagnostics = {
+        "residual": np.array([res.residual for res in solved]),
+        "n_iter": np.array([res.n_iter for res in solved]),
+        "solve_seconds": np.array([res.seconds for res in solved]),
+    }
+    return np.stack([res.phi[stack.k_2deg] for res in solved]), diagnostics
 
 
 def _cut_index(problem: PoissonProblem, cut_y_nm: float | None) -> int:

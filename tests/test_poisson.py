@@ -358,7 +358,12 @@ def test_patch_around_the_dots_snaps_outwards_to_nodes_and_clips_to_the_box():
     iy, ix = patch.index(grid)
     assert_allclose(grid.x_nm[ix[[0, -1]]], [-85.0, 85.0])
     assert ix.size == 35 and iy.size == 13
-    assert Patch.around(centres, grid, 500.0) == Patch((-150.0, 150.0), (-100.0, 100.0))
+    assert patch.sides_on_box(grid) == (False,) * 4
+    whole = Patch.around(centres, grid, 500.0)
+    assert whole == Patch((-150.0, 150.0), (-100.0, 100.0))
+    assert whole.sides_on_box(grid) == (True,) * 4
+    near = np.array([[-10.0, 0.0], [10.0, 0.0]])
+    assert Patch.around(near, grid, 110.0).sides_on_box(grid) == (False, False, True, True)
     with pytest.raises(ValueError, match="dot centres"):
         Patch.around(np.zeros((0, 2)), grid, 30.0)
 
@@ -379,7 +384,9 @@ def test_patch_solve_on_the_same_grid_is_the_whole_box_solve(model_problem):
     patch = Patch.around(design.dot_centres_nm, design.grid, 30.0)
     iy, ix = patch.index(design.grid)
     assert np.all(design.coverage[[0, 4]][:, iy][:, :, ix] < 0.5)  # B0, B2 outside
-    plane, _ = _patch_solve(design, stack, patch, coarse, 1e-11, 400, 1)
+    assert patch.sides_on_box(design.grid) == (False,) * 4
+    plane, solves = _patch_solve(design, stack, patch, coarse, (False,) * 4, 1e-11, 400, 1)
+    assert np.all(solves["residual"] <= 1e-11) and np.all(solves["n_iter"] > 0)
     box = fields[:, stack.k_2deg][:, iy][:, :, ix]
     assert np.abs(box[[0, 4]]).max() > 0.01
     assert_allclose(plane, box, atol=1e-9)
@@ -389,7 +396,7 @@ def test_patch_richardson_converges_to_the_whole_box_in_its_margin(paper_layers)
     """t of unit potentials extrapolated on a patch around the dots against the whole box
     extrapolated (model design at pitch 105 nm, 400 x 300 nm box, Poisson at 5 nm with h/2 =
     2.5 nm, dz 2.5 nm; ~20 s). What the patch misses, the correction on its sides, decays
-    into it: the error shrinks several-fold from a 60 to a 100 nm margin (measured -4.4 /
+    into it: the error shrinks 5-6 fold from a 60 to a 100 nm margin (measured -4.4 /
     -3.0 % and -0.78 / -0.53 % at |t| = 0.11 / 0.60 meV; on the default grid, Poisson at 2.5
     nm, 0.2-0.5 % at 80 nm: docs/design.md)."""
     from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
@@ -423,5 +430,29 @@ def test_patch_richardson_converges_to_the_whole_box_in_its_margin(paper_layers)
     assert unit.attrs["richardson_patch_x_nm"] == [-155.0, 155.0]
     assert unit.attrs["richardson_patch_y_nm"] == [-100.0, 100.0]
     err_near, err_far = np.abs(near / box - 1), np.abs(far / box - 1)
-    assert np.all(err_far < 0.01), err_far
-    assert np.all(err_near > 3 * err_far), (err_near, err_far)
+    assert np.all(err_far < 0.009), err_far
+    assert np.all(err_near > 4 * err_far), (err_near, err_far)
+
+
+def test_a_patch_as_large_as_the_box_is_the_whole_box_extrapolation(model_problem, model_unit):
+    """The box's own sides stay Neumann in the patch, so a margin reaching past the box
+    solves the same three problems as ``richardson_margin_nm: null``; a finer design with
+    other gates or at another spacing is refused before any solve."""
+    from qdlib.poisson import richardson_unit_potentials
+
+    design, stack = model_problem.design, model_problem.stack
+    finer = model_design(LateralGrid.from_size(5.0, (400.0, 300.0)))
+    solver = {"rtol": 1e-11, "max_iter": 400}
+    whole = richardson_unit_potentials(design, finer, stack, design.grid, margin_nm=None,
+                                       **solver)
+    patch = richardson_unit_potentials(design, finer, stack, design.grid, margin_nm=1000.0,
+                                       **solver)
+    assert patch.attrs["richardson_patch_x_nm"] == [-200.0, 200.0]
+    assert np.abs(whole["phi"] - model_unit["phi"]).max() > 1e-3
+    assert_allclose(patch["phi"].values, whole["phi"].values, atol=1e-9)
+    assert_allclose(patch["n_iter"].values, whole["n_iter"].values, atol=6)
+    with pytest.raises(ValueError, match="not h/2"):
+        richardson_unit_potentials(design, design, stack, design.grid, margin_nm=80.0)
+    other = model_design(LateralGrid.from_size(5.0, (400.0, 300.0)), n_dots=3)
+    with pytest.raises(ValueError, match="gates"):
+        richardson_unit_potentials(design, other, stack, design.grid, margin_nm=80.0)

@@ -86,7 +86,9 @@ def richardson_memory_factor(poisson):
     as measured (docs/design.md, "The Richardson patch")."""
     if not poisson["richardson"]:
         return 1
-    return 4 if poisson["richardson_margin_nm"] is None else 1.5
+    margin = poisson["richardson_margin_nm"]
+    # A wider patch than the default's grows towards the whole box's bound.
+    return 1.25 if margin is not None and margin <= 80 else 4
 
 
 def one_of(names):

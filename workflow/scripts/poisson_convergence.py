@@ -25,7 +25,7 @@ ds = poisson_convergence(
     rtol=float(cfg["rtol"]),
     max_iter=int(cfg["max_iter"]),
     workers=min(int(cfg["workers"]), sm.threads),
-    patch_margin_nm=cfg["richardson_margin_nm"],
+    patch_margin_nm=cfg["richardson_margin_nm"] if cfg["richardson"] else None,
     log=log.info,
 )
 # which column's potentials the workflow itself uses
