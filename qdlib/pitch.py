@@ -161,10 +161,15 @@ class PitchStack:
         )
         ds["phi"].attrs = dict(first["phi"].attrs)
         ds["phi0"].attrs = dict(first["phi0"].attrs)
+        # How the knots were solved (each knot's own patch extent is in its own file).
+        solver = {k: v for k, v in first.attrs.items()
+                  if k == "poisson_spacing_nm"
+                  or (k.startswith("richardson") and not k.startswith("richardson_patch"))}
         ds.attrs = {
             "pitch_method": "replaced",
             "long_name": "unit potentials with the gates re-placed at each pitch",
             "nominal_pitch_nm": float(nominal_pitch_nm),
+            **solver,
         }
         return cls(ds)
 

@@ -190,6 +190,8 @@ def test_hubbard_tables(workdir):
     for a, name in ((95.0, "model-p0"), (105.0, "model"), (115.0, "model-p2")):
         solve = io.load(workdir / "results" / name / "unit_potentials.nc")
         assert np.array_equal(stack["phi"].sel(pitch=a).values, solve["phi"].values)
+    # The knots are the Richardson patch's (the default), and the stack says so.
+    assert stack.attrs["richardson_margin_nm"] == 80.0 and stack.attrs["poisson_spacing_nm"] == 5.0
     assert bool(pitch["valid"].sel(variant="nominal").all())
     # An invalid point (the 60 nm plungers at 115 nm: weights 0.896 on this coarse grid) is
     # NaN and named with its reason, whichever variant it is in.
