@@ -175,7 +175,8 @@ def simulator_card(
     if electrostatics is not None:
         # The nominal design's electrostatics, each orbital moved back under its own gates.
         # At another pitch its neighbours' metal stays where the nominal design has it: an
-        # approximation, not measured (re-placed gates moved all the metal).
+        # approximation (measured against re-placed metal in docs/design.md, "U in the
+        # device's electrostatics").
         screened = electrostatics.screened_U(
             hp.orbitals, hp.x_nm, hp.y_nm, material=dots.material,
             shift_nm=dots.centres_nm[:n] - window.centres_nm,
