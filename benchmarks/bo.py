@@ -145,8 +145,8 @@ def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: in
     """One configured study through :func:`qdlib.tuning.studies.tune` (a two-dot study's
     :func:`~qdlib.tuning.studies.tune_study`, an array's ``tune_lattice``), in memory."""
     from qdlib.cli import load_study_inputs
-    from qdlib.hubbard import HubbardSettings
     from qdlib.material import Material
+    from qdlib.states.sites import HubbardSettings
     from qdlib.tuning.studies import tune
 
     cfg = real.config(sampler, max_trials, tolerance)

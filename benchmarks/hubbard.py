@@ -8,7 +8,8 @@ parallel study and shard rules), after a warm-up call that builds the cached gri
 default settings (``n_shell`` 6, fourth-order stencil) and the paper's (``n_shell`` 4, 5-point).
 Targets: lcho + vegas under 0.5 s at 1 % precision of U, and the default within 1.5x of the paper's
 settings (issue 12: the converged ``t`` may not cost more). The window at a pitch is timed both by
-translation and from a stack of re-placed solves (``qdlib.pitch``, the default pitch).
+translation and from a stack of re-placed solves (``qdlib.electrostatics.pitch``, the default
+pitch).
 
 Run: ``.venv/bin/python benchmarks/hubbard.py [--repeat N]``.
 """
@@ -22,12 +23,16 @@ from collections.abc import Callable
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure, Layer
-from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+from qdlib.electrostatics.pitch import PitchStack
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.unit_potentials import unit_potentials
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure, Layer
+from qdlib.layouts.shapes import model_design
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
-from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.window import potential_at_pitch
 
 VOLTAGES = {"B0": -2.0, "P0": 1.2, "B1": 0.72, "P1": 1.2, "B2": -2.0}
 TARGET_S = 0.5

@@ -2,7 +2,7 @@
 
 What BO gets from its filter is the share of accepted X that hold a two-site model (the others
 score the penalty, :mod:`qdlib.tuning.physics`) and the share of the valid region it keeps.
-This script fits one :class:`qdlib.svm.VoltageFilter` per label (``model``, ``strict``,
+This script fits one :class:`qdlib.states.svm.VoltageFilter` per label (``model``, ``strict``,
 ``paper``) on the same training rows of a training set, with the config's ``svm`` block, and
 scores every filter on the same held-out rows (the split stratified by ``label_model``): against
 its own label and against ``label_model``. It also counts, among the accepted samples with the
@@ -21,9 +21,10 @@ import time
 
 import numpy as np
 
-from qdlib import io, svm
+from qdlib import io
 from qdlib.config import load
-from qdlib.svm import VoltageFilter, evaluate, train_test_rows
+from qdlib.states import svm
+from qdlib.states.svm import VoltageFilter, evaluate, train_test_rows
 from qdlib.tuning.warm_start import tunnel_barrier_meV
 
 _SHOWN = ("accepted_fraction", "precision", "acceptance_success", "rejection_success",

@@ -23,9 +23,11 @@ import time
 
 import numpy as np
 
-from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure, Layer
-from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.unit_potentials import unit_potentials
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure, Layer
+from qdlib.layouts.shapes import model_design
 
 
 def peak_rss_gb() -> float:

@@ -33,7 +33,7 @@ import yaml
 
 from qdlib import config as qconfig
 from qdlib.cli import study_files
-from qdlib.tuning.engine import open_storage
+from qdlib.tuning.storage import open_storage
 
 ROOT = Path(__file__).resolve().parents[1]
 

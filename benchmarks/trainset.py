@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 
-# One BLAS thread per process, set before NumPy loads (see qdlib.schrodinger for why).
+# One BLAS thread per process, set before NumPy loads (see qdlib.states.schrodinger for why).
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
@@ -26,11 +26,13 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from qdlib.gates import LateralGrid, model_design  # noqa: E402
-from qdlib.heterostructure import Heterostructure, Layer  # noqa: E402
+from qdlib.electrostatics.poisson import PoissonProblem  # noqa: E402
+from qdlib.electrostatics.unit_potentials import unit_potentials  # noqa: E402
 from qdlib.io import load  # noqa: E402
-from qdlib.poisson import PoissonProblem, unit_potentials  # noqa: E402
-from qdlib.trainset import compute_shard, gather  # noqa: E402
+from qdlib.layouts.gates import LateralGrid  # noqa: E402
+from qdlib.layouts.heterostructure import Heterostructure, Layer  # noqa: E402
+from qdlib.layouts.shapes import model_design  # noqa: E402
+from qdlib.states.trainset import compute_shard, gather  # noqa: E402
 
 GATES = ("B0", "P0", "B1", "P1", "B2")
 

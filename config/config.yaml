@@ -99,7 +99,7 @@ designs:                      # each name becomes results/{name}/
       barrier_gate: B1
       barrier_V: [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8]
       barrier_pitches_nm: [94, 104, 114]
-  plaquette:                  # 2x2 array (qdlib.arrays), pitch 105 nm; tuned on its lattice
+  plaquette:                  # 2x2 array (qdlib.layouts.arrays), pitch 105 nm; tuned on its lattice
     kind: array
     shape: [2, 2]
     barrier_length_nm: 60.0   # + 15 nm width < the pitch: bars of rows and columns apart

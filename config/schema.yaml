@@ -110,7 +110,7 @@ $defs:
         minItems: 2
         maxItems: 2
         description: >
-          [rows, cols] of the dot lattice (qdlib.arrays), at least two dots. A row ([1, N])
+          [rows, cols] of the dot lattice (qdlib.layouts.arrays), at least two dots. A row ([1, N])
           gets the two-dot training set, SVM and studies like a model chain (not its tables
           or chains); a 2D array or a column is solved (design, unit potentials, lattice_table)
           and its studies tune every plunger and bond barrier on the lattice, with no SVM,
@@ -169,7 +169,7 @@ $defs:
         description: >
           Hubbard parameters on the lattice (t on every bond and diagonal, U, e, J, lever
           arms) with the barrier gates swept together: results/{design}/hubbard_lattice.nc
-          (qdlib.lattice). null: no table. A study of the array needs it: its valid rows
+          (qdlib.tables.lattice). null: no table. A study of the array needs it: its valid rows
           closest to the target are the first trials, its voltages those of the fixed gates.
         properties:
           voltages_V:
@@ -532,7 +532,7 @@ properties:
         description: >
           Also solve every design at half the lateral and half the vertical Poisson spacing
           and keep the Richardson extrapolation of the three
-          (qdlib.poisson.richardson_unit_potentials), on the patch of richardson_margin_nm
+          (qdlib.electrostatics.richardson.richardson_unit_potentials), on the patch of richardson_margin_nm
           around the dots. Without it t is 2-5 % below its Poisson h, dz -> 0 value on the
           default grid (docs/design.md, "Convergence of t in the Poisson grid").
       richardson_margin_nm:
@@ -699,10 +699,10 @@ properties:
         description: >
           How a pitch is realised. replaced: a model design's gates are re-placed at the
           pitch, Poisson solved at knots pitch_spacing_nm apart spanning pitch_bounds_nm
-          (and at the nominal pitch) and splined in a per grid node (qdlib.pitch); its tables
+          (and at the nominal pitch) and splined in a per grid node (qdlib.electrostatics.pitch); its tables
           and studies use them, and a design whose gates qdlib cannot re-place (image, shapes, gds, array)
           keeps its drawn pitch in its studies. translation: the paper's approximation, the
-          nominal potential's dot strips moved apart (qdlib.translation). A chain's bonds
+          nominal potential's dot strips moved apart (qdlib.electrostatics.translation). A chain's bonds
           would each need their own pitch: under replaced a chain keeps its drawn pitch
           (neither translation nor each gate's potential moved with it reproduces re-placed
           solves, docs/design.md), under translation it takes one a bond.

@@ -78,7 +78,7 @@ def _make_hint(
     config: Mapping[str, Any], study: str, results: str | Path, configfile: str | Path | None
 ) -> str:
     """The command that makes a study's inputs, as it works from the current folder."""
-    from qdlib.design import all_designs
+    from qdlib.layouts.design import all_designs
 
     design = config["bo"]["studies"][study]["design"]
     if design not in all_designs(config):  # validated configs never get here
@@ -108,14 +108,14 @@ def _make_hint(
 
 
 def _has_stack(config: Mapping[str, Any], design: str) -> bool:
-    from qdlib.design import pitch_designs
+    from qdlib.layouts.design import pitch_designs
 
     spec = config["designs"].get(design)
     return spec is not None and bool(pitch_designs(design, spec, config["bo"]))
 
 
 def _on_lattice(config: Mapping[str, Any], design: str) -> bool:
-    from qdlib.design import on_lattice
+    from qdlib.layouts.design import on_lattice
 
     return design in config["designs"] and on_lattice(config["designs"][design])
 
@@ -139,7 +139,7 @@ class Refusal(Exception):
 
 
 def _check_storage(url: str | None) -> None:
-    from qdlib.tuning.engine import StorageError, open_storage
+    from qdlib.tuning.storage import StorageError, open_storage
 
     if not url:
         return
@@ -174,8 +174,8 @@ def _check_results(stem: Path, provenance: str, *, local_db: bool) -> None:
 
 def _tune(args: argparse.Namespace) -> int:
     from qdlib import io
-    from qdlib.hubbard import HubbardSettings
     from qdlib.material import Material
+    from qdlib.states.sites import HubbardSettings
     from qdlib.tuning.studies import (
         LATTICE_LABEL,
         file_digests,

@@ -24,9 +24,12 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from qdlib import gds, io
-from qdlib.arrays import array_bonds, tuned_gates
-from qdlib.design import (
+from qdlib import io
+from qdlib.electrostatics.potential import voltage_vector
+from qdlib.electrostatics.richardson import Patch
+from qdlib.layouts import gds
+from qdlib.layouts.arrays import array_bonds, tuned_gates
+from qdlib.layouts.design import (
     build_design,
     chain_design,
     derived_designs,
@@ -35,12 +38,11 @@ from qdlib.design import (
     pitch_designs,
     window_spec,
 )
-from qdlib.gates import Footprint, GateDesign, check_inside, image_design
-from qdlib.heterostructure import Heterostructure, carrier_slab
-from qdlib.lattice import swept_barriers
-from qdlib.poisson import Patch
-from qdlib.potential import voltage_vector
-from qdlib.trainset import sample_voltages, shard_rows
+from qdlib.layouts.gates import Footprint, GateDesign, check_inside
+from qdlib.layouts.heterostructure import Heterostructure, carrier_slab
+from qdlib.layouts.image import image_design
+from qdlib.states.trainset import sample_voltages, shard_rows
+from qdlib.tables.lattice import swept_barriers
 from qdlib.tuning.space import SearchSpace
 
 T = TypeVar("T")
@@ -239,7 +241,7 @@ def _design_issue(base: str, spec: Mapping[str, Any], grid_path: str, message: s
 
 
 def _array_issue(base: str, grid_path: str, message: str) -> Issue:
-    """Key an array constructor error (:func:`qdlib.arrays.array_footprints`)."""
+    """Key an array constructor error (:func:`qdlib.layouts.arrays.array_footprints`)."""
     if re.search(r"beyond the grid", message):
         where = "its grid.size_nm" if grid_path != "grid" else (
             "grid.size_nm (every design's), or give the design its own grid")
@@ -343,7 +345,7 @@ def _gds_gates(
     """Read the legend (checking its schema) and the GDSII layout, and build the gds design.
 
     Returns the design, or ``(key, message, fix)`` with the key under the design: ``gds`` for
-    the layout, ``legend`` for the legend (:attr:`qdlib.gds.LayoutError.key`).
+    the layout, ``legend`` for the legend (:attr:`qdlib.layouts.gds.LayoutError.key`).
     """
     from qdlib.config import GDS_LEGEND_SCHEMA_PATH
 

@@ -14,7 +14,7 @@ import pytest
 from threadpoolctl import threadpool_limits
 
 from qdlib.config import PROJECT_ROOT
-from qdlib.heterostructure import Layer
+from qdlib.layouts.heterostructure import Layer
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -6,7 +6,7 @@ import numpy as np
 import xarray as xr
 
 from qdlib.material import Material
-from qdlib.svm import VoltageFilter
+from qdlib.states.svm import VoltageFilter
 from qdlib.tuning.loss import PENALTY, loss
 
 GATES = ["B0", "P0", "B1", "P1", "B2"]

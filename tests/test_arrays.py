@@ -11,25 +11,30 @@ import numpy as np
 import pytest
 from test_config_checks import TEST, run_snakemake
 
-from qdlib.arrays import (
+from qdlib.config import ConfigError, design_hubbard, validate
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.potential import potential_energy_meV
+from qdlib.electrostatics.unit_potentials import unit_potentials
+from qdlib.hubbard.levels import lever_arms
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.layouts.arrays import (
     array_bonds,
     array_design,
     array_footprints,
     diagonal_pairs,
     tuned_gates,
 )
-from qdlib.config import ConfigError, design_hubbard, validate
-from qdlib.design import build_design, design_dataset, resolve_record, runs_window
-from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import HubbardSettings, hubbard_parameters, lever_arms, n_site_model
-from qdlib.labels import label_potential
-from qdlib.lattice import lattice_vs_barrier
+from qdlib.layouts.design import build_design, design_dataset, resolve_record, runs_window
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure
+from qdlib.layouts.shapes import model_design
 from qdlib.material import Material
-from qdlib.plots.data import lattice_point, lattice_potential
-from qdlib.plots.figures import plot_lattice, save_png
-from qdlib.poisson import PoissonProblem, unit_potentials
-from qdlib.potential import potential_energy_meV
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_data import lattice_point, lattice_potential
+from qdlib.plots.tuning_figures import plot_lattice
+from qdlib.states.labels import label_potential
+from qdlib.states.sites import HubbardSettings, n_site_model
+from qdlib.tables.lattice import lattice_vs_barrier
 from qdlib.tuning.loss import Evaluation, Targets, capped, check_evaluation
 from qdlib.tuning.physics import DotArray, LatticeObjective
 from qdlib.tuning.studies import LatticeInputs, tune_lattice

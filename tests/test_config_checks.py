@@ -24,7 +24,7 @@ from sklearn.exceptions import NotFittedError
 from qdlib.cli import main
 from qdlib.config import PROJECT_ROOT, ConfigError, load, overlay, run_studies, validate
 from qdlib.io import read_yaml
-from qdlib.svm import VoltageFilter
+from qdlib.states.svm import VoltageFilter
 
 TEST = read_yaml(PROJECT_ROOT / "config" / "test.yaml")
 LEGEND = PROJECT_ROOT / "config" / "designs" / "experimental.yaml"

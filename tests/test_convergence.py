@@ -7,8 +7,8 @@ import pytest
 from numpy.testing import assert_allclose
 from test_hubbard import CENTRES, MAT, Z0, unit_chain, window
 
-from qdlib.convergence import poisson_convergence, refined, t_convergence
-from qdlib.hubbard import DEFAULT_SETTINGS
+from qdlib.states.sites import DEFAULT_SETTINGS
+from qdlib.tables.convergence import poisson_convergence, refined, t_convergence
 
 
 def test_refined_keeps_the_nodes_and_the_window():
@@ -60,10 +60,14 @@ def test_poisson_convergence_extrapolates_both_spacings_of_the_workflow_solve():
     is within 0.2 % of it."""
     from conftest import _paper_layers
 
-    from qdlib.gates import LateralGrid, model_design
-    from qdlib.heterostructure import Heterostructure
-    from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
-    from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
+    from qdlib.electrostatics.poisson import PoissonProblem
+    from qdlib.electrostatics.unit_potentials import at_nodes_of, unit_potentials
+    from qdlib.hubbard.model import hubbard_parameters
+    from qdlib.layouts.gates import LateralGrid
+    from qdlib.layouts.heterostructure import Heterostructure
+    from qdlib.layouts.shapes import model_design
+    from qdlib.states.sites import HubbardSettings
+    from qdlib.states.window import potential_at_pitch
 
     het = Heterostructure(_paper_layers(60.0), "gates", 70.0)
 

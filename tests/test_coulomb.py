@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import integrate
 
-from qdlib.coulomb import (
+from qdlib.hubbard.coulomb import (
     coulomb_fourier,
     coulomb_gaussian_meV,
     coulomb_vegas,

@@ -9,7 +9,7 @@ import pytest
 
 from qdlib import io
 from qdlib.config import PROJECT_ROOT, load
-from qdlib.design import (
+from qdlib.layouts.design import (
     all_designs,
     build_design,
     design_dataset,
@@ -18,8 +18,8 @@ from qdlib.design import (
     resolve_record,
     validation_designs,
 )
-from qdlib.gates import subgrid_stride
-from qdlib.heterostructure import Heterostructure
+from qdlib.layouts.gates import subgrid_stride
+from qdlib.layouts.heterostructure import Heterostructure
 
 GRID = {"spacing_nm": 10.0, "size_nm": [400.0, 300.0]}
 MODEL = {
@@ -145,7 +145,7 @@ def test_poisson_grid_coverage_round_trips_through_design_nc(tmp_path):
 
 
 def test_a_designs_tables_are_not_its_geometry():
-    from qdlib.design import geometry_spec
+    from qdlib.layouts.design import geometry_spec
 
     designs = load(PROJECT_ROOT / "config" / "config.yaml")["designs"]
     spec = designs["plaquette"]

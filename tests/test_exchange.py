@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from qdlib.exchange import exchange_meV, pair_exchange_meV
+from qdlib.hubbard.exchange import exchange_meV, pair_exchange_meV
 
 
 def fock_exchange(e0: float, e1: float, t: float, U0: float, U1: float) -> float:

@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 
 from qdlib import io
 from qdlib.config import PROJECT_ROOT
-from qdlib.gates import (
+from qdlib.layouts.gates import (
     Footprint,
     LateralGrid,
     check_inside,
@@ -18,11 +18,9 @@ from qdlib.gates import (
     coverage_polygon,
     coverage_rectangle,
     coverage_region,
-    image_design,
-    model_design,
-    model_gate_names,
-    shapes_design,
 )
+from qdlib.layouts.image import image_design
+from qdlib.layouts.shapes import model_design, model_gate_names, shapes_design
 
 GRID = LateralGrid.from_size(5.0, (300.0, 200.0))
 

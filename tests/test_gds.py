@@ -23,11 +23,13 @@ from test_config_checks import TEST, run_snakemake
 
 from qdlib import io
 from qdlib.config import PROJECT_ROOT, ConfigError, validate
-from qdlib.design import build_design
-from qdlib.gates import LateralGrid, model_design
-from qdlib.gds import LayoutError, gds_design, read_layout
-from qdlib.heterostructure import Heterostructure
-from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.unit_potentials import unit_potentials
+from qdlib.layouts.design import build_design
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.gds import LayoutError, gds_design, read_layout
+from qdlib.layouts.heterostructure import Heterostructure
+from qdlib.layouts.shapes import model_design
 
 GDS = PROJECT_ROOT / "config" / "designs" / "model.gds"
 LEGEND_PATH = PROJECT_ROOT / "config" / "designs" / "model_gds.yaml"

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from qdlib.heterostructure import Heterostructure, Layer
+from qdlib.layouts.heterostructure import Heterostructure, Layer
 
 
 def test_paper_stack_on_the_paper_grid(paper_layers):

@@ -12,22 +12,21 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose
 
-from qdlib.exchange import exchange_meV
-from qdlib.gates import LateralGrid, model_design, model_gate_names
-from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import (
-    HubbardSettings,
-    WellError,
-    hubbard_parameters,
-    lever_arms,
-    pitch_validation,
-    potential_at_pitch,
-    table_vs_barrier,
-    table_vs_pitch,
-)
+from qdlib.electrostatics.pitch import PitchStack
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.unit_potentials import unit_potentials
+from qdlib.hubbard.exchange import exchange_meV
+from qdlib.hubbard.levels import lever_arms
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure
+from qdlib.layouts.shapes import model_design, model_gate_names
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
-from qdlib.poisson import PoissonProblem, unit_potentials
+from qdlib.states.lcho import WellError
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.window import potential_at_pitch
+from qdlib.tables.sweeps import table_vs_barrier, table_vs_pitch
+from qdlib.tables.validation import pitch_validation
 
 FOURIER = HubbardSettings(coulomb="fourier")
 MAT = Material()
@@ -257,9 +256,9 @@ def test_table_vs_pitch_screened_U_moves_each_dot_back_under_its_gate(unit: xr.D
     dots, the table moves each orbital back under its gate, so the image part
     ``U_screened - U`` barely changes with the pitch; left where translation put it, the
     orbital sees another screening."""
-    from qdlib.gates import GateDesign, LateralGrid, coverage_rectangle
-    from qdlib.heterostructure import Heterostructure, Layer
-    from qdlib.screening import DeviceElectrostatics
+    from qdlib.hubbard.screening import DeviceElectrostatics
+    from qdlib.layouts.gates import GateDesign, LateralGrid, coverage_rectangle
+    from qdlib.layouts.heterostructure import Heterostructure, Layer
 
     grid = LateralGrid(x_nm=unit.x.values, y_nm=unit.y.values)
     cov = np.array([coverage_rectangle(grid, (x - 10.0, x + 10.0), (-10.0, 10.0))

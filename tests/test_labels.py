@@ -7,11 +7,12 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose, assert_array_equal
 
-from qdlib import labels
-from qdlib.hubbard import HubbardSettings, WellError, n_site_model
-from qdlib.labels import check_model, find_wells, label_potential, labels_from_raw
 from qdlib.material import Material
-from qdlib.schrodinger import solve_states
+from qdlib.states import labels
+from qdlib.states.labels import check_model, find_wells, label_potential, labels_from_raw
+from qdlib.states.lcho import WellError
+from qdlib.states.schrodinger import solve_states
+from qdlib.states.sites import HubbardSettings, n_site_model
 
 H_NM = 5.0
 X_NM = np.arange(-150.0, 150.0 + H_NM / 2, H_NM)  # 61 x 41 nodes
@@ -38,9 +39,9 @@ def stadium(bump_meV: float = 0.0) -> np.ndarray:
 DOUBLE = gauss(-50) + gauss(50)
 
 
-# A plaquette of four wells, 100 nm apart, numbered row by row (qdlib.arrays): top row 0, 1.
+# A plaquette of four wells, 100 nm apart, numbered row by row (qdlib.layouts.arrays): top row 0, 1.
 SQUARE = [(-50.0, 50.0), (50.0, 50.0), (-50.0, -50.0), (50.0, -50.0)]
-LATTICE = [(0, 1), (2, 3), (0, 2), (1, 3)]  # qdlib.arrays.array_bonds((2, 2))
+LATTICE = [(0, 1), (2, 3), (0, 2), (1, 3)]  # qdlib.layouts.arrays.array_bonds((2, 2))
 
 
 def test_a_plaquette_is_judged_on_its_lattice_bonds():

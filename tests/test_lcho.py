@@ -14,8 +14,9 @@ import xarray as xr
 from numpy.testing import assert_allclose
 from scipy import special
 
-from qdlib.hubbard import HubbardSettings, hubbard_parameters
-from qdlib.lcho import (
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.material import Material
+from qdlib.states.lcho import (
     Oscillator,
     WellError,
     dot_hamiltonian,
@@ -25,8 +26,8 @@ from qdlib.lcho import (
     paper_loewdin_elements,
     solve_lcho,
 )
-from qdlib.material import Material
-from qdlib.schrodinger import solve_states
+from qdlib.states.schrodinger import solve_states
+from qdlib.states.sites import HubbardSettings
 
 MAT = Material()
 L0 = 20.0  # nm

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure, Layer
-from qdlib.multigrid import Multigrid, _coarse_nodes, _interp_1d
-from qdlib.poisson import PoissonProblem
+from qdlib.electrostatics.multigrid import Multigrid, _coarse_nodes, _interp_1d
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure, Layer
+from qdlib.layouts.shapes import model_design
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 8, 9])

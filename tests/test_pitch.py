@@ -13,12 +13,16 @@ import xarray as xr
 from numpy.testing import assert_allclose
 from test_hubbard import MAT, PITCH, Z0, chain_stack, fixed_chain
 
-from qdlib.design import pitch_designs, resolve_record
-from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
-from qdlib.pitch import PitchStack, at_pitch, read_units, stack_pitches
-from qdlib.poisson import PoissonProblem, at_nodes_of, unit_potentials
+from qdlib.electrostatics.pitch import PitchStack, at_pitch, read_units, stack_pitches
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.unit_potentials import at_nodes_of, unit_potentials
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.layouts.design import pitch_designs, resolve_record
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure
+from qdlib.layouts.shapes import model_design
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.window import potential_at_pitch
 from qdlib.tuning.physics import DotArray
 from qdlib.tuning.studies import study_pitch_bounds
 
@@ -206,7 +210,7 @@ def test_the_spline_of_re_placed_solves_is_a_direct_solve_between_them(replaced_
 
 
 def test_balanced_samples_draw_both_labels_without_repeats() -> None:
-    from qdlib.svm_pitch import balanced_samples
+    from qdlib.tables.svm_pitch import balanced_samples
 
     label = np.zeros(50, dtype=np.int8)
     label[[3, 7, 11]] = 1

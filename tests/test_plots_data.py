@@ -23,11 +23,12 @@ from plot_samples import (
 )
 from scipy.sparse.linalg import ArpackNoConvergence
 
-from qdlib import svm
-from qdlib.hubbard import HubbardSettings, potential_at_pitch
-from qdlib.plots import data
-from qdlib.potential import potential_energy_meV
-from qdlib.svm import VoltageFilter
+from qdlib.electrostatics.potential import potential_energy_meV
+from qdlib.plots import data, tuning_data
+from qdlib.states import svm
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.svm import VoltageFilter
+from qdlib.states.window import potential_at_pitch
 from qdlib.tuning.loss import PENALTY, Evaluation, loss
 
 
@@ -68,7 +69,7 @@ def test_data_module_draws_nothing():
     imported += [node.module for node in ast.walk(ast.parse(source))
                  if isinstance(node, ast.ImportFrom) and node.module]
     assert not [m for m in imported if m.split(".")[0] == "matplotlib"]
-    # qdlib.gates uses matplotlib.path for polygon geometry; nothing may pull in drawing.
+    # qdlib.layouts.gates uses matplotlib.path for polygon geometry; nothing may pull in drawing.
     loaded = subprocess.run(
         [sys.executable, "-c", "import sys, qdlib.plots.data; print(' '.join(sys.modules))"],
         capture_output=True, text=True, check=True).stdout.split()
@@ -218,13 +219,13 @@ def test_fig2_data_cuts_the_held_out_samples_and_scans_through_a_true_positive(
 
 
 def test_through_value_adds_the_value_once():
-    np.testing.assert_allclose(data.through_value((-1.0, 2.0), 4, 0.5), [-1, 0, 0.5, 1, 2])
-    np.testing.assert_allclose(data.through_value((-1.0, 2.0), 4, 1.0), [-1, 0, 1, 2])
+    np.testing.assert_allclose(tuning_data.through_value((-1.0, 2.0), 4, 0.5), [-1, 0, 0.5, 1, 2])
+    np.testing.assert_allclose(tuning_data.through_value((-1.0, 2.0), 4, 1.0), [-1, 0, 1, 2])
 
 
 def test_loss_objective_is_the_study_objective_with_fourier_coulomb(unit, model):
     hubbard = HubbardSettings(coulomb="vegas", n_shell=3, margin_nm=80.0)
-    objective = data.loss_objective(unit, CENTRES, model, window=GATES, fixed_V={},
+    objective = tuning_data.loss_objective(unit, CENTRES, model, window=GATES, fixed_V={},
                                     bounds_V=[-1.0, 2.0], material=MATERIAL, hubbard=hubbard,
                                     seed=4)
     assert objective.dots.hubbard == dataclasses.replace(hubbard, coulomb="fourier")
@@ -242,7 +243,7 @@ def test_fig5_data_scans_through_the_selected_trial():
         calls.append((z.copy(), a))
         return Evaluation(accepted=True, decision=1.0, t_meV=[10.0 ** (z[1] - 1.0)])
 
-    plane, line = data.fig5_data(ds, evaluate, window=GATES, t_target_meV=0.5,
+    plane, line = tuning_data.fig5_data(ds, evaluate, window=GATES, t_target_meV=0.5,
                                  bounds_V=(-1.0, 2.0), resolution=4, line_points=5)
     assert plane["loss"].dims == ("P1", "P0") and dict(plane.sizes) == {"P1": 5, "P0": 5}
     assert line["loss"].dims == ("B1",) and line.sizes["B1"] == 6
@@ -261,23 +262,23 @@ def test_fig5_data_scans_through_the_selected_trial():
 def test_chosen_trial_title_says_whether_the_trial_was_accepted():
     ds = study(np.arange(10) % 3 == 0)
     number = int(ds.attrs["selected_trial"])
-    title = data.chosen_trial_title(ds, name="model", t_target_meV=0.5)
+    title = tuning_data.chosen_trial_title(ds, name="model", t_target_meV=0.5)
     assert title == f"model, study s-penalty-s0, trial {number} (accepted), t~ = 0.5 meV"
-    rejected = data.chosen_trial_title(study(np.zeros(4, bool)), name="m", t_target_meV=0.5)
+    rejected = tuning_data.chosen_trial_title(study(np.zeros(4, bool)), name="m", t_target_meV=0.5)
     assert "(rejected: no accepted trial scores below the penalty" in rejected
 
 
 def test_trial_voltages_take_the_window_from_the_trial():
     ds = study(np.ones(3, bool))
-    V = data.trial_voltages(ds, 2, window=["P1", "P0"], fixed_V={"B0": -1.0})
+    V = tuning_data.trial_voltages(ds, 2, window=["P1", "P0"], fixed_V={"B0": -1.0})
     assert V == {"B0": -1.0, "P1": float(ds["voltage"].sel(trial=2, gate="P1")),
                  "P0": float(ds["voltage"].sel(trial=2, gate="P0"))}
 
 
 def test_levels_at_pitch_solves_the_translated_potential(unit):
     V = dict(zip(GATES, [-1.0, 1.5, 0.2, 1.5, -1.0], strict=True))
-    got = data.levels_at_pitch(unit, V, centres_nm=CENTRES, material=MATERIAL, pitch_nm=110.0,
-                               margin_nm=50.0, n_states=3)
+    got = tuning_data.levels_at_pitch(unit, V, centres_nm=CENTRES, material=MATERIAL,
+                                      pitch_nm=110.0, margin_nm=50.0, n_states=3)
     moved = potential_at_pitch(unit, V, centres_nm=CENTRES, material=MATERIAL, pitch_nm=110.0,
                                margin_nm=50.0)
     expected = data.levels_on_cut(moved.potential, moved.centres_nm, material=MATERIAL,
@@ -290,10 +291,10 @@ def test_levels_at_pitch_gives_none_when_the_eigensolver_fails(unit, monkeypatch
     def fail(*args, **kwargs):
         raise ArpackNoConvergence("no convergence", np.array([]), np.array([]))
 
-    monkeypatch.setattr(data, "levels_on_cut", fail)
+    monkeypatch.setattr(tuning_data, "levels_on_cut", fail)
     V = dict(zip(GATES, [-1.0, 1.5, 0.2, 1.5, -1.0], strict=True))
     with caplog.at_level(logging.WARNING, logger="qdlib.plots.data"):
-        assert data.levels_at_pitch(unit, V, centres_nm=CENTRES, material=MATERIAL,
+        assert tuning_data.levels_at_pitch(unit, V, centres_nm=CENTRES, material=MATERIAL,
                                     pitch_nm=100.0, margin_nm=50.0, n_states=3) is None
     assert "no levels" in caplog.text
 
@@ -301,7 +302,7 @@ def test_levels_at_pitch_gives_none_when_the_eigensolver_fails(unit, monkeypatch
 def recorded_levels(monkeypatch) -> list[dict]:
     """Replace data.levels_at_pitch by a recorder of its arguments."""
     calls = []
-    monkeypatch.setattr(data, "levels_at_pitch",
+    monkeypatch.setattr(tuning_data, "levels_at_pitch",
                         lambda unit, voltages, **kw: calls.append({"voltages": voltages, **kw}))
     return calls
 
@@ -310,10 +311,10 @@ def test_selected_trial_levels_use_the_selected_trial(monkeypatch):
     ds = study(np.arange(8) % 2 == 0)
     number = int(ds.attrs["selected_trial"])
     calls = recorded_levels(monkeypatch)
-    data.selected_trial_levels(ds, None, CENTRES, window=GATES[1:4], fixed_V={"B0": 0.0,
+    tuning_data.selected_trial_levels(ds, None, CENTRES, window=GATES[1:4], fixed_V={"B0": 0.0,
                                "B2": 0.1}, material=MATERIAL, margin_nm=60.0, n_states=6)
     (call,) = calls
-    assert call["voltages"] == data.trial_voltages(ds, number, window=GATES[1:4],
+    assert call["voltages"] == tuning_data.trial_voltages(ds, number, window=GATES[1:4],
                                                    fixed_V={"B0": 0.0, "B2": 0.1})
     assert call["pitch_nm"] == float(ds["pitch"].sel(trial=number))
     assert (call["margin_nm"], call["n_states"]) == (60.0, 6)
@@ -324,7 +325,7 @@ def test_chain_final_levels_use_the_final_voltages_and_pitches(monkeypatch):
                      "final_pitch": ("bond", [100.0, 104.0])},
                     coords={"gate": ["B0", "P0", "B1"], "bond": [0, 1], "dot": [0, 1, 2]})
     calls = recorded_levels(monkeypatch)
-    data.chain_final_levels(ds, None, CENTRES, material=MATERIAL, margin_nm=60.0)
+    tuning_data.chain_final_levels(ds, None, CENTRES, material=MATERIAL, margin_nm=60.0)
     (call,) = calls
     assert call["voltages"] == {"B0": -1.0, "P0": 1.5, "B1": 0.2}
     assert call["pitch_nm"] == [100.0, 104.0] and call["n_states"] == 9
@@ -337,7 +338,7 @@ def test_sampler_rows_group_the_seeds_of_a_study():
         {"study_name": "model-t05-constraint-s1", "sampler": "tpe", "mode": "constraint",
          "trials_to_target": None, "trials_used": 200, "seed": 1},
     ]
-    assert data.sampler_rows(iter(summaries)) == [
+    assert tuning_data.sampler_rows(iter(summaries)) == [
         {"config": "model-t05: gp-penalty", "trials_to_target": 12, "trials_used": 12},
         {"config": "model-t05: tpe-constraint", "trials_to_target": None, "trials_used": 200},
     ]

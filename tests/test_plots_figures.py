@@ -20,9 +20,9 @@ from plot_samples import (
     voltage_filter,
 )
 
-from qdlib.plots import data, figures
-from qdlib.potential import potential_energy_meV
-from qdlib.svm import VoltageFilter
+from qdlib.electrostatics.potential import potential_energy_meV
+from qdlib.plots import data, figures, style, tuning_figures
+from qdlib.states.svm import VoltageFilter
 from qdlib.tuning.loss import Evaluation
 
 
@@ -49,7 +49,7 @@ def model() -> VoltageFilter:
 def assert_nontrivial(fig: Figure, tmp_path, min_kb: float = 10.0) -> None:
     """The PNG is written, of some size, not one flat colour, with no temporary file left."""
     assert isinstance(fig, Figure)
-    path = figures.save_png(fig, tmp_path / "fig.png", dpi=72)  # low dpi keeps the suite fast
+    path = style.save_png(fig, tmp_path / "fig.png", dpi=72)  # low dpi keeps the suite fast
     assert path.stat().st_size > min_kb * 1024
     pixels = np.asarray(Image.open(path).convert("L"), dtype=float)
     assert pixels.var() > 0
@@ -125,23 +125,23 @@ def test_fig5(any_accepted, tmp_path):
     plane = data.loss_scan(evaluate, base, GATES, 100.0, 0.5, {"P1": v, "P0": v})
     line = xr.merge([data.loss_scan(evaluate, base, GATES, 100.0, 0.5, {"B1": v}),
                      data.gp_line(ds, "B1", v, trial=trial)], combine_attrs="no_conflicts")
-    assert_nontrivial(figures.plot_fig5(plane, line, title="synthetic"), tmp_path)
+    assert_nontrivial(tuning_figures.plot_fig5(plane, line, title="synthetic"), tmp_path)
 
 
 def test_fig6_two_designs_one_without_accepted_trials(levels, tmp_path):
     studies = {"model": study(np.arange(25) % 2 == 0), "experimental": study(np.zeros(5, bool))}
-    fig = figures.plot_fig6(studies, {"model": levels, "experimental": None})
+    fig = tuning_figures.plot_fig6(studies, {"model": levels, "experimental": None})
     assert_nontrivial(fig, tmp_path)
 
 
 def test_fig6_no_study(tmp_path):
-    assert_nontrivial(figures.plot_fig6({}, {}), tmp_path, min_kb=2)
+    assert_nontrivial(tuning_figures.plot_fig6({}, {}), tmp_path, min_kb=2)
 
 
 @pytest.mark.parametrize(("accepted", "polish"), [(True, False), (False, False), (True, True)])
 def test_fig8(accepted, polish, levels, tmp_path):
     data = chain(6, accepted, polish)
-    fig = figures.plot_fig8(data, levels if accepted else None, title="chain3")
+    fig = tuning_figures.plot_fig8(data, levels if accepted else None, title="chain3")
     assert_nontrivial(fig, tmp_path)
     titles = [ax.get_title() for ax in fig.axes]
     assert titles[-2].startswith("polish: free B0, B1, B2, P2, B3") == polish
@@ -161,16 +161,17 @@ def test_validation(tmp_path):
         attrs={"nominal_pitch_nm": 105.0, "stack_pitches_nm": [90.0, 105.0, 130.0],
                "error_method": "lcho"},
     )
-    assert_nontrivial(figures.plot_validation({"model": ds}), tmp_path)
-    assert_nontrivial(figures.plot_validation({}), tmp_path / "empty", min_kb=2)
+    assert_nontrivial(tuning_figures.plot_validation({"model": ds}), tmp_path)
+    assert_nontrivial(tuning_figures.plot_validation({}), tmp_path / "empty", min_kb=2)
 
 
 def test_samplers(tmp_path):
     rows = [{"config": "gp-penalty", "trials_to_target": 40, "trials_used": 40},
             {"config": "gp-penalty", "trials_to_target": None, "trials_used": 200},
             {"config": "random-penalty", "trials_to_target": None, "trials_used": 200}]
-    assert_nontrivial(figures.plot_samplers(rows, tolerance=0.01), tmp_path)
-    assert_nontrivial(figures.plot_samplers([], tolerance=0.01), tmp_path / "empty", min_kb=2)
+    assert_nontrivial(tuning_figures.plot_samplers(rows, tolerance=0.01), tmp_path)
+    assert_nontrivial(tuning_figures.plot_samplers([], tolerance=0.01), tmp_path / "empty",
+                      min_kb=2)
 
 
 @pytest.mark.parametrize("make", [lambda: figures.plot_fig1({}, {}, {}),

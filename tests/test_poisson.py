@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from qdlib.gates import LateralGrid, model_design, shapes_design
-from qdlib.heterostructure import Heterostructure, Layer
-from qdlib.poisson import PoissonConvergenceError, PoissonProblem, at_nodes_of, unit_potentials
-from qdlib.potential import potential_energy_meV
+from qdlib.electrostatics.poisson import PoissonConvergenceError, PoissonProblem
+from qdlib.electrostatics.potential import potential_energy_meV
+from qdlib.electrostatics.unit_potentials import at_nodes_of, unit_potentials
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure, Layer
+from qdlib.layouts.shapes import model_design, shapes_design
 
 # ---------------------------------------------------------------- Davies-Larkin-Sukhorukov
 
@@ -289,7 +291,7 @@ def test_finer_poisson_grid_sampled_at_the_design_nodes_converges(paper_layers):
     sampled at the design's 10 nm nodes, is 3.7x closer to the 4x finer solve than the
     unrefined one (O(h^2) predicts 5 for a smooth error; the gate edges' sub-cell jitter is
     not smooth), and it sits on the design grid with the solve's spacing recorded."""
-    from qdlib.design import build_design
+    from qdlib.layouts.design import build_design
 
     spec = {"kind": "model", "n_dots": 2, "pitch_nm": 107.5, "plunger_diameter_nm": 70.0,
             "barrier_width_nm": 15.0, "barrier_length_nm": 120.0}
@@ -318,7 +320,7 @@ def test_richardson_extrapolation_removes_both_second_order_errors(model_unit):
     design's solve as the exact field, two arbitrary error fields) the three solves at
     (h, dz), (h/2, dz), (h, dz/2) give the exact field back; solves that are not at h/2 and
     dz/2, or hold other gates, are refused."""
-    from qdlib.poisson import extrapolated
+    from qdlib.electrostatics.richardson import extrapolated
 
     rng = np.random.default_rng(0)
     exact = model_unit
@@ -349,7 +351,7 @@ def test_richardson_extrapolation_removes_both_second_order_errors(model_unit):
 
 
 def test_patch_around_the_dots_snaps_outwards_to_nodes_and_clips_to_the_box():
-    from qdlib.poisson import Patch
+    from qdlib.electrostatics.richardson import Patch
 
     grid = LateralGrid.from_size(5.0, (300.0, 200.0))
     centres = np.array([[-52.5, 0.0], [52.5, 0.0]])
@@ -374,7 +376,7 @@ def test_patch_solve_on_the_same_grid_is_the_whole_box_solve(model_problem):
     which lie outside the patch and reach it through its sides only."""
     from scipy.interpolate import RegularGridInterpolator
 
-    from qdlib.poisson import Patch, _patch_solve
+    from qdlib.electrostatics.richardson import Patch, _patch_solve
 
     p = model_problem
     design, stack = p.design, p.stack
@@ -399,9 +401,11 @@ def test_patch_richardson_converges_to_the_whole_box_in_its_margin(paper_layers)
     into it: the error shrinks 5-6 fold from a 60 to a 100 nm margin (measured -4.4 /
     -3.0 % and -0.78 / -0.53 % at |t| = 0.11 / 0.60 meV; on the default grid, Poisson at 2.5
     nm, 0.2-0.5 % at 80 nm: docs/design.md)."""
-    from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+    from qdlib.electrostatics.richardson import richardson_unit_potentials
+    from qdlib.hubbard.model import hubbard_parameters
     from qdlib.material import Material
-    from qdlib.poisson import richardson_unit_potentials
+    from qdlib.states.sites import HubbardSettings
+    from qdlib.states.window import potential_at_pitch
 
     def rasterise(r: int):
         return model_design(LateralGrid.from_size(5.0 / r, (400.0, 300.0)), pitch_nm=105.0)
@@ -438,7 +442,7 @@ def test_a_patch_as_large_as_the_box_is_the_whole_box_extrapolation(model_proble
     """The box's own sides stay Neumann in the patch, so a margin reaching past the box
     solves the same three problems as ``richardson_margin_nm: null``; a finer design with
     other gates or at another spacing is refused before any solve."""
-    from qdlib.poisson import richardson_unit_potentials
+    from qdlib.electrostatics.richardson import richardson_unit_potentials
 
     design, stack = model_problem.design, model_problem.stack
     finer = model_design(LateralGrid.from_size(5.0, (400.0, 300.0)))

@@ -5,8 +5,8 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose
 
+from qdlib.electrostatics.potential import potential_energy_meV
 from qdlib.material import Material
-from qdlib.potential import potential_energy_meV
 
 
 def _unit() -> xr.Dataset:

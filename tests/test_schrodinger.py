@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from qdlib.material import Material
-from qdlib.schrodinger import GridHamiltonian, crop_window, grid_spacing_nm, solve_states
+from qdlib.states.schrodinger import GridHamiltonian, crop_window, grid_spacing_nm, solve_states
 
 MAT = Material()
 

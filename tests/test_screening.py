@@ -7,11 +7,11 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import integrate
 
-from qdlib.coulomb import z_form_factor
-from qdlib.gates import GateDesign, LateralGrid
-from qdlib.heterostructure import StackGrid, carrier_slab
+from qdlib.hubbard.coulomb import z_form_factor
+from qdlib.hubbard.screening import DeviceElectrostatics, _LayeredKernel, deepened, widened
+from qdlib.layouts.gates import GateDesign, LateralGrid
+from qdlib.layouts.heterostructure import StackGrid, carrier_slab
 from qdlib.material import Material
-from qdlib.screening import DeviceElectrostatics, _LayeredKernel, deepened, widened
 
 MAT = Material()
 K_MEV_NM = 2 * MAT.rydberg_meV * MAT.bohr_radius_nm * MAT.eps_r  # e^2 / (4 pi eps0)
@@ -111,7 +111,7 @@ def test_a_gate_over_the_whole_box_is_a_grounded_plane():
 def test_the_metal_part_converges_at_off_node_gate_edges():
     """A 46 x 62 nm gate whose edges miss the nodes: the metal part at h = 5 nm is within
     1 % of h = 2.5 nm (measured 0.07 %; 0.04 % from h = 1.25 nm)."""
-    from qdlib.gates import coverage_rectangle
+    from qdlib.layouts.gates import coverage_rectangle
 
     metal = []
     for h in (5.0, 2.5):
@@ -143,7 +143,7 @@ def test_thomson_a_larger_gate_lowers_U():
 def layered_device(size_nm: float, gate_nm: float = 60.0):
     """A square gate (10-20 nm deep) under 10 nm of vacuum, eps 10 down to 50 nm, eps 16
     below: the box's bottom 130 nm under the 2DEG, as in the default stack."""
-    from qdlib.gates import coverage_rectangle
+    from qdlib.layouts.gates import coverage_rectangle
 
     grid = LateralGrid.from_size(5.0, (size_nm, size_nm))
     half = gate_nm / 2
@@ -257,8 +257,8 @@ def test_widened_continues_the_edge_coverage_outwards():
 def test_grounded_sides_hold_the_field_at_zero_there():
     """A unit gate in a box with grounded sides: zero on the sides, positive inside, below
     the Neumann box's field everywhere (the sides take flux)."""
-    from qdlib.gates import coverage_rectangle
-    from qdlib.poisson import PoissonProblem
+    from qdlib.electrostatics.poisson import PoissonProblem
+    from qdlib.layouts.gates import coverage_rectangle
 
     grid = LateralGrid.from_size(5.0, (100.0, 100.0))
     cov = coverage_rectangle(grid, (-20.0, 20.0), (-20.0, 20.0))[None]
@@ -281,7 +281,7 @@ def test_grounded_sides_hold_the_field_at_zero_there():
 
 def test_the_default_kernel_is_the_well_form_factor():
     """``coulomb_fourier(kernel=F(qW))`` is the default, and U is linear in the kernel."""
-    from qdlib.coulomb import coulomb_fourier
+    from qdlib.hubbard.coulomb import coulomb_fourier
 
     grid = LateralGrid.from_size(2.0, (80.0, 80.0))
     w = gaussian(grid, 8.0)

@@ -26,7 +26,7 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from qdlib.tuning.engine import open_storage, shared
+from qdlib.tuning.storage import open_storage, shared
 
 WORKER = Path(__file__).with_name("shared_worker.py")
 TIMEOUT_S = 300

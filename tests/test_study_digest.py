@@ -18,9 +18,9 @@ import xarray as xr
 from test_hubbard import unit_chain
 
 from qdlib import io
-from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
-from qdlib.svm import VoltageFilter, save_model
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.svm import VoltageFilter, save_model
 from qdlib.tuning import engine
 from qdlib.tuning.studies import (
     StudyInputs,

@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from sklearn import metrics as skm
 
 from qdlib.io import missing_attributes
-from qdlib.svm import (
+from qdlib.states.svm import (
     VoltageFilter,
     evaluate,
     learning_curve,

@@ -7,16 +7,18 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose, assert_array_equal
 
-from qdlib.gates import LateralGrid, model_design
-from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import HubbardSettings, potential_at_pitch
+from qdlib.electrostatics.poisson import PoissonProblem
+from qdlib.electrostatics.potential import potential_energy_meV
+from qdlib.electrostatics.unit_potentials import unit_potentials
 from qdlib.io import load, missing_attributes, save
-from qdlib.labels import check_model, label_potential, labels_from_raw
+from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.heterostructure import Heterostructure
+from qdlib.layouts.shapes import model_design
 from qdlib.material import Material
-from qdlib.poisson import PoissonProblem, unit_potentials
-from qdlib.potential import potential_energy_meV
-from qdlib.schrodinger import crop_window
-from qdlib.trainset import (
+from qdlib.states.labels import check_model, label_potential, labels_from_raw
+from qdlib.states.schrodinger import crop_window
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.trainset import (
     compute_shard,
     evaluate_samples,
     gather,
@@ -24,6 +26,7 @@ from qdlib.trainset import (
     sample_voltages,
     shard_rows,
 )
+from qdlib.states.window import potential_at_pitch
 
 GATES = ("B0", "P0", "B1", "P1", "B2")
 BOX = [(-2.0, 2.0)] * 5

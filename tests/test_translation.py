@@ -7,9 +7,9 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose, assert_array_equal
 
-from qdlib.lcho import dot_hamiltonian, fit_oscillators
+from qdlib.electrostatics.translation import translate_pitch
 from qdlib.material import Material
-from qdlib.translation import translate_pitch
+from qdlib.states.lcho import dot_hamiltonian, fit_oscillators
 
 MAT = Material()
 H = 4.0  # nm

@@ -9,8 +9,8 @@ import numpy as np
 import optuna
 import pytest
 
-from qdlib.gates import model_gate_names
 from qdlib.io import missing_attributes
+from qdlib.layouts.shapes import model_gate_names
 from qdlib.tuning import chain, results, space
 from qdlib.tuning.refine import Refinement
 

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from test_hubbard import unit_chain
 
-from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+from qdlib.hubbard.model import hubbard_parameters
 from qdlib.material import Material
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.window import potential_at_pitch
 from qdlib.tuning.physics import ChainPhysics, DotArray, TwoDotObjective
 
 PITCH = 70.0

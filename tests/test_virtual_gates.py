@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 from test_tuning_physics import PITCH, Filter, chain_dots
 
-from qdlib.hubbard import OnSite, WellError
+from qdlib.hubbard.levels import OnSite
+from qdlib.hubbard.virtual_gates import EqualiseError, equalise_plungers, newton_step
+from qdlib.states.lcho import WellError
 from qdlib.tuning.physics import TwoDotObjective
-from qdlib.virtual_gates import EqualiseError, equalise_plungers, newton_step
 
 
 def test_newton_step_solves_a_linear_model_in_one_step():
@@ -159,7 +160,7 @@ def test_virtual_gate_matrix_at_the_edge_of_the_valid_region(monkeypatch):
     threshold) gets the one-sided difference on the other; with neither, NaN, not a crash."""
     from dataclasses import replace
 
-    from qdlib.hubbard import WellError
+    from qdlib.states.lcho import WellError
     from qdlib.tuning.card import virtual_gate_matrix
     from qdlib.tuning.physics import DotArray
 

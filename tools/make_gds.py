@@ -2,8 +2,8 @@
 
 The gates are those of ``kind: model`` with the schema's defaults (two dots, pitch 105 nm,
 plunger discs of 70 nm, barriers 15 x 120 nm), drawn with the outlines of
-:func:`qdlib.gates.model_footprints`; each disc is a polygon of ``DISC_VERTICES`` vertices on
-the circle. The file is laid out as a designer's would be:
+:func:`qdlib.layouts.shapes.model_footprints`; each disc is a polygon of ``DISC_VERTICES`` vertices
+on the circle. The file is laid out as a designer's would be:
 
 - user unit 1 um, database unit 1 pm (``precision``): a 1 nm database unit would move the
   disc vertices by up to 0.5 nm;
@@ -28,7 +28,7 @@ import gdstk
 import numpy as np
 
 from qdlib.config import load_schema
-from qdlib.gates import model_footprints
+from qdlib.layouts.shapes import model_footprints
 
 UNIT_M, PRECISION_M = 1e-6, 1e-12
 DISC_VERTICES = 720

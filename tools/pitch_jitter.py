@@ -20,11 +20,14 @@ import argparse
 import numpy as np
 
 from qdlib.config import effective, read
-from qdlib.design import build_design
-from qdlib.heterostructure import Heterostructure
-from qdlib.hubbard import HubbardSettings, WellError, hubbard_parameters, potential_at_pitch
+from qdlib.electrostatics.unit_potentials import unit_potentials_at
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.layouts.design import build_design
+from qdlib.layouts.heterostructure import Heterostructure
 from qdlib.material import Material
-from qdlib.poisson import unit_potentials_at
+from qdlib.states.lcho import WellError
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.window import potential_at_pitch
 
 
 def main() -> None:

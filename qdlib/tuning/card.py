@@ -5,13 +5,13 @@ For the picked voltages and pitch(es) of a study or chain (or of an array on its
 on the given ``bonds``, the design as drawn), :func:`simulator_card` recomputes the model once
 more and collects what a user of the simulator needs: the gate voltages, ``e_i``,
 ``t`` per bond, ``U_i``, the exchange ``J`` of each pair by exact diagonalisation of its two-site
-model (:mod:`qdlib.exchange`), ``hbar w`` and the projection weight per dot, the detuning, the
-lowest ``2N + 2`` single-particle levels of the grid Hamiltonian (does the ``N``-site model
+model (:mod:`qdlib.hubbard.exchange`), ``hbar w`` and the projection weight per dot, the detuning,
+the lowest ``2N + 2`` single-particle levels of the grid Hamiltonian (does the ``N``-site model
 hold: are levels ``N+1...`` well above the ``N`` lowest?), and the Jacobian of the model
 parameters in the tuned gate voltages (:func:`virtual_gate_matrix`).
 
 Jacobian. ``d e_i / d V_g`` are the first-order lever arms ``<w_i| q phi_g |w_i>``
-(:func:`qdlib.hubbard.onsite_levels`); ``d t_ij / d V_g`` and ``d U_i / d V_g`` are central
+(:func:`qdlib.hubbard.levels.onsite_levels`); ``d t_ij / d V_g`` and ``d U_i / d V_g`` are central
 differences of the full pipeline with a step of ``step_V`` (one-sided at the edge of the
 voltage box or of the region with a valid model, NaN where neither neighbour has one), ``U``
 from the deterministic Fourier
@@ -28,11 +28,12 @@ import numpy as np
 import xarray as xr
 
 from qdlib import io
-from qdlib.hubbard import WellError, pitch_method
+from qdlib.electrostatics.pitch import pitch_method
+from qdlib.hubbard.screening import DeviceElectrostatics
 from qdlib.io import Variable
-from qdlib.labels import chain_bonds
-from qdlib.schrodinger import solve_states
-from qdlib.screening import DeviceElectrostatics
+from qdlib.states.labels import chain_bonds
+from qdlib.states.lcho import WellError
+from qdlib.states.schrodinger import solve_states
 from qdlib.tuning.loss import Targets
 from qdlib.tuning.physics import DotArray
 
@@ -109,8 +110,8 @@ def virtual_gate_matrix(
 
 
 def _pitch_method(dots: DotArray, pitch_nm: float | Sequence[float] | None, n: int) -> str:
-    """``"as drawn"``, or how :func:`qdlib.hubbard.pitch_method` realises a pitch the design
-    was not drawn with (translating a design at its own pitch is the design as drawn)."""
+    """``"as drawn"``, or how :func:`qdlib.electrostatics.pitch.pitch_method` realises a pitch the
+    design was not drawn with (translating a design at its own pitch is the design as drawn)."""
     if pitch_nm is None:
         return "as drawn"
     drawn = np.diff(dots.centres_nm[:n, 0])
@@ -140,7 +141,7 @@ def simulator_card(
     ``t_diagonal_meV`` (the next-nearest pairs given, an array's), ``e_meV``, ``t_meV`` (per
     bond),
     ``U_meV``, ``U_screened_meV`` and ``U_screened_parts_meV`` (``bare``, ``stack``, ``metal``
-    per dot: :mod:`qdlib.screening`, in ``electrostatics``; ``None`` without it),
+    per dot: :mod:`qdlib.hubbard.screening`, in ``electrostatics``; ``None`` without it),
     ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
     principal axes), ``projection_weight``, ``detuning_meV``, ``levels_meV`` (``2N + 2``
     lowest, grid), ``meets_targets``, ``t_rel_error``, ``U_rel_error`` and
@@ -148,7 +149,7 @@ def simulator_card(
 
     Raises
     ------
-    qdlib.hubbard.WellError
+    qdlib.states.lcho.WellError
         If the pick holds no valid model (it is then not a simulator).
     """
     v = np.asarray(tuned_V, dtype=float)

@@ -4,7 +4,8 @@ The chain has gates ``B0 P0 B1 P1 ... P{N-1} B{N}`` (``2N + 1`` voltages) and ``
 pitches ``a_j`` (bond ``j`` joins dots ``j`` and ``j + 1``). Step 0 optimises the first five
 voltages ``B0 P0 B1 P1 B2`` and ``a_0`` for ``t_0``; step ``k >= 1`` freezes everything found so
 far and optimises ``(P_{k+1}, B_{k+2}, a_k)`` for ``t_k``. ``N - 1`` steps, each a
-:func:`qdlib.run_study` of dimension 6 or 3, whatever ``N`` (the polish below: ``N + 3``); one
+:func:`qdlib.tuning.engine.run_study` of dimension 6 or 3, whatever ``N`` (the polish below: ``N +
+3``); one
 less with a fixed pitch (equal pitch bounds), which leaves a step with tied barriers only the
 plungers to move its bond.
 
@@ -32,7 +33,8 @@ The physics enters as two callables:
 
 The loss of step ``k`` is that of ``t_k`` alone (one target at a time, as in the paper), but a
 trial counts as on target, for stopping and for the pick, only when every bond ``0 ... k`` is
-within the tolerance (paper: 10 %). The pick of each step is :func:`qdlib.select_trial`'s:
+within the tolerance (paper: 10 %). The pick of each step is
+:func:`qdlib.tuning.results.select_trial`'s:
 the trial closest to target over all those bonds, else the lowest summed loss over them
 (flagged). Step ``k``'s study is ``{study_name}.step{k}`` in the shared storage; its
 frozen values are stored with it, so rerunning :func:`run_chain` resumes every step (finished
@@ -58,25 +60,17 @@ from typing import Any
 
 import numpy as np
 import optuna
-import xarray as xr
 from numpy.typing import ArrayLike
 
-from qdlib import io
 from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
-from qdlib.gates import model_gate_names
-from qdlib.io import Variable
-from qdlib.tuning.engine import (
-    DEFAULT_N_STARTUP_TRIALS,
-    HEARTBEAT_S,
-    MismatchPolicy,
-    SamplerName,
-    run_study,
-)
+from qdlib.layouts.shapes import model_gate_names
+from qdlib.tuning.engine import DEFAULT_N_STARTUP_TRIALS, MismatchPolicy, SamplerName, run_study
 from qdlib.tuning.loss import Evaluation, Evaluator, Mode
 from qdlib.tuning.refine import Refinement
-from qdlib.tuning.results import Selection, select_trial, study_summary, trial_table
+from qdlib.tuning.results import Selection, select_trial
 from qdlib.tuning.space import PITCH, SearchSpace
+from qdlib.tuning.storage import HEARTBEAT_S
 
 __all__ = [
     "DEFAULT_CHAIN_TOLERANCE",
@@ -89,8 +83,6 @@ __all__ = [
     "Classifier",
     "StepStart",
     "barrier_gates",
-    "chain_dataset",
-    "chain_summary",
     "classified_windows",
     "free_gates",
     "run_chain",
@@ -333,15 +325,15 @@ def run_chain(
     seed
         Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
     storage, mode, sampler, n_startup_trials, stop_on_target, threads, penalty_slope, progress
-        As :func:`qdlib.run_study`, for every step.
+        As :func:`qdlib.tuning.engine.run_study`, for every step.
     inputs, on_mismatch, heartbeat_s
-        As :func:`qdlib.run_study`, for every step. When step ``k``'s stored study is set
-        aside, a SQLite file goes aside whole and steps ``0 .. k-1`` (checked and resumed
+        As :func:`qdlib.tuning.engine.run_study`, for every step. When step ``k``'s stored study is
+        set aside, a SQLite file goes aside whole and steps ``0 .. k-1`` (checked and resumed
         just before) are copied back into the fresh one.
     initial_points
         ``initial_points(step, voltages_V, pitch_nm)`` -> the step's first trials, as
-        :func:`qdlib.run_study` takes them (keys: the step's free gates and
-        :data:`qdlib.PITCH`), given the chain as it stands before the step (earlier
+        :func:`qdlib.tuning.engine.run_study` takes them (keys: the step's free gates and
+        :data:`qdlib.tuning.space.PITCH`), given the chain as it stands before the step (earlier
         steps' picks in place). Called once a step; ``None`` starts every step uniformly.
     uniform_barriers
         Every step but the last sets its new outer barrier to its inner one, ``B_{k+2} =
@@ -497,193 +489,6 @@ def run_chain(
         high_V=_read_only(bounds[:, 1]),
         pitch_bounds_nm=_read_only(pitch_bounds),
         steps=tuple(steps),
-    )
-
-
-_S, _ST = ("step",), ("step", "trial")
-_CHAIN_VARIABLES = {
-    "step": Variable(_S, "1", "step k, optimising bond k (k = N - 1: the polish)"),
-    "polish": Variable(_S, "1", "the polish study, every barrier free (0/1)"),
-    "trial": Variable(("trial",), "1", "COMPLETE trial of the step, 0-based"),
-    "gate": Variable(("gate",), "1", "gate name"),
-    "bond": Variable(("bond",), "1", "bond between dots j and j + 1"),
-    "dot": Variable(("dot",), "1", "dot number along the chain"),
-    "voltage": Variable((*_ST, "gate"), "V", "gate voltage of the whole chain"),
-    "pitch": Variable((*_ST, "bond"), "nm", "dot pitch a of the bond"),
-    "free": Variable(("step", "gate"), "1", "gate optimised in this step (0/1)"),
-    "tied_to": Variable(
-        ("step", "gate"),
-        "1",
-        "index of the gate whose voltage this one copies in the step (-1: none)",
-    ),
-    "trial_number": Variable(_ST, "1", "Optuna trial number in the step's study (-1: no trial)"),
-    "accepted": Variable(_ST, "1", "accepted by the SVM and the physics (0/1, -1: no trial)"),
-    "within_tolerance": Variable(
-        _ST, "1", "every bond up to the step within tolerance (0/1, -1: no trial)"
-    ),
-    "decision": Variable(_ST, "1", "smallest SVM decision value of the classified windows"),
-    "loss": Variable(_ST, "1", "BO loss of the step's bond"),
-    "t": Variable((*_ST, "bond"), "meV", "hopping t of the bond"),
-    "J": Variable((*_ST, "bond"), "meV", "superexchange J of the bond"),
-    "U": Variable((*_ST, "dot"), "meV", "on-site Coulomb energy U"),
-    "e": Variable((*_ST, "dot"), "meV", "on-site energy e"),
-    "sample_time": Variable(_ST, "s", "time the sampler took"),
-    "wall_time": Variable(_ST, "s", "wall time of the trial"),
-    "n_trials": Variable(_S, "1", "COMPLETE trials of the step"),
-    "selected": Variable(_S, "1", "trial position of the step's pick"),
-    "selected_within_tolerance": Variable(
-        _S, "1", "the pick meets every bond up to the step (0/1)"
-    ),
-    "t_target": Variable(("bond",), "meV", "target |t| of the bond"),
-    "voltage_low": Variable(("gate",), "V", "lower voltage bound"),
-    "voltage_high": Variable(("gate",), "V", "upper voltage bound"),
-    "pitch_low": Variable(("bond",), "nm", "lower pitch bound"),
-    "pitch_high": Variable(("bond",), "nm", "upper pitch bound"),
-    "final_voltage": Variable(("gate",), "V", "final gate voltage"),
-    "final_pitch": Variable(("bond",), "nm", "final dot pitch"),
-    "final_t": Variable(("bond",), "meV", "hopping t of the final chain"),
-}
-"""The variables of :func:`chain_dataset`."""
-
-
-def chain_dataset(result: ChainResult) -> xr.Dataset:
-    """All trials of all steps (dims ``step``, ``trial``, ``gate``, ``bond``, ``dot``).
-
-    ``trial`` is the position among a step's COMPLETE trials; steps with fewer trials are
-    padded (NaN, or -1 for the integer flags and trial numbers). ``voltage`` and ``pitch``
-    hold the whole chain of every trial, frozen parts included. Every variable and coordinate
-    has ``units`` and ``long_name``.
-    """
-    tables = [trial_table(s.study) for s in result.steps]
-    n_step, n_gate, n_bond = len(result.steps), len(result.gates), len(result.t_target_meV)
-    n_trial = max(len(t) for t in tables)
-    shape = (n_step, n_trial)
-    voltage = np.full((*shape, n_gate), np.nan)
-    pitch = np.full((*shape, n_bond), np.nan)
-    t, J = np.full((*shape, n_bond), np.nan), np.full((*shape, n_bond), np.nan)
-    U, e = np.full((*shape, n_bond + 1), np.nan), np.full((*shape, n_bond + 1), np.nan)
-    number = np.full(shape, -1, dtype=np.int64)
-    accepted = np.full(shape, -1, dtype=np.int8)
-    within = np.full(shape, -1, dtype=np.int8)
-    decision, loss = np.full(shape, np.nan), np.full(shape, np.nan)
-    sample_time, wall_time = np.full(shape, np.nan), np.full(shape, np.nan)
-    free = np.zeros((n_step, n_gate), dtype=np.int8)
-    tied_to = np.full((n_step, n_gate), -1, dtype=np.int64)
-    selected = np.zeros(n_step, dtype=np.int64)
-    selected_within = np.zeros(n_step, dtype=np.int8)
-    for k, (step, table) in enumerate(zip(result.steps, tables, strict=True)):
-        n = len(table)
-        cols = list(step.free)
-        step_voltage = voltage[k]  # a view: one advanced index keeps the (trial, gate) order
-        step_voltage[:n] = step.start_voltages_V
-        step_voltage[:n, cols] = table.voltages_V
-        for gate, source in step.tied:
-            step_voltage[:n, gate] = step_voltage[:n, source]
-        pitch[k, :n] = step.start_pitch_nm
-        pitch[k, :n, step.pitch_bond] = table.pitch_nm
-        for bond, source in step.tied_pitch:
-            pitch[k, :n, bond] = pitch[k, :n, source]
-        t[k, :n], J[k, :n], U[k, :n], e[k, :n] = table.t_meV, table.J_meV, table.U_meV, table.e_meV
-        number[k, :n] = table.number
-        accepted[k, :n] = table.accepted
-        m = step.n_targeted
-        rel = np.abs(np.abs(table.t_meV[:, :m]) / result.t_target_meV[:m] - 1.0)
-        with np.errstate(invalid="ignore"):
-            within[k, :n] = table.accepted & (rel.max(axis=1) <= result.tolerance)
-        decision[k, :n], loss[k, :n] = table.decision, table.loss
-        sample_time[k, :n], wall_time[k, :n] = table.sample_time_s, table.wall_time_s
-        free[k, cols] = 1
-        for gate, source in step.tied:
-            tied_to[k, gate] = source
-        selected[k] = step.selection.iteration - 1
-        selected_within[k] = step.selection.meets_targets
-    data = {
-        "step": np.arange(n_step),
-        "trial": np.arange(n_trial),
-        "gate": list(result.gates),
-        "bond": np.arange(n_bond),
-        "dot": np.arange(n_bond + 1),
-        "voltage": voltage,
-        "pitch": pitch,
-        "polish": np.array([s.polish for s in result.steps], dtype=np.int8),
-        "free": free,
-        "tied_to": tied_to,
-        "trial_number": number,
-        "accepted": accepted,
-        "within_tolerance": within,
-        "decision": decision,
-        "loss": loss,
-        "t": t,
-        "J": J,
-        "U": U,
-        "e": e,
-        "sample_time": sample_time,
-        "wall_time": wall_time,
-        "n_trials": np.array([len(tb) for tb in tables]),
-        "selected": selected,
-        "selected_within_tolerance": selected_within,
-        "t_target": result.t_target_meV,
-        "voltage_low": result.low_V,
-        "voltage_high": result.high_V,
-        "pitch_low": result.pitch_bounds_nm[:, 0],
-        "pitch_high": result.pitch_bounds_nm[:, 1],
-        "final_voltage": result.voltages_V,
-        "final_pitch": result.pitch_nm,
-        "final_t": result.steps[-1].selection.t_meV,
-    }
-    attrs = {
-        "mode": result.mode,
-        "sampler": result.sampler,
-        "seed": result.seed,
-        "tolerance": result.tolerance,
-        "within_tolerance": int(result.within_tolerance),
-        "study_names": ",".join(s.study.study_name for s in result.steps),
-    }
-    return io.build_dataset(_CHAIN_VARIABLES, data, attrs=attrs)
-
-
-def chain_summary(result: ChainResult) -> dict[str, Any]:
-    """JSON-able summary: the final chain, its errors, and per step the counts and the pick."""
-    final = result.steps[-1].selection
-    steps = []
-    for s in result.steps:
-        summary = study_summary(s.study, tolerance=result.tolerance)
-        steps.append(
-            {
-                "step": s.step,
-                "polish": s.polish,
-                "study_name": summary["study_name"],
-                "free_gates": [result.gates[i] for i in s.free],
-                "tied_gates": {result.gates[g]: result.gates[src] for g, src in s.tied},
-                "trials_used": summary["trials_used"],
-                "trials_failed": summary["trials_failed"],
-                "trials_to_target": summary["trials_to_target"],
-                "accepted_fraction": summary["accepted_fraction"],
-                "selected_trial": s.selection.number,
-                "within_tolerance": s.selection.meets_targets,
-                "t_meV": s.selection.t_meV,
-                "t_rel_error": s.selection.t_rel_error,
-            }
-        )
-    return io.jsonable(
-        {
-            "n_dots": result.n_dots,
-            "gates": list(result.gates),
-            "mode": result.mode,
-            "sampler": result.sampler,
-            "seed": result.seed,
-            "tolerance": result.tolerance,
-            "t_target_meV": result.t_target_meV,
-            "within_tolerance": result.within_tolerance,
-            "voltages_V": dict(zip(result.gates, result.voltages_V.tolist(), strict=True)),
-            "pitch_nm": result.pitch_nm,
-            "t_meV": final.t_meV,
-            "t_rel_error": final.t_rel_error,
-            "U_meV": final.U_meV,
-            "e_meV": final.e_meV,
-            "J_meV": final.J_meV,
-            "steps": steps,
-        }
     )
 
 

@@ -155,7 +155,7 @@ class Evaluation:
     """What the physics says about one ``X``.
 
     For ``N`` dots in a line there are ``N - 1`` bonds (the pair ``j, j + 1``). A two-dot study
-    has one bond; from :func:`qdlib.hubbard.hubbard_parameters` take ``t_meV =
+    has one bond; from :func:`qdlib.hubbard.model.hubbard_parameters` take ``t_meV =
     np.diag(hp.t_meV, 1)``, ``J_meV = np.diag(hp.J_meV, 1)``, ``U_meV = hp.U_meV``,
     ``e_meV = hp.e_meV``.
 

@@ -1,16 +1,16 @@
 """The physics behind one trial: the SVM verdict and the Hubbard parameters of an ``X``.
 
 ``X = (window voltages, pitch a)`` -> SVM verdict -> carrier potential (superposition of the
-unit potentials at pitch a: the gates re-placed there, :mod:`qdlib.pitch`, or the paper's
-translation) -> Hubbard parameters. The objects here
+unit potentials at pitch a: the gates re-placed there, :mod:`qdlib.electrostatics.pitch`, or the
+paper's translation) -> Hubbard parameters. The objects here
 are the callables that :func:`qdlib.tuning.engine.run_study` and
 :func:`qdlib.tuning.chain.run_chain` drive.
 
 An ``X`` the SVM accepts but whose potential has no valid ``N``-site model (an SVM false
 positive: no two separate wells, or a dot's s-orbital outside the ``N`` lowest states,
-:class:`qdlib.hubbard.WellError`) is reported as invalid, with the reason, so it scores the
+:class:`qdlib.states.lcho.WellError`) is reported as invalid, with the reason, so it scores the
 penalty instead of a meaningless ``t``. The two-dot objective can first correct the plungers
-to equal on-site energies (virtual gates, :mod:`qdlib.virtual_gates`).
+to equal on-site energies (virtual gates, :mod:`qdlib.hubbard.virtual_gates`).
 """
 
 from __future__ import annotations
@@ -21,21 +21,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import xarray as xr
 
-from qdlib.hubbard import (
-    HubbardSettings,
-    OnSite,
-    WellError,
-    hubbard_parameters,
-    onsite_levels,
-    potential_at_pitch,
-)
+from qdlib.electrostatics.pitch import PitchStack, Units
+from qdlib.electrostatics.translation import TranslatedPotential
+from qdlib.hubbard.levels import OnSite, onsite_levels
+from qdlib.hubbard.model import hubbard_parameters
+from qdlib.hubbard.virtual_gates import Equalised, equalise_plungers
 from qdlib.material import Material
-from qdlib.pitch import PitchStack, Units
-from qdlib.svm import VoltageFilter
-from qdlib.translation import TranslatedPotential
+from qdlib.states.lcho import WellError
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.svm import VoltageFilter
+from qdlib.states.window import potential_at_pitch
 from qdlib.tuning.chain import ChainEvaluation
 from qdlib.tuning.loss import Evaluation
-from qdlib.virtual_gates import Equalised, equalise_plungers
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,8 +52,8 @@ class DotArray:
     bounds_V
         ``(low, high)`` allowed for every tuned gate (the SVM's training box).
     stack
-        The design's stack of re-placed solves (:class:`qdlib.pitch.PitchStack`): a pitch is
-        then the gates re-placed there; ``None``: the pitch by translating ``unit``.
+        The design's stack of re-placed solves (:class:`qdlib.electrostatics.pitch.PitchStack`): a
+        pitch is then the gates re-placed there; ``None``: the pitch by translating ``unit``.
     """
 
     unit: xr.Dataset
@@ -195,7 +192,7 @@ class DotArray:
         n_dots: int | None = None,
     ) -> Equalised:
         """The tuned voltages with the plungers corrected to equal on-site energies
-        (:func:`qdlib.virtual_gates.equalise_plungers`)."""
+        (:func:`qdlib.hubbard.virtual_gates.equalise_plungers`)."""
         return equalise_plungers(
             lambda v, source: self.onsite_at(v, pitch_nm, source, n_dots),
             tuned_V,
@@ -219,7 +216,7 @@ class TwoDotObjective:
     ``equalise_tol_meV`` set, an ``X`` the SVM accepts has its plungers corrected to equal
     on-site energies (:meth:`DotArray.equalised`, within that many meV); the SVM then judges
     the corrected point, and the Hubbard parameters are those of the corrected point. A point
-    with no valid two-site model (:class:`~qdlib.hubbard.WellError`: missing wells, a dot's
+    with no valid two-site model (:class:`~qdlib.states.lcho.WellError`: missing wells, a dot's
     s-orbital outside the two lowest states, plungers that cannot equalise) is not accepted
     and says why (``invalid_reason``); numerical failures propagate.
     """
@@ -278,11 +275,11 @@ class LatticeObjective:
     The ``N``-site model of every dot of ``dots`` at the design as drawn (``pitch_nm`` is not
     used: an array study's pitch is fixed at the design's, see
     :meth:`qdlib.tuning.space.SearchSpace.fixed_pitch`), with ``t`` and ``J`` read on
-    ``bonds`` (the lattice's nearest-neighbour pairs, :func:`qdlib.arrays.array_bonds`) and,
+    ``bonds`` (the lattice's nearest-neighbour pairs, :func:`qdlib.layouts.arrays.array_bonds`) and,
     with ``equalise_tol_meV``, the plungers first corrected to equal on-site energies.
 
     There is no SVM: the model's own validity check (separate wells, every dot's s-orbital
-    in the ``N`` lowest states, :class:`~qdlib.hubbard.WellError`) judges every ``X``, at the
+    in the ``N`` lowest states, :class:`~qdlib.states.lcho.WellError`) judges every ``X``, at the
     cost of one Schrodinger solve per trial. ``decision`` is the margin of that check,
     ``min_i w_i - w_min`` (the smallest projection weight over the settings'
     ``min_projection_weight``): positive for a valid model, negative for an invalid one

@@ -33,16 +33,18 @@ import optuna
 import xarray as xr
 from threadpoolctl import threadpool_limits
 
-from qdlib import __version__, io, svm
-from qdlib.arrays import array_bonds, diagonal_pairs, tuned_gates
-from qdlib.design import DesignRecord, design_record
-from qdlib.hubbard import HubbardSettings
+from qdlib import __version__, io
+from qdlib.electrostatics.pitch import PitchStack
+from qdlib.hubbard.screening import DeviceElectrostatics, device_electrostatics
+from qdlib.layouts.arrays import array_bonds, diagonal_pairs, tuned_gates
+from qdlib.layouts.design import DesignRecord, design_record
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
-from qdlib.screening import DeviceElectrostatics, device_electrostatics
-from qdlib.svm import VoltageFilter
+from qdlib.states import svm
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.svm import VoltageFilter
 from qdlib.tuning.card import simulator_card
-from qdlib.tuning.chain import ChainResult, chain_dataset, chain_summary, run_chain
+from qdlib.tuning.chain import ChainResult, run_chain
+from qdlib.tuning.chain_results import chain_dataset, chain_summary
 from qdlib.tuning.engine import MismatchPolicy, run_study, stored_targets
 from qdlib.tuning.loss import Evaluator, Targets
 from qdlib.tuning.physics import ChainPhysics, DotArray, LatticeObjective, TwoDotObjective
@@ -95,7 +97,7 @@ class StudyInputs:
     inputs built by hand, whose files a resumed study then cannot check."""
     design: xr.Dataset | None = None
     """The design record (``design.nc``) with its gates and stack, for the screened ``U`` of
-    the pick's card (:func:`qdlib.screening.device_electrostatics`); ``None``: none."""
+    the pick's card (:func:`qdlib.hubbard.screening.device_electrostatics`); ``None``: none."""
     stack: PitchStack | None = None
     """The design's re-placed solves (``unit_potentials_vs_pitch.nc``) where it has them."""
 
@@ -530,7 +532,7 @@ def tune_lattice(
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
     """Run (or resume) the study ``name`` of a 2D array on its lattice, in one mode and seed.
 
-    Tuned: every plunger and every bond's barrier (:func:`qdlib.arrays.tuned_gates`); every
+    Tuned: every plunger and every bond's barrier (:func:`qdlib.layouts.arrays.tuned_gates`); every
     other gate (closing bars, screens) at the lattice table's voltages. ``t`` is targeted on
     every bond and scored on all of them (``loss="lattice"``), the plungers are equalised in
     every trial (``bo.equalise_tol_meV``), the pitch is the design's as drawn, and the first

@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import xarray as xr
 
-from qdlib.design import DesignRecord
-from qdlib.lattice import row_voltages
+from qdlib.layouts.design import DesignRecord
+from qdlib.tables.lattice import row_voltages
 from qdlib.tuning.chain import StepStart
 from qdlib.tuning.space import PITCH
 
@@ -121,7 +121,8 @@ def lattice_warm_start(
     t_target_meV: float,
     within: float | None = None,
 ) -> list[dict[str, float]]:
-    """Up to ``n`` valid rows of an array's lattice table (:func:`qdlib.lattice.lattice_vs_barrier`)
+    """Up to ``n`` valid rows of an array's lattice table
+    (:func:`qdlib.tables.lattice.lattice_vs_barrier`)
     as start points of the tuned gates, those with ``|t|`` closest to ``t_target_meV`` first
     (the mean ``|ln(|t|/|t~|)|`` over the bonds; ties in table order). With ``within``, only
     the rows with every bond's ``|t|`` within that factor of the target, or the closest row if

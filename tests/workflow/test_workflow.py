@@ -83,9 +83,10 @@ def _check_patch_richardson(name: str, unit) -> None:
     ``richardson_margin_nm`` (80 nm) beyond its dots, computed here again from the config;
     outside the patch the plain (h, dz) solve."""
     from qdlib.config import effective, read, resolve_path
-    from qdlib.design import build_design, read_design_files
-    from qdlib.heterostructure import Heterostructure
-    from qdlib.poisson import Patch, richardson_unit_potentials, unit_potentials_at
+    from qdlib.electrostatics.richardson import Patch, richardson_unit_potentials
+    from qdlib.electrostatics.unit_potentials import unit_potentials_at
+    from qdlib.layouts.design import build_design, read_design_files
+    from qdlib.layouts.heterostructure import Heterostructure
 
     full = effective(read(PROJECT_ROOT / "config" / "test.yaml"))
     assert full["poisson"]["richardson"] and unit.attrs["richardson_margin_nm"] == 80.0
@@ -240,7 +241,7 @@ def test_hubbard_tables(workdir):
 def test_trainset_and_svm(workdir, design):
     import json
 
-    from qdlib import svm
+    from qdlib.states import svm
 
     cfg = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
     ts = io.load(workdir / "results" / design / "trainset.nc")
@@ -402,7 +403,7 @@ def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_pa
     import optuna
     from optuna.trial import TrialState
 
-    from qdlib.tuning.engine import open_storage
+    from qdlib.tuning.storage import open_storage
 
     config = yaml.safe_load(TEST_CONFIG.read_text())
     config["bo"]["storage"] = postgres
@@ -530,14 +531,17 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
 def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_path):
     """``poisson.richardson`` over the whole box (``richardson_margin_nm: null``): the rule's
     unit potentials, of a model and of an image design, are
-    :func:`qdlib.poisson.extrapolated` of the design solved at (h, dz), (h/2, dz) and
-    (h, dz/2), computed here again from the config."""
+    :func:`qdlib.electrostatics.richardson.extrapolated` of the design solved at (h, dz), (h/2, dz)
+    and (h, dz/2), computed here again from the config."""
     from qdlib.config import effective, read, resolve_path
-    from qdlib.design import build_design, design_record, read_design_files
-    from qdlib.heterostructure import Heterostructure
-    from qdlib.hubbard import HubbardSettings, hubbard_parameters, potential_at_pitch
+    from qdlib.electrostatics.richardson import extrapolated
+    from qdlib.electrostatics.unit_potentials import unit_potentials_at
+    from qdlib.hubbard.model import hubbard_parameters
+    from qdlib.layouts.design import build_design, design_record, read_design_files
+    from qdlib.layouts.heterostructure import Heterostructure
     from qdlib.material import Material
-    from qdlib.poisson import extrapolated, unit_potentials_at
+    from qdlib.states.sites import HubbardSettings
+    from qdlib.states.window import potential_at_pitch
 
     cfg = yaml.safe_load(TEST_CONFIG.read_text())
     cfg["poisson"] = {**cfg.get("poisson", {}), "richardson": True, "richardson_margin_nm": None}

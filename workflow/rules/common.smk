@@ -4,7 +4,7 @@ from qdlib.config import ConfigError, design_hubbard, resolve_path, run_dir, run
 from qdlib.config import effective as effective_config
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
-from qdlib.design import (
+from qdlib.layouts.design import (
     all_designs,
     geometry_spec,
     on_lattice,
@@ -73,7 +73,7 @@ SVM_FIT = {k: v for k, v in config["svm"].items() if k != "pitch_check_samples"}
 # The label criteria without the choice of SVM label: every label is stored in the training
 # set, so choosing another one retrains the SVM but does not relabel the samples.
 LABEL_CRITERIA = {k: v for k, v in config["labels"].items() if k != "label"}
-# What the training set's model label reads of the hubbard block (qdlib.labels.check_model):
+# What the training set's model label reads of the hubbard block (qdlib.states.labels.check_model):
 # the settings of U (coulomb, neval, well_width_nm) do not relabel the training set.
 MODEL_CHECK = {
     k: config["hubbard"][k]

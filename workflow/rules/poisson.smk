@@ -35,7 +35,7 @@ rule unit_potentials:
 
 rule pitch_stack:
     """A model design's unit potentials solved with its gates re-placed at each knot of the
-    pitch box, stacked for the spline in the pitch (qdlib.pitch)."""
+    pitch box, stacked for the spline in the pitch (qdlib.electrostatics.pitch)."""
     input:
         unpack(stack_solves),
     output:

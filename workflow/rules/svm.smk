@@ -51,7 +51,7 @@ rule learning_curve:
 
 rule svm_vs_pitch:
     """The SVM (trained at the nominal pitch) against labels with the gates re-placed at each
-    solved pitch (qdlib.svm_pitch)."""
+    solved pitch (qdlib.tables.svm_pitch)."""
     input:
         stack=result("{design}/unit_potentials_vs_pitch.nc"),
         design=result("{design}/design.nc"),

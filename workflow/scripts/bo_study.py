@@ -7,8 +7,8 @@ they changed.
 """
 
 from qdlib import io, runlog
-from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
+from qdlib.states.sites import HubbardSettings
 from qdlib.tuning.studies import read_inputs, tune
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake

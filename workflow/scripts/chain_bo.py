@@ -4,8 +4,8 @@ A database made with other settings or inputs is set aside (as in bo_study.py).
 """
 
 from qdlib import io, runlog
-from qdlib.hubbard import HubbardSettings
 from qdlib.material import Material
+from qdlib.states.sites import HubbardSettings
 from qdlib.tuning.studies import StudyInputs, tune_chain
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake

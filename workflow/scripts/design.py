@@ -1,8 +1,8 @@
 """Rule `design`: gate masks, stack and grid -> results/{design}/design.nc."""
 
 from qdlib import io, runlog
-from qdlib.design import build_design, design_dataset, read_design_files, resolve_record
-from qdlib.heterostructure import Heterostructure
+from qdlib.layouts.design import build_design, design_dataset, read_design_files, resolve_record
+from qdlib.layouts.heterostructure import Heterostructure
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

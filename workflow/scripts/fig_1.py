@@ -1,10 +1,11 @@
 """Rule `fig1`: designs, unit potentials, training sets -> results/figures/fig1.png."""
 
 from qdlib import io, runlog
-from qdlib.design import design_record
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
 from qdlib.plots.data import reference_potential
-from qdlib.plots.figures import plot_fig1, save_png
+from qdlib.plots.figures import plot_fig1
+from qdlib.plots.style import save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

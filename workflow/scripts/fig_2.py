@@ -3,11 +3,13 @@
 import json
 from pathlib import Path
 
-from qdlib import io, runlog, svm
-from qdlib.design import design_record
+from qdlib import io, runlog
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
 from qdlib.plots.data import fig2_data
-from qdlib.plots.figures import plot_fig2, save_png
+from qdlib.plots.figures import plot_fig2
+from qdlib.plots.style import save_png
+from qdlib.states import svm
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

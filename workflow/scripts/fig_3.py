@@ -1,7 +1,8 @@
 """Rule `fig3`: hubbard_vs_pitch.nc and hubbard_vs_barrier.nc -> results/figures/fig3.png."""
 
 from qdlib import io, runlog
-from qdlib.plots.figures import plot_fig3, save_png
+from qdlib.plots.figures import plot_fig3
+from qdlib.plots.style import save_png
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])

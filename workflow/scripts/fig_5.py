@@ -1,12 +1,14 @@
 """Rule `fig5`: a study, its design's unit potentials and SVM -> results/figures/fig5.png."""
 
-from qdlib import io, runlog, svm
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings
+from qdlib import io, runlog
+from qdlib.electrostatics.pitch import PitchStack
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
-from qdlib.plots.data import chosen_trial_title, fig5_data, loss_objective
-from qdlib.plots.figures import plot_fig5, save_png
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_data import chosen_trial_title, fig5_data, loss_objective
+from qdlib.plots.tuning_figures import plot_fig5
+from qdlib.states import svm
+from qdlib.states.sites import HubbardSettings
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 stack = getattr(sm.input, "stack", None)  # a design whose pitch is its gates re-placed

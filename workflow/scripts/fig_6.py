@@ -1,11 +1,12 @@
 """Rule `fig6`: each design's study and unit potentials -> results/figures/fig6.png."""
 
 from qdlib import io, runlog
-from qdlib.design import design_record
+from qdlib.electrostatics.pitch import read_units
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import read_units
-from qdlib.plots.data import selected_trial_levels
-from qdlib.plots.figures import plot_fig6, save_png
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_data import selected_trial_levels
+from qdlib.plots.tuning_figures import plot_fig6
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])

@@ -2,8 +2,9 @@
 
 from qdlib import io, runlog
 from qdlib.material import Material
-from qdlib.plots.data import chain_final_levels
-from qdlib.plots.figures import plot_fig8, save_png
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_data import chain_final_levels
+from qdlib.plots.tuning_figures import plot_fig8
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])

@@ -5,10 +5,11 @@ import json
 from pathlib import Path
 
 from qdlib import io, runlog
+from qdlib.electrostatics.potential import potential_energy_meV
 from qdlib.material import Material
-from qdlib.plots.data import card_lattice, lattice_point, lattice_potential
-from qdlib.plots.figures import plot_lattice, save_png
-from qdlib.potential import potential_energy_meV
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_data import card_lattice, lattice_point, lattice_potential
+from qdlib.plots.tuning_figures import plot_lattice
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

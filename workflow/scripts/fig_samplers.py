@@ -4,8 +4,9 @@ import json
 from pathlib import Path
 
 from qdlib import runlog
-from qdlib.plots.data import sampler_rows
-from qdlib.plots.figures import plot_samplers, save_png
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_data import sampler_rows
+from qdlib.plots.tuning_figures import plot_samplers
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])

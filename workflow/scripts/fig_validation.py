@@ -1,7 +1,8 @@
 """Rule `fig_validation`: hubbard_validation.nc per design -> results/figures/validation.png."""
 
 from qdlib import io, runlog
-from qdlib.plots.figures import plot_validation, save_png
+from qdlib.plots.style import save_png
+from qdlib.plots.tuning_figures import plot_validation
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 runlog.setup(sm.log[0])

@@ -1,9 +1,9 @@
 """Rule `hubbard_lattice`: unit potentials of an array -> hubbard_lattice.nc."""
 
 from qdlib import io, runlog
-from qdlib.hubbard import HubbardSettings
-from qdlib.lattice import lattice_vs_barrier, swept_barriers
 from qdlib.material import Material
+from qdlib.states.sites import HubbardSettings
+from qdlib.tables.lattice import lattice_vs_barrier, swept_barriers
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

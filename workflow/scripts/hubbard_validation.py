@@ -2,10 +2,11 @@
 validation pitch; lcho vs grid."""
 
 from qdlib import io, runlog
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings, pitch_validation
+from qdlib.electrostatics.pitch import PitchStack
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
+from qdlib.states.sites import HubbardSettings
+from qdlib.tables.validation import pitch_validation
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 stack = getattr(sm.input, "stack", None)  # a design whose pitch is its gates re-placed

@@ -1,10 +1,11 @@
 """Rule `hubbard_vs_barrier`: unit potentials -> hubbard_vs_barrier.nc."""
 
 from qdlib import io, runlog
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings, table_vs_barrier
+from qdlib.electrostatics.pitch import read_units
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import read_units
+from qdlib.states.sites import HubbardSettings
+from qdlib.tables.sweeps import table_vs_barrier
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -5,11 +5,12 @@ import re
 import xarray as xr
 
 from qdlib import io, runlog
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings, pitch_method, table_vs_pitch
+from qdlib.electrostatics.pitch import pitch_method, read_units
+from qdlib.hubbard.screening import device_electrostatics
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import read_units
-from qdlib.screening import device_electrostatics
+from qdlib.states.sites import HubbardSettings
+from qdlib.tables.sweeps import table_vs_pitch
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

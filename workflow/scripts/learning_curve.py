@@ -1,6 +1,7 @@
 """Rule `learning_curve`: trainset.nc -> learning_curve.nc (paper Fig. 2f)."""
 
-from qdlib import io, runlog, svm
+from qdlib import io, runlog
+from qdlib.states import svm
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -1,7 +1,7 @@
 """Rule `pitch_stack`: the re-placed solves of a design -> unit_potentials_vs_pitch.nc."""
 
 from qdlib import io, runlog
-from qdlib.pitch import PitchStack
+from qdlib.electrostatics.pitch import PitchStack
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -1,10 +1,10 @@
 """Rule `poisson_convergence`: the design re-solved on finer Poisson grids -> t vs h_P, dz."""
 
 from qdlib import io, runlog
-from qdlib.convergence import poisson_convergence
-from qdlib.design import build_design, design_record, from_dataset, read_design_files
-from qdlib.hubbard import HubbardSettings
+from qdlib.layouts.design import build_design, design_record, from_dataset, read_design_files
 from qdlib.material import Material
+from qdlib.states.sites import HubbardSettings
+from qdlib.tables.convergence import poisson_convergence
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -1,12 +1,13 @@
 """Rule `svm_vs_pitch`: the SVM's verdict against labels at each solved pitch -> svm_vs_pitch.nc."""
 
-from qdlib import io, runlog, svm
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings
+from qdlib import io, runlog
+from qdlib.electrostatics.pitch import PitchStack
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.pitch import PitchStack
-from qdlib.svm_pitch import balanced_samples, svm_vs_pitch
-from qdlib.trainset import label_settings
+from qdlib.states import svm
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.trainset import label_settings
+from qdlib.tables.svm_pitch import balanced_samples, svm_vs_pitch
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -1,10 +1,11 @@
 """Rule `t_convergence`: unit potentials -> t_convergence.nc (grid spacing, n_shell)."""
 
 from qdlib import io, runlog
-from qdlib.convergence import t_convergence
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings, potential_at_pitch
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.window import potential_at_pitch
+from qdlib.tables.convergence import t_convergence
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -1,7 +1,7 @@
 """Rule `trainset`: gather the shards into results/{design}/trainset.nc."""
 
 from qdlib import io, runlog
-from qdlib.trainset import gather
+from qdlib.states.trainset import gather
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

@@ -1,10 +1,10 @@
 """Rule `trainset_shard`: label samples [k n / K, (k + 1) n / K) of the seeded stream."""
 
 from qdlib import io, runlog
-from qdlib.design import design_record
-from qdlib.hubbard import HubbardSettings
+from qdlib.layouts.design import design_record
 from qdlib.material import Material
-from qdlib.trainset import compute_shard, label_settings
+from qdlib.states.sites import HubbardSettings
+from qdlib.states.trainset import compute_shard, label_settings
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

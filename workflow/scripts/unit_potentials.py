@@ -1,8 +1,9 @@
 """Rule `unit_potentials`: design.nc -> results/{design}/unit_potentials.nc."""
 
 from qdlib import io, runlog
-from qdlib.design import build_design, from_dataset, read_design_files
-from qdlib.poisson import richardson_unit_potentials, unit_potentials_at
+from qdlib.electrostatics.richardson import richardson_unit_potentials
+from qdlib.electrostatics.unit_potentials import unit_potentials_at
+from qdlib.layouts.design import build_design, from_dataset, read_design_files
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])

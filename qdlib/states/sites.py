@@ -1,0 +1,264 @@
+"""The ``N``-site single-particle model of a potential's dots, and whether it holds.
+
+:class:`HubbardSettings` is the ``hubbard`` config block. :func:`n_site_model` fits an
+oscillator to each well (:func:`qdlib.states.lcho.fit_oscillators`), builds Wannier-like dot
+orbitals ``w_i`` from the ``N`` lowest states (of the LCHO basis, ``method="lcho"``, or of the
+grid Hamiltonian, ``method="grid"``) and takes ``h = W^T H W``: ``e_i = h_ii``,
+``t_ij = h_ij`` (:func:`qdlib.states.lcho.dot_hamiltonian`).
+
+Validity. The ``N``-site model exists only where the ``N`` lowest states are the dots'
+s-orbitals. Each dot's ``(0, 0)`` oscillator orbital must have at least
+``settings.min_projection_weight`` of its weight in their span; below that (a dot detuned by
+about its orbital spacing, whose s-orbital has left the ``N`` lowest states for the other dot's
+p-orbital) the construction raises :class:`~qdlib.states.lcho.WellError`, as for a missing
+well. This module sits below the labels (:mod:`qdlib.states.labels`), which call it for the
+model label, and the Hubbard stage, which adds ``U`` and ``J`` (:mod:`qdlib.hubbard.model`).
+
+Assumption: the carrier's ``z`` extent. The heterostructure's quantum well is not what confines
+the carrier along ``z``: the 2DEG's own triangular confinement at the interface is, over
+~5-15 nm. No ``z`` Schrodinger problem is solved; ``well_width_nm`` (default 10 nm) is the
+width of the infinite square well standing in for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike
+
+from qdlib.material import Material
+from qdlib.states.lcho import (
+    DotHamiltonian,
+    Oscillator,
+    WellError,
+    dot_hamiltonian,
+    fit_oscillators,
+)
+from qdlib.states.schrodinger import FD_ORDERS, grid_spacing_nm
+
+if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
+    pass
+
+__all__ = [
+    "DEFAULT_MARGIN_NM",
+    "DEFAULT_MIN_PROJECTION_WEIGHT",
+    "DEFAULT_NEVAL",
+    "DEFAULT_WELL_WIDTH_NM",
+    "check_projection_weight",
+    "n_site_model",
+]
+
+
+Method = Literal["lcho", "grid"]
+
+
+CoulombMethod = Literal["vegas", "fourier"]
+
+
+DEFAULT_WELL_WIDTH_NM = 10.0
+"""Assumed ``z`` extent of the carrier (nm): see the module docstring."""
+
+
+DEFAULT_NEVAL = 2000
+"""vegas evaluations an iteration (10 adapting + 10 averaged iterations).
+
+Measured on the model design's dot orbitals (h = 5 nm, W = 10 nm): relative sdev of U about
+0.3 % (1000: 0.5 %, 5000: 0.17 %) in ~20 ms a dot on one core.
+"""
+
+
+DEFAULT_MIN_PROJECTION_WEIGHT = 0.9
+"""Least weight of a dot's s-orbital in the span of the ``N`` lowest states (why 0.9:
+``docs/design.md``, "Validity of the N-site model")."""
+
+
+DEFAULT_N_SHELL = 6
+"""LCHO shells ``n + m <= 6`` on every dot (paper: 4); see :data:`DEFAULT_FD_ORDER`."""
+
+
+DEFAULT_FD_ORDER = 4
+"""LCHO shells and stencil of the default: with both, ``t`` is within 2 % of its
+``h -> 0``, full-basis value down to ``|t| = 0.05 meV`` on the model design at h = 5 nm, where
+``n_shell = 4`` with the 5-point stencil is 3-7 % low (``docs/design.md``, "Convergence of t").
+"""
+
+
+DEFAULT_MARGIN_NM = 120.0
+"""Window around the dot centres (nm): the 69 x 49 node window at h = 5 nm of
+``docs/design.md``, "Single-particle states"."""
+
+
+METHODS = ("lcho", "grid")
+
+
+_COULOMB = ("vegas", "fourier")
+
+
+@dataclass(frozen=True)
+class HubbardSettings:
+    """How ``e``, ``t`` and ``U`` are computed (the ``hubbard`` config block).
+
+    Attributes
+    ----------
+    method
+        ``"lcho"``: eigenvectors from the oscillator basis with shells ``n + m <= n_shell``
+        (the paper's method); ``"grid"``: from the grid Hamiltonian (reference).
+    n_shell
+        LCHO basis size, >= 0 (ignored by ``"grid"``).
+    fd_order
+        Stencil of the grid operator both methods take their matrix elements with: 2
+        (5-point, ``O(h^2)``, the paper's) or 4 (``O(h^4)``; :mod:`qdlib.states.schrodinger`).
+    coulomb
+        ``"vegas"``: the paper's 6D Monte Carlo integral; ``"fourier"``: deterministic.
+    neval
+        vegas evaluations an iteration, >= 1000 (see :data:`DEFAULT_NEVAL`).
+    well_width_nm
+        ``z`` extent ``W`` of the carrier (nm), >= 0 (0: strictly 2D). An assumption; see the
+        module docstring.
+    margin_nm
+        Schrodinger window around the dot centres (nm), see :func:`potential_at_pitch`.
+    min_projection_weight
+        In ``[0, 1]``: the least projection weight of every dot for the ``N``-site model to
+        hold (module docstring, "Validity"); 0 turns the check off.
+    """
+
+    method: Method = "lcho"
+    n_shell: int = DEFAULT_N_SHELL
+    fd_order: int = DEFAULT_FD_ORDER
+    coulomb: CoulombMethod = "vegas"
+    neval: int = DEFAULT_NEVAL
+    well_width_nm: float = DEFAULT_WELL_WIDTH_NM
+    margin_nm: float = DEFAULT_MARGIN_NM
+    min_projection_weight: float = DEFAULT_MIN_PROJECTION_WEIGHT
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        n = self.n_shell
+        if isinstance(n, bool) or int(n) != n or n < 0:
+            raise ValueError(f"n_shell must be an integer >= 0, got {n!r}")
+        if self.fd_order not in FD_ORDERS:
+            raise ValueError(f"fd_order must be one of {FD_ORDERS}, got {self.fd_order!r}")
+        if self.coulomb not in _COULOMB:
+            raise ValueError(f"coulomb must be one of {_COULOMB}, got {self.coulomb!r}")
+        if not (np.isfinite(self.well_width_nm) and self.well_width_nm >= 0):
+            raise ValueError(f"well_width_nm must be finite and >= 0, got {self.well_width_nm!r}")
+        if self.coulomb == "vegas" and not int(self.neval) >= 1000:
+            raise ValueError(f"neval must be >= 1000, got {self.neval!r}")
+        if not self.margin_nm > 0:
+            raise ValueError(f"margin_nm must be > 0, got {self.margin_nm!r}")
+        if not 0 <= self.min_projection_weight <= 1:
+            raise ValueError(
+                f"min_projection_weight must be in [0, 1], got {self.min_projection_weight!r}"
+            )
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> HubbardSettings:
+        """From the ``hubbard`` config block (keys not named here are ignored)."""
+        return cls(**{k: cfg[k] for k in cls.__dataclass_fields__ if k in cfg})
+
+
+DEFAULT_SETTINGS = HubbardSettings()
+"""The ``hubbard`` config block's defaults."""
+
+
+def n_site_model(
+    potential: xr.DataArray,
+    centres_nm: ArrayLike,
+    *,
+    material: Material,
+    settings: HubbardSettings = DEFAULT_SETTINGS,
+) -> DotHamiltonian:
+    """``e`` and ``t`` of the ``N``-site model of ``potential``, validity checked, no ``U``.
+
+    The single-particle part of :func:`hubbard_parameters` (what the BO computes before any
+    Coulomb integral): oscillators fitted to the wells, Wannier-like orbitals by
+    ``settings.method`` and ``settings.n_shell``, and the projection-weight check at
+    ``settings.min_projection_weight``. The training set's model label
+    (:func:`qdlib.states.labels.check_model`) calls it.
+
+    Parameters
+    ----------
+    potential, centres_nm, material
+        As in :func:`hubbard_parameters`: ``potential`` is the whole Schrodinger window.
+    settings
+        Its ``method``, ``n_shell``, ``fd_order`` and ``min_projection_weight``.
+
+    Returns
+    -------
+    qdlib.states.lcho.DotHamiltonian
+        ``h`` (``e_i``, ``t_ij``), the ``N`` lowest levels, the orbitals and every dot's
+        ``projection_weight``.
+
+    Raises
+    ------
+    WellError
+        As :func:`hubbard_parameters`: the potential holds no ``N``-site model of the dots.
+    ValueError
+        Malformed potential or centres.
+    """
+    _, dots = fitted_dot_hamiltonian(
+        potential,
+        centres_nm,
+        material=material,
+        method=settings.method,
+        n_shell=settings.n_shell,
+        fd_order=settings.fd_order,
+        min_weight=settings.min_projection_weight,
+    )
+    return dots
+
+
+def check_projection_weight(weight: ArrayLike, minimum: float) -> None:
+    """Raise :class:`WellError` when a dot's s-orbital weight in the ``N`` lowest states is
+    below ``minimum`` (the ``N``-site model does not hold)."""
+    w = np.asarray(weight, dtype=float)
+    low = np.flatnonzero(w < minimum)
+    if low.size:
+        raise WellError(
+            f"dot(s) {low.tolist()} keep only {np.round(w[low], 3).tolist()} of their "
+            f"s-orbital in the {w.size} lowest states (< hubbard.min_projection_weight = "
+            f"{minimum}): those states are not the dots' s-orbitals (detuning near the "
+            "orbital spacing?)",
+            projection_weight=w,
+        )
+
+
+def fitted_dot_hamiltonian(
+    potential: xr.DataArray,
+    centres_nm: ArrayLike,
+    *,
+    material: Material,
+    method: str,
+    n_shell: int,
+    fd_order: int,
+    min_weight: float = 0.0,
+) -> tuple[tuple[Oscillator, ...], DotHamiltonian]:
+    """Fitted oscillators and Wannier-like ``h``; a potential without the dots' wells, or a
+    dot with less than ``min_weight`` of its s-orbital in the ``N`` lowest states, raises
+    :class:`WellError`, anything else (bad input, a numerical failure) its own error."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if isinstance(n_shell, bool) or int(n_shell) != n_shell or n_shell < 0:
+        raise ValueError(f"n_shell must be an integer >= 0, got {n_shell!r}")
+    grid_spacing_nm(potential)  # malformed input is a ValueError, not a WellError
+    centres = np.asarray(centres_nm, dtype=float)
+    if centres.ndim != 2 or centres.shape[1] != 2 or centres.shape[0] < 1:
+        raise ValueError(f"centres_nm must have shape (N, 2), got {centres.shape}")
+    if not np.all(np.isfinite(centres)):
+        raise ValueError(f"centres_nm must be finite, got {centres.tolist()}")
+    oscillators = fit_oscillators(potential, centres, material=material)
+    dots = dot_hamiltonian(
+        potential,
+        oscillators,
+        material=material,
+        source=method,
+        n_shell=int(n_shell),
+        fd_order=int(fd_order),
+    )
+    check_projection_weight(dots.projection_weight, min_weight)
+    return oscillators, dots
