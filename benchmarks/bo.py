@@ -59,7 +59,8 @@ import yaml  # noqa: E402
 from qdlib import config as qconfig  # noqa: E402
 from qdlib import io  # noqa: E402
 from qdlib.tuning import engine, results  # noqa: E402
-from qdlib.tuning.loss import Evaluation, Evaluator  # noqa: E402
+from qdlib.tuning.loss import Evaluation, Evaluator, Targets  # noqa: E402
+from qdlib.tuning.plan import Sampling, StudyPlan  # noqa: E402
 from qdlib.tuning.space import SearchSpace  # noqa: E402
 
 CONFIGS: dict[str, tuple[str, str]] = {
@@ -147,19 +148,21 @@ def run_real(real: RealStudy, sampler: str, mode: str, seed: int, max_trials: in
     from qdlib.cli import load_study_inputs
     from qdlib.material import Material
     from qdlib.states.sites import HubbardSettings
-    from qdlib.tuning.studies import tune
+    from qdlib.tuning.settings import BOSettings, StudySpec
+    from qdlib.tuning.studies import StudyContext, tune
 
     cfg = real.config(sampler, max_trials, tolerance)
     inputs = load_study_inputs(cfg, real.study, real.results, configfile=real.config_path)
-    study, _, _ = tune(
-        inputs, name=real.study, study=cfg["bo"]["studies"][real.study], bo=cfg["bo"],
+    spec = StudySpec.from_config(real.study, cfg["bo"]["studies"][real.study])
+    context = StudyContext(
         bounds_V=cfg["trainset"]["bounds_V"],
-        label=cfg["labels"]["label"],
-        hubbard=HubbardSettings.from_config(
-            qconfig.design_hubbard(cfg, cfg["bo"]["studies"][real.study]["design"])),
-        material=Material.from_config(cfg["material"]), mode=mode, seed=seed,
+        hubbard=HubbardSettings.from_config(qconfig.design_hubbard(cfg, spec.design)),
+        material=Material.from_config(cfg["material"]),
         storage=optuna.storages.InMemoryStorage(),
+        label=cfg["labels"]["label"],
     )
+    study, _, _ = tune(inputs, spec=spec, bo=BOSettings.from_config(cfg["bo"]), context=context,
+                       mode=mode, seed=seed)
     return study
 
 
@@ -174,12 +177,15 @@ def run_one(spec: str | RealStudy | None, config: str, seed: int, max_trials: in
         study = run_real(spec, sampler, mode, seed, max_trials, tolerance)
     else:
         problem = load_problem(spec)
-        study = engine.run_study(
-            problem.evaluate, space=problem.space, n_trials=max_trials,
-            t_target_meV=problem.t_target_meV, seed=seed, mode=mode, sampler=sampler,
-            tolerance=tolerance, study_name=f"{config}-{seed}",
+        plan = StudyPlan(
+            space=problem.space,
+            targets=Targets(t_meV=problem.t_target_meV, t_tolerance=tolerance),
+            n_trials=max_trials,
+            sampling=Sampling(mode=mode, sampler=sampler, seed=seed),
+            study_name=f"{config}-{seed}",
         )
-    summary = results.study_summary(study, tolerance=tolerance)
+        study = engine.run_study(problem.evaluate, plan)
+    summary = results.study_summary(study)
     table = results.trial_table(study)
     accepted = table.accepted.astype(bool)
     target = np.atleast_1d(summary["t_target_meV"])[0]

@@ -176,8 +176,10 @@ def _tune(args: argparse.Namespace) -> int:
     from qdlib import io
     from qdlib.material import Material
     from qdlib.states.sites import HubbardSettings
+    from qdlib.tuning.settings import BOSettings, StudySpec
     from qdlib.tuning.studies import (
         LATTICE_LABEL,
+        StudyContext,
         file_digests,
         inputs_digest,
         read_inputs,
@@ -210,14 +212,21 @@ def _tune(args: argparse.Namespace) -> int:
     _check_results(
         stem, study_provenance(record, **settings), local_db=not config["bo"]["storage"]
     )
-    _, dataset, summary = tune(
-        read_inputs(files),
-        name=args.study,
+    context = StudyContext(
+        bounds_V=settings["bounds_V"],
         hubbard=hubbard,
         material=material,
         storage=stem.with_suffix(".db"),
+        label=settings["label"],
         progress=True,
-        **settings,
+    )
+    _, dataset, summary = tune(
+        read_inputs(files),
+        spec=StudySpec.from_config(args.study, study),
+        bo=BOSettings.from_config(config["bo"]),
+        context=context,
+        mode=args.mode,
+        seed=args.seed,
     )
     io.save(dataset, stem.with_suffix(".nc"))
     io.save_json(summary, stem.with_suffix(".json"))

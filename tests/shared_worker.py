@@ -18,7 +18,8 @@ import numpy as np
 import optuna
 
 from qdlib.tuning.engine import run_study
-from qdlib.tuning.loss import Evaluation
+from qdlib.tuning.loss import Evaluation, Targets
+from qdlib.tuning.plan import Sampling, StudyPlan, StudyStore
 from qdlib.tuning.space import SearchSpace
 
 SPACE = SearchSpace.box(("B0", "B1"), voltage_bounds_V=(-1.0, 1.0), pitch_bounds_nm=(90.0, 130.0))
@@ -47,9 +48,9 @@ def main(storage: str, study: str, n_trials: int, sleep_s: float, hang_after: in
                           J_meV=4 * t**2 / 5.0)
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    run_study(evaluate, space=SPACE, n_trials=n_trials, t_target_meV=1.0, seed=0,
-              storage=storage, study_name=study, sampler="random", n_startup_trials=2,
-              heartbeat_s=1.0)
+    plan = StudyPlan(space=SPACE, targets=Targets(t_meV=1.0), n_trials=n_trials,
+                     sampling=Sampling(sampler="random", n_startup_trials=2), study_name=study)
+    run_study(evaluate, plan, StudyStore(storage=storage, heartbeat_s=1.0))
 
 
 if __name__ == "__main__":

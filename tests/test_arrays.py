@@ -37,7 +37,8 @@ from qdlib.states.sites import HubbardSettings, n_site_model
 from qdlib.tables.lattice import lattice_vs_barrier
 from qdlib.tuning.loss import Evaluation, Targets, capped, check_evaluation
 from qdlib.tuning.physics import DotArray, LatticeObjective
-from qdlib.tuning.studies import LatticeInputs, tune_lattice
+from qdlib.tuning.settings import BOSettings, StudySpec
+from qdlib.tuning.studies import LatticeInputs, StudyContext, tune_lattice
 from qdlib.tuning.warm_start import lattice_warm_start
 
 RTOL = 1e-8  # the Poisson solver's tolerance (config default poisson.rtol)
@@ -562,8 +563,10 @@ def test_a_plaquette_study_meets_every_target_on_all_four_bonds(plaquette_inputs
              "U_tolerance": 0.05, "detuning_tolerance_meV": 0.1 * t_target, "sampler": "gp",
              "n_trials": 30}
     bo = validate({})["bo"] | {"studies": {}}
-    kwargs = dict(name="plaq", study=study, bo=bo, bounds_V=(-2.0, 2.0), hubbard=FAST,
-                  material=Material(), mode="constraint", seed=3, storage=tmp_path / "plaq.db")
+    kwargs = dict(spec=StudySpec.from_config("plaq", {"design": "plaquette", **study}),
+                  bo=BOSettings.from_config(bo), mode="constraint", seed=3,
+                  context=StudyContext(bounds_V=(-2.0, 2.0), hubbard=FAST, material=Material(),
+                                       storage=tmp_path / "plaq.db"))
     result, ds, summary = tune_lattice(plaquette_inputs, **kwargs)
     card = summary["card"]
     assert summary["trials_to_target"] is not None and card["meets_targets"]
@@ -595,6 +598,7 @@ def test_a_plaquette_study_meets_every_target_on_all_four_bonds(plaquette_inputs
 def test_a_paper_loss_is_refused_for_a_lattice_study(plaquette_inputs):
     bo = validate({"bo": {"loss": "paper"}})["bo"]
     with pytest.raises(ValueError, match="scores every bond"):
-        tune_lattice(plaquette_inputs, name="p", study={"t_target_meV": 0.1}, bo=bo,
-                     bounds_V=(-2, 2), hubbard=FAST, material=Material(), mode="penalty",
-                     seed=0, storage=None)
+        tune_lattice(plaquette_inputs, spec=StudySpec("p", "plaquette", 0.1),
+                     bo=BOSettings.from_config(bo), mode="penalty", seed=0,
+                     context=StudyContext(bounds_V=(-2, 2), hubbard=FAST, material=Material(),
+                                          storage=None))

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import optuna
 import pytest
+import tuning_args
 from optuna.trial import TrialState
 
 from qdlib.tuning import engine
@@ -116,7 +117,7 @@ def test_no_step_where_the_probe_holds_no_model():
 
 
 def _run(refine: Refinement | None, n_trials: int = 40, storage=None, seed: int = 0):
-    return engine.run_study(
+    return tuning_args.study(
         log_linear, space=SPACE, n_trials=n_trials, t_target_meV=T, seed=seed,
         tolerance=0.01, U_target_meV=U, U_tolerance=0.02, detuning_tolerance_meV=0.05,
         mode="constraint", refine=refine, storage=storage, study_name="refine",
@@ -229,7 +230,7 @@ def test_a_study_at_a_fixed_pitch_never_varies_it_and_newton_still_lands():
         fixed.params({"B0": 0.0, "P0": 0.0, "B1": 0.0, "a": 100.0})
     with pytest.raises(ValueError, match="a point has keys"):
         SPACE.params({"B0": 0.0, "P0": 0.0, "B1": 0.0})  # a free pitch needs its value
-    study = engine.run_study(
+    study = tuning_args.study(
         log_linear, space=fixed, n_trials=40, t_target_meV=T, seed=0, tolerance=0.01,
         U_target_meV=U, U_tolerance=0.02, detuning_tolerance_meV=0.05, mode="constraint",
         refine=Refinement(), initial_points=[{"B0": 0.0, "P0": 0.0, "B1": 0.0, "a": 110.0}],

@@ -131,7 +131,8 @@ def test_a_point_enqueued_twice_is_evaluated_once(tmp_path):
     """Two workers can enqueue one point at once (``skip_if_exists`` reads, then writes): the
     later copy must be PRUNED unevaluated, not run again, and not counted."""
     from qdlib.tuning.engine import run_study
-    from qdlib.tuning.loss import Evaluation
+    from qdlib.tuning.loss import Evaluation, Targets
+    from qdlib.tuning.plan import Sampling, StudyPlan, StudyStore
     from qdlib.tuning.space import SearchSpace
 
     storage = f"journal:{tmp_path / 'study.log'}"
@@ -149,9 +150,10 @@ def test_a_point_enqueued_twice_is_evaluated_once(tmp_path):
 
     space = SearchSpace.box(("B0", "B1"), voltage_bounds_V=(-1.0, 1.0),
                             pitch_bounds_nm=(90.0, 130.0))
-    study = run_study(evaluate, space=space, n_trials=4, t_target_meV=1.0, seed=0,
-                      storage=storage, study_name="twice", sampler="random",
-                      n_startup_trials=2, initial_points=[point])
+    plan = StudyPlan(space=space, targets=Targets(t_meV=1.0), n_trials=4,
+                     sampling=Sampling(sampler="random", n_startup_trials=2),
+                     study_name="twice", initial_points=(point,))
+    study = run_study(evaluate, plan, StudyStore(storage=storage))
     assert seen.count((0.25, -0.5, 100.0)) == 1 and len(seen) == 4
     states = [t.state for t in study.trials]
     assert states[:2] == [TrialState.COMPLETE, TrialState.PRUNED]

@@ -22,7 +22,9 @@ from qdlib.material import Material
 from qdlib.states.sites import HubbardSettings
 from qdlib.states.svm import VoltageFilter, save_model
 from qdlib.tuning import engine
+from qdlib.tuning.settings import BOSettings, StudySpec
 from qdlib.tuning.studies import (
+    StudyContext,
     StudyInputs,
     file_digests,
     inputs_digest,
@@ -95,13 +97,12 @@ def tiny(tmp_path_factory) -> dict[str, Path]:
     return write_tiny_inputs(tmp_path_factory.mktemp("inputs") / "model")
 
 
-def tune(files, storage, *, hubbard=HUBBARD, n_trials=2, **kwargs):
-    study = STUDY | {"n_trials": n_trials}
-    return tune_study(
-        StudyInputs.read(**files), name="tiny", study=study, bo=BO, bounds_V=[-1.0, 2.0],
-        label="strict", hubbard=hubbard, material=Material(), mode="penalty", seed=0,
-        storage=storage, **kwargs,
-    )
+def tune(files, storage, *, hubbard=HUBBARD, n_trials=2, on_mismatch="raise"):
+    spec = StudySpec.from_config("tiny", STUDY | {"n_trials": n_trials})
+    context = StudyContext(bounds_V=(-1.0, 2.0), hubbard=hubbard, material=Material(),
+                           storage=storage, label="strict", on_mismatch=on_mismatch)
+    return tune_study(StudyInputs.read(**files), spec=spec, bo=BOSettings.from_config(BO),
+                      context=context, mode="penalty", seed=0)
 
 
 def copy_inputs(files: dict[str, Path], folder: Path) -> dict[str, Path]:

@@ -8,10 +8,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import optuna
 import pytest
+import tuning_args
 
 from qdlib.io import missing_attributes
 from qdlib.layouts.shapes import model_gate_names
-from qdlib.tuning import chain, results, space
+from qdlib.tuning import chain, chain_results, results, space
 from qdlib.tuning.refine import Refinement
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)  # GP "converged" notes on flat steps
@@ -64,7 +65,7 @@ def run(n_dots: int, spy: Spy | None = None, **kwargs) -> chain.ChainResult:
     spy = spy or Spy()
     args = {"n_dots": n_dots, "n_trials": 30, "t_target_meV": T, "pitch_bounds_nm": PITCH,
             "seed": SEED} | kwargs
-    return chain.run_chain(spy.classify, spy.chain_evaluate, **args)
+    return tuning_args.chain(spy.classify, spy.chain_evaluate, **args)
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +87,7 @@ def test_step_layout():
 def test_frozen_parameters_stay_frozen(three):
     result, _ = three
     step0, step1 = result.steps
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     n1 = int(ds["n_trials"].sel(step=1))
     V1 = ds["voltage"].sel(step=1).values[:n1]
     A1 = ds["pitch"].sel(step=1).values[:n1]
@@ -122,7 +123,7 @@ def test_every_bond_so_far_recomputed_in_every_trial(three):
     assert step1 and all(V.shape == (7,) and A.shape == (2,) and n == 3 for V, A, n in step1)
     t0 = [chain_evaluate(V, A).t_meV[0] for V, A, _ in step1]
     assert np.ptp(t0) > 0  # the step-1 gates move t_0 too
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     accepted = ds["accepted"].sel(step=1).values == 1
     np.testing.assert_allclose(ds["t"].sel(step=1, bond=0).values[accepted], t0)
     accepted0 = ds["accepted"].sel(step=0).values == 1
@@ -140,13 +141,13 @@ def test_final_pick_meets_every_bond(three):
 
 def test_dataset_and_summary(three):
     result, _ = three
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     n_trial = max(len(results.trial_table(s.study)) for s in result.steps)
     assert dict(ds.sizes) == {"step": 2, "trial": n_trial, "gate": 7, "bond": 2, "dot": 3}
     assert missing_attributes(ds) == []
     assert list(ds["gate"].values) == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
     np.testing.assert_array_equal(ds["final_voltage"].values, result.voltages_V)
-    summary = chain.chain_summary(result)
+    summary = chain_results.chain_summary(result)
     json.dumps(summary, allow_nan=False)
     assert summary["within_tolerance"] and summary["n_dots"] == 3
     assert [s["free_gates"] for s in summary["steps"]] == [["B0", "P0", "B1", "P1", "B2"],
@@ -160,7 +161,7 @@ def test_a_chain_at_a_fixed_pitch_never_varies_it():
         assert all("a" not in t.params for t in step.study.trials)
     np.testing.assert_array_equal(result.pitch_nm, [100.0, 100.0])
     assert result.within_tolerance  # Newton on the voltages alone puts both bonds on target
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     assert np.all(ds["final_pitch"].values == 100.0)
 
 
@@ -169,7 +170,7 @@ def test_four_dots():
     assert len(result.steps) == 3 and result.within_tolerance
     t = chain_evaluate(result.voltages_V, result.pitch_nm).t_meV
     assert np.all(np.abs(t / T - 1) <= 0.1)
-    assert chain.chain_dataset(result).sizes["gate"] == 9
+    assert chain_results.chain_dataset(result).sizes["gate"] == 9
 
 
 def test_newton_refinement_tightens_every_step_of_a_chain():
@@ -190,7 +191,7 @@ def test_newton_refinement_tightens_every_step_of_a_chain():
 def test_two_dots_is_one_study():
     result = run(2, n_trials=15)
     assert len(result.steps) == 1 and result.steps[0].free == (0, 1, 2, 3, 4)
-    assert chain.chain_dataset(result).sizes["bond"] == 1
+    assert chain_results.chain_dataset(result).sizes["bond"] == 1
 
 
 def test_resumed_chain_replays_its_picks(tmp_path):
@@ -256,10 +257,10 @@ def test_uniform_barriers_tie_each_new_outer_barrier_to_the_inner_one():
     for V_trial, _, n in spy.chains:
         if n < 4:
             assert V_trial[2 * n] == V_trial[2 * n - 2]
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     step0 = ds["voltage"].sel(step=0).values[: len(results.trial_table(result.steps[0].study))]
     np.testing.assert_array_equal(step0[:, 4], step0[:, 2])
-    summary = chain.chain_summary(result)
+    summary = chain_results.chain_summary(result)
     assert summary["steps"][0]["tied_gates"] == {"B2": "B1"}
     assert summary["steps"][0]["free_gates"] == ["B0", "P0", "B1", "P1"]
     # the synthetic t_j depends on B_{j+1}: with the ties every bond so far is recomputed
@@ -283,7 +284,7 @@ def test_mirror_start_builds_the_whole_chain_from_step_0():
     np.testing.assert_array_equal(step1.start_voltages_V[[5, 6]], step0.voltages_V[[1, 0]])
     assert step1.start_pitch_nm[1] == step0.pitch_nm[0]
     assert step1.tied == () and step1.n_model_dots == 3
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     v0 = ds["voltage"].sel(step=0).values[:n0]
     np.testing.assert_array_equal(v0[:, [4, 5, 6]], v0[:, [2, 1, 0]])
     p0 = ds["pitch"].sel(step=0).values[:n0]
@@ -336,13 +337,13 @@ def test_polish_puts_every_bond_on_target_when_the_last_step_misses():
     pick = polish.study.trials[polish.selection.number]
     assert "newton_from" in pick.user_attrs
     assert len(polish.study.trials) < 12
-    ds = chain.chain_dataset(result)
+    ds = chain_results.chain_dataset(result)
     assert ds["polish"].values.tolist() == [0, 0, 1]
     assert int(ds["selected_within_tolerance"].sel(step=2)) == 1
     n = int(ds["n_trials"].sel(step=2))
     np.testing.assert_array_equal(ds["pitch"].sel(step=2, bond=0).values[:n],
                                   bond_steps[-1].pitch_nm[0])
-    summary = chain.chain_summary(result)
+    summary = chain_results.chain_summary(result)
     assert summary["steps"][-1]["polish"] and summary["within_tolerance"]
     assert summary["steps"][-1]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
 

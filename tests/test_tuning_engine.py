@@ -9,12 +9,13 @@ import numpy as np
 import optuna
 import pytest
 import torch
+import tuning_args
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from optuna.trial import TrialState
 
 from qdlib.io import missing_attributes
-from qdlib.tuning import engine, results
+from qdlib.tuning import engine, results, storage
 from qdlib.tuning.loss import PENALTY, Evaluation, Targets, loss, penalty, relative_error
 from qdlib.tuning.space import SearchSpace
 
@@ -46,7 +47,7 @@ def synthetic(voltages_V: np.ndarray, pitch_nm: float) -> Evaluation:
 
 def study(**kwargs) -> optuna.Study:
     args = {"space": SPACE, "n_trials": 20, "t_target_meV": T, "seed": 0} | kwargs
-    return engine.run_study(synthetic, **args)
+    return tuning_args.study(synthetic, **args)
 
 
 def params(s: optuna.Study) -> list[tuple[float, ...]]:
@@ -185,7 +186,7 @@ def test_evaluation_contract():
         return Evaluation(True, 1.0, t_meV=[T, T])
 
     with pytest.raises(ValueError, match="t_meV has 2 values"):
-        engine.run_study(two_hoppings, space=SPACE, n_trials=2, t_target_meV=T)
+        tuning_args.study(two_hoppings, space=SPACE, n_trials=2, t_target_meV=T)
 
 
 # --- optimisation ----------------------------------------------------------------------------
@@ -229,7 +230,7 @@ def test_torch_threads_pinned_and_restored():
         return synthetic(v, a)
 
     before = torch.get_num_threads()
-    engine.run_study(spy, space=SPACE, n_trials=3, t_target_meV=T, threads=1)
+    tuning_args.study(spy, space=SPACE, n_trials=3, t_target_meV=T, threads=1)
     assert set(seen) == {1}
     assert torch.get_num_threads() == before
 
@@ -271,7 +272,7 @@ def test_exception_in_objective_then_resume():
         return synthetic(v, a)
 
     with pytest.raises(RuntimeError, match="blew up"):
-        engine.run_study(
+        tuning_args.study(
             flaky, space=SPACE, n_trials=12, t_target_meV=T, storage=storage, stop_on_target=False
         )
     s = study(storage=storage, n_trials=12, stop_on_target=False)
@@ -366,7 +367,7 @@ def test_old_databases_without_inputs_resume_without_inputs(tmp_path):
     ],
 )
 def test_a_storage_that_cannot_be_opened_is_named(url, match):
-    with pytest.raises(engine.StorageError, match=match) as err:
+    with pytest.raises(storage.StorageError, match=match) as err:
         study(storage=url, n_trials=2)
     assert "secret" not in str(err.value)
 
@@ -383,7 +384,7 @@ def test_a_table_creation_race_is_retried_and_other_errors_are_not(monkeypatch):
                                'unique constraint "pg_type_typname_nsp_index"')
         return "opened"
 
-    monkeypatch.setattr(engine.time, "sleep", lambda s: None)
+    monkeypatch.setattr(storage.time, "sleep", lambda s: None)
     monkeypatch.setattr(optuna.storages, "RDBStorage", racing)
     assert engine.open_storage("postgresql://u@h/db") == "opened" and len(calls) == 2
     calls.clear()
@@ -393,7 +394,7 @@ def test_a_table_creation_race_is_retried_and_other_errors_are_not(monkeypatch):
         raise RuntimeError("connection refused")
 
     monkeypatch.setattr(optuna.storages, "RDBStorage", refused)
-    with pytest.raises(engine.StorageError, match="connection refused"):
+    with pytest.raises(storage.StorageError, match="connection refused"):
         engine.open_storage("postgresql://u@h/db")
     assert len(calls) == 1
     calls.clear()
@@ -403,19 +404,22 @@ def test_a_table_creation_race_is_retried_and_other_errors_are_not(monkeypatch):
         raise RuntimeError('relation "studies" already exists')
 
     monkeypatch.setattr(optuna.storages, "RDBStorage", always_racing)
-    with pytest.raises(engine.StorageError, match="already exists"):
+    with pytest.raises(storage.StorageError, match="already exists"):
         engine.open_storage("postgresql://u@h/db")
-    assert len(calls) == engine._CREATE_ATTEMPTS
+    assert len(calls) == storage._CREATE_ATTEMPTS
 
 
 # --- selection and export --------------------------------------------------------------------
 
 
 def test_selection_prefers_the_U_target():
-    s = study(n_trials=40, tolerance=0.6, stop_on_target=False, sampler="random")
-    table = results.trial_table(s)
+    # The same random points twice: with a U target (it only ranks: no U tolerance) and without.
+    args = {"n_trials": 40, "tolerance": 0.6, "stop_on_target": False, "sampler": "random"}
     U_target = 3.0
-    sel = results.select_trial(s, U_target_meV=U_target)
+    s, ranked = study(**args), study(U_target_meV=U_target, **args)
+    table = results.trial_table(ranked)
+    np.testing.assert_array_equal(table.voltages_V, results.trial_table(s).voltages_V)
+    sel = results.select_trial(ranked)
     within = table.accepted & (np.abs(np.abs(table.t_meV[:, 0]) / T - 1) <= 0.6)
     assert within.sum() >= 2
     U_err = np.max(np.abs(table.U_meV / U_target - 1), axis=1)
@@ -501,7 +505,7 @@ def test_penalty_slope_rises_away_from_the_svm_boundary():
 
     values = []
     for decision in (-0.1, -1.0, -5.0):
-        s = engine.run_study(
+        s = tuning_args.study(
             rejected(decision),
             space=SPACE,
             n_trials=1,
@@ -515,10 +519,10 @@ def test_penalty_slope_rises_away_from_the_svm_boundary():
     # logarithmic, not saturating: equal steps per e-fold of |decision|, so the far box slopes
     steps = np.diff([PENALTY, *values]) / np.diff(np.log1p([0.0, 0.1, 1.0, 5.0]))
     np.testing.assert_allclose(steps, 0.5 * PENALTY, rtol=1e-12)
-    flat = engine.run_study(rejected(-5.0), space=SPACE, n_trials=1, t_target_meV=T)
+    flat = tuning_args.study(rejected(-5.0), space=SPACE, n_trials=1, t_target_meV=T)
     assert flat.trials[0].value == PENALTY  # slope 0: the (corrected) constant
     with pytest.raises(ValueError, match="penalty_slope"):
-        engine.run_study(rejected(-1.0), space=SPACE, n_trials=1, t_target_meV=T, penalty_slope=-1)
+        tuning_args.study(rejected(-1.0), space=SPACE, n_trials=1, t_target_meV=T, penalty_slope=-1)
 
 
 def test_studies_table_pools_seeds_with_censoring():

@@ -55,7 +55,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -65,12 +64,11 @@ from numpy.typing import ArrayLike
 from qdlib._util import freeze_vectors as _freeze_vectors
 from qdlib._util import read_only as _read_only
 from qdlib.layouts.shapes import model_gate_names
-from qdlib.tuning.engine import DEFAULT_N_STARTUP_TRIALS, MismatchPolicy, SamplerName, run_study
-from qdlib.tuning.loss import Evaluation, Evaluator, Mode
-from qdlib.tuning.refine import Refinement
+from qdlib.tuning.engine import run_study
+from qdlib.tuning.loss import Evaluation, Evaluator, Targets
+from qdlib.tuning.plan import Sampling, StudyPlan, StudyStore
 from qdlib.tuning.results import Selection, select_trial
 from qdlib.tuning.space import PITCH, SearchSpace
-from qdlib.tuning.storage import HEARTBEAT_S
 
 __all__ = [
     "DEFAULT_CHAIN_TOLERANCE",
@@ -78,6 +76,7 @@ __all__ = [
     "WINDOW",
     "ChainEvaluation",
     "ChainEvaluator",
+    "ChainPlan",
     "ChainResult",
     "ChainStep",
     "Classifier",
@@ -272,224 +271,264 @@ def classified_windows(step: int) -> tuple[int, ...]:
     )
 
 
-def run_chain(
-    classify: Classifier,
-    chain_evaluate: ChainEvaluator,
-    *,
-    n_dots: int,
-    n_trials: int,
-    t_target_meV: float | ArrayLike,
-    pitch_bounds_nm: ArrayLike,
-    voltage_bounds_V: ArrayLike = (-2.0, 2.0),
-    seed: int = 0,
-    storage: str | Path | optuna.storages.BaseStorage | None = None,
-    study_name: str = "chain",
-    mode: Mode = "penalty",
-    tolerance: float = DEFAULT_CHAIN_TOLERANCE,
-    detuning_tolerance_meV: float | None = None,
-    loss_name: str = "hubbard",
-    sampler: SamplerName = "gp",
-    n_startup_trials: int = DEFAULT_N_STARTUP_TRIALS,
-    start_voltages_V: ArrayLike | None = None,
-    start_pitch_nm: ArrayLike | None = None,
-    stop_on_target: bool = True,
-    threads: int | None = 1,
-    penalty_slope: float = 0.0,
-    initial_points: StepStart | None = None,
-    uniform_barriers: bool = False,
-    mirror_start: bool = False,
-    progress: bool = False,
-    inputs: Mapping[str, Any] | None = None,
-    on_mismatch: MismatchPolicy = "raise",
-    refine: Refinement | None = None,
-    chain_probe: ChainEvaluator | None = None,
-    heartbeat_s: float | None = HEARTBEAT_S,
-    polish_trials: int = 0,
-) -> ChainResult:
-    """Optimise a chain of ``n_dots`` dots bond by bond (module docstring).
+@dataclass(frozen=True, eq=False)
+class ChainPlan:
+    """A chain optimised bond by bond (module docstring): what :func:`run_chain` runs.
 
-    Parameters
+    Attributes
     ----------
-    classify, chain_evaluate
-        The physics, see :data:`Classifier` and :data:`ChainEvaluator`.
     n_dots
         Number of dots ``N >= 2``.
     n_trials
         COMPLETE trials per step (paper: 1000).
     t_target_meV
-        Target ``|t|`` (meV): one for every bond, or ``(N - 1,)``.
+        Target ``|t|`` (meV): one for every bond, or ``(N - 1,)``; stored as ``(N - 1,)``.
     pitch_bounds_nm
-        ``(low, high)`` for every pitch, or ``(N - 1, 2)`` (nm).
+        ``(low, high)`` for every pitch, or ``(N - 1, 2)`` (nm); stored as ``(N - 1, 2)``.
     voltage_bounds_V
-        ``(low, high)`` for every gate, or ``(2N + 1, 2)`` (V).
-    seed
-        Base seed; step ``k`` uses a seed derived from ``(seed, k)``.
-    storage, mode, sampler, n_startup_trials, stop_on_target, threads, penalty_slope, progress
-        As :func:`qdlib.tuning.engine.run_study`, for every step.
-    inputs, on_mismatch, heartbeat_s
-        As :func:`qdlib.tuning.engine.run_study`, for every step. When step ``k``'s stored study is
-        set aside, a SQLite file goes aside whole and steps ``0 .. k-1`` (checked and resumed
-        just before) are copied back into the fresh one.
+        ``(low, high)`` for every gate, or ``(2N + 1, 2)`` (V); stored as ``(2N + 1, 2)``.
+    tolerance
+        Relative tolerance on every targeted ``|t|`` (default 10 %).
+    detuning_tolerance_meV
+        Largest ``max_ij |e_i - e_j|`` of a pick on target (meV), or ``None``.
+    loss
+        ``"hubbard"`` or ``"paper"`` (:mod:`qdlib.tuning.loss`).
+    sampling
+        Mode, sampler, seed and refinement of every step (:class:`~qdlib.tuning.plan.Sampling`);
+        step ``k`` uses a seed derived from ``(seed, k)``, and the Newton refinement moves the
+        step's free gates and pitch to put every bond up to the step on target.
+    study_name
+        Prefix of the step studies ``{study_name}.step{k}`` and of ``{study_name}.polish``.
+    start_voltages_V, start_pitch_nm
+        The chain before step 0: the values of gates and pitches not optimised yet (default:
+        the centres of their bounds); checked inside the bounds.
     initial_points
-        ``initial_points(step, voltages_V, pitch_nm)`` -> the step's first trials, as
-        :func:`qdlib.tuning.engine.run_study` takes them (keys: the step's free gates and
-        :data:`qdlib.tuning.space.PITCH`), given the chain as it stands before the step (earlier
-        steps' picks in place). Called once a step; ``None`` starts every step uniformly.
+        ``initial_points(step, voltages_V, pitch_nm)`` -> the step's first trials, as a
+        :class:`~qdlib.tuning.plan.StudyPlan` takes them (keys: the step's free gates and
+        :data:`qdlib.tuning.space.PITCH`), given the chain as it stands before the step
+        (earlier steps' picks in place). Called once a step; ``None`` starts every step
+        uniformly.
     uniform_barriers
         Every step but the last sets its new outer barrier to its inner one, ``B_{k+2} =
         B_{k+1}`` in every trial, instead of tuning it: step 0 tunes ``B0 P0 B1 P1`` and
         ``a_0``, step ``k`` only ``P_{k+1}`` and ``a_k``; the last step tunes its ``P`` and
         outer ``B`` (the chain's end) as in the paper. The frozen outer barrier becomes the
         next bond's barrier; left free (the paper's procedure) step 0 picks whatever ``B2``
-        its two-dot window likes (measured: ``+0.57 V`` against ``B1 = 0.17 V``, and after
-        that no ``(P2, B3, a_1)`` in the box separated dots 1 and 2). Initial points drop
-        the keys of tied gates.
+        its two-dot window likes (``docs/design.md``, "Chains"). Initial points drop the keys
+        of tied gates.
     mirror_start
         In step ``k`` the gates and pitches not tuned yet follow the trial as its mirror
         image about the new plunger ``P_{k+1}`` (gate ``2p - j`` for gate ``j``, bond
         ``2k + 1 - j`` for bond ``j``, where those exist), and the Hubbard model holds every dot
         whose gates that defines, instead of keeping the start values and only the first
         ``k + 2`` dots. The chain then exists from step 0 and each step starts from the
-        configuration it was tuned in: with ``P1`` frozen, the crosstalk of a later ``P2``
-        otherwise left dot 1 4 meV below the end dots (measured, 3-dot model chain). The SVM
-        still judges only the windows of bonds ``<= k``.
-    refine, chain_probe
-        Newton refinement in every step (:mod:`qdlib.tuning.refine`; it moves the step's
-        free gates and pitch to put every bond up to the step on target) and the
-        deterministic twin of ``chain_evaluate`` it differentiates (default:
-        ``chain_evaluate``).
+        configuration it was tuned in. The SVM still judges only the windows of bonds ``<= k``.
+    inputs
+        As :attr:`qdlib.tuning.plan.StudyPlan.inputs`, for every step. When step ``k``'s
+        stored study is set aside, a SQLite file goes aside whole and steps ``0 .. k-1``
+        (checked and resumed just before) are copied back into the fresh one.
     polish_trials
         Trials of the polish study (module docstring) when the last pick misses a target
-        but has every bond within :data:`POLISH_BASIN` (or ``refine``'s wider basin) of its
-        target; 0: no polish. Needs ``refine``; none for two dots (one bond: the polish
-        would be more trials of step 0).
-    study_name
-        Prefix of the step studies ``{study_name}.step{k}`` and of ``{study_name}.polish``.
-    tolerance
-        Relative tolerance on every targeted ``|t|`` (default 10 %).
-    start_voltages_V, start_pitch_nm
-        The chain before step 0: the values of gates and pitches not optimised yet (default:
-        the centres of their bounds).
+        but has every bond within :data:`POLISH_BASIN` (or the refinement's wider basin) of
+        its target; 0: no polish. Needs ``sampling.refine``; none for two dots.
+    """
 
-    Returns
-    -------
-    ChainResult
+    n_dots: int
+    n_trials: int
+    t_target_meV: float | ArrayLike
+    pitch_bounds_nm: ArrayLike
+    voltage_bounds_V: ArrayLike = (-2.0, 2.0)
+    tolerance: float = DEFAULT_CHAIN_TOLERANCE
+    detuning_tolerance_meV: float | None = None
+    loss: str = "hubbard"
+    sampling: Sampling = field(default_factory=Sampling)
+    study_name: str = "chain"
+    start_voltages_V: ArrayLike | None = None
+    start_pitch_nm: ArrayLike | None = None
+    initial_points: StepStart | None = None
+    uniform_barriers: bool = False
+    mirror_start: bool = False
+    inputs: Mapping[str, Any] | None = None
+    polish_trials: int = 0
+
+    def __post_init__(self) -> None:
+        n_dots, polish = self.n_dots, self.polish_trials
+        if int(n_dots) != n_dots or n_dots < 2:
+            raise ValueError(f"n_dots must be an integer >= 2, got {n_dots!r}")
+        if int(polish) != polish or polish < 0:
+            raise ValueError(f"polish_trials must be an integer >= 0, got {polish!r}")
+        if polish and self.sampling.refine is None:
+            raise ValueError("polish_trials needs refine: the polish is a Newton refinement")
+        n_dots, n_bond = int(n_dots), int(n_dots) - 1
+        targets = np.array(self.t_target_meV, dtype=float)
+        if targets.ndim == 0:
+            targets = np.full(n_bond, targets)
+        if targets.shape != (n_bond,) or not np.all(np.isfinite(targets) & (targets != 0)):
+            raise ValueError(
+                f"t_target_meV must be one finite non-zero value or {n_bond} of them, "
+                f"got {self.t_target_meV!r}"
+            )
+        gates = model_gate_names(n_dots)
+        bounds = _bounds(self.voltage_bounds_V, len(gates), "voltage_bounds_V")
+        pitch_bounds = _bounds(self.pitch_bounds_nm, n_bond, "pitch_bounds_nm", fixed_ok=True)
+        if not np.all(pitch_bounds[:, 0] > 0):
+            raise ValueError(f"pitch_bounds_nm must be positive, got {pitch_bounds.tolist()}")
+        starts = {
+            "start_voltages_V": _start(self.start_voltages_V, bounds,
+                                       [f"gate {g}" for g in gates], "V"),
+            "start_pitch_nm": _start(self.start_pitch_nm, pitch_bounds,
+                                     [f"a_{j}" for j in range(n_bond)], "nm"),
+        }
+        for name, value in {"n_dots": n_dots, "t_target_meV": targets, "voltage_bounds_V": bounds,
+                            "pitch_bounds_nm": pitch_bounds, **starts}.items():
+            object.__setattr__(self, name, _read_only(value) if name != "n_dots" else value)
+
+    @property
+    def gates(self) -> tuple[str, ...]:
+        """``B0 P0 B1 ... P{N-1} B{N}``."""
+        return model_gate_names(self.n_dots)
+
+    @property
+    def basin(self) -> float:
+        """The polish's basin: :data:`POLISH_BASIN`, or the refinement's if wider."""
+        refine = self.sampling.refine
+        return max(refine.basin, POLISH_BASIN) if refine else POLISH_BASIN
+
+
+def run_chain(
+    classify: Classifier,
+    chain_evaluate: ChainEvaluator,
+    plan: ChainPlan,
+    store: StudyStore | None = None,
+    *,
+    chain_probe: ChainEvaluator | None = None,
+    threads: int | None = 1,
+    progress: bool = False,
+) -> ChainResult:
+    """Optimise a chain bond by bond (module docstring), one study a step.
+
+    Parameters
+    ----------
+    classify, chain_evaluate
+        The physics, see :data:`Classifier` and :data:`ChainEvaluator`.
+    plan
+        The chain's targets, boxes, sampling and starts (:class:`ChainPlan`).
+    store
+        Where every step's study lives (:class:`~qdlib.tuning.plan.StudyStore`; ``None``: in
+        memory).
+    chain_probe
+        The deterministic twin of ``chain_evaluate`` the Newton refinement differentiates
+        (default: ``chain_evaluate``).
+    threads, progress
+        As :func:`qdlib.tuning.engine.run_study`, for every step.
 
     Raises
     ------
     ValueError
-        For a bad argument, start values outside the bounds, or malformed physics output.
+        For malformed physics output, or a stored step made with other settings
+        (``store.on_mismatch="raise"``).
     """
-    if int(n_dots) != n_dots or n_dots < 2:
-        raise ValueError(f"n_dots must be an integer >= 2, got {n_dots!r}")
-    if int(polish_trials) != polish_trials or polish_trials < 0:
-        raise ValueError(f"polish_trials must be an integer >= 0, got {polish_trials!r}")
-    if polish_trials and refine is None:
-        raise ValueError("polish_trials needs refine: the polish is a Newton refinement")
-    n_dots = int(n_dots)
-    gates = model_gate_names(n_dots)
-    n_bond = n_dots - 1
-    targets = np.array(t_target_meV, dtype=float)
-    if targets.ndim == 0:
-        targets = np.full(n_bond, targets)
-    if targets.shape != (n_bond,) or not np.all(np.isfinite(targets) & (targets != 0)):
-        raise ValueError(
-            f"t_target_meV must be one finite non-zero value or {n_bond} of them, "
-            f"got {t_target_meV!r}"
-        )
-    bounds = _bounds(voltage_bounds_V, len(gates), "voltage_bounds_V")
-    pitch_bounds = _bounds(pitch_bounds_nm, n_bond, "pitch_bounds_nm", fixed_ok=True)
-    if not np.all(pitch_bounds[:, 0] > 0):
-        raise ValueError(f"pitch_bounds_nm must be positive, got {pitch_bounds.tolist()}")
-    voltages = _start(start_voltages_V, bounds, [f"gate {g}" for g in gates], "V")
-    pitches = _start(start_pitch_nm, pitch_bounds, [f"a_{j}" for j in range(n_bond)], "nm")
-    engine = {
-        "n_trials": n_trials,
-        "storage": storage,
-        "mode": mode,
-        "tolerance": tolerance,
-        "detuning_tolerance_meV": detuning_tolerance_meV,
-        "loss_name": loss_name,
-        "sampler": sampler,
-        "n_startup_trials": n_startup_trials,
-        "stop_on_target": stop_on_target,
-        "threads": threads,
-        "penalty_slope": penalty_slope,
-        "progress": progress,
-        "inputs": inputs,
-        "on_mismatch": on_mismatch,
-        "heartbeat_s": heartbeat_s,
-    }
-    basin = max(refine.basin, POLISH_BASIN) if refine else POLISH_BASIN
+    run = _ChainRun(classify, chain_evaluate, chain_probe or chain_evaluate, plan,
+                    StudyStore() if store is None else store, threads, progress)
+    n_bond = plan.n_dots - 1
+    voltages, pitches = plan.start_voltages_V.copy(), plan.start_pitch_nm.copy()
+    steps: list[ChainStep] = []
+    for k in range(n_bond):
+        ties = _ties(k, n_bond) if plan.uniform_barriers else ()
+        free = tuple(i for i in free_gates(k) if i not in dict(ties))
+        mirror, mirror_pitch, n_model = (_mirror(k, plan.n_dots) if plan.mirror_start
+                                         else ((), (), k + 2))
+        starts = (plan.initial_points(k, voltages.copy(), pitches.copy())
+                  if plan.initial_points else [])
+        steps.append(run.step(k, voltages, pitches, free, ties + mirror, mirror_pitch, n_model,
+                              starts))
+        voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
+    last = steps[-1].selection
+    if plan.polish_trials and n_bond > 1 and not last.meets_targets and _within(
+            last.t_meV, plan.t_target_meV, plan.basin):
+        free = tuple(sorted({*barrier_gates(plan.n_dots), *steps[-1].free}))
+        start = {plan.gates[i]: float(voltages[i]) for i in free} | {PITCH: float(pitches[-1])}
+        steps.append(run.step(n_bond, voltages, pitches, free, (), (), plan.n_dots, [start],
+                              polish=True))
+    bounds = plan.voltage_bounds_V
+    return ChainResult(
+        gates=plan.gates,
+        t_target_meV=_read_only(np.abs(plan.t_target_meV)),
+        tolerance=float(plan.tolerance),
+        mode=plan.sampling.mode,
+        sampler=plan.sampling.sampler,
+        seed=int(plan.sampling.seed),
+        low_V=_read_only(bounds[:, 0]),
+        high_V=_read_only(bounds[:, 1]),
+        pitch_bounds_nm=_read_only(plan.pitch_bounds_nm),
+        steps=tuple(steps),
+    )
 
-    def run_step(k: int, voltages: np.ndarray, pitches: np.ndarray, free: tuple[int, ...],
-                 ties: tuple[tuple[int, int], ...], tied_pitch: tuple[tuple[int, int], ...],
-                 n_model: int, starts: list[dict[str, float]], polish: bool) -> ChainStep:
+
+@dataclass(frozen=True, eq=False)
+class _ChainRun:
+    """The physics, plan and store of one :func:`run_chain` call, to run its steps."""
+
+    classify: Classifier
+    evaluate: ChainEvaluator
+    probe: ChainEvaluator
+    plan: ChainPlan
+    store: StudyStore
+    threads: int | None
+    progress: bool
+
+    def step(self, k: int, voltages: np.ndarray, pitches: np.ndarray, free: tuple[int, ...],
+             ties: tuple[tuple[int, int], ...], tied_pitch: tuple[tuple[int, int], ...],
+             n_model: int, starts: list[dict[str, float]], *, polish: bool = False
+             ) -> ChainStep:
+        """Run step ``k`` (or the polish) from the chain ``voltages``, ``pitches``."""
+        plan = self.plan
+        n_bond = plan.n_dots - 1
         bond = min(k, n_bond - 1)
-        space = SearchSpace(
-            tuple(gates[i] for i in free),
-            tuple(bounds[list(free), 0]),
-            tuple(bounds[list(free), 1]),
-            tuple(pitch_bounds[bond]),
-        )
+        bounds = plan.voltage_bounds_V
+        space = SearchSpace(tuple(plan.gates[i] for i in free), tuple(bounds[list(free), 0]),
+                            tuple(bounds[list(free), 1]), tuple(plan.pitch_bounds_nm[bond]))
         step_args = {"step": k, "free": free, "ties": ties, "tied_pitch": tied_pitch,
                      "n_model_dots": n_model, "pitch_bond": bond,
                      "windows": tuple(range(n_bond)) if polish else None}
-        study = run_study(
-            _step_evaluator(classify, chain_evaluate, voltages, pitches, **step_args),
-            refine=replace(refine, basin=basin) if polish and refine else refine,
-            probe=_step_evaluator(classify, chain_probe or chain_evaluate, voltages, pitches,
-                                  **step_args),
+        refine = plan.sampling.refine
+        step_plan = StudyPlan(
             space=space,
-            t_target_meV=np.where(np.arange(n_bond) <= bond, np.abs(targets), np.nan),
-            bond=bond,
-            seed=_step_seed(int(seed), k),
-            study_name=f"{study_name}.{'polish' if polish else f'step{k}'}",
-            initial_points=[{g: v for g, v in p.items() if g in space.names} for p in starts],
-            metadata={
-                "chain": {
-                    "n_dots": n_dots,
-                    "step": "polish" if polish else k,
-                    "voltages_V": voltages.tolist(),
-                    "pitch_nm": pitches.tolist(),
-                    # they change the physics of a trial, not its space
-                    "uniform_barriers": bool(uniform_barriers),
-                    "mirror_start": bool(mirror_start),
-                }
-            },
-            keep_on_set_aside=[f"{study_name}.step{j}" for j in range(min(k, n_bond))],
-            **(engine | {"n_trials": polish_trials} if polish else engine),
+            targets=Targets(
+                t_meV=np.where(np.arange(n_bond) <= bond, np.abs(plan.t_target_meV), np.nan),
+                bond=bond, t_tolerance=plan.tolerance,
+                detuning_tolerance_meV=plan.detuning_tolerance_meV, loss=plan.loss,
+            ),
+            n_trials=plan.polish_trials if polish else plan.n_trials,
+            sampling=replace(
+                plan.sampling, seed=_step_seed(int(plan.sampling.seed), k),
+                refine=replace(refine, basin=plan.basin) if polish and refine else refine,
+            ),
+            study_name=f"{plan.study_name}.{'polish' if polish else f'step{k}'}",
+            initial_points=tuple({g: v for g, v in p.items() if g in space.names}
+                                 for p in starts),
+            metadata={"chain": {
+                "n_dots": plan.n_dots,
+                "step": "polish" if polish else k,
+                "voltages_V": voltages.tolist(),
+                "pitch_nm": pitches.tolist(),
+                # they change the physics of a trial, not its space
+                "uniform_barriers": bool(plan.uniform_barriers),
+                "mirror_start": bool(plan.mirror_start),
+            }},
+            inputs=plan.inputs,
+        )
+        keep = tuple(f"{plan.study_name}.step{j}" for j in range(min(k, n_bond)))
+        study = run_study(
+            _step_evaluator(self.classify, self.evaluate, voltages, pitches, **step_args),
+            step_plan,
+            replace(self.store, keep_on_set_aside=keep),
+            probe=_step_evaluator(self.classify, self.probe, voltages, pitches, **step_args),
+            threads=self.threads,
+            progress=self.progress,
         )
         return _chain_step(k, study, voltages, pitches, free, ties, tied_pitch, n_model,
-                           tolerance, pitch_bond=bond, polish=polish)
-
-    steps: list[ChainStep] = []
-    for k in range(n_bond):
-        ties = _ties(k, n_bond) if uniform_barriers else ()
-        free = tuple(i for i in free_gates(k) if i not in dict(ties))
-        mirror, mirror_pitch, n_model = _mirror(k, n_dots) if mirror_start else ((), (), k + 2)
-        starts = initial_points(k, voltages.copy(), pitches.copy()) if initial_points else []
-        steps.append(run_step(k, voltages, pitches, free, ties + mirror, mirror_pitch, n_model,
-                              starts, False))
-        voltages, pitches = steps[-1].voltages_V.copy(), steps[-1].pitch_nm.copy()
-    last = steps[-1].selection
-    if polish_trials and n_bond > 1 and not last.meets_targets and _within(
-            last.t_meV, targets, basin):
-        free = tuple(sorted({*barrier_gates(n_dots), *steps[-1].free}))
-        start = {gates[i]: float(voltages[i]) for i in free} | {PITCH: float(pitches[-1])}
-        steps.append(run_step(n_bond, voltages, pitches, free, (), (), n_dots, [start], True))
-    return ChainResult(
-        gates=gates,
-        t_target_meV=_read_only(np.abs(targets)),
-        tolerance=float(tolerance),
-        mode=mode,
-        sampler=sampler,
-        seed=int(seed),
-        low_V=_read_only(bounds[:, 0]),
-        high_V=_read_only(bounds[:, 1]),
-        pitch_bounds_nm=_read_only(pitch_bounds),
-        steps=tuple(steps),
-    )
+                           pitch_bond=bond, polish=polish)
 
 
 def _chain_step(
@@ -501,13 +540,12 @@ def _chain_step(
     ties: tuple[tuple[int, int], ...],
     tied_pitch: tuple[tuple[int, int], ...],
     n_model_dots: int,
-    tolerance: float,
     *,
     pitch_bond: int,
     polish: bool = False,
 ) -> ChainStep:
     """Step ``k`` done: its pick put into the chain, the ties applied."""
-    selection = select_trial(study, tolerance=tolerance)
+    selection = select_trial(study)
     after_V, after_a = voltages_V.copy(), pitch_nm.copy()
     after_V[list(free)] = selection.voltages_V
     picked = study.trials[selection.number].user_attrs.get("chain_voltages_V")

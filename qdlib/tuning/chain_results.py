@@ -167,7 +167,7 @@ def chain_summary(result: ChainResult) -> dict[str, Any]:
     final = result.steps[-1].selection
     steps = []
     for s in result.steps:
-        summary = study_summary(s.study, tolerance=result.tolerance)
+        summary = study_summary(s.study)
         steps.append(
             {
                 "step": s.step,

@@ -89,12 +89,10 @@ import warnings
 import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, nullcontext
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import optuna
-from numpy.typing import ArrayLike
 from optuna.trial import FrozenTrial, TrialState
 
 from qdlib import io
@@ -109,10 +107,10 @@ from qdlib.tuning.loss import (
     hits_target,
     penalty,
 )
-from qdlib.tuning.refine import NewtonRefiner, Refinement
+from qdlib.tuning.plan import DEFAULT_N_STARTUP_TRIALS, SAMPLERS, SamplerName, StudyPlan, StudyStore
+from qdlib.tuning.refine import NewtonRefiner
 from qdlib.tuning.space import SearchSpace
 from qdlib.tuning.storage import (
-    HEARTBEAT_S,
     fail_dead_local,
     local_check_age_s,
     open_storage,
@@ -124,30 +122,22 @@ from qdlib.tuning.storage import (
 
 __all__ = [
     "CONSTRAINT_KEY",
-    "DEFAULT_N_STARTUP_TRIALS",
-    "SAMPLERS",
     "SELECTION_ATTR",
-    "MismatchPolicy",
-    "SamplerName",
     "hits_target",
     "make_sampler",
     "run_study",
+    "stored_plan",
     "stored_settings",
     "stored_targets",
     "trial_objective",
 ]
 
-SamplerName = Literal["gp", "tpe", "random"]
 
-MismatchPolicy = Literal["raise", "set_aside"]
 """What :func:`run_study` does with a stored study made with other settings or inputs."""
 
 
-DEFAULT_N_STARTUP_TRIALS = 10
-"""Random trials before the model-based sampler takes over (Optuna's default)."""
 
 
-SAMPLERS: tuple[str, ...] = ("gp", "tpe", "random")
 
 
 CONSTRAINT_KEY = "svm"
@@ -283,115 +273,34 @@ def _dots(values: np.ndarray) -> np.ndarray:
 
 def run_study(
     evaluate: Evaluator,
+    plan: StudyPlan,
+    store: StudyStore | None = None,
     *,
-    space: SearchSpace,
-    n_trials: int,
-    t_target_meV: float | ArrayLike,
-    seed: int = 0,
-    storage: str | Path | optuna.storages.BaseStorage | None = None,
-    study_name: str = "bo",
-    mode: Mode = "penalty",
-    tolerance: float = DEFAULT_TOLERANCE,
-    U_target_meV: float | ArrayLike | None = None,
-    U_tolerance: float | None = None,
-    detuning_tolerance_meV: float | None = None,
-    loss_name: str = "hubbard",
-    bond: int = 0,
-    sampler: SamplerName = "gp",
-    n_startup_trials: int = DEFAULT_N_STARTUP_TRIALS,
-    stop_on_target: bool = True,
-    fail_running: bool = True,
-    threads: int | None = 1,
-    metadata: Mapping[str, Any] | None = None,
-    initial_points: Sequence[Mapping[str, float]] | None = None,
-    penalty_slope: float = 0.0,
-    progress: bool = False,
-    inputs: Mapping[str, Any] | None = None,
-    on_mismatch: MismatchPolicy = "raise",
-    keep_on_set_aside: Sequence[str] = (),
-    refine: Refinement | None = None,
     probe: Evaluator | None = None,
-    heartbeat_s: float | None = HEARTBEAT_S,
-    n_dots: int | None = None,
+    threads: int | None = 1,
+    progress: bool = False,
 ) -> optuna.Study:
-    """Run (or resume) a study until it holds ``n_trials`` COMPLETE trials or hits the target.
+    """Run (or resume) a study until it holds ``plan.n_trials`` COMPLETE trials or hits the
+    target.
 
     Parameters
     ----------
     evaluate
-        The physics, see :data:`Evaluator`.
-    space
-        Search space of ``X``.
-    n_trials
-        Total COMPLETE trials wanted, counting those already stored, >= 1.
-    t_target_meV
-        Target ``|t|`` per bond (meV), see :func:`trial_objective`.
-    seed
-        Sampler seed (see the module docstring for resumed studies).
-    storage
-        A path (becomes ``sqlite:///<absolute path>``, parent folders created), an RDB URL
-        (contains ``://``), an Optuna storage, or ``None`` for an in-memory study.
-    study_name
-        Name of the study in the storage.
-    mode
-        ``"penalty"`` or ``"constraint"`` (module docstring).
-    tolerance
-        Relative tolerance on ``|t|`` for stopping and selection, > 0.
-    U_target_meV
-        Optional ``U`` target (scalar, or per dot): in the ``"hubbard"`` loss, and for
-        :func:`select_trial`.
-    U_tolerance
-        Relative tolerance on ``U``; ``None``: ``U`` only ranks the trials within the other
-        targets, and the study does not stop early.
-    detuning_tolerance_meV
-        Largest ``max_ij |e_i - e_j|`` of a trial on target (meV), or ``None``.
-    loss_name
-        ``"hubbard"`` or ``"paper"`` (:mod:`qdlib.tuning.loss`).
-    bond
-        Bond whose ``t`` enters the loss.
-    sampler
-        ``"gp"`` (the paper's BO), ``"tpe"`` or ``"random"`` (baselines).
-    n_startup_trials
-        Random trials before the GP/TPE model is used, >= 1 (ignored by ``"random"``).
-    stop_on_target
-        Stop at the first trial that meets the targets (:meth:`Targets.met`; not when ``U``
-        only ranks); a resumed study that already holds one runs no further trials.
-    fail_running
-        Mark trials left RUNNING (by a killed process) FAIL before continuing; ignored for
-        a shared storage, where the heartbeat finds killed trials (module docstring).
+        The physics, see :data:`~qdlib.tuning.loss.Evaluator`.
+    plan
+        The study: space, targets, length, sampling, start points (:class:`StudyPlan`);
+        all of it but the tolerances and ``n_trials`` is stored and checked on resume.
+    store
+        Its storage and the policy for a stored study that differs (:class:`StudyStore`;
+        ``None``: in memory).
+    probe
+        The deterministic twin of ``evaluate`` that the Newton refinement differentiates
+        (default: ``evaluate``).
     threads
         PyTorch intra-op threads during a GP study (restored afterwards); ``None`` leaves
         them alone, for callers that pin threads themselves.
-    metadata
-        JSON-able items stored with the settings and checked on resume (e.g. the frozen
-        voltages of a chain step).
-    initial_points
-        ``X`` to evaluate first (``{gate: V, "a": pitch}``; ``"a"`` may be left out when the
-        pitch is fixed), enqueued when the study is new;
-        they count towards ``n_trials`` and towards the sampler's start-up trials. A warm
-        start from known-accepted voltages, instead of uniform draws that in a box with ~1 %
-        accepted volume mostly score the flat penalty.
-    penalty_slope
-        See :func:`trial_objective` (0: the paper's constant penalty).
     progress
         Show a tqdm bar of COMPLETE trials.
-    inputs
-        JSON-able description of the physics behind ``evaluate``
-        (:func:`qdlib.tuning.studies.inputs_digest`), stored with the settings and checked
-        on resume; ``None`` records none.
-    on_mismatch
-        ``"raise"``: a stored study with other settings or inputs is a ``ValueError``;
-        ``"set_aside"``: it is kept aside and a fresh study started (module docstring).
-    keep_on_set_aside
-        Other studies of a SQLite file that is set aside, copied back into the fresh file
-        (:func:`~qdlib.tuning.chain.run_chain` keeps the chain's earlier steps).
-    n_dots
-        Dots of the model when they are not one more than the bonds (a 2D array's lattice;
-        stored with the settings); ``None``: a chain's.
-
-    Returns
-    -------
-    optuna.Study
 
     Raises
     ------
@@ -401,148 +310,130 @@ def run_study(
         For a bad argument, or (``on_mismatch="raise"``) a stored study whose settings or
         inputs differ from these.
     """
-    targets = Targets(
-        t_meV=t_target_meV,
-        bond=bond,
-        t_tolerance=tolerance,
-        U_meV=U_target_meV,
-        U_tolerance=U_tolerance,
-        detuning_tolerance_meV=detuning_tolerance_meV,
-        loss=loss_name,
-    )
-    _check_run_args(space, n_trials, n_startup_trials, threads, sampler, initial_points, mode)
-    if on_mismatch not in ("raise", "set_aside"):
-        raise ValueError(f"on_mismatch must be 'raise' or 'set_aside', got {on_mismatch!r}")
-    settings = io.jsonable(
-        {
-            "space": space.as_dict(),
-            "t_target_meV": targets.t_meV,
-            "bond": int(bond),
-            "mode": mode,
-            "sampler": sampler,
-            "seed": int(seed),
-            "n_startup_trials": int(n_startup_trials),
-            "metadata": dict(metadata or {}),
-            "initial_points": [dict(p) for p in initial_points or []],
-            "penalty_slope": float(penalty_slope),
-            # The loss reads these; the tolerances only judge trials and may change.
-            "loss": targets.loss,
-            "U_target_meV": targets.U_meV,
-            "inputs": None if inputs is None else dict(inputs),
-            "refine": None if refine is None else refine.as_dict(),
-            # only when given: the settings of a chain's or two-dot study stay as stored
-            **({} if n_dots is None else {"n_dots": int(n_dots)}),
-        }
-    )
+    store = StudyStore() if store is None else store
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
+    targets, sampling, n_trials = plan.targets, plan.sampling, int(plan.n_trials)
+    settings = stored_plan(plan)
     study, local_age_s = _open_study(
-        storage,
-        study_name,
+        store,
+        plan.study_name,
         settings,
         selection=targets.as_dict(),
-        fail_running=fail_running,
-        initial_points=[space.params(p) for p in initial_points or []],
-        on_mismatch=on_mismatch,
-        keep_on_set_aside=keep_on_set_aside,
-        heartbeat_s=heartbeat_s,
+        initial_points=[plan.space.params(p) for p in plan.initial_points],
     )
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    stop = stop_on_target and targets.stops
+    stop = sampling.stop_on_target and targets.stops
     hit = stop and any(hits_target(t.user_attrs, targets) for t in complete)
-    remaining = 0 if hit else int(n_trials) - len(complete)
+    remaining = 0 if hit else n_trials - len(complete)
     if remaining <= 0:
         return study
-    sampler_seed = _run_seed(int(seed), len(study.get_trials(deepcopy=False)))
+    sampler_seed = _run_seed(int(sampling.seed), len(study.get_trials(deepcopy=False)))
     several = local_age_s is not None
     if several:  # workers started together would otherwise draw the same points
         sampler_seed = (sampler_seed + zlib.crc32(worker_id().encode())) % 2**32
     study.sampler = make_sampler(
-        sampler, seed=sampler_seed, n_startup_trials=int(n_startup_trials)
+        sampling.sampler, seed=sampler_seed, n_startup_trials=int(sampling.n_startup_trials)
     )
     objective = trial_objective(
-        evaluate, space=space, targets=targets, mode=mode, penalty_slope=penalty_slope,
-        n_dots=n_dots,
+        evaluate, space=plan.space, targets=targets, mode=sampling.mode,
+        penalty_slope=sampling.penalty_slope, n_dots=plan.n_dots,
     )
     callbacks: list[Callable[[optuna.Study, FrozenTrial], None]] = []
     if stop:
         callbacks.append(_stop_on_target(targets))
-    if refine is not None:
-        refiner = NewtonRefiner(probe or evaluate, space, targets, int(n_trials), settings=refine)
+    if sampling.refine is not None:
+        refiner = NewtonRefiner(probe or evaluate, plan.space, targets, n_trials,
+                                settings=sampling.refine)
         refiner.enqueue_next(study)
         callbacks.append(refiner)
-    pin = _torch_threads(int(threads)) if sampler == "gp" and threads is not None else nullcontext()
-    with pin, _progress(progress, total=int(n_trials), initial=len(complete)) as bar:
+    gp = sampling.sampler == "gp" and threads is not None
+    pin = _torch_threads(int(threads)) if gp else nullcontext()
+    with pin, _progress(progress, total=n_trials, initial=len(complete)) as bar:
         if bar is not None:
             callbacks.append(_count_complete(bar))
         if several:
-            gate = _budget_gate(int(n_trials), targets, stop, local_age_s)
-            callbacks.append(_stop_when_full(int(n_trials)))
-
-            def gated(trial: optuna.Trial) -> float:
-                trial.set_user_attr("worker", worker_id())  # before it may wait at the gate
-                gate(study, trial)
-                return objective(trial)
-
-            study.optimize(gated, n_trials=None, callbacks=callbacks, catch=())
+            _optimize_shared(study, objective, n_trials, targets, stop, local_age_s, callbacks)
         else:
             study.optimize(objective, n_trials=remaining, callbacks=callbacks, catch=())
     return study
 
 
-def _check_run_args(
-    space: SearchSpace,
+def stored_plan(plan: StudyPlan) -> dict[str, Any]:
+    """The settings of ``plan`` that shape its trials, JSON-able: stored with the study and
+    compared on resume (the tolerances only judge trials and may change)."""
+    targets, sampling = plan.targets, plan.sampling
+    return io.jsonable(
+        {
+            "space": plan.space.as_dict(),
+            "t_target_meV": targets.t_meV,
+            "bond": int(targets.bond),
+            "mode": sampling.mode,
+            "sampler": sampling.sampler,
+            "seed": int(sampling.seed),
+            "n_startup_trials": int(sampling.n_startup_trials),
+            "metadata": dict(plan.metadata),
+            "initial_points": [dict(p) for p in plan.initial_points],
+            "penalty_slope": float(sampling.penalty_slope),
+            "loss": targets.loss,
+            "U_target_meV": targets.U_meV,
+            "inputs": None if plan.inputs is None else dict(plan.inputs),
+            "refine": None if sampling.refine is None else sampling.refine.as_dict(),
+            # only when given: the settings of a chain's or two-dot study stay as stored
+            **({} if plan.n_dots is None else {"n_dots": int(plan.n_dots)}),
+        }
+    )
+
+
+def _optimize_shared(
+    study: optuna.Study,
+    objective: Callable[[optuna.Trial], float],
     n_trials: int,
-    n_startup_trials: int,
-    threads: int | None,
-    sampler: str,
-    initial_points: Sequence[Mapping[str, float]] | None,
-    mode: str,
+    targets: Targets,
+    stop: bool,
+    local_age_s: float,
+    callbacks: list[Callable[[optuna.Study, FrozenTrial], None]],
 ) -> None:
-    """The argument checks of :func:`run_study`, before a study is opened."""
-    if int(n_trials) != n_trials or n_trials < 1:
-        raise ValueError(f"n_trials must be an integer >= 1, got {n_trials!r}")
-    if int(n_startup_trials) != n_startup_trials or n_startup_trials < 1:
-        raise ValueError(f"n_startup_trials must be an integer >= 1, got {n_startup_trials!r}")
-    if threads is not None and (int(threads) != threads or threads < 1):
-        raise ValueError(f"threads must be an integer >= 1 or None, got {threads!r}")
-    if sampler not in SAMPLERS:
-        raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
-    for point in initial_points or []:
-        space.params(point)  # inside the space, or a ValueError naming what is not
-    check_mode(mode)
+    """Trials of one worker among several: each waits at the budget gate first."""
+    gate = _budget_gate(n_trials, targets, stop, local_age_s)
+
+    def gated(trial: optuna.Trial) -> float:
+        trial.set_user_attr("worker", worker_id())  # before it may wait at the gate
+        gate(study, trial)
+        return objective(trial)
+
+    study.optimize(gated, n_trials=None, callbacks=[*callbacks, _stop_when_full(n_trials)],
+                   catch=())
 
 
 def _open_study(
-    storage: str | Path | optuna.storages.BaseStorage | None,
+    store: StudyStore,
     study_name: str,
     settings: dict[str, Any],
     *,
     selection: Mapping[str, Any],
-    fail_running: bool,
-    initial_points: Sequence[Mapping[str, float]] | None,
-    on_mismatch: MismatchPolicy,
-    keep_on_set_aside: Sequence[str],
-    heartbeat_s: float | None,
+    initial_points: Sequence[Mapping[str, float]],
 ) -> tuple[optuna.Study, float | None]:
     """Create or load the study, check its stored settings (raise, or set the study aside),
     and enqueue a new one's start; also, for a storage that workers share, the age from which
     :func:`fail_dead_local` may fail a trial (``None``: not shared)."""
-    opened = open_storage(storage, heartbeat_s=heartbeat_s)
+    opened = open_storage(store.storage, heartbeat_s=store.heartbeat_s)
     study = _load_or_create(opened, study_name)
     diff = _settings_differences(study, settings)
-    if diff and on_mismatch == "raise":
-        where, fix = where_and_fix(storage, study_name)
+    if diff and store.on_mismatch == "raise":
+        where, fix = where_and_fix(store.storage, study_name)
         raise ValueError(
             f"study {study_name!r} in {where} was made with other settings or inputs "
             f"({io.describe_differences(diff)}); to start afresh {fix}"
         )
     if diff:
-        opened = set_aside(opened, storage, study_name, diff, keep_on_set_aside)
+        opened = set_aside(opened, store.storage, study_name, diff, store.keep_on_set_aside)
         study = _load_or_create(opened, study_name)
     if _SETTINGS_ATTR not in study.user_attrs:
         study.set_user_attr(_SETTINGS_ATTR, settings)
     study.set_user_attr(SELECTION_ATTR, io.jsonable(selection))
     several = shared(opened)
-    if fail_running and not several:  # shared: the heartbeat tells killed trials from live
+    if store.fail_running and not several:  # shared: the heartbeat tells killed trials from live
         _fail_running(study)
     local_age_s = local_check_age_s(opened) if several else None
     if local_age_s is not None:
@@ -718,15 +609,9 @@ def stored_settings(study: optuna.Study) -> dict[str, Any]:
     return settings
 
 
-def stored_targets(
-    study: optuna.Study,
-    *,
-    tolerance: float | None = None,
-    U_target_meV: float | ArrayLike | None = None,
-) -> Targets:
-    """The targets of the last :func:`run_study` call, with ``tolerance`` (on ``t``) or
-    ``U_target_meV`` replaced when given. Studies stored before targets on the whole model
-    hold only a ``t`` tolerance and a ranking ``U`` target."""
+def stored_targets(study: optuna.Study) -> Targets:
+    """The targets of the last :func:`run_study` call. Studies stored before targets on the
+    whole model hold only a ``t`` tolerance and a ranking ``U`` target."""
     settings = stored_settings(study)
     stored = dict(study.user_attrs.get(SELECTION_ATTR, {}))
     if "t_tolerance" not in stored:
@@ -737,10 +622,6 @@ def stored_targets(
             "U_target_meV": stored.get("U_target_meV"),
             "loss": "paper" if "loss" not in settings else settings["loss"],
         }
-    if tolerance is not None:
-        stored["t_tolerance"] = tolerance
-    if U_target_meV is not None:
-        stored["U_target_meV"] = U_target_meV
     return Targets.from_dict(stored)
 
 

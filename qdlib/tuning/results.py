@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 import optuna
 import xarray as xr
-from numpy.typing import ArrayLike
 from optuna.trial import TrialState
 
 from qdlib import io
@@ -202,12 +201,7 @@ def _all_have(trials: Sequence[Any], key: str) -> bool:
     return all(key in t.user_attrs for t in trials)
 
 
-def select_trial(
-    study: optuna.Study,
-    *,
-    tolerance: float | None = None,
-    U_target_meV: float | ArrayLike | None = None,
-) -> Selection:
+def select_trial(study: optuna.Study) -> Selection:
     """The final ``X`` of a study.
 
     Among the trials that meet the targets (:meth:`~qdlib.tuning.loss.Targets.met`): the one
@@ -220,17 +214,14 @@ def select_trial(
     Parameters
     ----------
     study
-        A study made by :func:`run_study`.
-    tolerance, U_target_meV
-        Replace the stored ``t`` tolerance and ``U`` target (default: those of the last
-        :func:`run_study` call).
+        A study made by :func:`run_study`; its targets are those it stored.
 
     Raises
     ------
     ValueError
         If the study has no COMPLETE trial.
     """
-    targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
+    targets = stored_targets(study)
     table = trial_table(study)
     if len(table) == 0:
         raise ValueError(f"study {study.study_name!r} has no COMPLETE trial to select from")
@@ -254,20 +245,15 @@ def select_trial(
     )
 
 
-def study_dataset(
-    study: optuna.Study,
-    *,
-    tolerance: float | None = None,
-    U_target_meV: float | ArrayLike | None = None,
-) -> xr.Dataset:
+def study_dataset(study: optuna.Study) -> xr.Dataset:
     """The COMPLETE trials of a study as a dataset (dims ``trial``, ``gate``, ``bond``, ``dot``).
 
     Every variable and coordinate has ``units`` and ``long_name``; the settings and the
-    selected trial (:func:`select_trial`, ``tolerance`` and ``U_target_meV`` as there) are
+    selected trial (:func:`select_trial`, on the targets the study stored) are
     global attributes. ``constraint`` is present in constraint mode only.
     """
     settings = stored_settings(study)
-    targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
+    targets = stored_targets(study)
     table = trial_table(study)
     space = settings["space"]
     n = len(table)
@@ -330,12 +316,7 @@ def study_dataset(
     return io.build_dataset(_STUDY_VARIABLES, data, attrs=attrs).set_coords("iteration")
 
 
-def study_summary(
-    study: optuna.Study,
-    *,
-    tolerance: float | None = None,
-    U_target_meV: float | ArrayLike | None = None,
-) -> dict[str, Any]:
+def study_summary(study: optuna.Study) -> dict[str, Any]:
     """JSON-able summary: settings, trial counts and the selected trial (NaN becomes None).
 
     ``trials_to_target`` is the number of COMPLETE trials up to the first one that meets the
@@ -345,7 +326,7 @@ def study_summary(
     their Jacobians took.
     """
     settings = stored_settings(study)
-    targets = stored_targets(study, tolerance=tolerance, U_target_meV=U_target_meV)
+    targets = stored_targets(study)
     table = trial_table(study)
     t_rel, U_rel, det = targets.errors(table.t_meV, table.U_meV, table.e_meV)
     met = targets.met(table.accepted, t_rel, U_rel, det)
@@ -374,7 +355,7 @@ def study_summary(
         "selected": None,
     }
     if len(table):
-        sel = select_trial(study, tolerance=tolerance, U_target_meV=U_target_meV)
+        sel = select_trial(study)
         summary["selected"] = {
             "trial": sel.number,
             "iteration": sel.iteration,

@@ -43,13 +43,14 @@ from qdlib.states import svm
 from qdlib.states.sites import HubbardSettings
 from qdlib.states.svm import VoltageFilter
 from qdlib.tuning.card import simulator_card
-from qdlib.tuning.chain import ChainResult, run_chain
+from qdlib.tuning.chain import ChainPlan, ChainResult, run_chain
 from qdlib.tuning.chain_results import chain_dataset, chain_summary
-from qdlib.tuning.engine import MismatchPolicy, run_study, stored_targets
+from qdlib.tuning.engine import run_study, stored_targets
 from qdlib.tuning.loss import Evaluator, Targets
 from qdlib.tuning.physics import ChainPhysics, DotArray, LatticeObjective, TwoDotObjective
-from qdlib.tuning.refine import Refinement
+from qdlib.tuning.plan import MismatchPolicy, Storage, StudyPlan, StudyStore
 from qdlib.tuning.results import select_trial, study_dataset, study_summary
+from qdlib.tuning.settings import BOSettings, StudySpec
 from qdlib.tuning.space import SearchSpace
 from qdlib.tuning.warm_start import (
     chain_warm_start,
@@ -62,6 +63,7 @@ __all__ = [
     "INPUT_FILES",
     "LATTICE_LABEL",
     "LatticeInputs",
+    "StudyContext",
     "StudyInputs",
     "file_digests",
     "inputs_digest",
@@ -79,7 +81,6 @@ __all__ = [
 INPUT_FILES = ("unit", "design", "svm_model", "trainset")
 """The files a study reads (:meth:`StudyInputs.read`), by keyword."""
 
-Storage = str | os.PathLike | optuna.storages.BaseStorage
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,6 +133,41 @@ class StudyInputs:
             stack=None if stack is None else PitchStack(io.load(stack)),
             file_digests=file_digests(files | ({} if stack is None else {"stack": stack})),
         )
+
+
+@dataclass(frozen=True)
+class StudyContext:
+    """What the studies of a run share: the voltage box, the SVM's label, the physics
+    settings, and where and how their studies are stored.
+
+    Attributes
+    ----------
+    bounds_V
+        The voltage box of every tuned gate (V): the training set's.
+    hubbard, material
+        How ``e``, ``t``, ``U`` are computed, and the carrier.
+    storage
+        The study's own storage (a SQLite path), unless ``bo.storage`` is set.
+    label
+        The SVM label the study is gated and warm-started by (``None``: an array's lattice).
+    progress
+        Show a progress bar of the trials.
+    on_mismatch
+        What the engine does with a stored study made with other settings or inputs:
+        ``"raise"`` (the library, ``qdlib tune``) or ``"set_aside"`` (the workflow's rules).
+    """
+
+    bounds_V: tuple[float, float]
+    hubbard: HubbardSettings
+    material: Material
+    storage: Storage
+    label: str | None = None
+    progress: bool = False
+    on_mismatch: MismatchPolicy = "raise"
+
+    def __post_init__(self) -> None:
+        low, high = (float(b) for b in self.bounds_V)
+        object.__setattr__(self, "bounds_V", (low, high))
 
 
 def file_digests(files: Mapping[str, str | os.PathLike]) -> dict[str, str]:
@@ -216,80 +252,76 @@ def study_stem(results: str | os.PathLike, design: str, study: str, mode: str, s
     return Path(results) / design / "bo" / f"{study}-{mode}-s{seed}"
 
 
-def refinement(bo: Mapping[str, Any]) -> Refinement | None:
-    """``bo.refine`` as :class:`~qdlib.tuning.refine.Refinement` (``None``: off)."""
-    return None if bo["refine"] is None else Refinement(**bo["refine"])
-
-
 def tune_study(
     inputs: StudyInputs,
     *,
-    name: str,
-    study: Mapping[str, Any],
-    bo: Mapping[str, Any],
-    bounds_V: Sequence[float],
-    label: str,
-    hubbard: HubbardSettings,
-    material: Material,
+    spec: StudySpec,
+    bo: BOSettings,
+    context: StudyContext,
     mode: str,
     seed: int,
-    storage: Storage,
-    progress: bool = False,
-    on_mismatch: MismatchPolicy = "raise",
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
-    """Run (or resume) the two-dot study ``name`` (config ``study``) in one mode and seed.
+    """Run (or resume) the two-dot study ``spec`` in one mode and seed.
 
     The tuned gates are the design record's window, the other gates at its fixed voltages;
     with ``bo.warm_start_trials > 0`` the first trials are accepted training samples
-    (:func:`qdlib.tuning.warm_start.warm_start_points`) at the nominal pitch.
-    ``bo.storage``, when set, replaces ``storage``. ``on_mismatch`` (``"raise"`` or
-    ``"set_aside"``) is what the engine does with a stored study made with other settings
-    or inputs. Returns the Optuna study, its trials as a Dataset (its ``provenance``
-    attribute :func:`study_provenance`) and the JSON-able summary.
+    (:func:`qdlib.tuning.warm_start.warm_start_points`) at the nominal pitch. Returns the
+    Optuna study, its trials as a Dataset (its ``provenance`` attribute
+    :func:`study_provenance`) and the JSON-able summary.
     """
     record = inputs.record
     window = record.window_gates
     trainset_gates = [str(g) for g in inputs.trainset["gate"].values]
     if trainset_gates != list(window):
         raise ValueError(f"the training set's gates {trainset_gates} are not the window {window}")
-    low, high = bounds_V
+    low, high = context.bounds_V
     dots = DotArray(
         unit=inputs.unit,
         tuned=window,
         fixed_V=record.fixed_voltages_V,
         centres_nm=inputs.centres_nm,
         bounds_V=(low, high),
-        material=material,
-        hubbard=hubbard,
+        material=context.material,
+        hubbard=context.hubbard,
         seed=seed,
-        stack=inputs.stack if bo["pitch_method"] == "replaced" else None,
+        stack=inputs.stack if bo.pitch_method == "replaced" else None,
     )
     pitch_bounds = study_pitch_bounds(bo, record, dots.stack)
     initial = warm_start_points(
         inputs.trainset,
-        n=int(bo["warm_start_trials"]),
-        label=label,
+        n=int(bo.warm_start_trials),
+        label=context.label,
         seed=seed,
         pitch_nm=start_pitch_nm(record, pitch_bounds),
-        lowest_barrier_fraction=float(bo["warm_start_fraction"]),
+        lowest_barrier_fraction=float(bo.warm_start_fraction),
     )
-    equalise = bo["equalise_tol_meV"]
+    equalise = bo.equalise_tol_meV
+    plan = StudyPlan(
+        space=SearchSpace.box(window, voltage_bounds_V=(low, high), pitch_bounds_nm=pitch_bounds),
+        targets=spec.targets(bo),
+        n_trials=spec.trials(bo),
+        sampling=bo.sampling(mode=mode, sampler=spec.sampler, seed=seed),
+        study_name=f"{spec.name}-{mode}-s{seed}",
+        initial_points=tuple(initial),
+        inputs=inputs_digest(inputs.file_digests, hubbard=context.hubbard,
+                             material=context.material),
+    )
     return _run_and_describe(
         TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise),
         TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise),
-        space=SearchSpace.box(window, voltage_bounds_V=(low, high), pitch_bounds_nm=pitch_bounds),
-        initial=initial,
-        t_target_meV=float(study["t_target_meV"]),
-        loss_name=bo["loss"],
-        electrostatics=inputs.electrostatics(hubbard),
-        record=inputs_digest(inputs.file_digests, hubbard=hubbard, material=material),
-        name=name, study=study, bo=bo, bounds_V=bounds_V, label=label, mode=mode, seed=seed,
-        storage=storage, progress=progress, on_mismatch=on_mismatch,
+        plan,
+        bo.store(context.storage, context.on_mismatch),
+        electrostatics=inputs.electrostatics(context.hubbard),
+        provenance=study_provenance(
+            plan.inputs, study=spec.config, bo=bo.config, bounds_V=context.bounds_V,
+            label=context.label, mode=mode, seed=seed,
+        ),
+        progress=context.progress,
     )
 
 
 def study_pitch_bounds(
-    bo: Mapping[str, Any], record: DesignRecord, stack: PitchStack | None
+    bo: BOSettings, record: DesignRecord, stack: PitchStack | None
 ) -> tuple[float, float]:
     """The pitch box a two-dot study or a chain searches (nm).
 
@@ -302,8 +334,8 @@ def study_pitch_bounds(
 
     Raises ``ValueError`` for a box the stack does not cover.
     """
-    low, high = (float(b) for b in bo["pitch_bounds_nm"])
-    if bo["pitch_method"] == "translation":
+    low, high = bo.pitch_bounds_nm
+    if bo.pitch_method == "translation":
         return low, high
     if stack is None:
         return record.nominal_pitch_nm, record.nominal_pitch_nm
@@ -319,63 +351,24 @@ def study_pitch_bounds(
 def _run_and_describe(
     objective: Evaluator,
     probe: Evaluator,
+    plan: StudyPlan,
+    store: StudyStore,
     *,
-    space: SearchSpace,
-    initial: Sequence[Mapping[str, float]],
-    t_target_meV: float | np.ndarray,
-    loss_name: str,
     electrostatics: DeviceElectrostatics | None,
-    record: Mapping[str, Any],
-    name: str,
-    study: Mapping[str, Any],
-    bo: Mapping[str, Any],
-    bounds_V: Sequence[float],
-    label: str,
-    mode: str,
-    seed: int,
-    storage: Storage,
+    provenance: str,
     progress: bool,
-    on_mismatch: MismatchPolicy,
     lattice: tuple[Sequence[tuple[int, int]], Sequence[tuple[int, int]]] | None = None,
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
     """The engine on a study's physics (``objective``, its deterministic ``probe``), then its
-    dataset, summary and the pick's simulator card. ``lattice`` (an array's bonds and
-    diagonals): the card reads ``t`` there, at the design as drawn; ``None``: a chain's
-    bonds at the pick's pitch."""
-    U_target = study["U_target_meV"]
-    tolerance = float(study["tolerance"] or bo["tolerance"])
-    n_trials = study["n_trials"] if study["n_trials"] is not None else bo["n_trials"]
+    dataset, summary and the pick's simulator card, all on the targets the study stored.
+    ``lattice`` (an array's bonds and diagonals): the card reads ``t`` there, at the design
+    as drawn; ``None``: a chain's bonds at the pick's pitch."""
     dots = objective.dots
     with threadpool_limits(limits=1):
-        result = run_study(
-            objective,
-            space=space,
-            n_trials=int(n_trials),
-            t_target_meV=t_target_meV,
-            seed=seed,
-            storage=bo["storage"] or storage,
-            study_name=f"{name}-{mode}-s{seed}",
-            mode=mode,
-            tolerance=tolerance,
-            U_target_meV=U_target,
-            U_tolerance=study["U_tolerance"],
-            detuning_tolerance_meV=study["detuning_tolerance_meV"],
-            loss_name=loss_name,
-            sampler=study["sampler"],
-            n_startup_trials=int(bo["n_startup_trials"]),
-            initial_points=initial,
-            penalty_slope=float(bo["penalty_slope"]),
-            progress=progress,
-            inputs=record,
-            on_mismatch=on_mismatch,
-            refine=refinement(bo),
-            heartbeat_s=int(bo["heartbeat_s"]),
-            probe=probe,
-            n_dots=None if lattice is None else len(dots.centres_nm),
-        )
-    dataset = study_dataset(result, tolerance=tolerance, U_target_meV=U_target)
-    summary = study_summary(result, tolerance=tolerance, U_target_meV=U_target)
-    pick = select_trial(result, tolerance=tolerance, U_target_meV=U_target)
+        result = run_study(objective, plan, store, probe=probe, progress=progress)
+    dataset = study_dataset(result)
+    summary = study_summary(result)
+    pick = select_trial(result)
     summary["card"] = None
     if np.all(np.isfinite(pick.t_meV)):  # an accepted pick: a simulator to describe
         where = {} if lattice is None else {"bonds": lattice[0], "diagonals": lattice[1]}
@@ -385,9 +378,7 @@ def _run_and_describe(
         )
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
-    dataset.attrs["provenance"] = study_provenance(
-        record, study=study, bo=bo, bounds_V=bounds_V, label=label, mode=mode, seed=seed
-    )
+    dataset.attrs["provenance"] = provenance
     return result, dataset, summary
 
 
@@ -396,96 +387,79 @@ def tune_chain(
     *,
     name: str,
     chain: Mapping[str, Any],
-    bo: Mapping[str, Any],
-    bounds_V: Sequence[float],
-    label: str,
-    hubbard: HubbardSettings,
-    material: Material,
-    storage: Storage,
-    progress: bool = False,
-    on_mismatch: MismatchPolicy = "raise",
+    bo: BOSettings,
+    context: StudyContext,
 ) -> tuple[ChainResult, xr.Dataset, dict[str, Any]]:
     """Run (or resume) the chain ``name`` (config ``chain``) bond by bond.
 
     ``inputs`` holds the chain design's unit potentials and record, with the SVM and training
-    set of its two-dot ``svm_design``; every gate of the chain is tuned. ``on_mismatch`` as
-    in :func:`tune_study`. Returns the chain result, its Dataset (``provenance``: the chain's
-    config, ``bo`` without ``studies`` and the :func:`inputs_digest`) and its JSON-able
-    summary.
+    set of its two-dot ``svm_design``; every gate of the chain is tuned. Returns the chain
+    result, its Dataset (``provenance``: the chain's config, ``bo`` without ``studies`` and
+    the :func:`inputs_digest`) and its JSON-able summary.
     """
-    seed = int(chain["seed"])
+    seed, equalise = int(chain["seed"]), bo.equalise_tol_meV
     dots = DotArray(
         unit=inputs.unit,
         tuned=inputs.record.gates,
         fixed_V={},
         centres_nm=inputs.centres_nm,
-        bounds_V=tuple(bounds_V),
-        material=material,
-        hubbard=hubbard,
+        bounds_V=tuple(context.bounds_V),
+        material=context.material,
+        hubbard=context.hubbard,
         seed=seed,
     )
-    physics = ChainPhysics(dots=dots, svm=inputs.model, equalise_tol_meV=bo["equalise_tol_meV"])
-    probe = ChainPhysics(dots=dots.deterministic(), svm=inputs.model,
-                         equalise_tol_meV=bo["equalise_tol_meV"])
+    physics = ChainPhysics(dots=dots, svm=inputs.model, equalise_tol_meV=equalise)
+    probe = ChainPhysics(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise)
     # A pitch a bond: no stack realises it, so under bo.pitch_method replaced the chain keeps
     # its drawn pitch (study_pitch_bounds).
     pitch_bounds = study_pitch_bounds(bo, inputs.record, None)
     start = chain_warm_start(
         inputs.trainset,
         physics.decisions,
-        n=int(bo["warm_start_trials"]),
-        label=label,
+        n=int(bo.warm_start_trials),
+        label=context.label,
         pitch_nm=start_pitch_nm(inputs.record, pitch_bounds),
         seed=seed,
-        lowest_barrier_fraction=float(bo["warm_start_fraction"]),
+        lowest_barrier_fraction=float(bo.warm_start_fraction),
     )
-    record = inputs_digest(inputs.file_digests, hubbard=hubbard, material=material)
+    record = inputs_digest(inputs.file_digests, hubbard=context.hubbard,
+                           material=context.material)
+    plan = ChainPlan(
+        n_dots=int(chain["n_dots"]),
+        n_trials=int(chain["n_trials"]),
+        t_target_meV=float(chain["t_target_meV"]),
+        pitch_bounds_nm=pitch_bounds,
+        voltage_bounds_V=context.bounds_V,
+        tolerance=float(chain["tolerance"]),
+        detuning_tolerance_meV=chain["detuning_tolerance_meV"],
+        loss=bo.loss,
+        sampling=bo.sampling(mode=chain["mode"], sampler="gp", seed=seed),
+        study_name=name,
+        initial_points=start,
+        uniform_barriers=bool(chain["uniform_barriers"]),
+        mirror_start=bool(chain["mirror_start"]),
+        inputs=record,
+        polish_trials=int(chain["polish_trials"]),
+    )
     with threadpool_limits(limits=1):
-        result = run_chain(
-            physics.classify,
-            physics.evaluate,
-            n_dots=int(chain["n_dots"]),
-            n_trials=int(chain["n_trials"]),
-            t_target_meV=float(chain["t_target_meV"]),
-            pitch_bounds_nm=pitch_bounds,
-            voltage_bounds_V=bounds_V,
-            seed=seed,
-            storage=bo["storage"] or storage,
-            study_name=name,
-            mode=chain["mode"],
-            tolerance=float(chain["tolerance"]),
-            detuning_tolerance_meV=chain["detuning_tolerance_meV"],
-            loss_name=bo["loss"],
-            n_startup_trials=int(bo["n_startup_trials"]),
-            penalty_slope=float(bo["penalty_slope"]),
-            initial_points=start,
-            uniform_barriers=bool(chain["uniform_barriers"]),
-            mirror_start=bool(chain["mirror_start"]),
-            progress=progress,
-            inputs=record,
-            on_mismatch=on_mismatch,
-            refine=refinement(bo),
-            chain_probe=probe.evaluate,
-            heartbeat_s=int(bo["heartbeat_s"]),
-            polish_trials=int(chain["polish_trials"]),
-        )
+        result = run_chain(physics.classify, physics.evaluate, plan,
+                           bo.store(context.storage, context.on_mismatch),
+                           chain_probe=probe.evaluate, progress=context.progress)
     dataset = chain_dataset(result)
     summary = chain_summary(result)
-    last = result.steps[-1].selection
     summary["card"] = None
-    if np.all(np.isfinite(last.t_meV)):
+    if np.all(np.isfinite(result.steps[-1].selection.t_meV)):
         targets = Targets(
             t_meV=np.full(result.n_dots - 1, abs(float(chain["t_target_meV"]))),
             t_tolerance=float(chain["tolerance"]),
             detuning_tolerance_meV=chain["detuning_tolerance_meV"],
         )
         card, arrays = simulator_card(dots, result.voltages_V, result.pitch_nm, targets=targets,
-                                      electrostatics=inputs.electrostatics(hubbard))
+                                      electrostatics=inputs.electrostatics(context.hubbard))
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
-    dataset.attrs["provenance"] = io.provenance(
-        chain=dict(chain), bo={k: v for k, v in bo.items() if k != "studies"}, inputs=record
-    )
+    dataset.attrs["provenance"] = io.provenance(chain=dict(chain), bo=dict(bo.config),
+                                                inputs=record)
     return result, dataset, summary
 
 
@@ -518,30 +492,24 @@ class LatticeInputs:
 def tune_lattice(
     inputs: LatticeInputs,
     *,
-    name: str,
-    study: Mapping[str, Any],
-    bo: Mapping[str, Any],
-    bounds_V: Sequence[float],
-    hubbard: HubbardSettings,
-    material: Material,
+    spec: StudySpec,
+    bo: BOSettings,
+    context: StudyContext,
     mode: str,
     seed: int,
-    storage: Storage,
-    progress: bool = False,
-    on_mismatch: MismatchPolicy = "raise",
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
-    """Run (or resume) the study ``name`` of a 2D array on its lattice, in one mode and seed.
+    """Run (or resume) the study ``spec`` of a 2D array on its lattice, in one mode and seed.
 
-    Tuned: every plunger and every bond's barrier (:func:`qdlib.layouts.arrays.tuned_gates`); every
-    other gate (closing bars, screens) at the lattice table's voltages. ``t`` is targeted on
-    every bond and scored on all of them (``loss="lattice"``), the plungers are equalised in
+    Tuned: every plunger and every bond's barrier (:func:`qdlib.layouts.arrays.tuned_gates`);
+    every other gate (closing bars, screens) at the lattice table's voltages. ``t`` is targeted
+    on every bond and scored on all of them (``loss="lattice"``), the plungers are equalised in
     every trial (``bo.equalise_tol_meV``), the pitch is the design's as drawn, and the first
     trials are the table's valid rows closest to the target (:func:`lattice_warm_start`, at
     most ``bo.warm_start_trials``; with the Newton refinement only those within its basin, or
     the closest). Returns as :func:`tune_study`; the summary's card holds ``t`` on the
     lattice's bonds.
     """
-    if bo["loss"] == "paper":
+    if bo.loss == "paper":
         raise ValueError("bo.loss 'paper' scores one bond; a study of an array scores every "
                          "bond of its lattice: use bo.loss 'hubbard'")
     table, unit = inputs.table, inputs.unit
@@ -552,39 +520,48 @@ def tune_lattice(
     gates = [str(g) for g in unit["gate"].values]
     if list(np.atleast_1d(table.attrs["gates"])) != gates:
         raise ValueError("the lattice table was made on other gates than the unit potentials")
-    low, high = bounds_V
+    low, high = context.bounds_V
     dots = DotArray(
         unit=unit,
         tuned=tuned,
         fixed_V={g: float(v) for g, v in zip(gates, base, strict=True) if g not in tuned},
         centres_nm=inputs.design["dot_centre_nm"].values,
         bounds_V=(low, high),
-        material=material,
-        hubbard=hubbard,
+        material=context.material,
+        hubbard=context.hubbard,
         seed=seed,
     )
-    t_target = abs(float(study["t_target_meV"]))
-    refine = refinement(bo)
-    initial = lattice_warm_start(table, tuned, n=int(bo["warm_start_trials"]),
-                                 t_target_meV=t_target,
-                                 within=None if refine is None else 1 + refine.basin)
+    initial = lattice_warm_start(table, tuned, n=int(bo.warm_start_trials),
+                                 t_target_meV=abs(float(spec.t_target_meV)),
+                                 within=None if bo.refine is None else 1 + bo.refine.basin)
     if not initial:
-        raise ValueError(f"study {name!r}: the lattice table has no valid row to start from; "
-                         "sweep its barriers where the array holds a valid model")
+        raise ValueError(f"study {spec.name!r}: the lattice table has no valid row to start "
+                         "from; sweep its barriers where the array holds a valid model")
     pitch = design_record(inputs.design).nominal_pitch_nm
-    equalise = bo["equalise_tol_meV"]
+    equalise = bo.equalise_tol_meV
+    plan = StudyPlan(
+        space=SearchSpace.box(tuned, voltage_bounds_V=(low, high),
+                              pitch_bounds_nm=(pitch, pitch)),
+        targets=spec.targets(bo, n_bonds=len(bonds), loss="lattice"),
+        n_trials=spec.trials(bo),
+        sampling=bo.sampling(mode=mode, sampler=spec.sampler, seed=seed),
+        study_name=f"{spec.name}-{mode}-s{seed}",
+        initial_points=tuple(initial),
+        inputs=inputs_digest(inputs.file_digests, hubbard=context.hubbard,
+                             material=context.material),
+        n_dots=len(dots.centres_nm),
+    )
     return _run_and_describe(
         LatticeObjective(dots=dots, bonds=bonds, equalise_tol_meV=equalise),
         LatticeObjective(dots=dots.deterministic(), bonds=bonds, equalise_tol_meV=equalise),
-        space=SearchSpace.box(tuned, voltage_bounds_V=(low, high),
-                              pitch_bounds_nm=(pitch, pitch)),
-        initial=initial,
-        t_target_meV=np.full(len(bonds), t_target),
-        loss_name="lattice",
-        electrostatics=device_electrostatics(inputs.design, hubbard.well_width_nm),
-        record=inputs_digest(inputs.file_digests, hubbard=hubbard, material=material),
-        name=name, study=study, bo=bo, bounds_V=bounds_V, label=LATTICE_LABEL, mode=mode,
-        seed=seed, storage=storage, progress=progress, on_mismatch=on_mismatch,
+        plan,
+        bo.store(context.storage, context.on_mismatch),
+        electrostatics=device_electrostatics(inputs.design, context.hubbard.well_width_nm),
+        provenance=study_provenance(
+            plan.inputs, study=spec.config, bo=bo.config, bounds_V=context.bounds_V,
+            label=LATTICE_LABEL, mode=mode, seed=seed,
+        ),
+        progress=context.progress,
         lattice=(bonds, diagonal_pairs(shape)),
     )
 
@@ -602,10 +579,10 @@ def read_inputs(files: Mapping[str, str | os.PathLike]) -> StudyInputs | Lattice
 
 
 def tune(
-    inputs: StudyInputs | LatticeInputs, *, label: str | None, **kwargs: Any
+    inputs: StudyInputs | LatticeInputs, **kwargs: Any
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
-    """:func:`tune_lattice` for an array's inputs (no SVM, so no ``label``), else
-    :func:`tune_study` with ``label``; ``kwargs`` are theirs."""
+    """:func:`tune_lattice` for an array's inputs (no SVM: the context's label is not
+    read), else :func:`tune_study`; ``kwargs`` are theirs."""
     if isinstance(inputs, LatticeInputs):
         return tune_lattice(inputs, **kwargs)
-    return tune_study(inputs, label=label, **kwargs)
+    return tune_study(inputs, **kwargs)

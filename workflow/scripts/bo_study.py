@@ -9,24 +9,27 @@ they changed.
 from qdlib import io, runlog
 from qdlib.material import Material
 from qdlib.states.sites import HubbardSettings
-from qdlib.tuning.studies import read_inputs, tune
+from qdlib.tuning.settings import BOSettings, StudySpec
+from qdlib.tuning.studies import StudyContext, read_inputs, tune
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
-_, dataset, summary = tune(
-    read_inputs(dict(sm.input.items())),
-    label=getattr(sm.params, "label", None),  # none for an array (rule lattice_study)
-    name=sm.wildcards.study,
-    study=sm.params.study,
-    bo=sm.params.bo,
+context = StudyContext(
     bounds_V=sm.params.bounds,
     hubbard=HubbardSettings.from_config(sm.params.hubbard),
     material=Material.from_config(sm.params.material),
-    mode=sm.wildcards.mode,
-    seed=int(sm.wildcards.seed),
     storage=sm.params.database,
+    label=getattr(sm.params, "label", None),  # none for an array (rule lattice_study)
     progress=True,
     on_mismatch="set_aside",
+)
+_, dataset, summary = tune(
+    read_inputs(dict(sm.input.items())),
+    spec=StudySpec.from_config(sm.wildcards.study, sm.params.study),
+    bo=BOSettings.from_config(sm.params.bo),
+    context=context,
+    mode=sm.wildcards.mode,
+    seed=int(sm.wildcards.seed),
 )
 log.info("summary: %s", summary)
 io.save(dataset, sm.output.dataset)  # its provenance: the tune function's study_provenance

@@ -6,7 +6,8 @@ A database made with other settings or inputs is set aside (as in bo_study.py).
 from qdlib import io, runlog
 from qdlib.material import Material
 from qdlib.states.sites import HubbardSettings
-from qdlib.tuning.studies import StudyInputs, tune_chain
+from qdlib.tuning.settings import BOSettings
+from qdlib.tuning.studies import StudyContext, StudyInputs, tune_chain
 
 sm = snakemake  # noqa: F821 -- injected by Snakemake
 log = runlog.setup(sm.log[0])
@@ -16,14 +17,16 @@ _, dataset, summary = tune_chain(
     StudyInputs.read(**sm.input),
     name=sm.wildcards.chain,
     chain=cfg,
-    bo=sm.params.bo,
-    bounds_V=sm.params.bounds,
-    label=sm.params.label,
-    hubbard=HubbardSettings.from_config(sm.params.hubbard),
-    material=Material.from_config(sm.params.material),
-    storage=sm.params.database,
-    progress=True,
-    on_mismatch="set_aside",
+    bo=BOSettings.from_config(sm.params.bo),
+    context=StudyContext(
+        bounds_V=sm.params.bounds,
+        hubbard=HubbardSettings.from_config(sm.params.hubbard),
+        material=Material.from_config(sm.params.material),
+        storage=sm.params.database,
+        label=sm.params.label,
+        progress=True,
+        on_mismatch="set_aside",
+    ),
 )
 log.info("summary: %s", summary)
 io.save(dataset, sm.output.dataset)  # its provenance: chain config, bo and inputs digest
