@@ -17,6 +17,7 @@ include: "workflow/rules/trainset.smk"
 include: "workflow/rules/svm.smk"
 include: "workflow/rules/bo.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
@@ -43,3 +44,4 @@ rule all:
             ext=["nc", "json"],
         ),
         figure_targets(),
+        result("summary.md"),

@@ -164,7 +164,7 @@ def test_the_baselines_add_their_studies_to_the_run(workdir):
     # Only the baseline study, what shows every study and the Poisson convergence study are
     # (re)made; nothing upstream.
     assert jobs == {"all": "1", "bo_study": "1", "bo_table": "1", "fig_samplers": "1",
-                    "poisson_convergence": "1", "total": "5"}, plan.stdout
+                    "poisson_convergence": "1", "results_page": "1", "total": "6"}, plan.stdout
     assert "tinyRandom-penalty-s0.nc" in plan.stdout
     assert "results/model/poisson_convergence.nc" in plan.stdout
 
@@ -454,6 +454,28 @@ def test_report_builds(workdir):
     run = snakemake(workdir, PROJECT_ROOT / "config" / "test.yaml", "--report", "report.html")
     assert run.returncode == 0, run.stderr[-3000:]
     assert (workdir / "report.html").stat().st_size > 50_000
+
+
+def test_results_page_summary_is_written_from_the_run(workdir):
+    import json
+
+    from qdlib.report.format import fmt
+
+    page = (workdir / "results" / "summary.md").read_text()
+    assert page.startswith("# Results of the run")
+    assert "- date: " in page and "- code: git commit " in page
+    assert "- config: `config/test.yaml`" in page
+    lines = page.splitlines()
+    # The study table's trials used and the card's t are those of the study's JSON file.
+    stem = workdir / "results" / "model" / "bo" / "tiny-constraint-s0"
+    summary = json.loads(stem.with_suffix(".json").read_text())
+    study = next(line for line in lines if line.startswith("| tiny | model | gp | constraint |"))
+    assert study.split(" | ")[7] == str(summary["trials_used"])
+    plaq = json.loads((workdir / "results" / "plaquette" / "bo" / "plaq-constraint-s0.json")
+                      .read_text())["card"]
+    pick = next(line for line in lines if line.startswith("| plaq-constraint-s0 |"))
+    assert pick.split(" | ")[3] == ", ".join(fmt(t) for t in plaq["t_meV"])
+    assert "## SVM filter" in page and "## Pitch validation" in page and "## Job times" in page
 
 
 def test_failed_job_log_holds_the_traceback(tmp_path):
