@@ -41,7 +41,7 @@ from qdlib._util import read_only as _read_only
 from qdlib.electrostatics.potential import potential_energy_meV
 from qdlib.io import Variable, build_dataset
 from qdlib.material import Material
-from qdlib.states.labels import check_model, label_potential
+from qdlib.states.labels import LabelResult, ModelCheck, check_model, label_potential
 from qdlib.states.schrodinger import EIGSH_TOL, crop_window
 from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings
 
@@ -393,58 +393,14 @@ def evaluate_samples(
         parameters, the model settings (``hubbard_*``), the window and the fixed voltages
         (JSON) are attributes.
     """
-    window = potential_window(
-        unit,
-        window_gates=window_gates,
-        centres_nm=centres_nm,
-        window_margin_nm=window_margin_nm,
-        fixed_voltages=fixed_voltages,
-        material=material,
+    window, model_window = _windows(
+        unit, window_gates=window_gates, centres_nm=centres_nm, fixed_voltages=fixed_voltages,
+        material=material, margins_nm=(window_margin_nm, hubbard.margin_nm),
     )
-    margin = np.broadcast_to(np.asarray(window_margin_nm, dtype=float), (2,))
-    if np.all(margin == hubbard.margin_nm):
-        model_window = window
-    else:
-        model_window = potential_window(
-            unit,
-            window_gates=window_gates,
-            centres_nm=centres_nm,
-            window_margin_nm=hubbard.margin_nm,
-            fixed_voltages=fixed_voltages,
-            material=material,
-        )
-    Z = np.asarray(voltages, dtype=float)
-    if Z.ndim != 2 or Z.shape[1] != len(window.gates):
-        raise ValueError(
-            f"voltages must have shape (n, {len(window.gates)}) for gates "
-            f"{list(window.gates)}, got {Z.shape}"
-        )
-    if not np.all(np.isfinite(Z)):
-        raise ValueError("voltages contain NaN or inf")
-    if not (isinstance(n0, int | np.integer) and n0 >= 1):
-        raise ValueError(f"n0 must be an integer >= 1, got {n0!r}")
-    centres = np.asarray(centres_nm, dtype=float)
-    n_dots = centres.shape[0]
-    if n_dots < 2:
-        raise ValueError(f"centres_nm needs at least 2 dots, got shape {centres.shape}")
-    n = Z.shape[0]
-    index = np.arange(n) if sample_index is None else np.asarray(sample_index)
-    if index.shape != (n,) or not np.issubdtype(index.dtype, np.integer):
-        raise ValueError(f"sample_index must be {n} integers, got {index.dtype} {index.shape}")
-    if np.unique(index).size != n:
-        raise ValueError("sample_index has repeated values")
-
-    levels = np.full((n, n0), np.nan)
-    p_j = np.full((n, n_dots), np.nan)
-    min_V = np.empty(n)
-    well_min = np.empty((n, n_dots))
-    well_pos = np.empty((n, n_dots, 2))
-    saddle = np.empty((n, n_dots - 1))
-    flags = {name: np.empty(n, dtype=np.int8) for name in _FLAGS}
-    model = {name: np.zeros(n, dtype=np.int8) for name in _MODEL_FLAGS}
-    min_weight = np.full(n, np.nan)
+    Z, centres, index = _checked_samples(voltages, window, centres_nm, n0, sample_index)
+    rows = _LabelRows.empty(len(Z), int(n0), len(centres))
     for i in tqdm(
-        range(n),
+        range(len(Z)),
         desc="trainset: labels",
         unit="sample",
         file=sys.stderr,
@@ -462,49 +418,150 @@ def evaluate_samples(
             min_barrier_meV=min_barrier_meV,
             tol=tol,
         )
-        levels[i], p_j[i], min_V[i] = r.levels_meV, r.p_j, r.min_V_meV
-        well_min[i], well_pos[i], saddle[i] = (
-            r.wells.minimum_meV,
-            r.wells.position_nm,
-            r.wells.saddle_meV,
-        )
-        for name in _FLAGS:
-            flags[name][i] = getattr(r, name)
+        rows.put(i, r)
         if r.label_strict:
             check = check_model(
                 model_window.potential(Z[i]), centres, material=material, settings=hubbard
             )
-            model["model_checked"][i] = 1
-            model["model_valid"][i] = model["label_model"][i] = check.valid
-            min_weight[i] = check.min_projection_weight
-
+            rows.put_model(i, check)
     data = {
         "voltage": Z,
-        "min_V": min_V,
-        "levels": levels,
-        "p_j": p_j,
-        "well_minimum": well_min,
-        "well_x": well_pos[..., 0],
-        "well_y": well_pos[..., 1],
-        "saddle": saddle,
-        **flags,
-        **model,
-        "min_projection_weight": min_weight,
+        **rows.data(),
         "sample": index.astype(np.int64),
         "gate": list(window.gates),
         "level": np.arange(1, n0 + 1),
-        "dot": np.arange(n_dots),
-        "pair": np.arange(n_dots - 1),
+        "dot": np.arange(len(centres)),
+        "pair": np.arange(len(centres) - 1),
         "dot_x": centres[:, 0],
         "dot_y": centres[:, 1],
     }
-    attrs = {
-        "n0": int(n0),
-        "p0": float(p0),
-        "radius_nm": float(radius_nm),
-        "mu_meV": float(mu_meV),
-        "min_barrier_meV": float(min_barrier_meV),
-        "eigsh_tol": float(tol),
+    labels = {"n0": int(n0), "p0": float(p0), "radius_nm": float(radius_nm),
+              "mu_meV": float(mu_meV), "min_barrier_meV": float(min_barrier_meV),
+              "eigsh_tol": float(tol)}
+    attrs = labels | _window_attrs(window, window_margin_nm, hubbard, material)
+    return build_dataset(_TRAINSET_VARIABLES, data, attrs=attrs).set_coords(_DOT_CENTRES)
+
+
+def _windows(
+    unit: xr.Dataset,
+    *,
+    window_gates: Sequence[str],
+    centres_nm: ArrayLike,
+    fixed_voltages: Mapping[str, float] | None,
+    material: Material,
+    margins_nm: tuple[float | tuple[float, float], float],
+) -> tuple[PotentialWindow, PotentialWindow]:
+    """The labels' window and the ``N``-site model's (the same one when the margins agree)."""
+    label_margin, model_margin = margins_nm
+
+    def at(margin: float | tuple[float, float]) -> PotentialWindow:
+        return potential_window(unit, window_gates=window_gates, centres_nm=centres_nm,
+                                window_margin_nm=margin, fixed_voltages=fixed_voltages,
+                                material=material)
+
+    window = at(label_margin)
+    same = np.all(np.broadcast_to(np.asarray(label_margin, dtype=float), (2,)) == model_margin)
+    return window, (window if same else at(model_margin))
+
+
+def _checked_samples(
+    voltages: ArrayLike,
+    window: PotentialWindow,
+    centres_nm: ArrayLike,
+    n0: int,
+    sample_index: ArrayLike | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``voltages`` as ``(n, gates)``, the ``(N, 2)`` centres and the ``(n,)`` sample index,
+    checked."""
+    Z = np.asarray(voltages, dtype=float)
+    if Z.ndim != 2 or Z.shape[1] != len(window.gates):
+        raise ValueError(
+            f"voltages must have shape (n, {len(window.gates)}) for gates "
+            f"{list(window.gates)}, got {Z.shape}"
+        )
+    if not np.all(np.isfinite(Z)):
+        raise ValueError("voltages contain NaN or inf")
+    if not (isinstance(n0, int | np.integer) and n0 >= 1):
+        raise ValueError(f"n0 must be an integer >= 1, got {n0!r}")
+    centres = np.asarray(centres_nm, dtype=float)
+    if centres.shape[0] < 2:
+        raise ValueError(f"centres_nm needs at least 2 dots, got shape {centres.shape}")
+    n = Z.shape[0]
+    index = np.arange(n) if sample_index is None else np.asarray(sample_index)
+    if index.shape != (n,) or not np.issubdtype(index.dtype, np.integer):
+        raise ValueError(f"sample_index must be {n} integers, got {index.dtype} {index.shape}")
+    if np.unique(index).size != n:
+        raise ValueError("sample_index has repeated values")
+    return Z, centres, index
+
+
+@dataclass(eq=False)
+class _LabelRows:
+    """The raw quantities and flags of :func:`evaluate_samples`, filled one sample a row."""
+
+    levels: np.ndarray
+    p_j: np.ndarray
+    min_V: np.ndarray
+    well_min: np.ndarray
+    well_pos: np.ndarray
+    saddle: np.ndarray
+    flags: dict[str, np.ndarray]
+    model: dict[str, np.ndarray]
+    min_weight: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, n0: int, n_dots: int) -> _LabelRows:
+        return cls(
+            levels=np.full((n, n0), np.nan),
+            p_j=np.full((n, n_dots), np.nan),
+            min_V=np.empty(n),
+            well_min=np.empty((n, n_dots)),
+            well_pos=np.empty((n, n_dots, 2)),
+            saddle=np.empty((n, n_dots - 1)),
+            flags={name: np.empty(n, dtype=np.int8) for name in _FLAGS},
+            model={name: np.zeros(n, dtype=np.int8) for name in _MODEL_FLAGS},
+            min_weight=np.full(n, np.nan),
+        )
+
+    def put(self, i: int, r: LabelResult) -> None:
+        """Row ``i``: what the labels measured."""
+        self.levels[i], self.p_j[i], self.min_V[i] = r.levels_meV, r.p_j, r.min_V_meV
+        self.well_min[i] = r.wells.minimum_meV
+        self.well_pos[i] = r.wells.position_nm
+        self.saddle[i] = r.wells.saddle_meV
+        for name in _FLAGS:
+            self.flags[name][i] = getattr(r, name)
+
+    def put_model(self, i: int, check: ModelCheck) -> None:
+        """Row ``i`` of a strict-accepted sample: its ``N``-site model check."""
+        self.model["model_checked"][i] = 1
+        self.model["model_valid"][i] = self.model["label_model"][i] = check.valid
+        self.min_weight[i] = check.min_projection_weight
+
+    def data(self) -> dict[str, np.ndarray]:
+        return {
+            "min_V": self.min_V,
+            "levels": self.levels,
+            "p_j": self.p_j,
+            "well_minimum": self.well_min,
+            "well_x": self.well_pos[..., 0],
+            "well_y": self.well_pos[..., 1],
+            "saddle": self.saddle,
+            **self.flags,
+            **self.model,
+            "min_projection_weight": self.min_weight,
+        }
+
+
+def _window_attrs(
+    window: PotentialWindow,
+    window_margin_nm: float | tuple[float, float],
+    hubbard: HubbardSettings,
+    material: Material,
+) -> dict[str, Any]:
+    """The model settings, the window and the material, as a training set records them."""
+    margin = np.broadcast_to(np.asarray(window_margin_nm, dtype=float), (2,))
+    return {
         "hubbard_method": hubbard.method,
         "hubbard_n_shell": int(hubbard.n_shell),
         "hubbard_fd_order": int(hubbard.fd_order),
@@ -520,7 +577,6 @@ def evaluate_samples(
         "eps_r": material.eps_r,
         "carrier": material.carrier,
     }
-    return build_dataset(_TRAINSET_VARIABLES, data, attrs=attrs).set_coords(_DOT_CENTRES)
 
 
 def label_settings(labels: Mapping[str, Any]) -> dict[str, Any]:

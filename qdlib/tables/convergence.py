@@ -283,12 +283,8 @@ def poisson_convergence(
         if log is not None:
             log(f"{name}: h = {spacing[-1]:g} nm, dz = {dz_nm / split:g} nm, {n_nodes[-1]} nodes, "
                 f"{seconds[-1]:.1f} s, t = {np.round(t[:, s], 5).tolist()} meV")
-    col = {name: t[:, i] for i, name in enumerate(grids)}
-    base = col["default"]
-    lateral = 4.0 / 3.0 * (col["h/2"] - base)
-    vertical = col["dz/4"] + (col["dz/4"] - col["dz/2"]) / 3.0 - base
-    reference = base + lateral + vertical
-    lateral_ratio = (base - col["2h"]) / (col["h/2"] - base) if "2h" in col else np.nan * base
+    shares = _extrapolation(t, list(grids))
+    reference = shares["t_reference"]
     t_richardson = t_and_U(extrapolated(units["default"], units["h/2"], units["dz/2"]))[:, 0]
     patch = {}
     if patch_margin_nm is not None:
@@ -303,11 +299,7 @@ def poisson_convergence(
         "t": t,
         "U": U,
         "t_rel_error": t / reference[:, None] - 1,
-        "t_reference": reference,
-        "lateral_share": lateral / reference,
-        "dz_share": vertical / reference,
-        "lateral_ratio": lateral_ratio,
-        "dz_ratio": (col["dz/2"] - base) / (col["dz/4"] - col["dz/2"]),
+        **shares,
         "t_richardson": t_richardson,
         "t_richardson_rel_error": t_richardson / reference - 1,
         **patch,
@@ -329,3 +321,23 @@ def poisson_convergence(
     if patch_margin_nm is not None:
         attrs["patch_margin_nm"] = float(patch_margin_nm)
     return build_dataset(_POISSON_VARIABLES, data, attrs=attrs)
+
+
+def _extrapolation(t: np.ndarray, settings: list[str]) -> dict[str, np.ndarray]:
+    """The ``h, dz -> 0`` reference of :func:`poisson_convergence` from its ``(case,
+    setting)`` table of ``t``: ``t_ref = t + (4/3)(t_{h/2} - t) + (t_{dz/4} + (t_{dz/4} -
+    t_{dz/2})/3 - t)``, each part's share of it, and the refinement ratios (4 for
+    ``O(h^2)``)."""
+    col = {name: t[:, i] for i, name in enumerate(settings)}
+    base = col["default"]
+    lateral = 4.0 / 3.0 * (col["h/2"] - base)
+    vertical = col["dz/4"] + (col["dz/4"] - col["dz/2"]) / 3.0 - base
+    reference = base + lateral + vertical
+    return {
+        "t_reference": reference,
+        "lateral_share": lateral / reference,
+        "dz_share": vertical / reference,
+        "lateral_ratio": (base - col["2h"]) / (col["h/2"] - base) if "2h" in col
+        else np.nan * base,
+        "dz_ratio": (col["dz/2"] - base) / (col["dz/4"] - col["dz/2"]),
+    }

@@ -31,8 +31,8 @@ import xarray as xr
 from numpy.typing import ArrayLike
 
 from qdlib.electrostatics.potential import voltage_vector
-from qdlib.hubbard.levels import density_lever_arms, onsite_levels
-from qdlib.hubbard.model import hubbard_parameters
+from qdlib.hubbard.levels import OnSite, density_lever_arms, onsite_levels
+from qdlib.hubbard.model import HubbardParameters, hubbard_parameters
 from qdlib.hubbard.virtual_gates import EqualiseError, equalise_plungers
 from qdlib.io import Variable, build_dataset
 from qdlib.layouts.arrays import array_bonds, diagonal_pairs, tuned_gates
@@ -154,19 +154,9 @@ def lattice_vs_barrier(
     ValueError
         For bad voltages, or centres that do not match ``shape``.
     """
-    names = [str(g) for g in unit["gate"].values]
-    unknown = sorted(set(barrier_gates) - set(names))
-    if unknown:
-        raise KeyError(f"no gate named {unknown}; gates are {names}")
-    base = voltage_vector(names, base_voltages)
-    values = np.asarray(barrier_values_V, dtype=float)
-    if values.ndim != 1 or values.size < 1 or not np.all(np.isfinite(values)):
-        raise ValueError(f"barrier_values_V must be a finite 1D array, got {values!r}")
-    centres = np.asarray(centres_nm, dtype=float)
-    n = int(np.prod(shape))
-    if centres.shape != (n, 2):
-        raise ValueError(f"an array of shape {list(shape)} has {n} dot centres, got "
-                         f"{centres.shape}")
+    names, base, values, centres = _checked_sweep(unit, base_voltages, barrier_gates,
+                                                  barrier_values_V, centres_nm, shape)
+    n = len(centres)
     bonds, diagonals = array_bonds(shape), diagonal_pairs(shape)
     pairs = np.array([b.dots for b in bonds], dtype=int)
     diag = np.array(diagonals, dtype=int).reshape(-1, 2)
@@ -188,17 +178,18 @@ def lattice_vs_barrier(
     plunger_gates = list(tuned_gates(shape)[:n])  # P{r}_{c}, row by row
     plungers = [names.index(g) for g in plunger_gates]
     start = base.copy()  # the previous row's corrected plungers: a continuation in the sweep
+
+    def levels(w: np.ndarray, source: str) -> OnSite:
+        return onsite_levels(unit, w, gates=plunger_gates, centres_nm=centres,
+                             material=material, settings=settings, source=source)
+
     for i, v in enumerate(values):
         z = start.copy()
         z[swept] = v
         if equalise_tol_meV is not None:
             try:
-                z = equalise_plungers(
-                    lambda w, source: onsite_levels(
-                        unit, w, gates=plunger_gates, centres_nm=centres, material=material,
-                        settings=settings, source=source),
-                    z, plungers, bounds_V=bounds_V, tol_meV=equalise_tol_meV,
-                ).voltages_V
+                z = equalise_plungers(levels, z, plungers, bounds_V=bounds_V,
+                                      tol_meV=equalise_tol_meV).voltages_V
             except (EqualiseError, WellError) as err:
                 failures.append(f"barriers {v} V: equalising the plungers: {err}")
                 continue
@@ -213,15 +204,7 @@ def lattice_vs_barrier(
             failures.append(f"barriers {v} V: {err}")
             continue
         valid[i] = True
-        out["t"][i], out["J"][i] = hp.t_meV[tuple(pairs.T)], hp.J_meV[tuple(pairs.T)]
-        if nd:
-            out["t_diagonal"][i] = hp.t_meV[tuple(diag.T)]
-        out["e"][i], out["U"][i], out["U_sdev"][i] = hp.e_meV, hp.U_meV, hp.U_sdev_meV
-        out["projection_weight"][i] = hp.projection_weight
-        # From this row's orbitals: a second fit and diagonalisation would give the same.
-        h2 = float(hp.x_nm[1] - hp.x_nm[0]) ** 2
-        out["lever_arm"][i] = density_lever_arms(unit, hp.orbitals**2 * h2, hp.x_nm, hp.y_nm,
-                                                 gates=names, material=material)
+        _fill_row(out, i, hp, pairs, diag, unit, material)
     data = out | {
         "abs_t": np.abs(out["t"]),
         "valid": valid,
@@ -247,3 +230,50 @@ def lattice_vs_barrier(
         "failures": "; ".join(failures),
     }
     return build_dataset(_VARIABLES, data, attrs=attrs)
+
+
+def _checked_sweep(
+    unit: xr.Dataset,
+    base_voltages: Mapping[str, float] | Sequence[float],
+    barrier_gates: Sequence[str],
+    barrier_values_V: ArrayLike,
+    centres_nm: ArrayLike,
+    shape: Sequence[int],
+) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """The gate names, base voltages, swept values and ``(n, 2)`` centres, checked."""
+    names = [str(g) for g in unit["gate"].values]
+    unknown = sorted(set(barrier_gates) - set(names))
+    if unknown:
+        raise KeyError(f"no gate named {unknown}; gates are {names}")
+    base = voltage_vector(names, base_voltages)
+    values = np.asarray(barrier_values_V, dtype=float)
+    if values.ndim != 1 or values.size < 1 or not np.all(np.isfinite(values)):
+        raise ValueError(f"barrier_values_V must be a finite 1D array, got {values!r}")
+    centres = np.asarray(centres_nm, dtype=float)
+    n = int(np.prod(shape))
+    if centres.shape != (n, 2):
+        raise ValueError(f"an array of shape {list(shape)} has {n} dot centres, got "
+                         f"{centres.shape}")
+    return names, base, values, centres
+
+
+def _fill_row(
+    out: dict[str, np.ndarray],
+    i: int,
+    hp: HubbardParameters,
+    pairs: np.ndarray,
+    diag: np.ndarray,
+    unit: xr.Dataset,
+    material: Material,
+) -> None:
+    """Row ``i`` of the table from the array's model ``hp``."""
+    out["t"][i], out["J"][i] = hp.t_meV[tuple(pairs.T)], hp.J_meV[tuple(pairs.T)]
+    if len(diag):
+        out["t_diagonal"][i] = hp.t_meV[tuple(diag.T)]
+    out["e"][i], out["U"][i], out["U_sdev"][i] = hp.e_meV, hp.U_meV, hp.U_sdev_meV
+    out["projection_weight"][i] = hp.projection_weight
+    # From this row's orbitals: a second fit and diagonalisation would give the same.
+    h2 = float(hp.x_nm[1] - hp.x_nm[0]) ** 2
+    out["lever_arm"][i] = density_lever_arms(unit, hp.orbitals**2 * h2, hp.x_nm, hp.y_nm,
+                                             gates=[str(g) for g in unit["gate"].values],
+                                             material=material)

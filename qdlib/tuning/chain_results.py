@@ -10,8 +10,8 @@ import xarray as xr
 
 from qdlib import io
 from qdlib.io import Variable
-from qdlib.tuning.chain import ChainResult
-from qdlib.tuning.results import study_summary, trial_table
+from qdlib.tuning.chain import ChainResult, ChainStep
+from qdlib.tuning.results import TrialTable, study_summary, trial_table
 
 __all__ = [
     "chain_dataset",
@@ -77,71 +77,30 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
     tables = [trial_table(s.study) for s in result.steps]
     n_step, n_gate, n_bond = len(result.steps), len(result.gates), len(result.t_target_meV)
     n_trial = max(len(t) for t in tables)
-    shape = (n_step, n_trial)
-    voltage = np.full((*shape, n_gate), np.nan)
-    pitch = np.full((*shape, n_bond), np.nan)
-    t, J = np.full((*shape, n_bond), np.nan), np.full((*shape, n_bond), np.nan)
-    U, e = np.full((*shape, n_bond + 1), np.nan), np.full((*shape, n_bond + 1), np.nan)
-    number = np.full(shape, -1, dtype=np.int64)
-    accepted = np.full(shape, -1, dtype=np.int8)
-    within = np.full(shape, -1, dtype=np.int8)
-    decision, loss = np.full(shape, np.nan), np.full(shape, np.nan)
-    sample_time, wall_time = np.full(shape, np.nan), np.full(shape, np.nan)
-    free = np.zeros((n_step, n_gate), dtype=np.int8)
-    tied_to = np.full((n_step, n_gate), -1, dtype=np.int64)
-    selected = np.zeros(n_step, dtype=np.int64)
-    selected_within = np.zeros(n_step, dtype=np.int8)
+    trials = _empty_trials((n_step, n_trial), n_gate, n_bond)
+    steps = {
+        "free": np.zeros((n_step, n_gate), dtype=np.int8),
+        "tied_to": np.full((n_step, n_gate), -1, dtype=np.int64),
+        "selected": np.zeros(n_step, dtype=np.int64),
+        "selected_within_tolerance": np.zeros(n_step, dtype=np.int8),
+    }
     for k, (step, table) in enumerate(zip(result.steps, tables, strict=True)):
-        n = len(table)
-        cols = list(step.free)
-        step_voltage = voltage[k]  # a view: one advanced index keeps the (trial, gate) order
-        step_voltage[:n] = step.start_voltages_V
-        step_voltage[:n, cols] = table.voltages_V
+        _fill_trials(trials, k, step, table, result)
+        steps["free"][k, list(step.free)] = 1
         for gate, source in step.tied:
-            step_voltage[:n, gate] = step_voltage[:n, source]
-        pitch[k, :n] = step.start_pitch_nm
-        pitch[k, :n, step.pitch_bond] = table.pitch_nm
-        for bond, source in step.tied_pitch:
-            pitch[k, :n, bond] = pitch[k, :n, source]
-        t[k, :n], J[k, :n], U[k, :n], e[k, :n] = table.t_meV, table.J_meV, table.U_meV, table.e_meV
-        number[k, :n] = table.number
-        accepted[k, :n] = table.accepted
-        m = step.n_targeted
-        rel = np.abs(np.abs(table.t_meV[:, :m]) / result.t_target_meV[:m] - 1.0)
-        with np.errstate(invalid="ignore"):
-            within[k, :n] = table.accepted & (rel.max(axis=1) <= result.tolerance)
-        decision[k, :n], loss[k, :n] = table.decision, table.loss
-        sample_time[k, :n], wall_time[k, :n] = table.sample_time_s, table.wall_time_s
-        free[k, cols] = 1
-        for gate, source in step.tied:
-            tied_to[k, gate] = source
-        selected[k] = step.selection.iteration - 1
-        selected_within[k] = step.selection.meets_targets
+            steps["tied_to"][k, gate] = source
+        steps["selected"][k] = step.selection.iteration - 1
+        steps["selected_within_tolerance"][k] = step.selection.meets_targets
     data = {
         "step": np.arange(n_step),
         "trial": np.arange(n_trial),
         "gate": list(result.gates),
         "bond": np.arange(n_bond),
         "dot": np.arange(n_bond + 1),
-        "voltage": voltage,
-        "pitch": pitch,
         "polish": np.array([s.polish for s in result.steps], dtype=np.int8),
-        "free": free,
-        "tied_to": tied_to,
-        "trial_number": number,
-        "accepted": accepted,
-        "within_tolerance": within,
-        "decision": decision,
-        "loss": loss,
-        "t": t,
-        "J": J,
-        "U": U,
-        "e": e,
-        "sample_time": sample_time,
-        "wall_time": wall_time,
+        **trials,
+        **steps,
         "n_trials": np.array([len(tb) for tb in tables]),
-        "selected": selected,
-        "selected_within_tolerance": selected_within,
         "t_target": result.t_target_meV,
         "voltage_low": result.low_V,
         "voltage_high": result.high_V,
@@ -160,6 +119,46 @@ def chain_dataset(result: ChainResult) -> xr.Dataset:
         "study_names": ",".join(s.study.study_name for s in result.steps),
     }
     return io.build_dataset(_CHAIN_VARIABLES, data, attrs=attrs)
+
+
+def _empty_trials(shape: tuple[int, int], n_gate: int, n_bond: int) -> dict[str, np.ndarray]:
+    """The ``(step, trial, ...)`` arrays of :func:`chain_dataset`, padded (NaN, or -1)."""
+    nan = {"voltage": (*shape, n_gate), "pitch": (*shape, n_bond), "t": (*shape, n_bond),
+           "J": (*shape, n_bond), "U": (*shape, n_bond + 1), "e": (*shape, n_bond + 1),
+           "decision": shape, "loss": shape, "sample_time": shape, "wall_time": shape}
+    return {name: np.full(size, np.nan) for name, size in nan.items()} | {
+        "trial_number": np.full(shape, -1, dtype=np.int64),
+        "accepted": np.full(shape, -1, dtype=np.int8),
+        "within_tolerance": np.full(shape, -1, dtype=np.int8),
+    }
+
+
+def _fill_trials(
+    a: dict[str, np.ndarray], k: int, step: ChainStep, table: TrialTable, result: ChainResult
+) -> None:
+    """Step ``k``'s trials into the arrays of :func:`_empty_trials`: the whole chain of every
+    trial, frozen and tied parts included."""
+    n = len(table)
+    step_voltage = a["voltage"][k]  # a view: one advanced index keeps the (trial, gate) order
+    step_voltage[:n] = step.start_voltages_V
+    step_voltage[:n, list(step.free)] = table.voltages_V
+    for gate, source in step.tied:
+        step_voltage[:n, gate] = step_voltage[:n, source]
+    pitch = a["pitch"]
+    pitch[k, :n] = step.start_pitch_nm
+    pitch[k, :n, step.pitch_bond] = table.pitch_nm
+    for bond, source in step.tied_pitch:
+        pitch[k, :n, bond] = pitch[k, :n, source]
+    a["t"][k, :n], a["J"][k, :n] = table.t_meV, table.J_meV
+    a["U"][k, :n], a["e"][k, :n] = table.U_meV, table.e_meV
+    a["trial_number"][k, :n] = table.number
+    a["accepted"][k, :n] = table.accepted
+    m = step.n_targeted
+    rel = np.abs(np.abs(table.t_meV[:, :m]) / result.t_target_meV[:m] - 1.0)
+    with np.errstate(invalid="ignore"):
+        a["within_tolerance"][k, :n] = table.accepted & (rel.max(axis=1) <= result.tolerance)
+    a["decision"][k, :n], a["loss"][k, :n] = table.decision, table.loss
+    a["sample_time"][k, :n], a["wall_time"][k, :n] = table.sample_time_s, table.wall_time_s
 
 
 def chain_summary(result: ChainResult) -> dict[str, Any]:
