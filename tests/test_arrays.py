@@ -33,7 +33,7 @@ from qdlib.plots.style import save_png
 from qdlib.plots.tuning_data import lattice_point, lattice_potential
 from qdlib.plots.tuning_figures import plot_lattice
 from qdlib.states.labels import label_potential
-from qdlib.states.sites import HubbardSettings, n_site_model
+from qdlib.states.sites import HubbardSettings, site_model
 from qdlib.tables.lattice import lattice_vs_barrier
 from qdlib.tuning.loss import Evaluation, Targets, capped, check_evaluation
 from qdlib.tuning.physics import DotArray, LatticeObjective
@@ -95,8 +95,9 @@ def test_the_two_dot_array_has_the_model_designs_potentials_labels_and_t(paper_l
         out[kind] = (
             units["phi"].values,
             label_potential(V, design.dot_centres_nm),
-            n_site_model(V, design.dot_centres_nm, material=Material(),
-                         settings=HubbardSettings(n_shell=4, coulomb="fourier")).t_meV[0, 1],
+            site_model(V, design.dot_centres_nm, material=Material(),
+                       settings=HubbardSettings(n_shell=4, coulomb="fourier")
+                       ).require().t_meV[0, 1],
         )
     (phi_m, label_m, t_m), (phi_a, label_a, t_a) = out["model"], out["array"]
     assert np.abs(phi_a - phi_m).max() <= 10 * RTOL * np.abs(phi_m).max()
@@ -181,7 +182,7 @@ def test_equal_t_on_the_four_bonds_at_symmetric_voltages(plaquette_units):
     }
     settings = HubbardSettings(n_shell=4, coulomb="fourier")
     V = potential_energy_meV(units, voltages)
-    dots = n_site_model(V, design.dot_centres_nm, material=Material(), settings=settings)
+    dots = site_model(V, design.dot_centres_nm, material=Material(), settings=settings).require()
     t = dots.t_meV
     bonds = [t[b.dots] for b in array_bonds((2, 2))]
     diagonals = [t[pair] for pair in diagonal_pairs((2, 2))]
@@ -193,7 +194,7 @@ def test_equal_t_on_the_four_bonds_at_symmetric_voltages(plaquette_units):
     # A broken symmetry shows: a higher barrier on one bond weakens it alone.
     voltages["BH0_1"] -= 0.1
     V = potential_energy_meV(units, voltages)
-    t = n_site_model(V, design.dot_centres_nm, material=Material(), settings=settings).t_meV
+    t = site_model(V, design.dot_centres_nm, material=Material(), settings=settings).require().t_meV
     assert abs(t[0, 1]) < 0.9 * abs(bonds[0])
 
 
@@ -504,7 +505,7 @@ def test_the_lattice_objective_reads_t_on_the_bonds(plaquette_units):
     assert ev.decision == pytest.approx(ev.projection_weight.min() - 0.9, abs=1e-12)
     assert ev.decision > 0
     full = potential_energy_meV(units, dots.voltages(v))
-    t = n_site_model(full, design.dot_centres_nm, material=Material(), settings=FAST).t_meV
+    t = site_model(full, design.dot_centres_nm, material=Material(), settings=FAST).require().t_meV
     np.testing.assert_allclose(ev.t_meV, [t[b] for b in BONDS], rtol=1e-10)
     np.testing.assert_allclose(ev.t_meV, ev.t_meV[0], rtol=1e-6)  # C4
     assert ev.U_meV.shape == ev.e_meV.shape == ev.projection_weight.shape == (4,)

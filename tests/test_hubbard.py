@@ -322,8 +322,8 @@ def test_pitch_validation_contract() -> None:
     stack = chain_stack([60.0, 65.0, 70.0, 75.0, 80.0, 85.0])
     ds = pitch_validation(fixed_chain, Z0, [62.5, 70.0, 77.5], nominal_pitch_nm=70.0,
                           material=MAT, settings=HubbardSettings(n_shell=6), stack=stack)
-    assert ds.t.dims == ("pitch_method", "source", "pitch", "bond")
-    assert list(ds.pitch_method.values) == ["translation", "moved", "interpolated", "replaced"]
+    assert ds.t.dims == ("realisation", "source", "pitch", "bond")
+    assert list(ds.realisation.values) == ["translation", "moved", "interpolated", "replaced"]
     assert list(ds.compared.values) == ["translation", "moved", "interpolated"]
     assert list(ds.source.values) == ["lcho", "grid"]
     assert ds.t_rel_error.dims == ("compared", "pitch", "bond")

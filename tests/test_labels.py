@@ -7,12 +7,13 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose, assert_array_equal
 
+from qdlib.hubbard.model import hubbard_parameters
 from qdlib.material import Material
 from qdlib.states import labels
 from qdlib.states.labels import check_model, find_wells, label_potential, labels_from_raw
 from qdlib.states.lcho import WellError
 from qdlib.states.schrodinger import solve_states
-from qdlib.states.sites import HubbardSettings, n_site_model
+from qdlib.states.sites import HubbardSettings, InvalidModel, judge, site_model
 
 H_NM = 5.0
 X_NM = np.arange(-150.0, 150.0 + H_NM / 2, H_NM)  # 61 x 41 nodes
@@ -254,8 +255,9 @@ def test_dot_detuned_past_its_orbital_spacing_passes_strict_but_holds_no_model()
     assert not c.valid and "lowest states" in c.reason
     assert c.projection_weight[0] > 0.99 and c.projection_weight[1] < 1e-6
     assert c.min_projection_weight < 0.9
-    with pytest.raises(WellError):
-        n_site_model(V, CENTRES, material=Material())
+    with pytest.raises(InvalidModel) as info:
+        site_model(V, CENTRES, material=Material()).require()
+    assert info.value.verdict.reason == c.reason
 
 
 def test_detuning_below_the_orbital_spacing_keeps_the_model():
@@ -286,7 +288,7 @@ def test_model_check_propagates_numerical_and_input_errors(monkeypatch):
     def fail(*args, **kwargs):
         raise np.linalg.LinAlgError("eigh did not converge")
 
-    monkeypatch.setattr(labels, "n_site_model", fail)
+    monkeypatch.setattr(labels, "site_model", fail)
     with pytest.raises(np.linalg.LinAlgError):
         check_model(field(DOUBLE), CENTRES)
 
@@ -349,3 +351,32 @@ def test_bad_arguments_raise(kwargs, match):
     args = {"centres_nm": CENTRES, **kwargs}
     with pytest.raises(ValueError, match=match):
         label_potential(field(DOUBLE), **args)
+
+
+def test_the_verdict_applies_the_floor_once_and_reports_the_margin():
+    low = judge([0.95, 0.89], 0.9)
+    assert not low.valid and low.margin == pytest.approx(-0.01)
+    assert "dot(s) [1]" in low.reason and "min_projection_weight = 0.9" in low.reason
+    high = judge([0.95, 0.91], 0.9)
+    assert high.valid and high.reason == "" and high.margin == pytest.approx(0.01)
+    assert judge([0.1, 0.2], 0.0).valid  # floor 0: the check is off
+
+
+def test_a_missing_well_is_a_verdict_not_an_error():
+    model = site_model(field(gauss(-50)), CENTRES, material=Material())
+    assert model.dots is None and model.oscillators == ()
+    v = model.verdict
+    assert not v.valid and not v.weighed and np.isnan(v.margin)
+    with pytest.raises(InvalidModel) as info:
+        model.require()
+    assert info.value.verdict is v and info.value.projection_weight is None
+
+
+def test_a_valid_model_carries_its_verdict_into_the_hubbard_parameters():
+    V = field(DOUBLE)
+    model = site_model(V, CENTRES, material=Material())
+    hp = hubbard_parameters(V, centres_nm=CENTRES, material=Material(),
+                            settings=HubbardSettings(coulomb="fourier"))
+    assert model.verdict.valid and hp.verdict.valid
+    np.testing.assert_array_equal(hp.verdict.projection_weight, model.dots.projection_weight)
+    assert hp.verdict.margin == pytest.approx(hp.projection_weight.min() - 0.9)

@@ -7,24 +7,26 @@ Poisson solves of the model design with its gates re-placed at each pitch.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import xarray as xr
 from numpy.testing import assert_allclose
 from test_hubbard import MAT, PITCH, Z0, chain_stack, fixed_chain
 
-from qdlib.electrostatics.pitch import PitchStack, at_pitch, read_units, stack_pitches
+from qdlib.electrostatics.pitch import PitchStack, at_pitch, read_units
 from qdlib.electrostatics.poisson import PoissonProblem
 from qdlib.electrostatics.unit_potentials import at_nodes_of, unit_potentials
 from qdlib.hubbard.model import hubbard_parameters
-from qdlib.layouts.design import pitch_designs, resolve_record
+from qdlib.layouts.design import pitch_designs
 from qdlib.layouts.gates import LateralGrid
 from qdlib.layouts.heterostructure import Heterostructure
+from qdlib.layouts.pitches import PitchPlan, stack_pitches
 from qdlib.layouts.shapes import model_design
 from qdlib.states.sites import HubbardSettings
 from qdlib.states.window import potential_at_pitch
 from qdlib.tuning.physics import DotArray
-from qdlib.tuning.studies import study_pitch_bounds
 
 KNOTS = [60.0, 65.0, 70.0, 75.0, 80.0, 85.0]
 FOURIER = HubbardSettings(coulomb="fourier", n_shell=6)
@@ -139,16 +141,25 @@ def test_a_dot_array_with_a_stack_is_the_re_placed_chain() -> None:
 
 
 def test_a_study_searches_only_the_pitches_it_can_realise() -> None:
-    record = resolve_record({"kind": "model", "pitch_nm": 105.0},
-                            model_design(LateralGrid.from_size(10.0, (400.0, 300.0))))
     stack = chain_stack(KNOTS)
-    bo = {"pitch_bounds_nm": [62.0, 84.0], "pitch_method": "replaced"}
-    assert study_pitch_bounds(bo, record, stack) == (62.0, 84.0)
+    plan = PitchPlan(method="replaced", bounds_nm=(62.0, 84.0))
+    assert plan.search_box(105.0, stack.bounds_nm) == (62.0, 84.0)
     # No stack (an image or GDSII layout): the pitch as drawn, no parameter of the study.
-    assert study_pitch_bounds(bo, record, None) == (105.0, 105.0)
-    assert study_pitch_bounds(bo | {"pitch_method": "translation"}, record, None) == (62.0, 84.0)
+    assert plan.search_box(105.0, None) == (105.0, 105.0)
+    assert replace(plan, method="translation").search_box(105.0, None) == (62.0, 84.0)
     with pytest.raises(ValueError, match="beyond the design's solved pitches"):
-        study_pitch_bounds(bo | {"pitch_bounds_nm": [55.0, 84.0]}, record, stack)
+        replace(plan, bounds_nm=(55.0, 84.0)).search_box(105.0, stack.bounds_nm)
+    with pytest.raises(ValueError, match="pitch_method"):
+        PitchPlan(method="moved")
+
+
+def test_the_pitch_plan_solves_only_model_designs_under_replaced() -> None:
+    bo = {"pitch_method": "replaced", "pitch_bounds_nm": [90.0, 130.0], "pitch_spacing_nm": 10.0}
+    plan = PitchPlan.from_config(bo)
+    assert plan.knots("model", 105.0) == stack_pitches([90.0, 130.0], 105.0, 10.0)
+    assert plan.knots("image", 105.0) == ()
+    assert PitchPlan.from_config(bo | {"pitch_method": "translation"}).knots("model", 105.0) == ()
+    assert replace(plan, bounds_nm=(105.0, 105.0)).knots("model", 105.0) == ()  # one pitch
 
 
 def _layers():

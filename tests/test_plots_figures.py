@@ -152,10 +152,10 @@ def test_validation(tmp_path):
     t = np.array([[[[0.7], [0.3]], [[0.72], [0.3]]], [[[1.0], [0.31]], [[1.02], [0.3]]],
                   [[[1.2], [0.3]], [[1.25], [0.31]]]])
     ds = xr.Dataset(
-        {"t": (("pitch_method", "source", "pitch", "bond"), t),
+        {"t": (("realisation", "source", "pitch", "bond"), t),
          "t_rel_error": (("compared", "pitch", "bond"), t[:2, 0] / t[2, 0] - 1),
-         "lcho_error": (("pitch_method", "pitch", "bond"), t[:, 0] / t[:, 1] - 1)},
-        coords={"pitch_method": ["translation", "interpolated", "replaced"],
+         "lcho_error": (("realisation", "pitch", "bond"), t[:, 0] / t[:, 1] - 1)},
+        coords={"realisation": ["translation", "interpolated", "replaced"],
                 "compared": ["translation", "interpolated"], "source": ["lcho", "grid"],
                 "pitch": a, "bond": [0]},
         attrs={"nominal_pitch_nm": 105.0, "stack_pitches_nm": [90.0, 105.0, 130.0],

@@ -81,14 +81,14 @@ def _validation() -> xr.Dataset:
     t[3, 0, :, 0] = [-1.163, -0.2773]
     return xr.Dataset(
         {
-            "t": (("pitch_method", "source", "pitch", "bond"), t),
+            "t": (("realisation", "source", "pitch", "bond"), t),
             "t_rel_error": (
                 ("compared", "pitch", "bond"),
                 np.array([[[-0.30705964], [np.nan]], [[0.8595943], [-0.66459522]],
                           [[0.00315796], [0.02926132]]]),
             ),
         },
-        coords={"pitch_method": methods, "source": ["lcho", "grid"], "pitch": [100.0, 108.7],
+        coords={"realisation": methods, "source": ["lcho", "grid"], "pitch": [100.0, 108.7],
                 "bond": [0], "compared": methods[:3]},
         attrs={"error_method": "lcho"},
     )

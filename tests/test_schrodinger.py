@@ -11,8 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
+from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.material import Material
-from qdlib.states.schrodinger import GridHamiltonian, crop_window, grid_spacing_nm, solve_states
+from qdlib.states.schrodinger import GridHamiltonian, crop_window, solve_states
 
 MAT = Material()
 

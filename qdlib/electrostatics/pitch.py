@@ -1,10 +1,9 @@
 """Dot pitch by re-placed gates: unit potentials solved at a few pitches, splined in between.
 
 A model design re-drawn at pitch ``a`` (its gates re-placed,
-:func:`qdlib.layouts.shapes.model_design`)
-is solved by Poisson at the knots ``a_1 < ... < a_K`` that span the BO's pitch box
-(:func:`stack_pitches`). Between them every node's unit potential is a not-a-knot cubic spline
-in ``a``:
+:func:`qdlib.layouts.shapes.model_design`) is solved by Poisson at the knots ``a_1 < ... <
+a_K`` that span the BO's pitch box (:meth:`qdlib.layouts.pitches.PitchPlan.knots`). Between
+them every node's unit potential is a not-a-knot cubic spline in ``a``:
 
 .. math::
 
@@ -31,6 +30,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import xarray as xr
@@ -45,43 +45,14 @@ __all__ = [
     "Units",
     "at_pitch",
     "gate_names",
-    "pitch_method",
     "read_units",
-    "stack_pitches",
+    "realisation",
 ]
 
 _FIELDS = ("phi", "phi0")
 # A pitch within this many nm of a knot takes the knot's solve itself (bit for bit).
 _ON_KNOT_NM = 1e-9
 _CACHE_SIZE = 8
-
-
-def stack_pitches(
-    bounds_nm: Sequence[float], nominal_nm: float, spacing_nm: float
-) -> tuple[float, ...]:
-    """The knots of a design's stack: ``low, low + s, ...`` up to ``high`` (``high`` itself
-    always a knot, the last step shorter if ``s`` does not divide the box), and the nominal
-    pitch, which is solved anyway (the design itself) and is what ``pitch_nm=None`` means.
-    A grid knot within ``s/4`` of the nominal one is dropped: two knots that close would
-    carry their solves' rasterisation noise into the spline amplified (a weight of ~13 for
-    knots ``s/20`` apart, against < 2 for these). A fixed pitch (``low = high``) is one knot,
-    with the nominal if it differs.
-
-    Raises ``ValueError`` for a box that is not ``0 < low <= high`` or a spacing that is not
-    > 0.
-    """
-    low, high = (float(b) for b in bounds_nm)
-    if not 0 < low <= high:
-        raise ValueError(f"pitch bounds must be 0 < low <= high nm, got {list(bounds_nm)}")
-    if not spacing_nm > 0:
-        raise ValueError(f"the pitch spacing must be > 0 nm, got {spacing_nm!r}")
-    n = int(np.ceil((high - low) / spacing_nm - 1e-9))
-    grid = {round(low + k * spacing_nm, 9) for k in range(n)} | {high}
-    nominal = float(nominal_nm)
-    close = {a for a in grid if 0 < abs(a - nominal) < spacing_nm / 4}
-    if low == high:
-        close = set()  # the fixed pitch itself is what the studies evaluate
-    return tuple(sorted((grid - close) | {nominal}))
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,6 +68,8 @@ class PitchStack:
     """
 
     units: xr.Dataset
+    method: ClassVar[str] = "replaced"
+    """How it realises a pitch (:func:`realisation`)."""
     _splines: dict[str, CubicSpline] = field(init=False, repr=False)
     _cache: dict[float, tuple[xr.Dataset, np.ndarray]] = field(init=False, repr=False)
 
@@ -275,6 +248,8 @@ class MovedGates:
         ``(N, 2)`` its nominal dot centres, increasing in ``x``.
     """
 
+    method: ClassVar[str] = "moved"
+    """How it realises a pitch (:func:`realisation`)."""
     unit: xr.Dataset
     centres_nm: np.ndarray
 
@@ -374,9 +349,8 @@ PITCH_REALISATION = {
 }
 
 
-def pitch_method(unit: Units) -> str:
-    """``"replaced"`` for a stack (:class:`qdlib.electrostatics.pitch.PitchStack`), ``"moved"`` for
-    :class:`qdlib.electrostatics.pitch.MovedGates`, else ``"translation"``."""
-    if isinstance(unit, MovedGates):
-        return "moved"
-    return "translation" if isinstance(unit, xr.Dataset) else "replaced"
+def realisation(unit: Units) -> str:
+    """How ``unit`` realises a pitch: its ``method`` (``"replaced"`` for a
+    :class:`PitchStack`, ``"moved"`` for :class:`MovedGates`), ``"translation"`` for the unit
+    potentials of one geometry; the key of :data:`PITCH_REALISATION`."""
+    return "translation" if isinstance(unit, xr.Dataset) else unit.method

@@ -58,7 +58,7 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 
-from qdlib.states.schrodinger import grid_spacing_nm
+from qdlib.electrostatics.potential import grid_spacing_nm
 
 __all__ = ["TranslatedPotential", "new_centres_x", "pitches", "sample_columns", "translate_pitch"]
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
@@ -18,7 +17,7 @@ from numpy.typing import ArrayLike
 from qdlib._util import attrs as _attrs
 from qdlib._util import read_only as _frozen
 from qdlib.electrostatics.pitch import Units, at_pitch, gate_names
-from qdlib.electrostatics.potential import Voltages
+from qdlib.electrostatics.potential import Voltages, grid_spacing_nm
 from qdlib.electrostatics.translation import translate_pitch
 from qdlib.material import Material
 from qdlib.states.lcho import (
@@ -26,12 +25,8 @@ from qdlib.states.lcho import (
     lcho_basis,
     lcho_matrices,
 )
-from qdlib.states.schrodinger import grid_spacing_nm
-from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, fitted_dot_hamiltonian
+from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, site_model
 from qdlib.states.window import potential_at_pitch
-
-if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
-    pass
 
 __all__ = [
     "OnSite",
@@ -102,15 +97,8 @@ def onsite_levels(
     x = moved.potential.coords["x"].values
     y = moved.potential.coords["y"].values
     if source == "wannier":
-        _, dots = fitted_dot_hamiltonian(
-            moved.potential,
-            moved.centres_nm,
-            material=material,
-            method=settings.method,
-            n_shell=settings.n_shell,
-            fd_order=settings.fd_order,
-            min_weight=settings.min_projection_weight,
-        )
+        dots = site_model(moved.potential, moved.centres_nm, material=material,
+                          settings=settings).require()
         e, weight, density = dots.e_meV, dots.projection_weight, dots.orbitals**2 * h * h
     else:
         oscillators = fit_oscillators(moved.potential, moved.centres_nm, material=material)

@@ -4,7 +4,7 @@ Paper section III (``docs/design.md``, "Hubbard parameters"). For a potential en
 (meV) on the 2DEG plane and one centre guess per dot, :func:`hubbard_parameters`
 
 1. builds the ``N``-site single-particle model, validity checked
-   (:func:`qdlib.states.sites.n_site_model`: oscillator fits, Wannier-like orbitals ``w_i``,
+   (:func:`qdlib.states.sites.site_model`: oscillator fits, Wannier-like orbitals ``w_i``,
    ``e_i = h_ii``, ``t_ij = h_ij``, the projection-weight floor); an invalid model raises
    :class:`~qdlib.states.lcho.WellError` before any Coulomb integral;
 2. integrates the on-site Coulomb energy ``U_i = <w_i w_i| 2/|r - r'| |w_i w_i>`` with the
@@ -21,13 +21,13 @@ pitch and barrier voltage are in :mod:`qdlib.tables`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 
 from qdlib._util import read_only as _frozen
+from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.hubbard.coulomb import coulomb_fourier, coulomb_vegas
 from qdlib.hubbard.exchange import pair_exchange_meV
 from qdlib.material import Material
@@ -35,11 +35,7 @@ from qdlib.states.lcho import (
     Oscillator,
     WellError,
 )
-from qdlib.states.schrodinger import grid_spacing_nm
-from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, fitted_dot_hamiltonian
-
-if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
-    pass
+from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, Verdict, site_model
 
 __all__ = [
     "HubbardParameters",
@@ -78,6 +74,9 @@ class HubbardParameters:
     projection_weight
         ``(N,)`` weight of each dot's ``(0, 0)`` oscillator orbital inside the span of the
         ``N`` lowest states (1 = fully inside).
+    verdict
+        The model's :class:`~qdlib.states.sites.Verdict` (valid: parameters exist only for a
+        valid model), with its margin above the weight floor.
     method, coulomb
         How ``e, t`` and ``U`` were computed.
     well_width_nm
@@ -95,6 +94,7 @@ class HubbardParameters:
     y_nm: np.ndarray
     oscillators: tuple[Oscillator, ...]
     projection_weight: np.ndarray
+    verdict: Verdict
     method: str
     coulomb: str
     well_width_nm: float
@@ -141,24 +141,19 @@ def hubbard_parameters(
 
     Raises
     ------
-    WellError
-        No well near a centre, two centres in one well, a well at the window edge, or a dot
-        whose ground orbital has less than ``settings.min_projection_weight`` of its weight
-        in the span of the ``N`` lowest states (its ``projection_weight`` attribute).
+    InvalidModel
+        The potential holds no ``N``-site model of the dots (no well near a centre, two
+        centres in one well, a well at the window edge, or a dot whose ground orbital has
+        less than ``settings.min_projection_weight`` of its weight in the span of the ``N``
+        lowest states): its ``verdict`` says which. :func:`qdlib.states.sites.site_model`
+        returns the verdict without raising.
     ValueError
         Malformed potential (NaN, wrong dims, non-uniform grid) or centres, or a bad option.
     """
     method, coulomb, neval = settings.method, settings.coulomb, settings.neval
     well_width_nm = settings.well_width_nm
-    oscillators, dots = fitted_dot_hamiltonian(
-        potential,
-        centres_nm,
-        material=material,
-        method=method,
-        n_shell=settings.n_shell,
-        fd_order=settings.fd_order,
-        min_weight=settings.min_projection_weight,
-    )
+    model = site_model(potential, centres_nm, material=material, settings=settings)
+    dots, oscillators = model.require(), model.oscillators
     h = grid_spacing_nm(potential)
     n = len(oscillators)
     U, U_sdev = np.empty(n), np.zeros(n)
@@ -183,6 +178,7 @@ def hubbard_parameters(
         y_nm=_frozen(dots.y_nm),
         oscillators=oscillators,
         projection_weight=_frozen(dots.projection_weight),
+        verdict=model.verdict,
         method=method,
         coulomb=coulomb,
         well_width_nm=float(well_width_nm),

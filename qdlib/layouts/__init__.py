@@ -6,5 +6,6 @@
 - :mod:`~qdlib.layouts.image`: designs from a lithography image and its legend;
 - :mod:`~qdlib.layouts.gds`: designs from a GDSII layout;
 - :mod:`~qdlib.layouts.arrays`: the rows x columns dot lattice;
+- :mod:`~qdlib.layouts.pitches`: the pitch plan of a run (``bo.pitch_method``) and its knots;
 - :mod:`~qdlib.layouts.design`: one entry point from a config design, and its NetCDF file.
 """

@@ -21,13 +21,13 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from qdlib.electrostatics.pitch import stack_pitches
 from qdlib.io import Variable, build_dataset, read_image, read_yaml
 from qdlib.layouts.arrays import array_design
 from qdlib.layouts.gates import GateDesign, LateralGrid, subgrid_stride
 from qdlib.layouts.gds import Layout, gds_design, read_layout
 from qdlib.layouts.heterostructure import Heterostructure, StackGrid
 from qdlib.layouts.image import image_design
+from qdlib.layouts.pitches import PitchPlan
 from qdlib.layouts.shapes import model_design, shapes_design
 
 
@@ -359,18 +359,17 @@ def pitch_designs(
 ) -> dict[float, str]:
     """Knot of the pitch stack (nm) -> the design solved with its gates re-placed there.
 
-    ``{name}-p{k}`` for the ``k``-th knot of :func:`qdlib.electrostatics.pitch.stack_pitches` (over
-    ``bo.pitch_bounds_nm``, ``bo.pitch_spacing_nm`` apart), ``name`` itself at the nominal
-    pitch. Empty where no stack realises the pitch: no ``bo``, ``bo.pitch_method:
-    translation``, a design that is not a model one (qdlib cannot re-place drawn gates), or a
-    box that holds no pitch but the nominal.
+    ``{name}-p{k}`` for the ``k``-th knot of the run's :class:`~qdlib.layouts.pitches.PitchPlan`
+    (:meth:`~qdlib.layouts.pitches.PitchPlan.knots`: over ``bo.pitch_bounds_nm``,
+    ``bo.pitch_spacing_nm`` apart), ``name`` itself at the nominal pitch. Empty where no stack
+    realises the pitch: no ``bo``, ``bo.pitch_method: translation``, a design that is not a
+    model one (qdlib cannot re-place drawn gates), or a box that holds no pitch but the
+    nominal.
     """
-    if bo is None or bo["pitch_method"] != "replaced" or spec["kind"] != "model":
+    if bo is None:
         return {}
-    nominal = float(spec["pitch_nm"])
-    knots = stack_pitches(bo["pitch_bounds_nm"], nominal, bo["pitch_spacing_nm"])
-    if len(knots) < 2:
-        return {}
+    nominal = float(spec.get("pitch_nm", np.nan))
+    knots = PitchPlan.from_config(bo).knots(spec["kind"], nominal)
     return {a: name if a == nominal else f"{name}-p{k}" for k, a in enumerate(knots)}
 
 

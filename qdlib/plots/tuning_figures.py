@@ -352,9 +352,9 @@ def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
         ds = validations[name]
         a = ds["pitch"].values
         b = ds["bond"].values[0]
-        for method in ds["pitch_method"].values:
+        for method in ds["realisation"].values:
             for source, marker in zip(ds["source"].values, ("o", "s"), strict=False):
-                t = np.abs(ds["t"].sel(pitch_method=method, source=source, bond=b).values)
+                t = np.abs(ds["t"].sel(realisation=method, source=source, bond=b).values)
                 ax.plot(a, t, ls=styles.get(str(method), "-"), marker=marker,
                         label=f"{method}, {source}")
         knots = np.atleast_1d(ds.attrs.get("stack_pitches_nm", []))
@@ -370,7 +370,7 @@ def plot_validation(validations: Mapping[str, xr.Dataset]) -> Figure:
         for method in ds["compared"].values:
             ax2.plot(a, 100 * ds["t_rel_error"].sel(compared=method, bond=b), "o-",
                      label=f"{method} / replaced - 1 ({error_method})")
-        ax2.plot(a, 100 * ds["lcho_error"].sel(pitch_method="replaced", bond=b), "s--",
+        ax2.plot(a, 100 * ds["lcho_error"].sel(realisation="replaced", bond=b), "s--",
                  label="LCHO / grid - 1 (replaced)")
         ax2.axhline(0, color="k", lw=0.8)
         for level in (-2, 2):

@@ -247,7 +247,7 @@ def validation_table(tables: Mapping[str, xr.Dataset]) -> str:
     ----------
     tables
         ``{design: dataset}`` with ``t_rel_error`` (compared, pitch, bond) and ``t``
-        (pitch_method, source, pitch, bond).
+        (realisation, source, pitch, bond).
 
     Returns
     -------
@@ -260,8 +260,8 @@ def validation_table(tables: Mapping[str, xr.Dataset]) -> str:
     for design, ds in tables.items():
         pitches = ds["pitch"].values
         rows = []
-        if "t" in ds and "replaced" in ds["pitch_method"].values:
-            t = ds["t"].sel(pitch_method="replaced")
+        if "t" in ds and "replaced" in ds["realisation"].values:
+            t = ds["t"].sel(realisation="replaced")
             if "source" in t.dims:
                 source = str(ds.attrs.get("error_method", t["source"].values[0]))
                 t = t.sel(source=source)

@@ -18,7 +18,7 @@ Two readings of "no well is empty" are kept side by side:
 A third label needs the ``N``-site model itself:
 
 - ``label_model``: the strict label and a valid ``N``-site model (:func:`check_model`): the
-  construction of ``e`` and ``t`` that BO uses (:func:`qdlib.states.sites.n_site_model`) succeeds,
+  construction of ``e`` and ``t`` that BO uses (:func:`qdlib.states.sites.site_model`) holds,
   every dot's s-orbital keeping at least ``hubbard.min_projection_weight`` of its weight in
   the span of the ``N`` lowest states. The strict label accepts potentials where the ``N``
   lowest states are not the dots' s-orbitals (one dot detuned by about its orbital spacing):
@@ -50,14 +50,13 @@ from numpy.typing import ArrayLike
 from scipy import ndimage
 
 from qdlib._util import read_only as _read_only
+from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.material import Material
-from qdlib.states.lcho import WellError
-from qdlib.states.schrodinger import EIGSH_TOL, grid_spacing_nm, solve_states
-from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, n_site_model
+from qdlib.states.schrodinger import EIGSH_TOL, solve_states
+from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, Verdict, site_model
 
 __all__ = [
     "LabelResult",
-    "ModelCheck",
     "Wells",
     "chain_bonds",
     "check_model",
@@ -155,43 +154,14 @@ class LabelResult:
         return self.label_strict if self.strict else self.label_paper
 
 
-@dataclass(frozen=True, eq=False)
-class ModelCheck:
-    """Whether a potential holds the ``N``-site model of its dots (:func:`check_model`).
-
-    Attributes
-    ----------
-    valid
-        The model exists: the wells were fitted and every dot's projection weight is at
-        least the threshold.
-    projection_weight
-        ``(N,)`` weight of each dot's ``(0, 0)`` orbital in the span of the ``N`` lowest
-        states; all NaN when the construction stopped before computing it (a missing,
-        merged or edge well).
-    reason
-        Why the model is invalid (the :class:`qdlib.states.lcho.WellError` message), ``""`` when
-        valid.
-    """
-
-    valid: bool
-    projection_weight: np.ndarray
-    reason: str
-
-    @property
-    def min_projection_weight(self) -> float:
-        """Smallest projection weight over the dots, NaN when not computed."""
-        w = self.projection_weight
-        return float(np.min(w)) if np.all(np.isfinite(w)) else float("nan")
-
-
 def check_model(
     potential: xr.DataArray,
     centres_nm: Sequence[Sequence[float]] | np.ndarray,
     *,
     material: Material = _DEFAULT_MATERIAL,
     settings: HubbardSettings = DEFAULT_SETTINGS,
-) -> ModelCheck:
-    """Check that ``potential`` holds the ``N``-site model of its dots, as BO builds it.
+) -> Verdict:
+    """Whether ``potential`` holds the ``N``-site model of its dots, as BO builds it.
 
     Parameters
     ----------
@@ -209,20 +179,11 @@ def check_model(
 
     Returns
     -------
-    ModelCheck
-        Invalid exactly when :func:`qdlib.states.sites.n_site_model` raises
-        :class:`qdlib.states.lcho.WellError`; any other error (bad input, a numerical failure)
-        propagates.
+    qdlib.states.sites.Verdict
+        The verdict of :func:`qdlib.states.sites.site_model`; bad input or a numerical
+        failure is an error, never a verdict.
     """
-    n = len(_centres(centres_nm))
-    try:
-        dots = n_site_model(potential, centres_nm, material=material, settings=settings)
-    except WellError as err:
-        w = err.projection_weight
-        weight = np.full(n, np.nan) if w is None else np.asarray(w, dtype=float)
-        return ModelCheck(valid=False, projection_weight=_read_only(weight), reason=str(err))
-    weight = np.asarray(dots.projection_weight, dtype=float)
-    return ModelCheck(valid=True, projection_weight=_read_only(weight), reason="")
+    return site_model(potential, centres_nm, material=material, settings=settings).verdict
 
 
 def labels_from_raw(

@@ -52,8 +52,9 @@ import scipy.linalg as sla
 import xarray as xr
 from numpy.typing import ArrayLike
 
+from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.material import Material
-from qdlib.states.schrodinger import GridHamiltonian, grid_spacing_nm, solve_states
+from qdlib.states.schrodinger import GridHamiltonian, solve_states
 
 __all__ = [
     "DotHamiltonian",

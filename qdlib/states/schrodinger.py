@@ -49,6 +49,7 @@ import scipy.sparse as sp
 import xarray as xr
 from scipy.sparse.linalg import LinearOperator, eigsh
 
+from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.material import Material
 
 __all__ = [
@@ -56,7 +57,6 @@ __all__ = [
     "GridHamiltonian",
     "SchrodingerResult",
     "crop_window",
-    "grid_spacing_nm",
     "solve_states",
 ]
 
@@ -77,7 +77,6 @@ FD_ORDERS = (2, 4)
 # Second-difference weights at offsets 0, 1, 2 of each order (in units of 1/h^2).
 _STENCILS = {2: (2.0, -1.0), 4: (30.0 / 12, -16.0 / 12, 1.0 / 12)}
 
-_SPACING_RTOL = 1e-6  # tolerates float64 rounding in coordinates built by arange or linspace
 _DEFAULT_MATERIAL = Material()  # frozen, so one shared default instance is safe
 
 
@@ -298,51 +297,6 @@ def _upper_band(A: sp.csr_array, bandwidth: int) -> np.ndarray:
     ab = np.zeros((bandwidth + 1, A.shape[0]))
     ab[bandwidth + coo.row[upper] - coo.col[upper], coo.col[upper]] = coo.data[upper]
     return ab
-
-
-def grid_spacing_nm(potential: xr.DataArray) -> float:
-    """Validate ``potential`` as a ``("y", "x")`` field on a uniform square grid; return ``h``.
-
-    Raises
-    ------
-    ValueError
-        If the dims are not ``y`` and ``x``, a coordinate is missing, not increasing, not
-        uniform, the two spacings differ, an axis has fewer than 2 nodes, the values are not
-        finite, or a ``units`` attribute is present and is not meV (values) / nm (coords).
-    """
-    if not isinstance(potential, xr.DataArray):
-        raise ValueError(f"potential must be an xarray.DataArray, got {type(potential).__name__}")
-    if set(potential.dims) != {"y", "x"}:
-        raise ValueError(f"potential dims must be ('y', 'x'), got {potential.dims}")
-    units = potential.attrs.get("units")
-    if units is not None and units != "meV":
-        raise ValueError(f"potential units must be 'meV', got {units!r}")
-    spacing = {}
-    for dim in ("x", "y"):
-        if dim not in potential.coords:
-            raise ValueError(f"potential has no coordinate {dim!r}")
-        coord = potential.coords[dim]
-        c_units = coord.attrs.get("units")
-        if c_units is not None and c_units != "nm":
-            raise ValueError(f"coordinate {dim!r} units must be 'nm', got {c_units!r}")
-        c = np.asarray(coord.values, dtype=float)
-        if c.size < 2:
-            raise ValueError(f"coordinate {dim!r} needs >= 2 nodes, got {c.size}")
-        d = np.diff(c)
-        if not np.all(d > 0):
-            raise ValueError(f"coordinate {dim!r} is not strictly increasing")
-        if not np.allclose(d, d.mean(), rtol=_SPACING_RTOL, atol=0):
-            raise ValueError(
-                f"coordinate {dim!r} is not uniform: spacings from {d.min()} to {d.max()} nm"
-            )
-        spacing[dim] = float(d.mean())
-    if not np.isclose(spacing["x"], spacing["y"], rtol=_SPACING_RTOL, atol=0):
-        raise ValueError(
-            f"x and y spacings differ: h_x = {spacing['x']} nm, h_y = {spacing['y']} nm"
-        )
-    if not np.all(np.isfinite(potential.values)):
-        raise ValueError("potential contains NaN or inf")
-    return spacing["x"]
 
 
 @lru_cache(maxsize=16)

@@ -1,6 +1,6 @@
 """The ``N``-site single-particle model of a potential's dots, and whether it holds.
 
-:class:`HubbardSettings` is the ``hubbard`` config block. :func:`n_site_model` fits an
+:class:`HubbardSettings` is the ``hubbard`` config block. :func:`site_model` fits an
 oscillator to each well (:func:`qdlib.states.lcho.fit_oscillators`), builds Wannier-like dot
 orbitals ``w_i`` from the ``N`` lowest states (of the LCHO basis, ``method="lcho"``, or of the
 grid Hamiltonian, ``method="grid"``) and takes ``h = W^T H W``: ``e_i = h_ii``,
@@ -10,9 +10,13 @@ Validity. The ``N``-site model exists only where the ``N`` lowest states are the
 s-orbitals. Each dot's ``(0, 0)`` oscillator orbital must have at least
 ``settings.min_projection_weight`` of its weight in their span; below that (a dot detuned by
 about its orbital spacing, whose s-orbital has left the ``N`` lowest states for the other dot's
-p-orbital) the construction raises :class:`~qdlib.states.lcho.WellError`, as for a missing
-well. This module sits below the labels (:mod:`qdlib.states.labels`), which call it for the
-model label, and the Hubbard stage, which adds ``U`` and ``J`` (:mod:`qdlib.hubbard.model`).
+p-orbital), or where a well is missing, merged or at the window edge, the model does not hold.
+:func:`site_model` returns that as a value, a :class:`Verdict` (valid, the weights, the
+margin above the floor, the reason), which callers read; :func:`judge` is the one place the
+floor is applied. This module sits below the labels (:mod:`qdlib.states.labels`), which read
+the verdict for the model label, and the Hubbard stage, which adds ``U`` and ``J`` to a valid
+model (:mod:`qdlib.hubbard.model`; asked for the parameters of an invalid one it raises
+:class:`InvalidModel`, which carries the verdict).
 
 Assumption: the carrier's ``z`` extent. The heterostructure's quantum well is not what confines
 the carrier along ``z``: the 2DEG's own triangular confinement at the interface is, over
@@ -24,12 +28,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 
+from qdlib._util import read_only as _frozen
+from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.material import Material
 from qdlib.states.lcho import (
     DotHamiltonian,
@@ -38,18 +44,21 @@ from qdlib.states.lcho import (
     dot_hamiltonian,
     fit_oscillators,
 )
-from qdlib.states.schrodinger import FD_ORDERS, grid_spacing_nm
-
-if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
-    pass
+from qdlib.states.schrodinger import FD_ORDERS
 
 __all__ = [
     "DEFAULT_MARGIN_NM",
     "DEFAULT_MIN_PROJECTION_WEIGHT",
     "DEFAULT_NEVAL",
+    "DEFAULT_SETTINGS",
     "DEFAULT_WELL_WIDTH_NM",
-    "check_projection_weight",
-    "n_site_model",
+    "HubbardSettings",
+    "InvalidModel",
+    "SiteModel",
+    "Verdict",
+    "judge",
+    "site_model",
+    "verdict_of",
 ]
 
 
@@ -166,99 +175,172 @@ DEFAULT_SETTINGS = HubbardSettings()
 """The ``hubbard`` config block's defaults."""
 
 
-def n_site_model(
+@dataclass(frozen=True, eq=False)
+class Verdict:
+    """Whether a potential holds the ``N``-site model of its dots (:func:`site_model`).
+
+    Attributes
+    ----------
+    valid
+        The model exists: every well was found and fitted, and every dot's projection
+        weight is at least ``floor``.
+    projection_weight
+        ``(N,)`` weight of each dot's ``(0, 0)`` oscillator orbital in the span of the ``N``
+        lowest states (1 = fully inside); all NaN where the construction stopped before it
+        (a missing, merged or edge well).
+    floor
+        The least weight the model needs (``hubbard.min_projection_weight``).
+    reason
+        Why the model does not hold; ``""`` when valid.
+    """
+
+    valid: bool
+    projection_weight: np.ndarray
+    floor: float
+    reason: str = ""
+
+    @property
+    def weighed(self) -> bool:
+        """Whether the weights were computed."""
+        return bool(np.all(np.isfinite(self.projection_weight)))
+
+    @property
+    def min_projection_weight(self) -> float:
+        """Smallest projection weight over the dots, NaN when not computed."""
+        return float(np.min(self.projection_weight)) if self.weighed else float("nan")
+
+    @property
+    def margin(self) -> float:
+        """``min_i w_i - floor``: >= 0 where the weights pass, NaN when not computed."""
+        return self.min_projection_weight - float(self.floor)
+
+
+def judge(weights: ArrayLike, floor: float) -> Verdict:
+    """The verdict of computed projection weights: valid when every ``w_i >= floor``.
+
+    The one place the floor is applied; everything else reads the :class:`Verdict`.
+    """
+    w = _frozen(np.asarray(weights, dtype=float))
+    low = np.flatnonzero(w < floor)
+    if not low.size:
+        return Verdict(valid=True, projection_weight=w, floor=float(floor))
+    reason = (
+        f"dot(s) {low.tolist()} keep only {np.round(w[low], 3).tolist()} of their "
+        f"s-orbital in the {w.size} lowest states (< hubbard.min_projection_weight = "
+        f"{floor}): those states are not the dots' s-orbitals (detuning near the "
+        "orbital spacing?)"
+    )
+    return Verdict(valid=False, projection_weight=w, floor=float(floor), reason=reason)
+
+
+def verdict_of(err: WellError, n_dots: int, floor: float) -> Verdict:
+    """The invalid verdict of a construction that stopped (``err``), with the weights it
+    computed (:attr:`InvalidModel.verdict` as it is)."""
+    if isinstance(err, InvalidModel):
+        return err.verdict
+    w = err.projection_weight
+    weights = np.full(n_dots, np.nan) if w is None else np.asarray(w, dtype=float)
+    return Verdict(valid=False, projection_weight=_frozen(weights), floor=float(floor),
+                   reason=str(err))
+
+
+class InvalidModel(WellError):
+    """A potential whose ``N``-site model does not hold, asked for its parameters: carries the
+    :class:`Verdict`."""
+
+    def __init__(self, verdict: Verdict) -> None:
+        weights = verdict.projection_weight if verdict.weighed else None
+        super().__init__(verdict.reason, projection_weight=weights)
+        self.verdict = verdict
+
+
+@dataclass(frozen=True, eq=False)
+class SiteModel:
+    """The ``N``-site single-particle model of a potential's dots and its :class:`Verdict`.
+
+    Attributes
+    ----------
+    verdict
+        Whether the model holds, and why not.
+    oscillators
+        The oscillators fitted to the wells; ``()`` where the fit failed.
+    dots
+        ``h`` (``e_i``, ``t_ij``), the ``N`` lowest levels, the orbitals and the projection
+        weights (:class:`~qdlib.states.lcho.DotHamiltonian`), also for weights below the
+        floor; ``None`` where the construction stopped.
+    """
+
+    verdict: Verdict
+    oscillators: tuple[Oscillator, ...]
+    dots: DotHamiltonian | None
+
+    def require(self) -> DotHamiltonian:
+        """``dots`` of a valid model; :class:`InvalidModel` otherwise."""
+        if not self.verdict.valid:
+            raise InvalidModel(self.verdict)
+        return self.dots
+
+
+def site_model(
     potential: xr.DataArray,
     centres_nm: ArrayLike,
     *,
     material: Material,
     settings: HubbardSettings = DEFAULT_SETTINGS,
-) -> DotHamiltonian:
-    """``e`` and ``t`` of the ``N``-site model of ``potential``, validity checked, no ``U``.
+    method: str | None = None,
+) -> SiteModel:
+    """``e`` and ``t`` of the ``N``-site model of ``potential`` and whether it holds; no ``U``.
 
-    The single-particle part of :func:`hubbard_parameters` (what the BO computes before any
-    Coulomb integral): oscillators fitted to the wells, Wannier-like orbitals by
-    ``settings.method`` and ``settings.n_shell``, and the projection-weight check at
-    ``settings.min_projection_weight``. The training set's model label
-    (:func:`qdlib.states.labels.check_model`) calls it.
+    Oscillators fitted to the wells (:func:`qdlib.states.lcho.fit_oscillators`),
+    Wannier-like orbitals by ``method`` (default ``settings.method``) and ``settings.n_shell``
+    (:func:`qdlib.states.lcho.dot_hamiltonian`), judged at ``settings.min_projection_weight``
+    (:func:`judge`). What the BO computes before any Coulomb integral; the training set's
+    model label (:func:`qdlib.states.labels.check_model`) reads its verdict.
 
     Parameters
     ----------
-    potential, centres_nm, material
-        As in :func:`hubbard_parameters`: ``potential`` is the whole Schrodinger window.
+    potential
+        Carrier potential energy (meV), dims ``("y", "x")``, uniform square grid in nm: the
+        whole Schrodinger window (:func:`qdlib.states.window.potential_at_pitch`).
+    centres_nm
+        ``(N, 2)`` guesses ``(x, y)`` of the dot centres (nm), each in the basin of its well.
+    material
+        Effective-mass material.
     settings
         Its ``method``, ``n_shell``, ``fd_order`` and ``min_projection_weight``.
-
-    Returns
-    -------
-    qdlib.states.lcho.DotHamiltonian
-        ``h`` (``e_i``, ``t_ij``), the ``N`` lowest levels, the orbitals and every dot's
-        ``projection_weight``.
+    method
+        ``"lcho"`` or ``"grid"`` instead of ``settings.method``.
 
     Raises
     ------
-    WellError
-        As :func:`hubbard_parameters`: the potential holds no ``N``-site model of the dots.
     ValueError
-        Malformed potential or centres.
+        Malformed potential or centres, or a bad option; a numerical failure propagates. A
+        potential without the model is a verdict, not an error.
     """
-    _, dots = fitted_dot_hamiltonian(
-        potential,
-        centres_nm,
-        material=material,
-        method=settings.method,
-        n_shell=settings.n_shell,
-        fd_order=settings.fd_order,
-        min_weight=settings.min_projection_weight,
-    )
-    return dots
+    method = settings.method if method is None else method
+    centres = _checked_input(potential, centres_nm, method, settings.n_shell)
+    floor = settings.min_projection_weight
+    try:
+        oscillators = fit_oscillators(potential, centres, material=material)
+        dots = dot_hamiltonian(potential, oscillators, material=material, source=method,
+                               n_shell=int(settings.n_shell), fd_order=int(settings.fd_order))
+    except WellError as err:
+        return SiteModel(verdict_of(err, len(centres), floor), (), None)
+    return SiteModel(judge(dots.projection_weight, floor), oscillators, dots)
 
 
-def check_projection_weight(weight: ArrayLike, minimum: float) -> None:
-    """Raise :class:`WellError` when a dot's s-orbital weight in the ``N`` lowest states is
-    below ``minimum`` (the ``N``-site model does not hold)."""
-    w = np.asarray(weight, dtype=float)
-    low = np.flatnonzero(w < minimum)
-    if low.size:
-        raise WellError(
-            f"dot(s) {low.tolist()} keep only {np.round(w[low], 3).tolist()} of their "
-            f"s-orbital in the {w.size} lowest states (< hubbard.min_projection_weight = "
-            f"{minimum}): those states are not the dots' s-orbitals (detuning near the "
-            "orbital spacing?)",
-            projection_weight=w,
-        )
-
-
-def fitted_dot_hamiltonian(
-    potential: xr.DataArray,
-    centres_nm: ArrayLike,
-    *,
-    material: Material,
-    method: str,
-    n_shell: int,
-    fd_order: int,
-    min_weight: float = 0.0,
-) -> tuple[tuple[Oscillator, ...], DotHamiltonian]:
-    """Fitted oscillators and Wannier-like ``h``; a potential without the dots' wells, or a
-    dot with less than ``min_weight`` of its s-orbital in the ``N`` lowest states, raises
-    :class:`WellError`, anything else (bad input, a numerical failure) its own error."""
+def _checked_input(
+    potential: xr.DataArray, centres_nm: ArrayLike, method: str, n_shell: int
+) -> np.ndarray:
+    """The ``(N, 2)`` centres; malformed input is a ``ValueError``, never a verdict."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if isinstance(n_shell, bool) or int(n_shell) != n_shell or n_shell < 0:
         raise ValueError(f"n_shell must be an integer >= 0, got {n_shell!r}")
-    grid_spacing_nm(potential)  # malformed input is a ValueError, not a WellError
+    grid_spacing_nm(potential)
     centres = np.asarray(centres_nm, dtype=float)
     if centres.ndim != 2 or centres.shape[1] != 2 or centres.shape[0] < 1:
         raise ValueError(f"centres_nm must have shape (N, 2), got {centres.shape}")
     if not np.all(np.isfinite(centres)):
         raise ValueError(f"centres_nm must be finite, got {centres.tolist()}")
-    oscillators = fit_oscillators(potential, centres, material=material)
-    dots = dot_hamiltonian(
-        potential,
-        oscillators,
-        material=material,
-        source=method,
-        n_shell=int(n_shell),
-        fd_order=int(fd_order),
-    )
-    check_projection_weight(dots.projection_weight, min_weight)
-    return oscillators, dots
+    return centres

@@ -41,9 +41,9 @@ from qdlib._util import read_only as _read_only
 from qdlib.electrostatics.potential import potential_energy_meV
 from qdlib.io import Variable, build_dataset
 from qdlib.material import Material
-from qdlib.states.labels import LabelResult, ModelCheck, check_model, label_potential
+from qdlib.states.labels import LabelResult, check_model, label_potential
 from qdlib.states.schrodinger import EIGSH_TOL, crop_window
-from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings
+from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, Verdict
 
 __all__ = [
     "PotentialWindow",
@@ -532,7 +532,7 @@ class _LabelRows:
         for name in _FLAGS:
             self.flags[name][i] = getattr(r, name)
 
-    def put_model(self, i: int, check: ModelCheck) -> None:
+    def put_model(self, i: int, check: Verdict) -> None:
         """Row ``i`` of a strict-accepted sample: its ``N``-site model check."""
         self.model["model_checked"][i] = 1
         self.model["model_valid"][i] = self.model["label_model"][i] = check.valid

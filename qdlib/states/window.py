@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,9 +13,6 @@ from qdlib.electrostatics.translation import TranslatedPotential, translate_pitc
 from qdlib.material import Material
 from qdlib.states.schrodinger import crop_window
 from qdlib.states.sites import DEFAULT_MARGIN_NM
-
-if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
-    pass
 
 __all__ = [
     "potential_at_pitch",

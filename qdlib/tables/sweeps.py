@@ -18,7 +18,7 @@ from qdlib.electrostatics.pitch import (
     PITCH_REALISATION,
     Units,
     gate_names,
-    pitch_method,
+    realisation,
 )
 from qdlib.electrostatics.potential import Voltages, voltage_vector
 from qdlib.hubbard.model import hubbard_parameters
@@ -27,7 +27,7 @@ from qdlib.material import Material
 from qdlib.states.lcho import (
     WellError,
 )
-from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, fitted_dot_hamiltonian
+from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, site_model
 from qdlib.states.window import potential_at_pitch
 
 if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
@@ -233,7 +233,7 @@ def table_vs_barrier(
         dims ``barrier_voltage``, ``pitch``, ``bond``, ``dot``; variables ``abs_t``, ``t``,
         ``e``, ``valid``.
     """
-    method, n_shell, margin_nm = settings.method, settings.n_shell, settings.margin_nm
+    margin_nm = settings.margin_nm
     names = gate_names(unit)
     if barrier_gate not in names:
         raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
@@ -260,21 +260,13 @@ def table_vs_barrier(
                 pitch_nm=float(a),
                 margin_nm=margin_nm,
             )
-            try:
-                _, dots = fitted_dot_hamiltonian(
-                    moved.potential,
-                    moved.centres_nm,
-                    material=material,
-                    method=method,
-                    n_shell=n_shell,
-                    fd_order=settings.fd_order,
-                    min_weight=settings.min_projection_weight,
-                )
-            except WellError as err:
-                failures.append(f"{barrier_gate} = {v} V, pitch {a} nm: {err}")
+            model = site_model(moved.potential, moved.centres_nm, material=material,
+                               settings=settings)
+            if not model.verdict.valid:
+                failures.append(f"{barrier_gate} = {v} V, pitch {a} nm: {model.verdict.reason}")
                 continue
             valid[i, p] = True
-            t[i, p], e[i, p] = bond_elements(dots.t_meV), dots.e_meV
+            t[i, p], e[i, p] = bond_elements(model.dots.t_meV), model.dots.e_meV
     data = {
         "abs_t": np.abs(t),
         "t": t,
@@ -319,8 +311,8 @@ def table_settings(
     settings: HubbardSettings, unit: Units | None = None, method: str | None = None
 ) -> dict[str, object]:
     realised = {} if unit is None else {
-        "pitch_method": pitch_method(unit),
-        "pitch_realisation": PITCH_REALISATION[pitch_method(unit)],
+        "pitch_method": realisation(unit),
+        "pitch_realisation": PITCH_REALISATION[realisation(unit)],
     }
     return realised | {
         "method": method or settings.method,

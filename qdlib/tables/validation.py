@@ -8,7 +8,6 @@ there (``t / t_replaced - 1``), with the LCHO against the grid eigenvectors.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
@@ -23,16 +22,7 @@ from qdlib.electrostatics.potential import Voltages, voltage_vector
 from qdlib.io import Variable, build_dataset
 from qdlib.layouts.shapes import model_gate_names
 from qdlib.material import Material
-from qdlib.states.lcho import (
-    WellError,
-)
-from qdlib.states.sites import (
-    DEFAULT_SETTINGS,
-    METHODS,
-    HubbardSettings,
-    check_projection_weight,
-    fitted_dot_hamiltonian,
-)
+from qdlib.states.sites import DEFAULT_SETTINGS, METHODS, HubbardSettings, site_model
 from qdlib.states.window import potential_at_pitch
 from qdlib.tables.sweeps import (
     CHAIN_COORDS,
@@ -42,9 +32,6 @@ from qdlib.tables.sweeps import (
     table_settings,
 )
 
-if TYPE_CHECKING:  # only the tables' optional argument; importing it would load the solver
-    pass
-
 __all__ = [
     "pitch_validation",
 ]
@@ -52,7 +39,7 @@ __all__ = [
 
 _EXACT_VARIABLES = {
     "t": Variable(
-        ("pitch_method", "source", "pitch", "bond"), "meV", "hopping t between dots k and k+1"
+        ("realisation", "source", "pitch", "bond"), "meV", "hopping t between dots k and k+1"
     ),
     "t_rel_error": Variable(
         ("compared", "pitch", "bond"),
@@ -61,22 +48,22 @@ _EXACT_VARIABLES = {
         "t / t_replaced - 1",
     ),
     "lcho_error": Variable(
-        ("pitch_method", "pitch", "bond"), "1",
+        ("realisation", "pitch", "bond"), "1",
         "relative error of the LCHO t: t_lcho / t_grid - 1",
     ),
-    "pitch_method": Variable(
-        ("pitch_method",), "1",
+    "realisation": Variable(
+        ("realisation",), "1",
         "pitch realised by translation, by each gate's potential moved with it (moved), by "
         "the splined re-placed solves (interpolated), or by the design re-solved at that "
         "pitch (replaced, the reference)",
     ),
     "compared": Variable(("compared",), "1", "pitch method compared with the direct solve"),
     "projection_weight": Variable(
-        ("pitch_method", "source", "pitch", "dot"), "1",
+        ("realisation", "source", "pitch", "dot"), "1",
         "weight of the dot's s-orbital in the N lowest states",
     ),
     "valid": Variable(
-        ("pitch_method", "source", "pitch"), "1", "the N-site model holds (1) or not (0)"
+        ("realisation", "source", "pitch"), "1", "the N-site model holds (1) or not (0)"
     ),
     "source": Variable(("source",), "1", "eigenvector source (method)"),
     **CHAIN_COORDS,
@@ -128,18 +115,18 @@ def pitch_validation(
     Returns
     -------
     xarray.Dataset
-        ``t`` (pitch_method, source, pitch, bond) with pitch_method ``translation``,
+        ``t`` (realisation, source, pitch, bond) with realisation ``translation``,
         ``moved``, ``interpolated`` (with a stack) and ``replaced`` (the reference) and
         source (the
         ``method`` of :func:`hubbard_parameters`; a dim cannot be named ``method``, which
         :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``; ``t_rel_error`` =
         ``t / t_replaced - 1`` (compared, pitch, bond) in ``settings.method``, compared the
-        methods but ``replaced``; ``lcho_error`` = ``t_lcho / t_grid - 1`` (pitch_method,
+        methods but ``replaced``; ``lcho_error`` = ``t_lcho / t_grid - 1`` (realisation,
         pitch, bond); every dot's ``projection_weight`` and ``valid``. A point below
         ``settings.min_projection_weight`` or without the dots' wells is NaN, with its reason
         in the ``failures`` attribute.
     """
-    n_shell, margin_nm = settings.n_shell, settings.margin_nm
+    margin_nm = settings.margin_nm
     pitches = positive_1d(pitches_nm, "pitches_nm")
     nominal = unit_at_pitch(float(nominal_pitch_nm))
     gates = tuple(str(g) for g in nominal["gate"].values)
@@ -174,24 +161,15 @@ def pitch_validation(
                 margin_nm=margin_nm,
             )
             for m, method in enumerate(METHODS):
-                try:
-                    _, dots = fitted_dot_hamiltonian(
-                        moved.potential,
-                        moved.centres_nm,
-                        material=material,
-                        method=method,
-                        n_shell=n_shell,
-                        fd_order=settings.fd_order,
-                    )
-                    weight[i, m, p] = dots.projection_weight
-                    check_projection_weight(
-                        dots.projection_weight, settings.min_projection_weight
-                    )
-                except WellError as err:
-                    failures.append(f"{name}, {method}, pitch {a} nm: {err}")
+                model = site_model(moved.potential, moved.centres_nm, material=material,
+                                   settings=settings, method=method)
+                if model.dots is not None:
+                    weight[i, m, p] = model.dots.projection_weight
+                if not model.verdict.valid:
+                    failures.append(f"{name}, {method}, pitch {a} nm: {model.verdict.reason}")
                     continue
                 valid[i, m, p] = True
-                t[i, m, p] = bond_elements(dots.t_meV)
+                t[i, m, p] = bond_elements(model.dots.t_meV)
     chosen = t[:, METHODS.index(settings.method)]
     data = {
         "t": t,
@@ -199,7 +177,7 @@ def pitch_validation(
         "lcho_error": t[:, 0] / t[:, 1] - 1,
         "projection_weight": weight,
         "valid": valid,
-        "pitch_method": list(methods),
+        "realisation": list(methods),
         "compared": list(methods[:-1]),
         "source": list(METHODS),
         "pitch": pitches,

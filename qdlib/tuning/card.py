@@ -28,7 +28,7 @@ import numpy as np
 import xarray as xr
 
 from qdlib import io
-from qdlib.electrostatics.pitch import pitch_method
+from qdlib.electrostatics.pitch import realisation
 from qdlib.hubbard.screening import DeviceElectrostatics
 from qdlib.io import Variable
 from qdlib.states.labels import chain_bonds
@@ -110,13 +110,13 @@ def virtual_gate_matrix(
 
 
 def _pitch_method(dots: DotArray, pitch_nm: float | Sequence[float] | None, n: int) -> str:
-    """``"as drawn"``, or how :func:`qdlib.electrostatics.pitch.pitch_method` realises a pitch the
+    """``"as drawn"``, or how :func:`qdlib.electrostatics.pitch.realisation` realises a pitch the
     design was not drawn with (translating a design at its own pitch is the design as drawn)."""
     if pitch_nm is None:
         return "as drawn"
     drawn = np.diff(dots.centres_nm[:n, 0])
     same = np.allclose(np.broadcast_to(np.asarray(pitch_nm, dtype=float), drawn.shape), drawn)
-    return "as drawn" if dots.stack is None and same else pitch_method(dots.units)
+    return "as drawn" if dots.stack is None and same else realisation(dots.units)
 
 
 def simulator_card(

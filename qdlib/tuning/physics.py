@@ -28,7 +28,7 @@ from qdlib.hubbard.model import hubbard_parameters
 from qdlib.hubbard.virtual_gates import Equalised, equalise_plungers
 from qdlib.material import Material
 from qdlib.states.lcho import WellError
-from qdlib.states.sites import HubbardSettings
+from qdlib.states.sites import HubbardSettings, Verdict, verdict_of
 from qdlib.states.svm import VoltageFilter
 from qdlib.states.window import potential_at_pitch
 from qdlib.tuning.chain import ChainEvaluation
@@ -107,7 +107,8 @@ class DotArray:
         pitch_nm: float | Sequence[float] | None,
         n_dots: int | None = None,
     ):
-        """Hubbard parameters at the tuned voltages and pitch(es); raises ``WellError``.
+        """Hubbard parameters at the tuned voltages and pitch(es); an invalid model raises
+        :class:`~qdlib.states.sites.InvalidModel` (read its verdict with :meth:`verdict`).
 
         ``n_dots`` limits the model to the first dots (every gate still sets the potential);
         ``pitch_nm`` then holds one pitch for each of their bonds (or one for all); ``None``
@@ -121,6 +122,12 @@ class DotArray:
             settings=self.hubbard,
             seed=self.seed,
         )
+
+    def verdict(self, err: WellError, n_dots: int | None = None) -> Verdict:
+        """The invalid verdict behind ``err``, raised where the model of (the first
+        ``n_dots``) dots was asked for (:func:`qdlib.states.sites.verdict_of`)."""
+        n = len(self.centres_nm) if n_dots is None else n_dots
+        return verdict_of(err, n, self.hubbard.min_projection_weight)
 
     def deterministic(self) -> DotArray:
         """The same dots with the deterministic Fourier ``U`` quadrature: for differences of
@@ -249,11 +256,12 @@ class TwoDotObjective:
                     return Evaluation(accepted=False, decision=decision, voltages_V=v)
             hp = self.dots.hubbard_at(v, pitch_nm)
         except WellError as err:
+            verdict = self.dots.verdict(err)
             return Evaluation(
                 accepted=False,
                 decision=decision,
-                invalid_reason=str(err),
-                projection_weight=_weights(err),
+                invalid_reason=verdict.reason,
+                projection_weight=_weights(verdict),
                 voltages_V=v,
             )
         return Evaluation(
@@ -312,19 +320,19 @@ class LatticeObjective:
                 v = self.dots.equalised(v, None, self.equalise_tol_meV).voltages_V
             hp = self.dots.hubbard_at(v, None)
         except WellError as err:
-            weights = _weights(err)
-            margin = self._margin(weights) if weights.size else -1.0
+            verdict = self.dots.verdict(err)
+            margin = verdict.margin if verdict.weighed else -1.0
             return Evaluation(
                 accepted=False,
                 decision=min(margin, -1e-3),
-                invalid_reason=str(err),
-                projection_weight=weights,
+                invalid_reason=verdict.reason,
+                projection_weight=_weights(verdict),
                 voltages_V=v,
             )
         pairs = tuple(np.asarray(self.bonds, dtype=int).T)
         return Evaluation(
             accepted=True,
-            decision=max(self._margin(hp.projection_weight), 1e-9),  # valid: w_i >= w_min
+            decision=max(hp.verdict.margin, 1e-9),  # valid: w_i >= w_min
             t_meV=hp.t_meV[pairs],
             U_meV=hp.U_meV,
             e_meV=hp.e_meV,
@@ -333,9 +341,6 @@ class LatticeObjective:
             voltages_V=v,
         )
 
-
-    def _margin(self, weights: np.ndarray) -> float:
-        return float(np.min(weights)) - float(self.dots.hubbard.min_projection_weight)
 
 
 @dataclass(frozen=True, eq=False)
@@ -379,11 +384,12 @@ class ChainPhysics:
                 v = self.dots.equalised(v, pitches, self.equalise_tol_meV, n_dots).voltages_V
             hp = self.dots.hubbard_at(v, pitches, n_dots=n_dots)
         except WellError as err:
+            verdict = self.dots.verdict(err, n_dots)
             return ChainEvaluation(
                 t_meV=np.full(n_dots - 1, np.nan),
                 accepted=False,
-                invalid_reason=str(err),
-                projection_weight=_weights(err),
+                invalid_reason=verdict.reason,
+                projection_weight=_weights(verdict),
             )
         return ChainEvaluation(
             t_meV=np.diag(hp.t_meV, 1),
@@ -395,5 +401,6 @@ class ChainPhysics:
         )
 
 
-def _weights(err: WellError) -> np.ndarray:
-    return np.empty(0) if err.projection_weight is None else err.projection_weight
+def _weights(verdict: Verdict) -> np.ndarray:
+    """The weights an invalid trial records: none where they were not computed."""
+    return verdict.projection_weight if verdict.weighed else np.empty(0)

@@ -9,7 +9,7 @@ made. Both keep the block as configured (``config``) for the provenance a study 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from qdlib.layouts.pitches import PitchPlan
 from qdlib.tuning.loss import Mode, Targets
-from qdlib.tuning.plan import MismatchPolicy, SamplerName, Sampling, Storage, StudyStore
+from qdlib.tuning.plan import MismatchPolicy, SamplerName, Sampling, Storage, StudyPlan, StudyStore
 from qdlib.tuning.refine import Refinement
+from qdlib.tuning.space import SearchSpace
 
 __all__ = ["BOSettings", "StudySpec"]
 
@@ -36,9 +38,10 @@ class BOSettings:
     ----------
     n_trials, tolerance
         A study's trials at most and its ``t`` tolerance, where the study sets none.
-    pitch_bounds_nm, pitch_method, pitch_spacing_nm
-        The pitch box, how a pitch is realised (``"replaced"`` or ``"translation"``) and the
-        spacing of the re-placed solves (:mod:`qdlib.electrostatics.pitch`).
+    pitch
+        How a pitch is realised, its box and the spacing of the re-placed solves
+        (``pitch_method``, ``pitch_bounds_nm``, ``pitch_spacing_nm``:
+        :class:`~qdlib.layouts.pitches.PitchPlan`).
     n_startup_trials, penalty_slope, loss
         The sampler's start-up trials, the slope of the SVM penalty and the loss
         (:class:`~qdlib.tuning.plan.Sampling`, :mod:`qdlib.tuning.loss`).
@@ -56,9 +59,7 @@ class BOSettings:
 
     n_trials: int = 200
     tolerance: float = 0.01
-    pitch_bounds_nm: tuple[float, float] = (90.0, 130.0)
-    pitch_method: str = "replaced"
-    pitch_spacing_nm: float = 10.0
+    pitch: PitchPlan = field(default_factory=PitchPlan)
     n_startup_trials: int = 10
     penalty_slope: float = 0.5
     warm_start_trials: int = 10
@@ -73,11 +74,10 @@ class BOSettings:
     @classmethod
     def from_config(cls, bo: Mapping[str, Any]) -> BOSettings:
         """From the effective ``bo`` block (its ``studies`` are :class:`StudySpec` objects)."""
-        known = set(cls.__dataclass_fields__) - {"config", "refine", "pitch_bounds_nm"}
-        low, high = (float(b) for b in bo["pitch_bounds_nm"])
+        known = set(cls.__dataclass_fields__) - {"config", "refine", "pitch"}
         return cls(
             **{k: bo[k] for k in known if k in bo},
-            pitch_bounds_nm=(low, high),
+            pitch=PitchPlan.from_config(bo),
             refine=None if bo["refine"] is None else Refinement(**bo["refine"]),
             config=_frozen({k: v for k, v in bo.items() if k != "studies"}),
         )
@@ -169,4 +169,31 @@ class StudySpec:
             U_tolerance=self.U_tolerance,
             detuning_tolerance_meV=self.detuning_tolerance_meV,
             loss=bo.loss if loss is None else loss,
+        )
+
+    def plan(
+        self,
+        bo: BOSettings,
+        *,
+        mode: Mode,
+        seed: int,
+        space: SearchSpace,
+        initial_points: Sequence[Mapping[str, float]],
+        inputs: Mapping[str, Any],
+        n_bonds: int | None = None,
+        loss: str | None = None,
+        n_dots: int | None = None,
+    ) -> StudyPlan:
+        """The :class:`~qdlib.tuning.plan.StudyPlan` of this study in ``mode`` with ``seed``:
+        its :meth:`targets` (``n_bonds``, ``loss`` as there), trials, sampling and the name
+        ``{name}-{mode}-s{seed}``, over ``space`` from ``initial_points``."""
+        return StudyPlan(
+            space=space,
+            targets=self.targets(bo, n_bonds=n_bonds, loss=loss),
+            n_trials=self.trials(bo),
+            sampling=bo.sampling(mode=mode, sampler=self.sampler, seed=seed),
+            study_name=f"{self.name}-{mode}-s{seed}",
+            initial_points=tuple(initial_points),
+            inputs=inputs,
+            n_dots=n_dots,
         )

@@ -69,7 +69,6 @@ __all__ = [
     "inputs_digest",
     "provenance_differences",
     "read_inputs",
-    "study_pitch_bounds",
     "study_provenance",
     "study_stem",
     "tune",
@@ -284,9 +283,14 @@ def tune_study(
         material=context.material,
         hubbard=context.hubbard,
         seed=seed,
-        stack=inputs.stack if bo.pitch_method == "replaced" else None,
+        stack=inputs.stack if bo.pitch.replaced else None,
     )
-    pitch_bounds = study_pitch_bounds(bo, record, dots.stack)
+    # A design without a stack under replaced (an image, shapes or GDSII layout, whose gates
+    # qdlib cannot re-place) keeps its drawn pitch, so that no study pretends to vary it; the
+    # workflow and qdlib tune pass a model design's stack.
+    pitch_bounds = bo.pitch.search_box(
+        record.nominal_pitch_nm, None if dots.stack is None else dots.stack.bounds_nm
+    )
     initial = warm_start_points(
         inputs.trainset,
         n=int(bo.warm_start_trials),
@@ -296,13 +300,10 @@ def tune_study(
         lowest_barrier_fraction=float(bo.warm_start_fraction),
     )
     equalise = bo.equalise_tol_meV
-    plan = StudyPlan(
+    plan = spec.plan(
+        bo, mode=mode, seed=seed,
         space=SearchSpace.box(window, voltage_bounds_V=(low, high), pitch_bounds_nm=pitch_bounds),
-        targets=spec.targets(bo),
-        n_trials=spec.trials(bo),
-        sampling=bo.sampling(mode=mode, sampler=spec.sampler, seed=seed),
-        study_name=f"{spec.name}-{mode}-s{seed}",
-        initial_points=tuple(initial),
+        initial_points=initial,
         inputs=inputs_digest(inputs.file_digests, hubbard=context.hubbard,
                              material=context.material),
     )
@@ -318,34 +319,6 @@ def tune_study(
         ),
         progress=context.progress,
     )
-
-
-def study_pitch_bounds(
-    bo: BOSettings, record: DesignRecord, stack: PitchStack | None
-) -> tuple[float, float]:
-    """The pitch box a two-dot study or a chain searches (nm).
-
-    ``bo.pitch_bounds_nm`` by translation (``bo.pitch_method: translation``) or over the
-    design's stack of re-placed solves; a design without a stack under ``replaced`` (an image,
-    shapes or GDSII layout, whose gates qdlib cannot re-place, or a chain, whose bonds would
-    each need their own pitch) keeps the pitch it is drawn with, so that no study pretends to
-    vary it. The workflow and ``qdlib tune`` pass a model design's stack (``study_files``);
-    a library caller who leaves it out gets the drawn pitch too, and the card says so.
-
-    Raises ``ValueError`` for a box the stack does not cover.
-    """
-    low, high = bo.pitch_bounds_nm
-    if bo.pitch_method == "translation":
-        return low, high
-    if stack is None:
-        return record.nominal_pitch_nm, record.nominal_pitch_nm
-    s_low, s_high = stack.bounds_nm
-    if low < s_low - 1e-9 or high > s_high + 1e-9:
-        raise ValueError(
-            f"bo.pitch_bounds_nm [{low}, {high}] reach beyond the design's solved pitches "
-            f"[{s_low}, {s_high}] nm: rerun its pitch stack for these bounds"
-        )
-    return low, high
 
 
 def _run_and_describe(
@@ -411,8 +384,8 @@ def tune_chain(
     physics = ChainPhysics(dots=dots, svm=inputs.model, equalise_tol_meV=equalise)
     probe = ChainPhysics(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise)
     # A pitch a bond: no stack realises it, so under bo.pitch_method replaced the chain keeps
-    # its drawn pitch (study_pitch_bounds).
-    pitch_bounds = study_pitch_bounds(bo, inputs.record, None)
+    # its drawn pitch.
+    pitch_bounds = bo.pitch.search_box(inputs.record.nominal_pitch_nm, None)
     start = chain_warm_start(
         inputs.trainset,
         physics.decisions,
@@ -539,17 +512,14 @@ def tune_lattice(
                          "from; sweep its barriers where the array holds a valid model")
     pitch = design_record(inputs.design).nominal_pitch_nm
     equalise = bo.equalise_tol_meV
-    plan = StudyPlan(
+    plan = spec.plan(
+        bo, mode=mode, seed=seed,
         space=SearchSpace.box(tuned, voltage_bounds_V=(low, high),
                               pitch_bounds_nm=(pitch, pitch)),
-        targets=spec.targets(bo, n_bonds=len(bonds), loss="lattice"),
-        n_trials=spec.trials(bo),
-        sampling=bo.sampling(mode=mode, sampler=spec.sampler, seed=seed),
-        study_name=f"{spec.name}-{mode}-s{seed}",
-        initial_points=tuple(initial),
+        initial_points=initial,
         inputs=inputs_digest(inputs.file_digests, hubbard=context.hubbard,
                              material=context.material),
-        n_dots=len(dots.centres_nm),
+        n_bonds=len(bonds), loss="lattice", n_dots=len(dots.centres_nm),
     )
     return _run_and_describe(
         LatticeObjective(dots=dots, bonds=bonds, equalise_tol_meV=equalise),

@@ -5,7 +5,7 @@ import re
 import xarray as xr
 
 from qdlib import io, runlog
-from qdlib.electrostatics.pitch import pitch_method, read_units
+from qdlib.electrostatics.pitch import read_units, realisation
 from qdlib.hubbard.screening import device_electrostatics
 from qdlib.layouts.design import design_record
 from qdlib.material import Material
@@ -33,7 +33,7 @@ units = [
 ]
 parts = []
 for label, unit, record in zip(labels, units, records, strict=True):
-    log.info("%s: t, U vs pitch at %s (%s)", label, voltages, pitch_method(unit))
+    log.info("%s: t, U vs pitch at %s (%s)", label, voltages, realisation(unit))
     parts.append(
         table_vs_pitch(
             unit,
