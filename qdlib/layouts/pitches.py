@@ -83,10 +83,12 @@ class PitchPlan:
 
     @classmethod
     def from_config(cls, bo: Mapping[str, Any]) -> PitchPlan:
-        """From the effective ``bo`` block: ``pitch_method``, ``pitch_bounds_nm``,
-        ``pitch_spacing_nm``."""
-        return cls(method=bo["pitch_method"], bounds_nm=tuple(bo["pitch_bounds_nm"]),
-                   spacing_nm=float(bo["pitch_spacing_nm"]))
+        """From the ``bo`` block: ``pitch_method``, ``pitch_bounds_nm``, ``pitch_spacing_nm``
+        (a key it leaves out keeps its default)."""
+        default = cls()
+        return cls(method=bo.get("pitch_method", default.method),
+                   bounds_nm=tuple(bo.get("pitch_bounds_nm", default.bounds_nm)),
+                   spacing_nm=float(bo.get("pitch_spacing_nm", default.spacing_nm)))
 
     @property
     def replaced(self) -> bool:
