@@ -9,8 +9,8 @@ bar, resumes from the study's SQLite file if it exists, and prints the summary. 
 with one line on stderr and exit code 2, before it writes anything: a ``bo.storage`` that
 cannot be opened; results (``{study}-{mode}-s{seed}.nc``) whose provenance shows another
 config or other inputs; a study database made with other settings or inputs (the workflow's
-rules set such a database aside instead, see :mod:`qdlib.tuning.engine`). Trial counts, the
-tolerance and the ``U`` target may differ: ``--n-trials`` extends a study.
+rules set such a database aside instead, see :mod:`qdlib.tuning.engine`). Trial counts and
+the tolerances may differ: ``--n-trials`` extends a study.
 """
 
 from __future__ import annotations

@@ -186,6 +186,15 @@ def test_dataset_provenance_is_what_the_cli_compares(tiny, tmp_path):
     longer = study_provenance(record, study=STUDY | {"n_trials": 9}, bo=BO | {"tolerance": 0.1},
                               bounds_V=[-1.0, 2.0], label="strict", mode="penalty", seed=0)
     assert provenance_differences(dataset.attrs["provenance"], longer) == {}  # may change
+    looser = study_provenance(record, study=STUDY | {"tolerance": 0.2}, bo=BO,
+                              bounds_V=[-1.0, 2.0], label="strict", mode="penalty", seed=0)
+    assert provenance_differences(dataset.attrs["provenance"], looser) == {}  # judges only
+    # A U target enters the loss, so the engine would refuse (or set aside) the study: so does
+    # the comparison of the dataset.
+    with_U = study_provenance(record, study=STUDY | {"U_target_meV": 9.0}, bo=BO,
+                              bounds_V=[-1.0, 2.0], label="strict", mode="penalty", seed=0)
+    assert sorted(provenance_differences(dataset.attrs["provenance"], with_U)) == [
+        "study.U_target_meV"]
     moved = study_provenance(record, study=STUDY | {"t_target_meV": 0.4}, bo=BO,
                              bounds_V=[-1.0, 2.0], label="paper", mode="penalty", seed=0)
     assert sorted(provenance_differences(dataset.attrs["provenance"], moved)) == [

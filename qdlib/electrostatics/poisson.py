@@ -27,11 +27,11 @@ Dirichlet value is the cell average ``sum_g V_g c_g``, the midpoint rule for the
 data. Both keep the error O(h^2) (tested against Davies, Larkin & Sukhorukov,
 J. Appl. Phys. 77, 4504 (1995)).
 
-The error's constant depends on where an edge falls in its cell: ``phi`` is continuous in the
-edge position but its slope jumps when a node changes sides. At h = 5 nm that moves ``t`` by
-up to 13 %, so the workflow solves on a grid ``poisson.lateral_refine`` times finer and keeps
-the nodes of the design grid (:func:`at_nodes_of`; ``docs/design.md``, "Pitch by re-placed
-gates").
+The error's constant depends on where an edge falls in its cell: ``phi`` is continuous in the edge
+position but its slope jumps when a node changes sides. At h = 5 nm that moves ``t`` by up to 13 %,
+so the workflow solves on a grid ``poisson.lateral_refine`` times finer and keeps the nodes of the
+design grid (:func:`qdlib.electrostatics.unit_potentials.at_nodes_of`; ``docs/design.md``, "Pitch by
+re-placed gates").
 
 Superposition
 -------------
@@ -119,7 +119,7 @@ class PoissonProblem:
         Dirichlet nodes on the four sides too, in place of the Neumann sides (for fields that
         vanish far away, :mod:`qdlib.hubbard.screening`); the unit potentials keep Neumann sides.
         Four flags ``(x low, x high, y low, y high)`` choose side by side (the Richardson
-        patch, :func:`richardson_unit_potentials`).
+        patch, :func:`qdlib.electrostatics.richardson.richardson_unit_potentials`).
     """
 
     def __init__(

@@ -29,8 +29,8 @@ def extrapolated(units: xr.Dataset, lateral: xr.Dataset, vertical: xr.Dataset) -
     ``units`` is solved at lateral spacing ``h`` and vertical ``dz``, ``lateral`` at ``h/2``
     and ``dz``, ``vertical`` at ``h`` and ``dz/2`` (every cell split in two:
     :meth:`qdlib.layouts.heterostructure.StackGrid.refined`), all kept at the same nodes
-    (:func:`at_nodes_of`). For errors ``C_h h^2 + C_z dz^2``, which add (they come from
-    different links of the operator),
+    (:func:`qdlib.electrostatics.unit_potentials.at_nodes_of`). For errors ``C_h h^2 + C_z dz^2``,
+    which add (they come from different links of the operator),
 
     ``phi_R = phi + 4/3 (phi_{h/2} - phi) + 4/3 (phi_{dz/2} - phi)``
 
@@ -137,12 +137,13 @@ def richardson_unit_potentials(
     """Unit potentials extrapolated to Poisson spacings ``h, dz -> 0`` (``poisson.richardson``).
 
     ``design`` is rasterised on the Poisson grid (spacing ``h``), ``finer`` the same design at
-    ``h/2``; the result is kept at ``nodes`` (:func:`at_nodes_of`). With ``margin_nm = None``
-    the whole box is solved again at ``h/2`` and at ``dz/2`` (:func:`extrapolated`). With a
-    margin only the :class:`Patch` reaching ``margin_nm`` beyond the dot centres is: its sides
-    are Dirichlet nodes holding the ``(h, dz)`` solution (linear in the refined coordinate
-    between its nodes), except where they are the box's own sides, which stay Neumann (a
-    patch as large as the box is the whole-box extrapolation); inside it
+    ``h/2``; the result is kept at ``nodes``
+    (:func:`qdlib.electrostatics.unit_potentials.at_nodes_of`). With ``margin_nm = None`` the whole
+    box is solved again at ``h/2`` and at ``dz/2`` (:func:`extrapolated`). With a margin only the
+    :class:`Patch` reaching ``margin_nm`` beyond the dot centres is: its sides are Dirichlet nodes
+    holding the ``(h, dz)`` solution (linear in the refined coordinate between its nodes), except
+    where they are the box's own sides, which stay Neumann (a patch as large as the box is the
+    whole-box extrapolation); inside it
 
     ``phi_R = phi + 4/3 (phi_{h/2} - phi) + 4/3 (phi_{dz/2} - phi)``,
 

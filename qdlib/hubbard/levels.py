@@ -47,7 +47,7 @@ class OnSite:
     arms_meV_per_V
         ``(N, n_gate)`` ``d e_i / d Z_g`` (meV/V) for the requested gates.
     projection_weight
-        ``(N,)`` as in :class:`HubbardParameters`.
+        ``(N,)`` as in :class:`qdlib.hubbard.model.HubbardParameters`.
     source
         ``"wannier"``: ``e_i = h_ii`` of the Wannier-like orbitals (the Hubbard model's);
         ``"oscillator"``: ``<phi_i|H|phi_i>`` of each dot's fitted ``(0, 0)`` oscillator
@@ -75,8 +75,8 @@ def onsite_levels(
     """On-site energies and lever arms ``d e_i / d Z_g = <w_i| q phi_g |w_i>`` (meV/V).
 
     ``source="wannier"`` uses the Hubbard model's orbitals (:func:`lever_arms`; raises
-    :class:`WellError` where the model does not hold); ``"oscillator"`` the fitted ``(0,
-    0)`` orbitals ``phi_i``, normalised on the grid, with ``e_i = <phi_i|H|phi_i>`` (raises
+    :class:`qdlib.states.lcho.WellError` where the model does not hold); ``"oscillator"`` the fitted
+    ``(0, 0)`` orbitals ``phi_i``, normalised on the grid, with ``e_i = <phi_i|H|phi_i>`` (raises
     only for missing wells). No Coulomb integral either way.
     """
     if source not in ("wannier", "oscillator"):

@@ -121,7 +121,7 @@ def hubbard_parameters(
         Carrier potential energy ``V`` (meV), dims ``("y", "x")``, uniform square grid in nm.
         The whole array is the Schrodinger window (``psi = 0`` outside); crop it around the
         dots first (:func:`qdlib.states.schrodinger.crop_window`, or use
-        :func:`potential_at_pitch`).
+        :func:`qdlib.states.window.potential_at_pitch`).
     centres_nm
         ``(N, 2)`` guesses ``(x, y)`` of the dot centres (nm); each must lie in the basin
         of its own well, within 50 nm of its minimum.

@@ -401,8 +401,9 @@ class Footprint:
 def check_inside(grid: LateralGrid, footprints: Sequence[Footprint]) -> None:
     """Every gate inside the grid's box.
 
-    Not part of :func:`shapes_design`: a gate may cross a box edge that is a mirror plane of a
-    symmetric problem (a Neumann wall). Designs of the workflow config must lie inside.
+    Not part of :func:`qdlib.layouts.shapes.shapes_design`: a gate may cross a box edge that is a
+    mirror plane of a symmetric problem (a Neumann wall). Designs of the workflow config must lie
+    inside.
 
     Raises
     ------

@@ -60,10 +60,10 @@ class PitchPlan:
     Attributes
     ----------
     method
-        ``"replaced"``: a model design's gates re-placed at the pitch, Poisson solved at the
-        knots of :meth:`knots` and splined between them (:class:`qdlib.electrostatics.pitch.
-        PitchStack`); a design qdlib cannot re-place (image, shapes, GDSII, array) or a chain
-        keeps its drawn pitch. ``"translation"``: the nominal potential translated
+        ``"replaced"``: a model design's gates re-placed at the pitch, Poisson solved at the knots
+        of :meth:`knots` and splined between them (:class:`qdlib.electrostatics.pitch.PitchStack`);
+        a design qdlib cannot re-place (image, shapes, GDSII, array) or a chain keeps its drawn
+        pitch. ``"translation"``: the nominal potential translated
         (:mod:`qdlib.electrostatics.translation`), the paper's approximation.
     bounds_nm
         The pitch box ``(low, high)`` (nm); equal bounds fix the pitch.
@@ -79,6 +79,10 @@ class PitchPlan:
         if self.method not in PITCH_METHODS:
             raise ValueError(f"pitch_method must be one of {PITCH_METHODS}, got {self.method!r}")
         low, high = (float(b) for b in self.bounds_nm)
+        if not 0 < low <= high:
+            raise ValueError(f"pitch bounds must be 0 < low <= high nm, got {[low, high]}")
+        if not self.spacing_nm > 0:
+            raise ValueError(f"the pitch spacing must be > 0 nm, got {self.spacing_nm!r}")
         object.__setattr__(self, "bounds_nm", (low, high))
 
     @classmethod

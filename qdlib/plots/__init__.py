@@ -1,5 +1,8 @@
-"""The paper's figures from the workflow's results.
+"""Stage 7, plots: the paper's figures from the workflow's results.
 
-:mod:`qdlib.plots.data` computes what a figure shows (no drawing); :mod:`qdlib.plots.figures`
-draws it with matplotlib and writes the PNG.
+What a figure shows is computed without drawing (:mod:`~qdlib.plots.data` for the layouts,
+potentials and the SVM; :mod:`~qdlib.plots.tuning_data` for the studies, levels and
+lattices); :mod:`~qdlib.plots.figures` (Figs. 1-4) and :mod:`~qdlib.plots.tuning_figures`
+(Figs. 5-8, validation, lattices, samplers) draw it with matplotlib in the shared
+:mod:`~qdlib.plots.style` and write the PNG.
 """

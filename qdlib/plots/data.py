@@ -1,12 +1,13 @@
 """What the paper's figures show: the computations they need beyond the stored results.
 
-Figs. 1, 2, 5, 6 and 8 and the sampler comparison draw a little more than the workflow's
-datasets hold: the carrier potential along a cut for many voltage vectors, the single-particle
-levels of a chosen potential, the SVM verdict on a voltage plane, the BO loss on a plane or
-along a line, a Gaussian-process refit to a study's trials. The functions here compute them
-from numpy arrays and xarray datasets and return :class:`xarray.Dataset` /
-:class:`xarray.DataArray` objects with units, or plain values; :mod:`qdlib.plots.figures` draws
-them. Nothing here reads or writes files or draws, so all of it is testable without a canvas.
+Figs. 1 and 2 draw a little more than the workflow's datasets hold: the carrier potential along a
+cut for many voltage vectors, the single-particle levels of a chosen potential, the SVM verdict on a
+voltage plane, the BO loss on a plane or along a line, a Gaussian-process refit to a study's trials.
+The functions here compute them from numpy arrays and xarray datasets and return
+:class:`xarray.Dataset` / :class:`xarray.DataArray` objects with units, or plain values;
+:mod:`qdlib.plots.figures` draws them. What the tuning's figures (5, 6, 8, samplers, lattices) need
+is in :mod:`qdlib.plots.tuning_data`. Nothing here reads or writes files or draws, so all of it is
+testable without a canvas.
 """
 
 from __future__ import annotations

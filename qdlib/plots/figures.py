@@ -1,12 +1,13 @@
-"""The paper's figures from the workflow's results (Figs. 1, 2, 3, 4a, 5, 6, 8, plus checks).
+"""The paper's figures of the layouts, potentials, SVM and tables (Figs. 1, 2, 3, 4a).
 
 Figs. 4 and 7 of the paper are diagrams of the method, not results, and are not drawn here.
 
-Drawing only: the ``plot_*`` functions take the stored datasets and what
-:mod:`qdlib.plots.data` computes from them and return a :class:`matplotlib.figure.Figure`;
-:func:`save_png` writes one. Every axis is labelled with its unit and every title says what is
-shown. They cope with what small runs give (no accepted trial, an empty class, a missing table)
-by plotting what exists and saying so in the title.
+Drawing only: the ``plot_*`` functions take the stored datasets and what :mod:`qdlib.plots.data`
+computes from them and return a :class:`matplotlib.figure.Figure`;
+:func:`qdlib.plots.style.save_png` writes one. The tuning's figures (Figs. 5, 6, 8, the validation,
+lattices and samplers) are in :mod:`qdlib.plots.tuning_figures`. Every axis is labelled with its
+unit and every title says what is shown. They cope with what small runs give (no accepted trial, an
+empty class, a missing table) by plotting what exists and saying so in the title.
 
 Figures are built on the Agg canvas directly (no pyplot state), so they are safe in workers and
 tests and never need closing.

@@ -73,7 +73,7 @@ def header(*, commit: str, date: str, configs: Sequence[str], run_name: str | No
     Parameters
     ----------
     commit
-        :func:`code_commit` of the workflow's source.
+        :func:`qdlib.report.run_files.code_commit` of the workflow's source.
     date
         When the page was written.
     configs
@@ -107,7 +107,7 @@ def header(*, commit: str, date: str, configs: Sequence[str], run_name: str | No
 
 
 def study_table(rows: Sequence[Mapping[str, Any]], studies: Sequence[StudyFile]) -> str:
-    """The BO studies, seeds pooled: the README's "Results of the default run" BO rows.
+    """The BO studies, seeds pooled: the rows of every study, sampler and mode.
 
     Parameters
     ----------
@@ -401,7 +401,7 @@ def results_page(
     benchmarks_dir
         Its benchmark records (``benchmarks/out/``, ``benchmarks/out/{run.name}/``).
     commit
-        :func:`code_commit` of the code that ran.
+        :func:`qdlib.report.run_files.code_commit` of the code that ran.
     date
         When the page is written.
     configs

@@ -129,7 +129,8 @@ class HubbardSettings:
         ``z`` extent ``W`` of the carrier (nm), >= 0 (0: strictly 2D). An assumption; see the
         module docstring.
     margin_nm
-        Schrodinger window around the dot centres (nm), see :func:`potential_at_pitch`.
+        Schrodinger window around the dot centres (nm), see
+        :func:`qdlib.states.window.potential_at_pitch`.
     min_projection_weight
         In ``[0, 1]``: the least projection weight of every dot for the ``N``-site model to
         hold (module docstring, "Validity"); 0 turns the check off.
@@ -221,7 +222,7 @@ def judge(weights: ArrayLike, floor: float) -> Verdict:
     The one place the floor is applied; everything else reads the :class:`Verdict`.
     """
     w = _frozen(np.asarray(weights, dtype=float))
-    low = np.flatnonzero(w < floor)
+    low = np.flatnonzero(~(w >= floor))  # a NaN weight is no weight above the floor
     if not low.size:
         return Verdict(valid=True, projection_weight=w, floor=float(floor))
     reason = (

@@ -105,7 +105,7 @@ def pitch_validation(
     nominal_pitch_nm
         Pitch ``a_nom`` whose potential is translated (nm).
     material
-        As in :func:`table_vs_pitch`.
+        As in :func:`qdlib.tables.sweeps.table_vs_pitch`.
     settings
         Its ``n_shell``, ``fd_order`` and ``margin_nm`` (the window); both methods are run,
         ``method`` chooses the one of ``t_rel_error``.
@@ -115,16 +115,14 @@ def pitch_validation(
     Returns
     -------
     xarray.Dataset
-        ``t`` (realisation, source, pitch, bond) with realisation ``translation``,
-        ``moved``, ``interpolated`` (with a stack) and ``replaced`` (the reference) and
-        source (the
-        ``method`` of :func:`hubbard_parameters`; a dim cannot be named ``method``, which
-        :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``; ``t_rel_error`` =
-        ``t / t_replaced - 1`` (compared, pitch, bond) in ``settings.method``, compared the
-        methods but ``replaced``; ``lcho_error`` = ``t_lcho / t_grid - 1`` (realisation,
-        pitch, bond); every dot's ``projection_weight`` and ``valid``. A point below
-        ``settings.min_projection_weight`` or without the dots' wells is NaN, with its reason
-        in the ``failures`` attribute.
+        ``t`` (realisation, source, pitch, bond) with realisation ``translation``, ``moved``,
+        ``interpolated`` (with a stack) and ``replaced`` (the reference) and source (the ``method``
+        of :func:`qdlib.hubbard.model.hubbard_parameters`; a dim cannot be named ``method``, which
+        :meth:`xarray.DataArray.sel` reserves) ``lcho`` / ``grid``; ``t_rel_error`` = ``t /
+        t_replaced - 1`` (compared, pitch, bond) in ``settings.method``, compared the methods but
+        ``replaced``; ``lcho_error`` = ``t_lcho / t_grid - 1`` (realisation, pitch, bond); every
+        dot's ``projection_weight`` and ``valid``. A point below ``settings.min_projection_weight``
+        or without the dots' wells is NaN, with its reason in the ``failures`` attribute.
     """
     margin_nm = settings.margin_nm
     pitches = positive_1d(pitches_nm, "pitches_nm")

@@ -275,6 +275,9 @@ def classified_windows(step: int) -> tuple[int, ...]:
 class ChainPlan:
     """A chain optimised bond by bond (module docstring): what :func:`run_chain` runs.
 
+    The defaults are the paper's procedure (no tied or mirrored gates, no polish); the config's
+    ``chains`` entries set their own (:func:`qdlib.tuning.studies.tune_chain`).
+
     Attributes
     ----------
     n_dots

@@ -3,8 +3,10 @@
 :func:`run_study` drives the physics (an :data:`~qdlib.tuning.loss.Evaluator`) with the loss of
 :mod:`qdlib.tuning.loss`; it knows nothing about potentials.
 
-Studies. A study is its database: SQLite by default, any RDB URL for several workers. Rerunning
-:func:`run_study` with the same name continues the study: it counts the COMPLETE trials already
+Studies. A study is its :class:`~qdlib.tuning.plan.StudyPlan` in its
+:class:`~qdlib.tuning.plan.StudyStore` (a SQLite file, an RDB URL or a journal file for several
+workers, or memory; :mod:`qdlib.tuning.storage` opens them). Rerunning :func:`run_study` with
+the same plan continues the study: it counts the COMPLETE trials already
 stored and runs only the missing ones, so ``n_trials`` is the total. Resume and crash
 decisions:
 
@@ -43,8 +45,9 @@ decisions:
   random start-up points of the first run (a repeated ``X``); the derived seed keeps a resumed
   study deterministic for a given interruption point, though not identical to an
   uninterrupted run (samplers keep state in memory that the database does not hold).
-- The settings that shape the trials (space, ``t`` and ``U`` targets, loss, mode, sampler,
-  seed, start-up trials, start points, penalty slope, ``metadata``) and the ``inputs`` the
+- The settings that shape the trials (:func:`stored_plan`: space, ``t`` and ``U`` targets,
+  loss, mode, sampler, seed, start-up trials, start points, penalty slope, refinement, the
+  lattice's ``n_dots``, ``metadata``) and the ``inputs`` the
   physics was built from (:func:`qdlib.tuning.studies.inputs_digest`: a SHA-256 of each input
   file, the Hubbard settings, the material, qdlib's version) are stored with the study and
   checked on resume, so a study never resumes on other physics. A mismatch is a ``ValueError``
@@ -57,7 +60,7 @@ decisions:
   change. Workers sharing one study must agree on all of it: one that sets the study aside
   pulls it from under the others.
 - A storage that cannot be opened (bad URL, missing driver, no server) is a
-  :class:`StorageError` naming it, before anything is written.
+  :class:`~qdlib.tuning.storage.StorageError` naming it, before anything is written.
 
 Stopping: by default the study stops at the first trial that meets its targets
 (:class:`~qdlib.tuning.loss.Targets`: ``t`` on every targeted bond, ``U`` with a
@@ -131,13 +134,6 @@ __all__ = [
     "stored_targets",
     "trial_objective",
 ]
-
-
-"""What :func:`run_study` does with a stored study made with other settings or inputs."""
-
-
-
-
 
 
 CONSTRAINT_KEY = "svm"

@@ -48,6 +48,10 @@ SAMPLERS: tuple[str, ...] = ("gp", "tpe", "random")
 class Sampling:
     """How a study samples: the same for a two-dot study and every step of a chain.
 
+    The defaults are the paper's set-up (constant penalty, the sampler alone); the config's
+    defaults (``bo.penalty_slope`` 0.5, the Newton refinement) come with
+    :meth:`qdlib.tuning.settings.BOSettings.sampling`.
+
     Attributes
     ----------
     mode

@@ -148,7 +148,7 @@ class Selection:
 
 
 def trial_table(study: optuna.Study) -> TrialTable:
-    """Arrays of the COMPLETE trials of a study made by :func:`run_study`."""
+    """Arrays of the COMPLETE trials of a study made by :func:`qdlib.tuning.engine.run_study`."""
     settings = stored_settings(study)
     n_bond = len(settings["t_target_meV"])
     n_dot = settings.get("n_dots", n_bond + 1)  # a chain's unless stored (an array's lattice)
@@ -214,7 +214,7 @@ def select_trial(study: optuna.Study) -> Selection:
     Parameters
     ----------
     study
-        A study made by :func:`run_study`; its targets are those it stored.
+        A study made by :func:`qdlib.tuning.engine.run_study`; its targets are those it stored.
 
     Raises
     ------

@@ -54,7 +54,8 @@ class BOSettings:
     storage, heartbeat_s
         A storage shared by every study (``None``: one SQLite file a study) and its heartbeat.
     config
-        The block as configured, without ``studies``: what a study's provenance records.
+        The effective block (defaults filled in), without ``studies``: what a study's
+        provenance records.
     """
 
     n_trials: int = 200
@@ -73,7 +74,8 @@ class BOSettings:
 
     @classmethod
     def from_config(cls, bo: Mapping[str, Any]) -> BOSettings:
-        """From the effective ``bo`` block (its ``studies`` are :class:`StudySpec` objects)."""
+        """From the effective ``bo`` block (its ``studies`` are read one by one, as
+        :class:`StudySpec`)."""
         known = set(cls.__dataclass_fields__) - {"config", "refine", "pitch"}
         return cls(
             **{k: bo[k] for k in known if k in bo},
@@ -164,7 +166,7 @@ class StudySpec:
             t = np.full(n_bonds, abs(float(self.t_target_meV)))
         return Targets(
             t_meV=t,
-            t_tolerance=float(self.tolerance or bo.tolerance),
+            t_tolerance=float(bo.tolerance if self.tolerance is None else self.tolerance),
             U_meV=self.U_target_meV,
             U_tolerance=self.U_tolerance,
             detuning_tolerance_meV=self.detuning_tolerance_meV,

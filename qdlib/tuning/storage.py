@@ -1,9 +1,9 @@
 """Where a study lives: opening its Optuna storage, sharing it between workers, setting it aside.
 
-:func:`open_storage` turns ``bo.storage`` (``None``: SQLite next to the study, an RDB URL, or
-``journal:PATH``) into an Optuna storage or a :class:`StorageError` naming it, before anything is
-written. Dead local workers' RUNNING trials are failed (:func:`fail_dead_local`); a study whose
-stored settings differ is set aside (:func:`set_aside`). The rules are in
+:func:`open_storage` turns a study's storage (a path: SQLite; an RDB URL; ``journal:PATH``; an
+Optuna storage; ``None``: in memory) into an Optuna storage or a :class:`StorageError` naming it,
+before anything is written. Dead local workers' RUNNING trials are failed (:func:`fail_dead_local`);
+a study whose stored settings differ is set aside (:func:`set_aside`). The rules are in
 :mod:`qdlib.tuning.engine`.
 """
 

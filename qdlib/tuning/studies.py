@@ -1,22 +1,25 @@
-"""One entry point per kind of study, from plain config slices: two-dot studies, chains and
+"""One entry point per kind of study, from the settings objects: two-dot studies, chains and
 arrays on their lattice.
 
 :func:`tune_study` serves the ``bo_study`` rule, ``qdlib tune`` and ``benchmarks/bo.py``;
 :func:`tune_chain` the ``chain`` rule; :func:`tune_lattice` the ``lattice_study`` rule (a 2D
 array's plungers and bond barriers, no SVM, started from its lattice table, with its inputs in
-:class:`LatticeInputs`). The first two take the workflow outputs a study needs
-(:class:`StudyInputs`) and the config blocks as they stand (a study's entry of
-``bo.studies`` or a chain's of ``chains``, the ``bo`` settings, the voltage box, the label the
-SVM was trained on, the Hubbard settings and the material), set up the physics
-(:mod:`qdlib.tuning.physics`) and the warm start (:mod:`qdlib.tuning.warm_start`), and run the
-engine with BLAS pinned to one thread (GP trajectories repeat only at a fixed thread count).
+:class:`LatticeInputs`). Each takes the workflow outputs a study needs (:class:`StudyInputs`),
+the study (:class:`~qdlib.tuning.settings.StudySpec`, or a chain's entry of ``chains``), the
+``bo`` block (:class:`~qdlib.tuning.settings.BOSettings`) and what the studies of a run share
+(:class:`StudyContext`: the voltage box, the label the SVM was trained on, the Hubbard
+settings, the material, the storage and what to do with a stored study that differs), builds
+the physics (:mod:`qdlib.tuning.physics`), the warm start (:mod:`qdlib.tuning.warm_start`) and
+the study's plan, and runs the engine with BLAS pinned to one thread (GP trajectories repeat
+only at a fixed thread count).
 
 What a study ran on is recorded once, by :func:`inputs_digest` (a SHA-256 of each input file
 as read, the Hubbard settings, the material, qdlib's version): the engine stores it with the
-study and checks it on resume, and :func:`study_provenance` puts it, with the config slices,
+study and checks it on resume, and :func:`study_provenance` puts it, with the config blocks,
 into the study's dataset, where ``qdlib tune`` compares it (:func:`provenance_differences`)
-before it would overwrite results made by another config. ``on_mismatch`` is the engine's:
-``"raise"`` (the library, ``qdlib tune``) or ``"set_aside"`` (the workflow's rules).
+before it would overwrite results made by another config. ``StudyContext.on_mismatch`` goes to
+the engine's :class:`~qdlib.tuning.plan.StudyStore`: ``"raise"`` (the library, ``qdlib tune``)
+or ``"set_aside"`` (the workflow's rules).
 """
 
 from __future__ import annotations
@@ -222,8 +225,10 @@ _MAY_CHANGE = frozenset(
         "qdlib_version",  # inputs.qdlib_version is compared
         "study.n_trials",  # a study extends; n_trials is its total
         "bo.n_trials",
-        "bo.tolerance",  # selection only
-        "study.U_target_meV",
+        "bo.tolerance",  # the tolerances only judge the trials, as in the engine
+        "study.tolerance",
+        "study.U_tolerance",
+        "study.detuning_tolerance_meV",
         "study.modes",  # other modes and seeds are other studies
         "study.seeds",
         "study.baseline",  # which runs make the study, not its trials
@@ -234,8 +239,8 @@ _MAY_CHANGE = frozenset(
 def provenance_differences(stored: str | None, current: str) -> dict[str, tuple[Any, Any]]:
     """Where a dataset's ``provenance`` (``stored``; None: it has none) and the one the current
     config would write (:func:`study_provenance`) differ in what shapes the trials, by dotted
-    key (:func:`qdlib.io.differences`). Trial counts, the tolerance and the ``U`` target may
-    differ, as on resume."""
+    key (:func:`qdlib.io.differences`). Trial counts and the tolerances may differ, as on
+    resume; the ``U`` target is part of the loss, as the engine stores it."""
     old = {} if stored is None else json.loads(stored)
     if not old:
         return {"provenance": ("missing", "recorded")}

@@ -76,7 +76,7 @@ def chain_warm_start(
     start with ``B2 ~ B1`` leaves bond 1 like bond 0. Step
     ``k >= 1`` (``P_{k+1}``, ``B_{k+2}``, ``a_k``): first the mirror image of the bond before
     about dot ``k``, ``(P_{k-1}, B_{k-1}, a_{k-1})``, which repeats its ``t`` when
-    ``B_{k+1} = B_k`` (what :func:`qdlib.tuning.chain.run_chain`'s ``uniform_barriers`` sets) up to
+    ``B_{k+1} = B_k`` (what :attr:`qdlib.tuning.chain.ChainPlan.uniform_barriers` sets) up to
     the gates further out; then ``n - 1`` points with the ``(P1, B2)`` of accepted training
     samples put behind the frozen ``B_k P_k B_{k+1}``, kept where ``decide`` (the chain's SVM
     verdict on windows ``(n, 5)`` -> ``(n,)``, > 0 accepts) accepts that window,

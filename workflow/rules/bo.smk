@@ -119,7 +119,7 @@ rule chain:
 
 
 rule bo_table:
-    """Every configured study's seeds pooled (qdlib.tuning.results.studies_table): the README's BO rows."""
+    """Every configured study's seeds pooled (qdlib.tuning.results.studies_table), the BO rows of the results page."""
     input:
         lambda wc: [path for path in study_targets() if path.endswith(".json")],
     output:
