@@ -360,6 +360,7 @@ def test_the_verdict_applies_the_floor_once_and_reports_the_margin():
     high = judge([0.95, 0.91], 0.9)
     assert high.valid and high.reason == "" and high.margin == pytest.approx(0.01)
     assert judge([0.1, 0.2], 0.0).valid  # floor 0: the check is off
+    assert not judge([0.95, np.nan], 0.9).valid  # a weight not computed is no weight above it
 
 
 def test_a_missing_well_is_a_verdict_not_an_error():
