@@ -61,6 +61,7 @@ __all__ = [
     "LCHOSolution",
     "Oscillator",
     "WellError",
+    "checked_centres",
     "dot_hamiltonian",
     "fit_oscillators",
     "hermite_functions",
@@ -281,7 +282,7 @@ def fit_oscillators(
     ValueError
         NaN in ``V``, or a bad argument.
     """
-    centres = _centres(centres_nm)
+    centres = checked_centres(centres_nm)
     if not search_radius_nm > 0:
         raise ValueError(f"search_radius_nm must be > 0, got {search_radius_nm!r}")
     p = int(fit_half_width)
@@ -722,7 +723,9 @@ def _loewdin(B: np.ndarray) -> np.ndarray:
     return B @ ((V / np.sqrt(g)) @ V.T)
 
 
-def _centres(centres_nm: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+def checked_centres(centres_nm: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    """``centres_nm`` as an ``(N, 2)`` float array of finite ``(x, y)`` (nm), ``N >= 1``, or a
+    ``ValueError``."""
     c = np.asarray(centres_nm, dtype=float)
     if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
         raise ValueError(f"centres_nm must have shape (N, 2), got {c.shape}")

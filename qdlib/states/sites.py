@@ -41,6 +41,7 @@ from qdlib.states.lcho import (
     DotHamiltonian,
     Oscillator,
     WellError,
+    checked_centres,
     dot_hamiltonian,
     fit_oscillators,
 )
@@ -339,9 +340,4 @@ def _checked_input(
     if isinstance(n_shell, bool) or int(n_shell) != n_shell or n_shell < 0:
         raise ValueError(f"n_shell must be an integer >= 0, got {n_shell!r}")
     grid_spacing_nm(potential)
-    centres = np.asarray(centres_nm, dtype=float)
-    if centres.ndim != 2 or centres.shape[1] != 2 or centres.shape[0] < 1:
-        raise ValueError(f"centres_nm must have shape (N, 2), got {centres.shape}")
-    if not np.all(np.isfinite(centres)):
-        raise ValueError(f"centres_nm must be finite, got {centres.tolist()}")
-    return centres
+    return checked_centres(centres_nm)
