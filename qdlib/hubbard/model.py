@@ -31,15 +31,11 @@ from qdlib.electrostatics.potential import grid_spacing_nm
 from qdlib.hubbard.coulomb import coulomb_fourier, coulomb_vegas
 from qdlib.hubbard.exchange import pair_exchange_meV
 from qdlib.material import Material
-from qdlib.states.lcho import (
-    Oscillator,
-    WellError,
-)
+from qdlib.states.lcho import Oscillator
 from qdlib.states.sites import DEFAULT_SETTINGS, HubbardSettings, Verdict, site_model
 
 __all__ = [
     "HubbardParameters",
-    "WellError",
     "hubbard_parameters",
 ]
 
