@@ -1,0 +1,193 @@
+"""The many-body certificate of a pick: what the device simulates, against what its card says.
+
+For a pick's potential and its single-particle model (:class:`~qdlib.hubbard.model.
+HubbardParameters`, the card's ``e``, ``t``, ``U`` and Wannier-like dot orbitals),
+:func:`certify` solves ``N`` carriers on the ``N`` dots (half filling) by full CI in the
+``M = settings.n_orbitals`` lowest grid orbitals (:mod:`qdlib.hubbard.manybody`) and sets
+beside the device's lowest ``K`` levels (with spin and one-band weight) those of
+
+- the card's Hubbard model (``e``, ``t``, ``U``: the paper's),
+- the extended model: the device's Hamiltonian in the ``N`` Wannier orbitals, every
+  integral kept (``V``, exchange, pair and density-assisted hopping;
+  :func:`qdlib.hubbard.lattice_model.wannier_model`),
+- the effective model fitted to the device's one-band levels
+  (:func:`qdlib.hubbard.effective.fit_effective`),
+
+and says whether a one-band model holds (:func:`qdlib.hubbard.effective.one_band_verdict`).
+Levels are compared as excitation energies above each spectrum's own ground state (what a
+measurement sees; the card's ``e`` come from another basis than the device's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from math import comb
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from qdlib.hubbard.effective import (
+    DEFAULT_MIN_WEIGHT,
+    Effective,
+    OneBand,
+    fit_effective,
+    match_levels,
+    one_band_verdict,
+)
+from qdlib.hubbard.lattice_model import LatticeModel, hubbard_model, wannier_model
+from qdlib.hubbard.manybody import Levels, ci_levels, orbital_basis
+from qdlib.hubbard.model import HubbardParameters
+from qdlib.material import Material
+
+__all__ = ["MAX_SITES", "Certificate", "ManyBodySettings", "certify"]
+
+MAX_SITES = 4
+"""Largest array certified as a whole (4 carriers in ``M`` orbitals); larger ones are not."""
+
+
+@dataclass(frozen=True)
+class ManyBodySettings:
+    """The ``manybody`` config block.
+
+    Attributes
+    ----------
+    n_orbitals
+        ``M``: grid orbitals of the CI (converged default: ``docs/design.md``, "Many-body
+        certificate").
+    n_levels
+        ``K``: device levels reported, >= 8 (raised to ``C(N, N // 2) + 2`` where that is
+        more, so the verdict sees the first charge excitation).
+    min_one_band_weight
+        Least one-band weight of a level a one-band model must hold.
+    """
+
+    n_orbitals: int = 20
+    n_levels: int = 8
+    min_one_band_weight: float = DEFAULT_MIN_WEIGHT
+
+    def __post_init__(self) -> None:
+        for key in ("n_orbitals", "n_levels"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"manybody.{key} must be an integer >= 1, got {value!r}")
+        if self.n_levels < 8:
+            raise ValueError(f"manybody.n_levels must be >= 8, got {self.n_levels!r}")
+        if not 0 < self.min_one_band_weight < 1:
+            raise ValueError("manybody.min_one_band_weight must be in (0, 1), got "
+                             f"{self.min_one_band_weight!r}")
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any] | None) -> ManyBodySettings:
+        """From the ``manybody`` config block (``None``: the defaults)."""
+        cfg = cfg or {}
+        return cls(**{k: cfg[k] for k in cls.__dataclass_fields__ if k in cfg})
+
+    def levels_for(self, n_sites: int) -> int:
+        """``K`` for ``n_sites`` carriers on as many dots."""
+        return max(int(self.n_levels), comb(n_sites, n_sites // 2) + 2)
+
+
+@dataclass(frozen=True, eq=False)
+class Certificate:
+    """The many-body certificate of one pick (module docstring).
+
+    Attributes
+    ----------
+    device, card, extended, effective_levels
+        The levels (:class:`~qdlib.hubbard.manybody.Levels`) of the device (``K`` lowest),
+        and of the card's, the extended and the effective model (all of theirs).
+    extended_model
+        The extended model (:class:`~qdlib.hubbard.lattice_model.LatticeModel`).
+    effective
+        The fit (:class:`~qdlib.hubbard.effective.Effective`).
+    one_band
+        Whether a one-band model holds (:class:`~qdlib.hubbard.effective.OneBand`).
+    overlap
+        Singular values of the card's orbitals in the ``N`` lowest grid states.
+    n_orbitals
+        ``M``.
+    min_weight
+        The one-band weight floor of the matching and the verdict.
+    """
+
+    device: Levels
+    card: Levels
+    extended: Levels
+    effective_levels: Levels
+    extended_model: LatticeModel
+    effective: Effective
+    one_band: OneBand
+    overlap: np.ndarray
+    n_orbitals: int
+    min_weight: float = DEFAULT_MIN_WEIGHT
+
+    @property
+    def n_sites(self) -> int:
+        """``N``."""
+        return self.extended_model.n_sites
+
+    def excitations_meV(self, which: str) -> np.ndarray:
+        """Levels of ``which`` (``device``, ``card``, ``extended``, ``effective``) above its
+        own ground state (meV)."""
+        levels = self.effective_levels if which == "effective" else getattr(self, which)
+        return levels.energies_meV - levels.energies_meV[0]
+
+    def errors_meV(self, which: str) -> np.ndarray:
+        """``(K,)`` excitation energy of ``which``'s level matched to each device level minus
+        the device's (meV); NaN where the device level is not a one-band level or the model
+        has no level of that spin left."""
+        levels = self.effective_levels if which == "effective" else getattr(self, which)
+        d, m = match_levels(self.device, levels, self.min_weight)
+        out = np.full(len(self.device.energies_meV), np.nan)
+        out[d] = (levels.energies_meV[m] - levels.energies_meV[0]) - self.excitations_meV(
+            "device")[d]
+        return out
+
+
+def certify(
+    potential: xr.DataArray,
+    params: HubbardParameters,
+    *,
+    material: Material,
+    fd_order: int,
+    settings: ManyBodySettings = ManyBodySettings(),
+) -> Certificate:
+    """The certificate of the pick whose window ``potential`` (meV) gave ``params``.
+
+    The CI is in the interaction of ``params`` (its ``well_width_nm``), on the grid and
+    stencil (``fd_order``) of its ``t``.
+
+    Raises
+    ------
+    ValueError
+        More than :data:`MAX_SITES` dots.
+    qdlib.states.lcho.WellError
+        The card's orbitals are not in the span of the ``N`` lowest states.
+    qdlib.hubbard.manybody.CIError
+        A CI did not converge.
+    """
+    n = len(params.e_meV)
+    if n > MAX_SITES:
+        raise ValueError(f"{n} dots: the certificate covers arrays of up to {MAX_SITES}")
+    basis = orbital_basis(potential, max(int(settings.n_orbitals), n), material=material,
+                          well_width_nm=params.well_width_nm, fd_order=fd_order)
+    device = ci_levels(np.diag(basis.energies_meV), basis.eri_meV, n, settings.levels_for(n),
+                       n_band=n)
+    extended_model, overlap = wannier_model(basis, params.orbitals)
+    card = hubbard_model(params.e_meV, params.t_meV, params.U_meV)
+    weight = float(settings.min_one_band_weight)
+    effective = fit_effective(device, extended_model, weight)
+    return Certificate(
+        device=device,
+        card=card.levels(n),
+        extended=extended_model.levels(n),
+        effective_levels=effective.model.levels(n),
+        extended_model=extended_model,
+        effective=effective,
+        one_band=one_band_verdict(device, n, weight),
+        overlap=overlap,
+        n_orbitals=basis.n_orbitals,
+        min_weight=weight,
+    )

@@ -1,0 +1,181 @@
+"""The one-band model the device's many-body levels ask for, and whether one exists.
+
+Given the device's lowest levels of ``N`` carriers on ``N`` dots
+(:func:`qdlib.hubbard.manybody.ci_levels`, with their one-band weights) and a starting
+one-band model (the extended model of :func:`qdlib.hubbard.lattice_model.wannier_model`),
+:func:`fit_effective` fits the effective model
+
+.. math::
+
+    h = \\mathrm{diag}(e) + (1 + a)\\, t, \\quad U_i (1 + b), \\quad V_{ij} (1 + c), \\quad
+    X_{ij} (1 + d) \\quad (P_{ij} = X_{ij}),
+
+``e``, ``t``, ``U``, ``V``, ``X`` of the start, to the device's one-band levels (absolute
+energies, so ``V`` is fixed by the ``(1,1)`` levels and ``U`` by the doubly occupied ones):
+one correction a family keeps the fit determined for two dots (four levels, four
+corrections) and over-determined for larger arrays, where the residual says how far a
+one-band model holds. Density-assisted hopping is absorbed into ``t`` (the effective ``t``
+at filling ``N``) and correlation into ``U``.
+
+Levels are matched within each spin sector, in order: the device's levels whose one-band
+weight is at least ``min_weight`` against the model's lowest of the same spin.
+
+Validity (:func:`one_band_verdict`): ``N`` carriers on ``N`` dots have ``C(N, N // 2)`` spin
+multiplets of singly occupied dots below the charge gap; a one-band model holds when those
+and the next level (the first charge excitation) are all one-band levels. An orbital
+excitation among them breaks it, and the verdict names that level.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+from scipy import optimize
+
+from qdlib.hubbard.lattice_model import LatticeModel, extended_hubbard
+from qdlib.hubbard.manybody import Levels
+
+__all__ = [
+    "DEFAULT_MIN_WEIGHT",
+    "Effective",
+    "OneBand",
+    "fit_effective",
+    "match_levels",
+    "one_band_verdict",
+]
+
+DEFAULT_MIN_WEIGHT = 0.5
+"""Least one-band weight of a device level that a one-band model must hold."""
+
+
+@dataclass(frozen=True)
+class OneBand:
+    """Whether a one-band model holds for the device's lowest levels.
+
+    Attributes
+    ----------
+    holds
+        The spin multiplets and the first charge excitation are all one-band levels.
+    n_spin
+        ``C(N, N // 2)``: multiplets below the charge gap.
+    breaking_level
+        Index of the first level that is not a one-band level among the ``n_spin + 1``
+        lowest (``-1`` when it holds).
+    reason
+        Empty when it holds, else the level that breaks it, with its energy and weight.
+    """
+
+    holds: bool
+    n_spin: int
+    breaking_level: int
+    reason: str
+
+
+def one_band_verdict(device: Levels, n_sites: int, min_weight: float = DEFAULT_MIN_WEIGHT
+                     ) -> OneBand:
+    """:class:`OneBand` of the device's levels of ``N = n_sites`` carriers (module
+    docstring). Needs at least ``C(N, N // 2) + 1`` levels."""
+    n_spin = comb(n_sites, n_sites // 2)
+    if device.n_electrons != n_sites:
+        raise ValueError(f"the verdict is for {n_sites} carriers, got {device.n_electrons}")
+    if len(device.energies_meV) < n_spin + 1:
+        raise ValueError(f"need at least {n_spin + 1} levels, got {len(device.energies_meV)}")
+    weight = device.one_band_weight[: n_spin + 1]
+    low = np.flatnonzero(weight < min_weight)
+    if low.size == 0:
+        return OneBand(True, n_spin, -1, "")
+    k = int(low[0])
+    gap = device.energies_meV[k] - device.energies_meV[0]
+    where = "a spin level" if k < n_spin else "the first charge excitation"
+    return OneBand(
+        False, n_spin, k,
+        f"level {k} (S = {device.spin[k]:g}, {gap:.3f} meV above the ground state, "
+        f"one-band weight {weight[k]:.2f}) is an orbital excitation where {where} should be",
+    )
+
+
+def match_levels(device: Levels, model: Levels, min_weight: float = DEFAULT_MIN_WEIGHT
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Indices ``(device_k, model_k)`` of matched levels: in each spin sector the device's
+    one-band levels (weight >= ``min_weight``), in order, against the model's lowest of that
+    spin; sorted by the device's energy."""
+    pairs: list[tuple[int, int]] = []
+    for s in np.unique(device.spin):
+        dev = np.flatnonzero((device.spin == s) & (device.one_band_weight >= min_weight))
+        mod = np.flatnonzero(model.spin == s)
+        pairs += list(zip(dev[: len(mod)].tolist(), mod[: len(dev)].tolist(), strict=True))
+    pairs.sort()
+    if not pairs:
+        return np.zeros(0, int), np.zeros(0, int)
+    d, m = np.array(pairs).T
+    return d, m
+
+
+@dataclass(frozen=True, eq=False)
+class Effective:
+    """The fitted effective model.
+
+    Attributes
+    ----------
+    model
+        The effective one-band model (``e``, ``t``, ``U``, ``V``, ``X``).
+    corrections
+        ``(a, b, c, d)``: the relative corrections of ``t``, ``U``, ``V``, ``X`` to the start.
+    residual_meV
+        Root-mean-square difference of the matched levels after the fit (meV).
+    device_index, model_index
+        The matched levels (:func:`match_levels`).
+    """
+
+    model: LatticeModel
+    corrections: np.ndarray
+    residual_meV: float
+    device_index: np.ndarray
+    model_index: np.ndarray
+
+
+def _corrected(start: LatticeModel, p: np.ndarray) -> LatticeModel:
+    a, b, c, d = p
+    h = np.diag(start.e_meV) + (1 + a) * start.t_meV
+    return extended_hubbard(h, (1 + b) * start.U_meV, (1 + c) * start.V_meV,
+                            (1 + d) * start.X_meV)
+
+
+def fit_effective(device: Levels, start: LatticeModel,
+                  min_weight: float = DEFAULT_MIN_WEIGHT) -> Effective:
+    """Fit the effective model (module docstring) to ``device``'s one-band levels.
+
+    Corrections that no matched level fixes (fewer matched levels than four) stay near zero,
+    where the trust-region fit starts.
+
+    Raises
+    ------
+    ValueError
+        If no device level is a one-band level of the start model's spin sectors.
+    """
+    n_e = device.n_electrons
+    dev_k, _ = match_levels(device, start.levels(n_e), min_weight)
+    if dev_k.size == 0:
+        raise ValueError("no device level is a one-band level: nothing to fit")
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        # Matched anew at each p: within a spin sector the sorted levels are continuous in p
+        # and the device's matched set is the same, so the residual is too.
+        levels = _corrected(start, p).levels(n_e)
+        d, m = match_levels(device, levels, min_weight)
+        return levels.energies_meV[m] - device.energies_meV[d]
+
+    fit = optimize.least_squares(residual, np.zeros(4), method="trf", x_scale=0.1,
+                                 diff_step=1e-6, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    model = _corrected(start, fit.x)
+    dev_k, mod_k = match_levels(device, model.levels(n_e), min_weight)
+    diff = residual(fit.x)
+    return Effective(
+        model=model,
+        corrections=fit.x,
+        residual_meV=float(np.sqrt(np.mean(diff**2))),
+        device_index=dev_k,
+        model_index=mod_k,
+    )
