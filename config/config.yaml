@@ -65,6 +65,12 @@ hubbard:                      # Hubbard parameters (tables and BO)
   margin_nm: 120.0            # Schrodinger window beyond the outer dot centres
   min_projection_weight: 0.9  # every dot's s-orbital weight in the N lowest states
 
+manybody:                     # many-body certificate on every card of up to 4 dots
+  n_orbitals: 20              # grid orbitals of the full CI (converged: docs/design.md)
+  max_determinants: 15000     # fewer orbitals where the CI would be larger (the plaquette: 16)
+  n_levels: 8                 # device levels reported
+  min_one_band_weight: 0.5    # a level below it is an orbital excitation
+
 designs:                      # each name becomes results/{name}/
   model:                      # the paper's model gates: 2 plunger discs, 3 barrier bars
     kind: model

@@ -677,6 +677,43 @@ properties:
           N-site model to hold; below it a point is invalid (tables NaN, studies the
           penalty). 0 turns the check off.
 
+  manybody:
+    type: [object, "null"]
+    additionalProperties: false
+    default: {}
+    description: >
+      The many-body certificate on every card of up to 4 dots (qdlib.hubbard.certificate):
+      full CI of N carriers in the lowest grid orbitals, beside the card's, the extended and
+      the effective one-band models. null: no certificate.
+    properties:
+      n_orbitals:
+        type: integer
+        minimum: 1
+        default: 20
+        description: >
+          Grid orbitals M of the CI (the converged default: docs/design.md, "Many-body
+          certificate").
+      max_determinants:
+        type: integer
+        minimum: 1
+        default: 15000
+        description: >
+          Largest determinant space of a CI; where n_orbitals would give more (four carriers:
+          C(M, 2)^2), the largest M that fits is taken and the certificate says which.
+      n_levels:
+        type: integer
+        minimum: 8
+        default: 8
+        description: Device levels reported (raised where the spin multiplets need more).
+      min_one_band_weight:
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.5
+        description: >
+          Least weight of a level in the determinants of the N lowest orbitals for a one-band
+          model to hold it; a level below it is an orbital excitation.
+
   bo:
     type: object
     additionalProperties: false

@@ -34,6 +34,8 @@ svm:
   learning_curve_sizes: [600, 1200]
   pitch_check_samples: 15
 
+manybody: {n_orbitals: 10}   # the many-body certificate on every card, a small CI
+
 designs:
   model:
     kind: model

@@ -174,6 +174,7 @@ def _check_results(stem: Path, provenance: str, *, local_db: bool) -> None:
 
 def _tune(args: argparse.Namespace) -> int:
     from qdlib import io
+    from qdlib.hubbard.certificate import ManyBodySettings
     from qdlib.material import Material
     from qdlib.states.sites import HubbardSettings
     from qdlib.tuning.settings import BOSettings, StudySpec
@@ -219,6 +220,7 @@ def _tune(args: argparse.Namespace) -> int:
         storage=stem.with_suffix(".db"),
         label=settings["label"],
         progress=True,
+        manybody=ManyBodySettings.from_config(config["manybody"]),
     )
     _, dataset, summary = tune(
         read_inputs(files),

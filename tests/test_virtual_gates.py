@@ -113,6 +113,7 @@ def test_virtual_gate_matrix_predicts_the_full_pipeline():
     t and U central differences): agreement to O(dV^2)."""
     from dataclasses import replace
 
+    from qdlib.hubbard.certificate import ManyBodySettings
     from qdlib.tuning.card import parameter_names, simulator_card, virtual_gate_matrix
     from qdlib.tuning.loss import Targets
 
@@ -145,8 +146,20 @@ def test_virtual_gate_matrix_predicts_the_full_pipeline():
                                atol=1e-3)
     # Each plunger lowers its own dot's level most.
     assert J[0, 1] < J[0, 3] < 0 and J[1, 3] < J[1, 1] < 0
-    card, ds = simulator_card(dots, v, PITCH, targets=Targets(t_meV=1.0))
+    card, ds = simulator_card(dots, v, PITCH, targets=Targets(t_meV=1.0),
+                              manybody=ManyBodySettings(n_orbitals=10))
     assert card["virtual_gates"]["gates"] == list(dots.tuned)
+    # The many-body certificate: two carriers, singlet ground state, the (1,1) triplet next;
+    # the card's J is the device's to the correlation the card leaves out (tens of %), the
+    # effective model's charge gap the device's to the fit's residual.
+    mb = card["many_body"]
+    assert card["many_body_note"] == "" and mb["n_electrons"] == 2 and mb["one_band_holds"]
+    assert len(mb["levels_meV"]) == 8 and mb["spin"][:2] == [0, 1]
+    assert mb["J_meV"] == pytest.approx(card["J_meV"][0], rel=0.3)
+    assert mb["effective"]["charge_gap_meV"] == pytest.approx(
+        mb["charge_gap_meV"], abs=3 * mb["effective"]["residual_meV"] + 1e-9)
+    assert mb["card"]["charge_gap_meV"] > mb["charge_gap_meV"]  # correlation lowers (2,0)
+    assert ds["mb_levels"].attrs["units"] == "meV" and int(ds["mb_one_band_holds"]) == 1
     assert len(card["levels_meV"]) == 6 and card["detuning_meV"] <= 1e-4
     # the grid's two lowest levels are the model's (LCHO) ones to the basis error
     np.testing.assert_allclose(card["levels_meV"][:2], sorted(

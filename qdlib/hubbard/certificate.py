@@ -41,10 +41,14 @@ from qdlib.hubbard.manybody import Levels, ci_levels, orbital_basis
 from qdlib.hubbard.model import HubbardParameters
 from qdlib.material import Material
 
-__all__ = ["MAX_SITES", "Certificate", "ManyBodySettings", "certify"]
+__all__ = ["MAX_SITES", "MIN_OVERLAP", "Certificate", "ManyBodySettings", "certify"]
 
 MAX_SITES = 4
 """Largest array certified as a whole (4 carriers in ``M`` orbitals); larger ones are not."""
+
+MIN_OVERLAP = 0.99
+"""Least singular value of the card's orbitals in the span of the ``N`` lowest grid states
+for the extended model to be theirs."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,10 @@ class ManyBodySettings:
     n_orbitals
         ``M``: grid orbitals of the CI (converged default: ``docs/design.md``, "Many-body
         certificate").
+    max_determinants
+        Largest determinant space of a CI: where ``M`` orbitals would give more (four
+        carriers: ``C(M, 2)^2``), the certificate takes the largest ``M`` that fits, and
+        says so (its ``n_orbitals``).
     n_levels
         ``K``: device levels reported, >= 8 (raised to ``C(N, N // 2) + 2`` where that is
         more, so the verdict sees the first charge excitation).
@@ -64,11 +72,12 @@ class ManyBodySettings:
     """
 
     n_orbitals: int = 20
+    max_determinants: int = 15000
     n_levels: int = 8
     min_one_band_weight: float = DEFAULT_MIN_WEIGHT
 
     def __post_init__(self) -> None:
-        for key in ("n_orbitals", "n_levels"):
+        for key in ("n_orbitals", "n_levels", "max_determinants"):
             value = getattr(self, key)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f"manybody.{key} must be an integer >= 1, got {value!r}")
@@ -79,10 +88,20 @@ class ManyBodySettings:
                              f"{self.min_one_band_weight!r}")
 
     @classmethod
-    def from_config(cls, cfg: Mapping[str, Any] | None) -> ManyBodySettings:
-        """From the ``manybody`` config block (``None``: the defaults)."""
-        cfg = cfg or {}
+    def from_config(cls, cfg: Mapping[str, Any] | None) -> ManyBodySettings | None:
+        """From the ``manybody`` config block; ``None`` (the block set to null): none."""
+        if cfg is None:
+            return None
         return cls(**{k: cfg[k] for k in cls.__dataclass_fields__ if k in cfg})
+
+    def orbitals_for(self, n_sites: int) -> int:
+        """``M`` for ``n_sites`` carriers: ``n_orbitals``, fewer where the space would exceed
+        ``max_determinants``, never fewer than the sites."""
+        n_alpha, n_beta = (n_sites + 1) // 2, n_sites // 2
+        m = int(self.n_orbitals)
+        while m > n_sites and comb(m, n_alpha) * comb(m, n_beta) > self.max_determinants:
+            m -= 1
+        return max(m, n_sites)
 
     def levels_for(self, n_sites: int) -> int:
         """``K`` for ``n_sites`` carriers on as many dots."""
@@ -163,15 +182,13 @@ def certify(
     ------
     ValueError
         More than :data:`MAX_SITES` dots.
-    qdlib.states.lcho.WellError
-        The card's orbitals are not in the span of the ``N`` lowest states.
     qdlib.hubbard.manybody.CIError
         A CI did not converge.
     """
     n = len(params.e_meV)
     if n > MAX_SITES:
         raise ValueError(f"{n} dots: the certificate covers arrays of up to {MAX_SITES}")
-    basis = orbital_basis(potential, max(int(settings.n_orbitals), n), material=material,
+    basis = orbital_basis(potential, settings.orbitals_for(n), material=material,
                           well_width_nm=params.well_width_nm, fd_order=fd_order)
     device = ci_levels(np.diag(basis.energies_meV), basis.eri_meV, n, settings.levels_for(n),
                        n_band=n)
@@ -179,6 +196,11 @@ def certify(
     card = hubbard_model(params.e_meV, params.t_meV, params.U_meV)
     weight = float(settings.min_one_band_weight)
     effective = fit_effective(device, extended_model, weight)
+    one_band = one_band_verdict(device, n, weight)
+    if overlap.min() < MIN_OVERLAP:
+        one_band = OneBand(False, one_band.n_spin, -1,
+                           f"the card's orbitals have only {overlap.min():.3f} of their "
+                           f"weight in the {n} lowest states")
     return Certificate(
         device=device,
         card=card.levels(n),
@@ -186,7 +208,7 @@ def certify(
         effective_levels=effective.model.levels(n),
         extended_model=extended_model,
         effective=effective,
-        one_band=one_band_verdict(device, n, weight),
+        one_band=one_band,
         overlap=overlap,
         n_orbitals=basis.n_orbitals,
         min_weight=weight,

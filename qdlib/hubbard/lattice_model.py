@@ -29,7 +29,6 @@ from pyscf import ao2mo
 
 from qdlib._util import read_only as _frozen
 from qdlib.hubbard.manybody import Levels, OrbitalBasis, ci_levels
-from qdlib.states.lcho import WellError
 
 __all__ = ["LatticeModel", "extended_hubbard", "hubbard_model", "wannier_model"]
 
@@ -136,22 +135,16 @@ def hubbard_model(e_meV: ArrayLike, t_meV: ArrayLike, U_meV: ArrayLike) -> Latti
     return extended_hubbard(np.diag(e) + np.asarray(t_meV, dtype=float), U_meV)
 
 
-def wannier_model(basis: OrbitalBasis, wannier: ArrayLike, *, min_overlap: float = 0.99
-                  ) -> tuple[LatticeModel, np.ndarray]:
+def wannier_model(basis: OrbitalBasis, wannier: ArrayLike) -> tuple[LatticeModel, np.ndarray]:
     """The device's Hamiltonian in the Wannier orbitals of its ``N`` lowest states.
 
     ``wannier`` (``(N, ny, nx)``, nm^-1, the card's dot orbitals) is projected onto the ``N``
     lowest orbitals of ``basis`` and made orthonormal by the polar decomposition (the
     orthonormal set nearest to it in that span), ``W = C (C^T C)^{-1/2}`` with ``C_pi =
     h^2 <phi_p|w_i>``; then ``h = W^T diag(eps) W`` and ``(ij|kl)`` follows from the basis's
-    integrals. Returns the model and the singular values of ``C`` (1: the card's orbital lies
-    in the span).
-
-    Raises
-    ------
-    qdlib.states.lcho.WellError
-        If a singular value is below ``min_overlap``: the ``N`` lowest states are not the
-        dots' s-orbitals, so no one-band model of them exists.
+    integrals. Returns the model and the singular values of ``C``: 1 where the card's
+    orbitals lie in the span; well below 1, the ``N`` lowest states are not the dots'
+    s-orbitals (the certificate then says no one-band model holds).
     """
     w = np.asarray(wannier, dtype=float)
     n = len(w)
@@ -159,11 +152,6 @@ def wannier_model(basis: OrbitalBasis, wannier: ArrayLike, *, min_overlap: float
         raise ValueError(f"{n} Wannier orbitals need at least {n} basis orbitals")
     C = np.einsum("pyx,iyx->pi", basis.orbitals[:n], w) * basis.h_nm**2
     u, s, vt = np.linalg.svd(C)
-    if s.min() < min_overlap:
-        raise WellError(
-            f"the dot orbitals have only {s.min():.3f} of their weight in the {n} lowest "
-            f"states (at least {min_overlap} needed for a one-band model)"
-        )
     W = u @ vt  # (p, i): Wannier i in the N lowest states
     h = W.T @ np.diag(basis.energies_meV[:n]) @ W
     # pyscf's pair order puts the pairs of the n lowest orbitals first.

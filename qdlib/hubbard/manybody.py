@@ -12,7 +12,7 @@ in the ``M`` lowest single-particle states ``phi_p`` of the grid Hamiltonian
 (:class:`qdlib.states.schrodinger.GridHamiltonian`: the stencil and spacing that give ``t``), so
 ``h = diag(eps_p)``, and ``(pq|rs)`` the Coulomb integrals of :mod:`qdlib.hubbard.interaction`
 (the interaction of ``U``). :func:`ci_levels` diagonalises it in the ``S_z = N mod 2 / 2``
-sector with pyscf's determinant FCI (``pyscf.fci.direct_spin1``), which holds one member of
+sector in pyscf's determinant space (``pyscf.fci.direct_spin1``), which holds one member of
 every spin multiplet, and labels each level with its spin ``S`` from ``<S^2>``. The same
 function diagonalises a lattice model (``M`` = the sites, ``h`` its ``e`` and ``t``, the
 integrals its ``U``, ``V`` ...): one solver serves the device and the models it is compared
@@ -31,7 +31,9 @@ import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 from pyscf import fci
-from pyscf.fci import cistring
+from pyscf.fci import cistring, direct_spin1
+from scipy import linalg
+from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
 
 from qdlib._util import read_only as _frozen
 from qdlib.electrostatics.potential import grid_spacing_nm
@@ -41,13 +43,20 @@ from qdlib.states.schrodinger import solve_states
 
 __all__ = ["CIError", "Levels", "OrbitalBasis", "ci_levels", "orbital_basis"]
 
-# Determinant spaces up to this size are diagonalised exactly (dense), beyond by Davidson.
-_DENSE_UP_TO = 1200
-_CONV_TOL = 1e-11  # (meV)^2: Davidson's energy change tolerance in pyscf's units (here meV)
+# Determinant spaces up to this size are diagonalised densely, larger ones by Lanczos.
+_DENSE_UP_TO = 1500
+# ARPACK's relative tolerance: levels of ~100 meV to ~1e-10 meV, far below the smallest
+# exchange splittings a card holds (1e-4 meV).
+_LANCZOS_TOL = 1e-12
+# Levels closer than this (meV) are one degenerate cluster, whose spin is sorted out.
+_DEGENERATE_MEV = 1e-7
+# Largest residual ||H c - E c|| (meV) accepted from Lanczos.
+_MAX_RESIDUAL_MEV = 1e-6
 
 
 class CIError(RuntimeError):
     """The CI did not converge (a numerical failure, not a property of the device)."""
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +167,14 @@ def ci_levels(
     Raises
     ------
     CIError
-        If Davidson does not converge every root.
+        If Lanczos does not converge every level to a residual of 1e-6 meV.
+
+    Notes
+    -----
+    Spaces of up to 1500 determinants are diagonalised densely (pyscf's ``pspace``
+    Hamiltonian of all of them); larger ones by implicitly restarted Lanczos (ARPACK,
+    ``scipy.sparse.linalg.eigsh``) on pyscf's ``contract_2e``: pyscf's Davidson solver missed
+    members of the near-degenerate spin multiplets of weakly coupled dots, Lanczos does not.
     """
     h1 = np.asarray(h1_meV, dtype=float)
     m = h1.shape[0]
@@ -172,17 +188,9 @@ def ci_levels(
     k = int(n_levels)
     if not 1 <= k <= size:
         raise ValueError(f"n_levels must be in [1, {size}] for {n} carriers in {m} orbitals")
-    solver = fci.direct_spin1.FCI()
-    solver.verbose = 0
-    solver.conv_tol = _CONV_TOL
-    solver.max_cycle = 300
-    solver.pspace_size = _DENSE_UP_TO if size <= _DENSE_UP_TO else 400
-    energies, vectors = solver.kernel(h1, np.asarray(eri_meV, dtype=float), m, nelec, nroots=k)
-    converged = np.atleast_1d(solver.converged)
-    if not np.all(converged):
-        raise CIError(f"FCI did not converge ({int(np.sum(~converged))} of {k} roots)")
-    energies = np.atleast_1d(energies)
-    vectors = np.array(vectors).reshape(k, cistring.num_strings(m, nelec[0]), -1)
+    energies, vectors = _lowest(h1, np.asarray(eri_meV, dtype=float), m, nelec, k)
+    vectors = _spin_adapted(energies, vectors.reshape(k, cistring.num_strings(m, nelec[0]), -1),
+                            m, nelec)
     spin = np.array([_spin(c, m, nelec) for c in vectors])
     weight = _band_weight(vectors, m, nelec, m if n_band is None else int(n_band))
     order = np.argsort(energies, kind="stable")
@@ -193,6 +201,57 @@ def ci_levels(
         n_electrons=n,
         vectors=_frozen(vectors[order]),
     )
+
+
+def _lowest(h1: np.ndarray, eri: np.ndarray, m: int, nelec: tuple[int, int], k: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` lowest eigenpairs of the ``S_z`` sector (vectors as rows)."""
+    na, nb = (cistring.num_strings(m, n) for n in nelec)
+    size = na * nb
+    if size <= _DENSE_UP_TO:
+        addr, h0 = direct_spin1.pspace(h1, eri, m, nelec, np=size)
+        e, v = linalg.eigh(h0, subset_by_index=(0, k - 1))
+        vectors = np.zeros((k, size))
+        vectors[:, addr] = v.T
+        return e, vectors
+    h2e = direct_spin1.absorb_h1e(h1, eri, m, nelec, 0.5)
+    link = direct_spin1._unpack(m, nelec, None)
+
+    def apply(c: np.ndarray) -> np.ndarray:
+        return direct_spin1.contract_2e(h2e, c.reshape(na, nb), m, nelec, link).ravel()
+
+    op = LinearOperator((size, size), matvec=apply, dtype=float)
+    # A fixed, generic start vector: reproducible, and not orthogonal to any symmetry sector.
+    v0 = np.random.default_rng(0).standard_normal(size)
+    try:
+        e, v = eigsh(op, k=k, which="SA", v0=v0, tol=_LANCZOS_TOL, ncv=max(2 * k + 1, 40))
+    except ArpackNoConvergence as err:
+        raise CIError(f"Lanczos did not converge: {err}") from err
+    order = np.argsort(e)
+    e, v = e[order], v[:, order]
+    residual = np.linalg.norm(np.stack([apply(c) for c in v.T]).T - v * e, axis=0)
+    if residual.max() > _MAX_RESIDUAL_MEV:
+        raise CIError(f"Lanczos levels have residuals up to {residual.max():.2e} meV")
+    return e, v.T
+
+
+def _spin_adapted(energies: np.ndarray, vectors: np.ndarray, m: int, nelec: tuple[int, int]
+                  ) -> np.ndarray:
+    """The vectors with ``S^2`` diagonalised within each cluster of degenerate levels (within
+    ``_DEGENERATE_MEV``): an eigensolver returns any mixture of a degenerate singlet and
+    triplet, whose ``S`` would then be meaningless."""
+    out = vectors.copy()
+    start = 0
+    for stop in range(1, len(energies) + 1):
+        if stop < len(energies) and energies[stop] - energies[stop - 1] < _DEGENERATE_MEV:
+            continue
+        if stop - start > 1:
+            block = out[start:stop]
+            ss = np.array([fci.spin_op.contract_ss(c, m, nelec).ravel() for c in block])
+            _, rot = linalg.eigh(block.reshape(len(block), -1) @ ss.T)
+            out[start:stop] = np.tensordot(rot.T, block, axes=1)
+        start = stop
+    return out
 
 
 def _spin(vector: np.ndarray, m: int, nelec: tuple[int, int]) -> float:

@@ -15,6 +15,7 @@ Modules, from the inside out:
   at a time, and its Dataset and summary;
 - :mod:`~qdlib.tuning.physics`: the SVM and Hubbard callables a study drives;
 - :mod:`~qdlib.tuning.card`: the simulator card of a pick;
+- :mod:`~qdlib.tuning.many_body_card`: its many-body certificate as card block and arrays;
 - :mod:`~qdlib.tuning.warm_start`: first trials from the accepted training samples;
 - :mod:`~qdlib.tuning.studies`: one entry point per kind of study, from the settings objects.
 """

@@ -29,12 +29,14 @@ import xarray as xr
 
 from qdlib import io
 from qdlib.electrostatics.pitch import realisation
+from qdlib.hubbard.certificate import MAX_SITES, ManyBodySettings, certify
 from qdlib.hubbard.screening import DeviceElectrostatics
 from qdlib.io import Variable
 from qdlib.states.labels import chain_bonds
 from qdlib.states.lcho import WellError
 from qdlib.states.schrodinger import solve_states
 from qdlib.tuning.loss import Targets
+from qdlib.tuning.many_body_card import many_body_card, many_body_dataset
 from qdlib.tuning.physics import DotArray
 
 __all__ = ["DEFAULT_STEP_V", "card_dataset", "parameter_names", "simulator_card",
@@ -130,6 +132,7 @@ def simulator_card(
     electrostatics: DeviceElectrostatics | None = None,
     bonds: Sequence[tuple[int, int]] | None = None,
     diagonals: Sequence[tuple[int, int]] = (),
+    manybody: ManyBodySettings | None = None,
 ) -> tuple[dict[str, Any], xr.Dataset]:
     """The card (JSON-able dict) and its Dataset (the potential, levels, matrix).
 
@@ -145,7 +148,10 @@ def simulator_card(
     ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
     principal axes), ``projection_weight``, ``detuning_meV``, ``levels_meV`` (``2N + 2``
     lowest, grid), ``meets_targets``, ``t_rel_error``, ``U_rel_error`` and
-    ``virtual_gates`` (``gates``, ``parameters``, ``matrix_meV_per_V``).
+    ``virtual_gates`` (``gates``, ``parameters``, ``matrix_meV_per_V``), and ``many_body``:
+    the many-body certificate at half filling (:mod:`qdlib.tuning.many_body_card`) with
+    ``manybody`` settings and at most :data:`~qdlib.hubbard.certificate.MAX_SITES` dots, else
+    ``None`` (``many_body_note`` says why).
 
     Raises
     ------
@@ -182,6 +188,16 @@ def simulator_card(
             hp.orbitals, hp.x_nm, hp.y_nm, material=dots.material,
             shift_nm=dots.centres_nm[:n] - window.centres_nm,
         )
+    arrays = card_dataset(window.potential, levels.energies_meV, matrix, list(dots.tuned),
+                          parameter_names(n, pairs.tolist()), pairs)
+    many_body, note = None, "not asked for (no manybody settings)"
+    if manybody is not None and n > MAX_SITES:
+        note = f"{n} dots: the certificate covers arrays of up to {MAX_SITES}"
+    elif manybody is not None:
+        cert = certify(window.potential, hp, material=dots.material,
+                       fd_order=dots.hubbard.fd_order, settings=manybody)
+        many_body, note = many_body_card(cert, pairs), ""
+        arrays = arrays.merge(many_body_dataset(cert, pairs))
     card = {
         "voltages_V": dots.voltages(v),
         "pitch_nm": pitches,
@@ -211,10 +227,10 @@ def simulator_card(
             "jacobian": "e: first-order lever arms; t, U: central differences "
             f"(step {step_V} V, Fourier U)",
         },
+        "many_body": many_body,
+        "many_body_note": note,
     }
-    return io.jsonable(card), card_dataset(window.potential, levels.energies_meV, matrix,
-                                           list(dots.tuned), parameter_names(n, pairs.tolist()),
-                                           pairs)
+    return io.jsonable(card), arrays
 
 
 _CARD_VARIABLES = {

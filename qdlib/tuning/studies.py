@@ -38,6 +38,7 @@ from threadpoolctl import threadpool_limits
 
 from qdlib import __version__, io
 from qdlib.electrostatics.pitch import PitchStack
+from qdlib.hubbard.certificate import ManyBodySettings
 from qdlib.hubbard.screening import DeviceElectrostatics, device_electrostatics
 from qdlib.layouts.arrays import array_bonds, diagonal_pairs, tuned_gates
 from qdlib.layouts.design import DesignRecord, design_record
@@ -157,6 +158,8 @@ class StudyContext:
     on_mismatch
         What the engine does with a stored study made with other settings or inputs:
         ``"raise"`` (the library, ``qdlib tune``) or ``"set_aside"`` (the workflow's rules).
+    manybody
+        The many-body certificate of the pick's card (``None``: none).
     """
 
     bounds_V: tuple[float, float]
@@ -166,6 +169,7 @@ class StudyContext:
     label: str | None = None
     progress: bool = False
     on_mismatch: MismatchPolicy = "raise"
+    manybody: ManyBodySettings | None = None
 
     def __post_init__(self) -> None:
         low, high = (float(b) for b in self.bounds_V)
@@ -323,6 +327,7 @@ def tune_study(
             label=context.label, mode=mode, seed=seed,
         ),
         progress=context.progress,
+        manybody=context.manybody,
     )
 
 
@@ -335,6 +340,7 @@ def _run_and_describe(
     electrostatics: DeviceElectrostatics | None,
     provenance: str,
     progress: bool,
+    manybody: ManyBodySettings | None = None,
     lattice: tuple[Sequence[tuple[int, int]], Sequence[tuple[int, int]]] | None = None,
 ) -> tuple[optuna.Study, xr.Dataset, dict[str, Any]]:
     """The engine on a study's physics (``objective``, its deterministic ``probe``), then its
@@ -352,7 +358,8 @@ def _run_and_describe(
         where = {} if lattice is None else {"bonds": lattice[0], "diagonals": lattice[1]}
         card, arrays = simulator_card(
             dots, pick.voltages_V, pick.pitch_nm if lattice is None else None,
-            targets=stored_targets(result), electrostatics=electrostatics, **where,
+            targets=stored_targets(result), electrostatics=electrostatics,
+            manybody=manybody, **where,
         )
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
@@ -433,7 +440,8 @@ def tune_chain(
             detuning_tolerance_meV=chain["detuning_tolerance_meV"],
         )
         card, arrays = simulator_card(dots, result.voltages_V, result.pitch_nm, targets=targets,
-                                      electrostatics=inputs.electrostatics(context.hubbard))
+                                      electrostatics=inputs.electrostatics(context.hubbard),
+                                      manybody=context.manybody)
         summary["card"] = card
         dataset = dataset.merge(arrays, combine_attrs="override")
     dataset.attrs["provenance"] = io.provenance(chain=dict(chain), bo=dict(bo.config),
@@ -537,6 +545,7 @@ def tune_lattice(
             label=LATTICE_LABEL, mode=mode, seed=seed,
         ),
         progress=context.progress,
+        manybody=context.manybody,
         lattice=(bonds, diagonal_pairs(shape)),
     )
 

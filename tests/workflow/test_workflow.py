@@ -139,6 +139,12 @@ def test_the_plaquette_study_tunes_all_four_bonds(workdir):
     assert len(card["t_meV"]) == 4 and all(abs(abs(t) / 0.04 - 1) <= 0.05 for t in card["t_meV"])
     assert card["detuning_meV"] <= 0.004 and len(card["U_screened_meV"]) == 4
     assert card["pitch_method"] == "as drawn"
+    # The many-body certificate at half filling: six spin multiplets below the charge gap
+    # (C(4, 2)), a one-band model holds, the effective model fits the levels.
+    mb = card["many_body"]
+    assert mb["n_electrons"] == 4 and mb["one_band_holds"], mb["one_band_reason"]
+    assert mb["charge_gap_meV"] > 100 * mb["levels_meV"][5] > 0
+    assert mb["effective"]["residual_meV"] < 1e-3 and mb["card"]["charge_gap_meV"] > 0
     ds = io.load(stem.with_suffix(".nc"))
     assert ds.attrs["loss"] == "lattice" and ds.sizes["bond"] == ds.sizes["dot"] == 4
     assert float(ds["pitch_low"]) == float(ds["pitch_high"]) == 105.0  # the design as drawn

@@ -7,6 +7,7 @@ they changed.
 """
 
 from qdlib import io, runlog
+from qdlib.hubbard.certificate import ManyBodySettings
 from qdlib.material import Material
 from qdlib.states.sites import HubbardSettings
 from qdlib.tuning.settings import BOSettings, StudySpec
@@ -22,6 +23,7 @@ context = StudyContext(
     label=getattr(sm.params, "label", None),  # none for an array (rule lattice_study)
     progress=True,
     on_mismatch="set_aside",
+    manybody=ManyBodySettings.from_config(sm.params.manybody),
 )
 _, dataset, summary = tune(
     read_inputs(dict(sm.input.items())),

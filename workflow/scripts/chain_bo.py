@@ -4,6 +4,7 @@ A database made with other settings or inputs is set aside (as in bo_study.py).
 """
 
 from qdlib import io, runlog
+from qdlib.hubbard.certificate import ManyBodySettings
 from qdlib.material import Material
 from qdlib.states.sites import HubbardSettings
 from qdlib.tuning.settings import BOSettings
@@ -26,6 +27,7 @@ _, dataset, summary = tune_chain(
         label=sm.params.label,
         progress=True,
         on_mismatch="set_aside",
+        manybody=ManyBodySettings.from_config(sm.params.manybody),
     ),
 )
 log.info("summary: %s", summary)
