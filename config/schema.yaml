@@ -860,6 +860,13 @@ properties:
               exclusiveMaximum: 1
               default: null
               description: "Largest |U/U~ - 1| on target (needs U_target_meV)."
+            target_model:
+              enum: [card, effective]
+              default: card
+              description: >
+                What the t and U targets are on: card, the single-particle model (the
+                paper's), or effective, the one-band model fitted to the device's many-body
+                levels (trials near the targets are certified; needs the manybody block).
             detuning_tolerance_meV:
               type: [number, "null"]
               exclusiveMinimum: 0

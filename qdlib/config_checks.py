@@ -597,6 +597,12 @@ def _check_studies(config: Mapping[str, Any], issues: list[Issue]) -> None:
                 Issue(f"{base}.U_tolerance", "bo.loss 'paper' has no U term to reach it",
                       "use bo.loss: hubbard, or drop U_tolerance")
             )
+        if study["target_model"] == "effective" and config["manybody"] is None:
+            issues.append(
+                Issue(f"{base}.target_model", "targets on the effective model need the "
+                      "many-body certificate, and manybody is null",
+                      "set the manybody block (or {} for its defaults), or target_model: card")
+            )
         _check_detuning(base, study, config, issues)
 
 

@@ -29,7 +29,8 @@ import xarray as xr
 
 from qdlib import io
 from qdlib.electrostatics.pitch import realisation
-from qdlib.hubbard.certificate import MAX_SITES, ManyBodySettings, certify
+from qdlib.hubbard.certificate import MAX_SITES, Certificate, ManyBodySettings, certify
+from qdlib.hubbard.model import HubbardParameters
 from qdlib.hubbard.screening import DeviceElectrostatics
 from qdlib.io import Variable
 from qdlib.states.labels import chain_bonds
@@ -147,11 +148,13 @@ def simulator_card(
     per dot: :mod:`qdlib.hubbard.screening`, in ``electrostatics``; ``None`` without it),
     ``J_meV`` (per bond, two-site exact), ``hbar_omega_meV`` (per dot, the two
     principal axes), ``projection_weight``, ``detuning_meV``, ``levels_meV`` (``2N + 2``
-    lowest, grid), ``meets_targets``, ``t_rel_error``, ``U_rel_error`` and
-    ``virtual_gates`` (``gates``, ``parameters``, ``matrix_meV_per_V``), and ``many_body``:
-    the many-body certificate at half filling (:mod:`qdlib.tuning.many_body_card`) with
-    ``manybody`` settings and at most :data:`~qdlib.hubbard.certificate.MAX_SITES` dots, else
-    ``None`` (``many_body_note`` says why).
+    lowest, grid), ``meets_targets``, ``t_rel_error``, ``U_rel_error`` (on the model
+    ``targets_on`` names: ``"card"``, or ``"effective"``, the certificate's, never met where no
+    one-band model holds), ``virtual_gates`` (``gates``, ``parameters``,
+    ``matrix_meV_per_V``), and ``many_body``: the many-body certificate at half filling
+    (:mod:`qdlib.tuning.many_body_card`) with ``manybody`` settings and at most
+    :data:`~qdlib.hubbard.certificate.MAX_SITES` dots, else ``None`` (``many_body_note`` says
+    why).
 
     Raises
     ------
@@ -175,8 +178,8 @@ def simulator_card(
         fd_order=dots.hubbard.fd_order,
     )
     t = hp.t_meV[ends]
-    t_rel, U_rel, det = targets.errors(t[None, :], hp.U_meV[None, :], hp.e_meV[None, :])
-    met = bool(targets.met(np.array([True]), t_rel, U_rel, det)[0])
+    cert = _certificate(dots, window.potential, hp, manybody)
+    met, t_rel, U_rel, det = _judged(targets, hp, cert, ends)
     matrix = virtual_gate_matrix(dots, v, pitch_nm, n_dots=n, step_V=step_V, bonds=pairs)
     screened = None
     if electrostatics is not None:
@@ -193,9 +196,7 @@ def simulator_card(
     many_body, note = None, "not asked for (no manybody settings)"
     if manybody is not None and n > MAX_SITES:
         note = f"{n} dots: the certificate covers arrays of up to {MAX_SITES}"
-    elif manybody is not None:
-        cert = certify(window.potential, hp, material=dots.material,
-                       fd_order=dots.hubbard.fd_order, settings=manybody)
+    if cert is not None:
         many_body, note = many_body_card(cert, pairs), ""
         arrays = arrays.merge(many_body_dataset(cert, pairs))
     card = {
@@ -215,11 +216,12 @@ def simulator_card(
         "J_meV": hp.J_meV[ends],
         "hbar_omega_meV": [[o.hbar_wu_meV, o.hbar_wv_meV] for o in hp.oscillators],
         "projection_weight": hp.projection_weight,
-        "detuning_meV": float(det[0]),
+        "detuning_meV": det,
         "levels_meV": levels.energies_meV,
         "meets_targets": met,
-        "t_rel_error": t_rel[0],
-        "U_rel_error": float(U_rel[0]),
+        "targets_on": targets.model,
+        "t_rel_error": t_rel,
+        "U_rel_error": U_rel,
         "virtual_gates": {
             "gates": list(dots.tuned),
             "parameters": parameter_names(n, pairs.tolist()),
@@ -231,6 +233,33 @@ def simulator_card(
         "many_body_note": note,
     }
     return io.jsonable(card), arrays
+
+
+def _certificate(dots: DotArray, potential: xr.DataArray, hp: HubbardParameters,
+                 manybody: ManyBodySettings | None) -> Certificate | None:
+    if manybody is None or len(hp.e_meV) > MAX_SITES:
+        return None
+    return certify(potential, hp, material=dots.material, fd_order=dots.hubbard.fd_order,
+                   settings=manybody)
+
+
+def _judged(
+    targets: Targets, hp: HubbardParameters, cert: Certificate | None,
+    ends: tuple[np.ndarray, np.ndarray],
+) -> tuple[bool, np.ndarray, float, float]:
+    """Whether the pick meets ``targets``, with its ``t`` and ``U`` errors and detuning: on
+    the card's model, or on the certificate's effective one (never met where no one-band
+    model holds)."""
+    t, U = hp.t_meV[ends], hp.U_meV
+    if targets.model == "effective":
+        if cert is None:
+            raise ValueError("targets on the effective model need the many-body certificate "
+                             "(manybody settings, at most 4 dots)")
+        t, U = cert.effective.model.t_meV[ends], cert.effective.model.U_meV
+    t_rel, U_rel, det = targets.errors(t[None, :], U[None, :], hp.e_meV[None, :])
+    holds = cert is None or targets.model == "card" or cert.one_band.holds
+    met = holds and bool(targets.met(np.array([True]), t_rel, U_rel, det)[0])
+    return met, t_rel[0], float(U_rel[0]), float(det[0])
 
 
 _CARD_VARIABLES = {

@@ -78,8 +78,9 @@ Every COMPLETE trial carries user attributes ``voltages_V`` (as evaluated: with 
 corrected, :mod:`qdlib.hubbard.virtual_gates`), ``suggested_V`` (the sampler's), ``pitch_nm``,
 ``worker``, ``accepted``, ``invalid_reason`` (why the physics refused an SVM-accepted ``X``; empty
 otherwise), ``decision``, ``t_meV``, ``U_meV``, ``e_meV``, ``J_meV``, ``projection_weight``
-(per bond/dot lists), ``loss``, ``t_rel_error``, ``U_rel_error``, ``detuning_meV`` and the
-times ``sample_time_s`` (the sampler's), ``eval_time_s`` and ``wall_time_s``;
+(per bond/dot lists), ``loss``, ``t_rel_error``, ``U_rel_error``, ``detuning_meV``,
+``certified`` and the times ``sample_time_s`` (the sampler's), ``eval_time_s`` and
+``wall_time_s``;
 :mod:`qdlib.tuning.results` reads them back.
 """
 
@@ -249,6 +250,7 @@ def trial_objective(
             "t_rel_error": _json_list(rel),
             "U_rel_error": None if math.isnan(U_rel) else U_rel,
             "detuning_meV": None if math.isnan(det) else det,
+            "certified": ev.certified,
             "sample_time_s": sampled - start,
             "eval_time_s": evaluated - sampled,
             "wall_time_s": time.perf_counter() - start,

@@ -59,6 +59,7 @@ __all__ = [
     "LOSSES",
     "MODES",
     "PENALTY",
+    "TARGET_MODELS",
     "Evaluation",
     "Evaluator",
     "Mode",
@@ -183,6 +184,9 @@ class Evaluation:
     chain_voltages_V
         A chain step's whole chain as evaluated (its frozen plungers may move too); empty
         outside chains.
+    certified
+        ``t``, ``U``, ``J`` are the effective model's, from the many-body certificate
+        (:mod:`qdlib.tuning.certified`), not the single-particle ones.
     """
 
     accepted: bool
@@ -195,6 +199,7 @@ class Evaluation:
     projection_weight: np.ndarray = field(default_factory=lambda: np.empty(0))
     voltages_V: np.ndarray = field(default_factory=lambda: np.empty(0))
     chain_voltages_V: np.ndarray = field(default_factory=lambda: np.empty(0))
+    certified: bool = False
 
     def __post_init__(self) -> None:
         if not math.isfinite(float(self.decision)):
@@ -213,6 +218,10 @@ class Evaluation:
     def invalid(self) -> bool:
         """Accepted by the SVM, refused by the physics."""
         return bool(self.invalid_reason)
+
+
+TARGET_MODELS = ("card", "effective")
+"""What a study's targets can be on (:attr:`Targets.model`)."""
 
 
 Evaluator = Callable[[np.ndarray, float], Evaluation]
@@ -284,6 +293,10 @@ class Targets:
         Largest ``max_ij |e_i - e_j|`` (meV), or ``None`` for no detuning target.
     loss
         ``"hubbard"``, ``"lattice"`` (module docstring) or ``"paper"``.
+    model
+        Which model the targets are on: ``"card"``, the single-particle one (the paper's), or
+        ``"effective"``, the one-band model fitted to the device's many-body levels
+        (:mod:`qdlib.tuning.certified`): a trial is then judged on its certified values.
     """
 
     t_meV: np.ndarray
@@ -293,9 +306,12 @@ class Targets:
     U_tolerance: float | None = None
     detuning_tolerance_meV: float | None = None
     loss: str = "hubbard"
+    model: str = "card"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "t_meV", parse_t_targets(self.t_meV, self.bond))
+        if self.model not in TARGET_MODELS:
+            raise ValueError(f"model must be one of {TARGET_MODELS}, got {self.model!r}")
         object.__setattr__(self, "U_meV", parse_U_targets(self.U_meV))
         check_tolerance(self.t_tolerance)
         if self.U_tolerance is not None:
@@ -325,6 +341,7 @@ class Targets:
             "U_tolerance": self.U_tolerance,
             "detuning_tolerance_meV": self.detuning_tolerance_meV,
             "loss": self.loss,
+            "model": self.model,
         }
 
     @classmethod
@@ -338,6 +355,7 @@ class Targets:
             U_tolerance=d.get("U_tolerance"),
             detuning_tolerance_meV=d.get("detuning_tolerance_meV"),
             loss=d.get("loss", "hubbard"),
+            model=d.get("model", "card"),
         )
 
     def loss_of(self, ev: Evaluation) -> float:

@@ -10,7 +10,9 @@ An ``X`` the SVM accepts but whose potential has no valid ``N``-site model (an S
 positive: no two separate wells, or a dot's s-orbital outside the ``N`` lowest states,
 :class:`qdlib.states.lcho.WellError`) is reported as invalid, with the reason, so it scores the
 penalty instead of a meaningless ``t``. The two-dot objective can first correct the plungers
-to equal on-site energies (virtual gates, :mod:`qdlib.hubbard.virtual_gates`).
+to equal on-site energies (virtual gates, :mod:`qdlib.hubbard.virtual_gates`). With a
+:class:`~qdlib.tuning.certified.Certifier`, the objectives judge the trials near their targets
+on the effective model of the device's many-body levels.
 """
 
 from __future__ import annotations
@@ -24,13 +26,14 @@ import xarray as xr
 from qdlib.electrostatics.pitch import PitchStack, Units
 from qdlib.electrostatics.translation import TranslatedPotential
 from qdlib.hubbard.levels import OnSite, onsite_levels
-from qdlib.hubbard.model import hubbard_parameters
+from qdlib.hubbard.model import HubbardParameters, hubbard_parameters
 from qdlib.hubbard.virtual_gates import Equalised, equalise_plungers
 from qdlib.material import Material
 from qdlib.states.lcho import WellError
 from qdlib.states.sites import HubbardSettings, Verdict, verdict_of
 from qdlib.states.svm import VoltageFilter
 from qdlib.states.window import potential_at_pitch
+from qdlib.tuning.certified import Certifier
 from qdlib.tuning.chain import ChainEvaluation
 from qdlib.tuning.loss import Evaluation
 
@@ -114,8 +117,18 @@ class DotArray:
         ``pitch_nm`` then holds one pitch for each of their bonds (or one for all); ``None``
         keeps the design as drawn.
         """
+        return self.model_at(tuned_V, pitch_nm, n_dots)[1]
+
+    def model_at(
+        self,
+        tuned_V: Sequence[float],
+        pitch_nm: float | Sequence[float] | None,
+        n_dots: int | None = None,
+    ) -> tuple[TranslatedPotential, HubbardParameters]:
+        """The Schrodinger window (:meth:`window_at`) and the Hubbard parameters in it (as
+        :meth:`hubbard_at`)."""
         translated = self.window_at(tuned_V, pitch_nm, n_dots)
-        return hubbard_parameters(
+        return translated, hubbard_parameters(
             translated.potential,
             centres_nm=translated.centres_nm,
             material=self.material,
@@ -231,6 +244,7 @@ class TwoDotObjective:
     dots: DotArray
     svm: VoltageFilter
     equalise_tol_meV: float | None = None
+    certifier: Certifier | None = None
 
     def __post_init__(self) -> None:
         if tuple(self.svm.gates_) != tuple(self.dots.tuned):
@@ -254,7 +268,7 @@ class TwoDotObjective:
                 decision = _decision(self.svm, v, self.dots.tuned)
                 if decision <= 0:
                     return Evaluation(accepted=False, decision=decision, voltages_V=v)
-            hp = self.dots.hubbard_at(v, pitch_nm)
+            window, hp = self.dots.model_at(v, pitch_nm)
         except WellError as err:
             verdict = self.dots.verdict(err)
             return Evaluation(
@@ -264,7 +278,7 @@ class TwoDotObjective:
                 projection_weight=_weights(verdict),
                 voltages_V=v,
             )
-        return Evaluation(
+        ev = Evaluation(
             accepted=True,
             decision=decision,
             t_meV=np.diag(hp.t_meV, 1),
@@ -274,6 +288,8 @@ class TwoDotObjective:
             projection_weight=hp.projection_weight,
             voltages_V=v,
         )
+        return _certified(self.certifier, ev, window, hp, self.dots,
+                          (np.array([0]), np.array([1])), decision)
 
 
 @dataclass(frozen=True, eq=False)
@@ -300,6 +316,7 @@ class LatticeObjective:
     dots: DotArray
     bonds: tuple[tuple[int, int], ...]
     equalise_tol_meV: float | None = None
+    certifier: Certifier | None = None
 
     def __post_init__(self) -> None:
         n = len(self.dots.centres_nm)
@@ -318,7 +335,7 @@ class LatticeObjective:
         try:
             if self.equalise_tol_meV is not None:
                 v = self.dots.equalised(v, None, self.equalise_tol_meV).voltages_V
-            hp = self.dots.hubbard_at(v, None)
+            window, hp = self.dots.model_at(v, None)
         except WellError as err:
             verdict = self.dots.verdict(err)
             margin = verdict.margin if verdict.weighed else -1.0
@@ -330,7 +347,7 @@ class LatticeObjective:
                 voltages_V=v,
             )
         pairs = tuple(np.asarray(self.bonds, dtype=int).T)
-        return Evaluation(
+        ev = Evaluation(
             accepted=True,
             decision=max(hp.verdict.margin, 1e-9),  # valid: w_i >= w_min
             t_meV=hp.t_meV[pairs],
@@ -340,6 +357,8 @@ class LatticeObjective:
             projection_weight=hp.projection_weight,
             voltages_V=v,
         )
+        # No one-band model: as invalid as a failed weight check, just below validity.
+        return _certified(self.certifier, ev, window, hp, self.dots, pairs, -1e-3)
 
 
 
@@ -399,6 +418,23 @@ class ChainPhysics:
             projection_weight=hp.projection_weight,
             voltages_V=v if corrected else np.empty(0),
         )
+
+
+def _certified(
+    certifier: Certifier | None,
+    ev: Evaluation,
+    window: TranslatedPotential,
+    hp: HubbardParameters,
+    dots: DotArray,
+    bonds: tuple[np.ndarray, ...],
+    invalid_decision: float,
+) -> Evaluation:
+    """``ev`` certified by ``certifier`` (:mod:`qdlib.tuning.certified`), or as it is."""
+    if certifier is None:
+        return ev
+    return certifier.evaluation(ev, window.potential, hp, bonds, material=dots.material,
+                                fd_order=dots.hubbard.fd_order,
+                                invalid_decision=invalid_decision)
 
 
 def _weights(verdict: Verdict) -> np.ndarray:

@@ -43,6 +43,8 @@ _STUDY_VARIABLES = {
     "accepted": Variable(_T, "1", "accepted by the SVM and a valid N-site model (0/1)"),
     "invalid": Variable(_T, "1", "accepted by the SVM, no valid N-site model (0/1)"),
     "invalid_reason": Variable(_T, "1", "why the physics refused the point (empty: did not)"),
+    "certified": Variable(_T, "1", "t, U, J are the effective model's of the device's "
+                          "many-body levels (0/1)"),
     "decision": Variable(_T, "1", "SVM decision value (> 0: SVM accepts)"),
     "t": Variable(_TB, "meV", "hopping t of the bond"),
     "t_rel_error": Variable(_TB, "1", "| |t|/|t_target| - 1 | (NaN: no target)"),
@@ -77,7 +79,9 @@ class TrialTable:
     penalty mode. ``invalid_reason`` is empty for every trial the physics did not refuse;
     ``suggested_V`` equals ``voltages_V`` unless the plungers were corrected. ``newton_from``
     is the base trial of a Newton trial (:mod:`qdlib.tuning.refine`), -1 for the sampler's;
-    ``newton_probes`` the evaluations its Jacobian took (0 for the sampler's).
+    ``newton_probes`` the evaluations its Jacobian took (0 for the sampler's); ``certified``
+    marks the trials whose ``t``, ``U``, ``J`` are the effective model's
+    (:mod:`qdlib.tuning.certified`).
     """
 
     number: np.ndarray
@@ -99,6 +103,7 @@ class TrialTable:
     wall_time_s: np.ndarray
     newton_from: np.ndarray
     newton_probes: np.ndarray
+    certified: np.ndarray
 
     def __len__(self) -> int:
         return len(self.number)
@@ -193,6 +198,8 @@ def trial_table(study: optuna.Study) -> TrialTable:
         newton_from=np.array([t.user_attrs.get("newton_from", -1) for t in trials], dtype=np.int64),
         newton_probes=np.array([t.user_attrs.get("newton_probes", 0) for t in trials],
                                dtype=np.int64),
+        certified=np.array([bool(t.user_attrs.get("certified", False)) for t in trials],
+                           dtype=bool),
     )
 
 
@@ -272,6 +279,7 @@ def study_dataset(study: optuna.Study) -> xr.Dataset:
         "accepted": table.accepted.astype(np.int8),
         "invalid": (table.invalid_reason != "").astype(np.int8),
         "invalid_reason": table.invalid_reason.astype(str),
+        "certified": table.certified.astype(np.int8),
         "decision": table.decision,
         "t": table.t_meV,
         "t_rel_error": t_rel,
@@ -304,6 +312,7 @@ def study_dataset(study: optuna.Study) -> xr.Dataset:
         "loss_bond": settings["bond"],
         "loss": targets.loss,
         "tolerance": targets.t_tolerance,
+        "target_model": targets.model,
     }
     for key in ("U_tolerance", "detuning_tolerance_meV"):
         if getattr(targets, key) is not None:
@@ -323,7 +332,8 @@ def study_summary(study: optuna.Study) -> dict[str, Any]:
     targets (None if none does); ``trials_invalid`` counts those the SVM accepted but whose
     point has no valid ``N``-site model, ``trials_svm_rejected`` those the SVM rejected;
     ``trials_newton`` counts the Newton trials and ``newton_probes`` the extra evaluations
-    their Jacobians took.
+    their Jacobians took; ``trials_certified`` those judged on the effective model
+    (``target_model``: ``"effective"``).
     """
     settings = stored_settings(study)
     targets = stored_targets(study)
@@ -344,7 +354,9 @@ def study_summary(study: optuna.Study) -> dict[str, Any]:
         "tolerance": targets.t_tolerance,
         "U_tolerance": targets.U_tolerance,
         "detuning_tolerance_meV": targets.detuning_tolerance_meV,
+        "target_model": targets.model,
         "trials_used": len(table),
+        "trials_certified": int(table.certified.sum()),
         "trials_failed": len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,))),
         "trials_invalid": int(invalid.sum()),
         "trials_svm_rejected": int((~table.accepted & ~invalid).sum()),

@@ -118,6 +118,9 @@ class StudySpec:
         Target ``|t|`` (meV) and its relative tolerance (``None``: ``bo.tolerance``).
     U_target_meV, U_tolerance, detuning_tolerance_meV
         The optional ``U`` target and tolerance, and the detuning tolerance (meV).
+    target_model
+        ``"card"`` (the single-particle model) or ``"effective"`` (the one-band model of the
+        device's many-body levels): what the targets are on (:attr:`Targets.model`).
     modes, seeds, sampler, baseline
         Which studies the entry makes, with which sampler, and whether as a baseline.
     n_trials
@@ -133,6 +136,7 @@ class StudySpec:
     U_target_meV: float | None = None
     U_tolerance: float | None = None
     detuning_tolerance_meV: float | None = None
+    target_model: str = "card"
     modes: tuple[str, ...] = ("penalty",)
     seeds: tuple[int, ...] = (0,)
     sampler: SamplerName = "gp"
@@ -171,6 +175,7 @@ class StudySpec:
             U_tolerance=self.U_tolerance,
             detuning_tolerance_meV=self.detuning_tolerance_meV,
             loss=bo.loss if loss is None else loss,
+            model=self.target_model,
         )
 
     def plan(

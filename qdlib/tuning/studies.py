@@ -47,6 +47,7 @@ from qdlib.states import svm
 from qdlib.states.sites import HubbardSettings
 from qdlib.states.svm import VoltageFilter
 from qdlib.tuning.card import simulator_card
+from qdlib.tuning.certified import Certifier
 from qdlib.tuning.chain import ChainPlan, ChainResult, run_chain
 from qdlib.tuning.chain_results import chain_dataset, chain_summary
 from qdlib.tuning.engine import run_study, stored_targets
@@ -182,22 +183,27 @@ def file_digests(files: Mapping[str, str | os.PathLike]) -> dict[str, str]:
 
 
 def inputs_digest(
-    digests: Mapping[str, str], *, hubbard: HubbardSettings, material: Material
+    digests: Mapping[str, str],
+    *,
+    hubbard: HubbardSettings,
+    material: Material,
+    manybody: ManyBodySettings | None = None,
 ) -> dict[str, Any]:
     """The physics a study runs on, as the engine stores and checks it (JSON-able).
 
     ``files`` (``digests``, from :func:`file_digests`), ``hubbard`` and ``material`` (the
-    settings as dicts), ``qdlib_version``, and ``digest``: the SHA-256 of all of these, one
-    value to compare or to name a file by.
+    settings as dicts), ``manybody`` (only for targets on the effective model, whose trials
+    it shapes), ``qdlib_version``, and ``digest``: the SHA-256 of all of these, one value to
+    compare or to name a file by.
     """
-    record = io.jsonable(
-        {
-            "files": dict(sorted(digests.items())),
-            "hubbard": asdict(hubbard),
-            "material": asdict(material),
-            "qdlib_version": __version__,
-        }
-    )
+    physics: dict[str, Any] = {
+        "files": dict(sorted(digests.items())),
+        "hubbard": asdict(hubbard),
+        "material": asdict(material),
+    }
+    if manybody is not None:
+        physics["manybody"] = asdict(manybody)
+    record = io.jsonable({**physics, "qdlib_version": __version__})
     return {**record, "digest": io.json_digest(record)}
 
 
@@ -309,16 +315,18 @@ def tune_study(
         lowest_barrier_fraction=float(bo.warm_start_fraction),
     )
     equalise = bo.equalise_tol_meV
+    certifier = _certifier(spec.targets(bo), context)
     plan = spec.plan(
         bo, mode=mode, seed=seed,
         space=SearchSpace.box(window, voltage_bounds_V=(low, high), pitch_bounds_nm=pitch_bounds),
         initial_points=initial,
-        inputs=inputs_digest(inputs.file_digests, hubbard=context.hubbard,
-                             material=context.material),
+        inputs=_digest(inputs.file_digests, context, certifier),
     )
     return _run_and_describe(
-        TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise),
-        TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise),
+        TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise,
+                        certifier=certifier),
+        TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise,
+                        certifier=certifier),
         plan,
         bo.store(context.storage, context.on_mismatch),
         electrostatics=inputs.electrostatics(context.hubbard),
@@ -329,6 +337,22 @@ def tune_study(
         progress=context.progress,
         manybody=context.manybody,
     )
+
+
+def _certifier(targets: Targets, context: StudyContext) -> Certifier | None:
+    """The certifier of a study with targets on the effective model (``None`` otherwise)."""
+    if targets.model != "effective":
+        return None
+    if context.manybody is None:
+        raise ValueError("targets on the effective model need the many-body certificate: "
+                         "set the manybody config block (it is null)")
+    return Certifier(settings=context.manybody, targets=targets)
+
+
+def _digest(digests: Mapping[str, str], context: StudyContext,
+            certifier: Certifier | None) -> dict[str, Any]:
+    return inputs_digest(digests, hubbard=context.hubbard, material=context.material,
+                         manybody=None if certifier is None else certifier.settings)
 
 
 def _run_and_describe(
@@ -525,18 +549,20 @@ def tune_lattice(
                          "from; sweep its barriers where the array holds a valid model")
     pitch = design_record(inputs.design).nominal_pitch_nm
     equalise = bo.equalise_tol_meV
+    certifier = _certifier(spec.targets(bo, n_bonds=len(bonds), loss="lattice"), context)
     plan = spec.plan(
         bo, mode=mode, seed=seed,
         space=SearchSpace.box(tuned, voltage_bounds_V=(low, high),
                               pitch_bounds_nm=(pitch, pitch)),
         initial_points=initial,
-        inputs=inputs_digest(inputs.file_digests, hubbard=context.hubbard,
-                             material=context.material),
+        inputs=_digest(inputs.file_digests, context, certifier),
         n_bonds=len(bonds), loss="lattice", n_dots=len(dots.centres_nm),
     )
     return _run_and_describe(
-        LatticeObjective(dots=dots, bonds=bonds, equalise_tol_meV=equalise),
-        LatticeObjective(dots=dots.deterministic(), bonds=bonds, equalise_tol_meV=equalise),
+        LatticeObjective(dots=dots, bonds=bonds, equalise_tol_meV=equalise,
+                         certifier=certifier),
+        LatticeObjective(dots=dots.deterministic(), bonds=bonds, equalise_tol_meV=equalise,
+                         certifier=certifier),
         plan,
         bo.store(context.storage, context.on_mismatch),
         electrostatics=device_electrostatics(inputs.design, context.hubbard.well_width_nm),
