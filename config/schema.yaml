@@ -713,6 +713,20 @@ properties:
         description: >
           Least weight of a level in the determinants of the N lowest orbitals for a one-band
           model to hold it; a level below it is an orbital excitation.
+      convergence_orbitals:
+        type: array
+        items: {type: integer, minimum: 2}
+        minItems: 1
+        default: [10, 14, 20, 26, 32]
+        description: >
+          M of the convergence table (results/{design}/manybody_convergence.nc, designs with
+          tables.convergence_barrier_V).
+      convergence_refinements:
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 1
+        default: [1, 2]
+        description: Grid spacings h / r of the convergence table (the potential interpolated).
 
   bo:
     type: object

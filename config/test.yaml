@@ -34,7 +34,7 @@ svm:
   learning_curve_sizes: [600, 1200]
   pitch_check_samples: 15
 
-manybody: {n_orbitals: 10}   # the many-body certificate on every card, a small CI
+manybody: {n_orbitals: 10, convergence_orbitals: [6, 10], convergence_refinements: [1]}   # small CI
 
 designs:
   model:

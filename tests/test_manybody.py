@@ -238,3 +238,14 @@ def test_an_orbital_excitation_below_the_charge_gap_breaks_the_one_band_model() 
     assert not verdict.holds
     assert verdict.breaking_level == 2
     assert "3.100 meV" in verdict.reason and "charge excitation" in verdict.reason
+
+
+def test_the_spin_gap_of_two_carriers_is_signed() -> None:
+    from qdlib.hubbard.manybody import charge_gap_meV, spin_gap_meV
+
+    antiferro = _levels([0, 0.2, 5.0, 5.3], [0, 1, 0, 0], [1, 1, 1, 1])
+    ferro = _levels([0, 0.2, 5.0, 5.3], [1, 0, 0, 0], [1, 1, 1, 1])
+    assert spin_gap_meV(antiferro) == pytest.approx(0.2)
+    assert spin_gap_meV(ferro) == pytest.approx(-0.2)
+    assert charge_gap_meV(antiferro, 2) == pytest.approx(5.0)
+    assert np.isnan(charge_gap_meV(antiferro, 4))

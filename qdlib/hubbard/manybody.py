@@ -41,7 +41,15 @@ from qdlib.hubbard.interaction import coulomb_tensor
 from qdlib.material import Material
 from qdlib.states.schrodinger import solve_states
 
-__all__ = ["CIError", "Levels", "OrbitalBasis", "ci_levels", "orbital_basis"]
+__all__ = [
+    "CIError",
+    "Levels",
+    "OrbitalBasis",
+    "charge_gap_meV",
+    "ci_levels",
+    "orbital_basis",
+    "spin_gap_meV",
+]
 
 # Determinant spaces up to this size are diagonalised densely, larger ones by Lanczos.
 _DENSE_UP_TO = 1500
@@ -134,6 +142,29 @@ class Levels:
     one_band_weight: np.ndarray
     n_electrons: int
     vectors: np.ndarray
+
+
+def spin_gap_meV(levels: Levels) -> float:
+    """The lowest level of another spin than the ground state, above it (meV); NaN if none.
+
+    For two carriers, signed: ``J = E_T - E_S`` of the lowest triplet and singlet (negative
+    for a triplet ground state)."""
+    E, S = levels.energies_meV, levels.spin
+    if levels.n_electrons == 2:
+        if not (np.any(S == 0) and np.any(S == 1)):
+            return float("nan")
+        return float(E[S == 1][0] - E[S == 0][0])
+    other = np.flatnonzero(S != S[0])
+    return float(E[other[0]] - E[0]) if other.size else float("nan")
+
+
+def charge_gap_meV(levels: Levels, n_spin: int) -> float:
+    """Level ``n_spin`` above the ground state (meV): for ``N`` carriers on ``N`` dots, with
+    ``n_spin = C(N, N // 2)`` spin multiplets of singly occupied dots, the first charge
+    excitation. NaN if not computed."""
+    if len(levels.energies_meV) <= n_spin:
+        return float("nan")
+    return float(levels.energies_meV[n_spin] - levels.energies_meV[0])
 
 
 def _spin_sector(n_electrons: int) -> tuple[int, int]:

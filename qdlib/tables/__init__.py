@@ -4,5 +4,7 @@
 - :mod:`~qdlib.tables.validation`: pitch methods against direct re-placed solves;
 - :mod:`~qdlib.tables.lattice`: an array's bonds against its barrier gates;
 - :mod:`~qdlib.tables.convergence`: ``t`` against the grid, basis and Poisson spacing;
-- :mod:`~qdlib.tables.svm_pitch`: the nominal SVM measured at other pitches.
+- :mod:`~qdlib.tables.svm_pitch`: the nominal SVM measured at other pitches;
+- :mod:`~qdlib.tables.many_body`: the effective model over a barrier sweep, and the
+  certificate's convergence in M and h.
 """

@@ -16,6 +16,7 @@ Modules, from the inside out:
 - :mod:`~qdlib.tuning.physics`: the SVM and Hubbard callables a study drives;
 - :mod:`~qdlib.tuning.card`: the simulator card of a pick;
 - :mod:`~qdlib.tuning.many_body_card`: its many-body certificate as card block and arrays;
+- :mod:`~qdlib.tuning.certified`: trials judged on the effective model (targets on it);
 - :mod:`~qdlib.tuning.warm_start`: first trials from the accepted training samples;
 - :mod:`~qdlib.tuning.studies`: one entry point per kind of study, from the settings objects.
 """

@@ -30,10 +30,10 @@ import xarray as xr
 
 from qdlib.hubbard.certificate import Certificate, ManyBodySettings, certify
 from qdlib.hubbard.exchange import exchange_meV
+from qdlib.hubbard.manybody import spin_gap_meV
 from qdlib.hubbard.model import HubbardParameters
 from qdlib.material import Material
 from qdlib.tuning.loss import Evaluation, Targets
-from qdlib.tuning.many_body_card import spin_gap_meV
 
 __all__ = ["DEFAULT_BAND", "Certifier"]
 

@@ -3,10 +3,8 @@ as the card's JSON block and as Dataset variables.
 
 Per bond ``(i, j)`` of the card: ``t``, ``V``, ``X`` of the extended and the effective model
 (the extended also its pair hopping ``(ij|ij)`` and density-assisted hoppings ``(ii|ij)``,
-``(jj|ji)``); per dot ``U``. ``J`` and the charge gap are read off the levels: ``J`` is the
-lowest level of another spin than the ground state above it (for two dots the
-singlet-triplet splitting), the charge gap the first level above the ``C(N, N // 2)`` spin
-multiplets.
+``(jj|ji)``); per dot ``U``. ``J`` and the charge gap are read off the levels
+(:func:`qdlib.hubbard.manybody.spin_gap_meV`, :func:`~qdlib.hubbard.manybody.charge_gap_meV`).
 """
 
 from __future__ import annotations
@@ -19,27 +17,12 @@ import xarray as xr
 from qdlib import io
 from qdlib.hubbard.certificate import Certificate
 from qdlib.hubbard.lattice_model import LatticeModel
-from qdlib.hubbard.manybody import Levels
+from qdlib.hubbard.manybody import Levels, charge_gap_meV, spin_gap_meV
 from qdlib.io import Variable
 
-__all__ = ["charge_gap_meV", "many_body_card", "many_body_dataset", "spin_gap_meV"]
+__all__ = ["many_body_card", "many_body_dataset"]
 
 _MODELS = ("card", "extended", "effective")
-
-
-def spin_gap_meV(levels: Levels) -> float:
-    """Lowest level of another spin than the ground state, above it (meV); NaN if none."""
-    other = np.flatnonzero(levels.spin != levels.spin[0])
-    if other.size == 0:
-        return float("nan")
-    return float(levels.energies_meV[other[0]] - levels.energies_meV[0])
-
-
-def charge_gap_meV(levels: Levels, n_spin: int) -> float:
-    """Level ``n_spin`` (the first above the spin multiplets) above the ground state (meV)."""
-    if len(levels.energies_meV) <= n_spin:
-        return float("nan")
-    return float(levels.energies_meV[n_spin] - levels.energies_meV[0])
 
 
 def _bond_values(model: LatticeModel, bonds: np.ndarray) -> dict[str, np.ndarray]:

@@ -191,10 +191,14 @@ def hubbard_targets():
         out.append(f"{RESULTS}{name}/hubbard_vs_pitch.nc")
         if spec.get("barrier_V"):
             out.append(f"{RESULTS}{name}/hubbard_vs_barrier.nc")
+            if config["manybody"] is not None:
+                out.append(f"{RESULTS}{name}/manybody_vs_barrier.nc")
         if spec.get("validation_pitches_nm"):
             out.append(f"{RESULTS}{name}/hubbard_validation.nc")
         if spec.get("convergence_barrier_V"):
             out.append(f"{RESULTS}{name}/t_convergence.nc")
+            if config["manybody"] is not None:
+                out.append(f"{RESULTS}{name}/manybody_convergence.nc")
             if config["run"]["baselines"]:
                 out.append(f"{RESULTS}{name}/poisson_convergence.nc")
     return out

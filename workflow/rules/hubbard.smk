@@ -171,3 +171,60 @@ rule hubbard_lattice:
         version=QDLIB_VERSION,
     script:
         "../scripts/hubbard_lattice.py"
+
+
+rule manybody_vs_barrier:
+    """The card's and the effective model (many-body certificate) over the barrier sweep:
+    the table the effective U targets are chosen from."""
+    input:
+        unpack(stack_input),
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
+    output:
+        result("{design}/manybody_vs_barrier.nc"),
+    log:
+        logfile("{design}/manybody_vs_barrier.log"),
+    benchmark:
+        benchfile("{design}/manybody_vs_barrier.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=60,
+    params:
+        tables=lambda wc: tables(wc.design),
+        hubbard=config["hubbard"],
+        manybody=config["manybody"],
+        material=config["material"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/manybody_vs_barrier.py"
+
+
+rule manybody_convergence:
+    """The many-body certificate against the CI's orbitals M and the grid spacing h, at the
+    tables' voltages and the nominal pitch."""
+    input:
+        unit=result("{design}/unit_potentials.nc"),
+        design=result("{design}/design.nc"),
+    output:
+        result("{design}/manybody_convergence.nc"),
+    log:
+        logfile("{design}/manybody_convergence.log"),
+    benchmark:
+        benchfile("{design}/manybody_convergence.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    params:
+        tables=lambda wc: tables(wc.design),
+        hubbard=config["hubbard"],
+        manybody=config["manybody"],
+        material=config["material"],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/manybody_convergence.py"
