@@ -178,3 +178,26 @@ def test_samplers(tmp_path):
                                   lambda: figures.plot_fig3({}, {})], ids=["fig1", "fig3"])
 def test_nothing_configured(make, tmp_path):
     assert_nontrivial(make(), tmp_path, min_kb=2)
+
+
+def test_manybody_figure_of_a_card_and_of_a_pick_without_one(tmp_path):
+    from qdlib.hubbard.lattice_model import extended_hubbard, hubbard_model
+    from qdlib.plots.manybody_figure import manybody_figure
+
+    def spectrum(model):
+        levels = model.levels(2)
+        return {"levels_meV": levels.energies_meV - levels.energies_meV[0],
+                "spin": levels.spin, "charge_gap_meV": levels.energies_meV[2]
+                - levels.energies_meV[0]}
+
+    h = np.array([[0.0, -0.8], [-0.8, 0.0]])
+    card = spectrum(hubbard_model([0, 0], h, [9.0, 9.0]))
+    effective = spectrum(extended_hubbard(h, [7.5, 7.5], [[0, 2.9], [2.9, 0]]))
+    device = {**effective, "levels_meV": [*effective["levels_meV"], 6.1, 6.2],
+              "spin": [*effective["spin"], 1.0, 0.0]}
+    block = {**device, "n_electrons": 2, "one_band_weight": [1, 1, 0.9, 0.9, 0.0, 0.0],
+             "one_band_holds": True, "card": card, "extended": card, "effective": effective}
+    fig = manybody_figure({"model": block, "chain": None})
+    path = style.save_png(fig, tmp_path / "manybody.png")
+    assert np.asarray(Image.open(path).convert("L")).std() > 10
+    assert "one-band model holds" in fig.axes[0].get_title()

@@ -353,6 +353,22 @@ def fig8_inputs(wildcards):
     return {key: f"{RESULTS}{figure_chain()}/{name}" for key, name in files.items()}
 
 
+def manybody_figure_picks():
+    """(title, summary JSON) of every pick the many-body figure shows: each design's figure
+    study (two-dot designs and arrays), then each chain; empty without manybody."""
+    if config["manybody"] is None:
+        return []
+    out = []
+    for design in DESIGNS:
+        if figure_study(design) is not None:
+            name, mode, seed = figure_study(design)
+            path = figure_study_file(design).removesuffix(".nc") + ".json"
+            out.append((f"{design}: {name}-{mode}-s{seed}", path))
+    for name, chain in config["chains"].items():
+        out.append((f"chain {name}", f"{RESULTS}{name}/chain_bo.json"))
+    return out
+
+
 def figure_targets():
     """The figures this config can make, for `rule all`."""
     out = []
@@ -369,6 +385,8 @@ def figure_targets():
         out.append(result("figures/validation.png"))
     if len(figure_sampler_configs()) > 1:
         out.append(result("figures/samplers.png"))
+    if manybody_figure_picks():
+        out.append(result("figures/manybody.png"))
     out += [
         result(f"figures/lattice_{name}.png")
         for name in DESIGNS

@@ -344,3 +344,31 @@ rule fig_lattice:
         version=QDLIB_VERSION,
     script:
         "../scripts/fig_lattice.py"
+
+
+rule fig_manybody:
+    """The device's many-body levels beside the card's, the extended and the effective
+    model, a panel per pick (each design's figure study, and the chains)."""
+    input:
+        summaries=[path for _, path in manybody_figure_picks()],
+    output:
+        report(
+            result("figures/manybody.png"),
+            caption="../report/manybody.rst",
+            category=FIGURE_CATEGORY,
+        ),
+    log:
+        logfile("figures/manybody.log"),
+    benchmark:
+        benchfile("figures/manybody.tsv")
+    conda:
+        "../envs/qdlib.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    params:
+        titles=[title for title, _ in manybody_figure_picks()],
+        version=QDLIB_VERSION,
+    script:
+        "../scripts/fig_manybody.py"
