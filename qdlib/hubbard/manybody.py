@@ -26,6 +26,7 @@ one-band Hubbard model holds (correlation takes the rest), near 0 for an orbital
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import xarray as xr
@@ -220,9 +221,8 @@ def ci_levels(
     if not 1 <= k <= size:
         raise ValueError(f"n_levels must be in [1, {size}] for {n} carriers in {m} orbitals")
     energies, vectors = _lowest(h1, np.asarray(eri_meV, dtype=float), m, nelec, k)
-    vectors = _spin_adapted(energies, vectors.reshape(k, cistring.num_strings(m, nelec[0]), -1),
-                            m, nelec)
-    spin = np.array([_spin(c, m, nelec) for c in vectors])
+    vectors, spin = _spin_adapted(
+        energies, vectors.reshape(k, cistring.num_strings(m, nelec[0]), -1), m, nelec)
     weight = _band_weight(vectors, m, nelec, m if n_band is None else int(n_band))
     order = np.argsort(energies, kind="stable")
     return Levels(
@@ -267,30 +267,50 @@ def _lowest(h1: np.ndarray, eri: np.ndarray, m: int, nelec: tuple[int, int], k: 
 
 
 def _spin_adapted(energies: np.ndarray, vectors: np.ndarray, m: int, nelec: tuple[int, int]
-                  ) -> np.ndarray:
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """The vectors with ``S^2`` diagonalised within each cluster of degenerate levels (within
-    ``_DEGENERATE_MEV``): an eigensolver returns any mixture of a degenerate singlet and
-    triplet, whose ``S`` would then be meaningless."""
+    ``_DEGENERATE_MEV``), and each one's ``S``: an eigensolver returns any mixture of a
+    degenerate singlet and triplet, whose ``S`` would then be meaningless. ``S`` is rounded
+    to the nearest half-integer (exact up to the solver's tolerance: ``H`` commutes with
+    ``S^2``)."""
     out = vectors.copy()
+    ss = _s_squared(out, m, nelec)
     start = 0
     for stop in range(1, len(energies) + 1):
         if stop < len(energies) and energies[stop] - energies[stop - 1] < _DEGENERATE_MEV:
             continue
         if stop - start > 1:
-            block = out[start:stop]
-            ss = np.array([fci.spin_op.contract_ss(c, m, nelec).ravel() for c in block])
-            _, rot = linalg.eigh(block.reshape(len(block), -1) @ ss.T)
-            out[start:stop] = np.tensordot(rot.T, block, axes=1)
+            _, rot = linalg.eigh(ss[start:stop, start:stop])
+            out[start:stop] = np.tensordot(rot.T, out[start:stop], axes=1)
         start = stop
-    return out
+    s2 = np.einsum("kab,kab->k", out, _apply_s_squared(out, m, nelec))
+    s = np.sqrt(np.maximum(s2, 0.0) + 0.25) - 0.5
+    return out, np.round(2 * s) / 2
 
 
-def _spin(vector: np.ndarray, m: int, nelec: tuple[int, int]) -> float:
-    """``S`` of a CI vector, rounded to the nearest half-integer (it is exact up to the
-    solver's tolerance: the Hamiltonian commutes with ``S^2``)."""
-    ss, _ = fci.spin_op.spin_square0(vector, m, nelec)
-    s = np.sqrt(max(float(ss), 0.0) + 0.25) - 0.5
-    return round(2 * s) / 2
+def _s_squared(vectors: np.ndarray, m: int, nelec: tuple[int, int]) -> np.ndarray:
+    """``<c_k|S^2|c_l>`` of the vectors (``(K, na, nb)``)."""
+    flat = vectors.reshape(len(vectors), -1)
+    return flat @ _apply_s_squared(vectors, m, nelec).reshape(len(vectors), -1).T
+
+
+def _apply_s_squared(vectors: np.ndarray, m: int, nelec: tuple[int, int]) -> np.ndarray:
+    """``S^2 c_k`` for each vector: by the cached matrix in a dense-sized space (the fit
+    calls the lattice models' CI many times), else by pyscf's ``contract_ss``."""
+    if vectors[0].size <= _DENSE_UP_TO:
+        return (vectors.reshape(len(vectors), -1) @ _s_squared_matrix(m, nelec)).reshape(
+            vectors.shape)
+    return np.stack([fci.spin_op.contract_ss(c, m, nelec) for c in vectors])
+
+
+@lru_cache(maxsize=32)
+def _s_squared_matrix(m: int, nelec: tuple[int, int]) -> np.ndarray:
+    """``S^2`` on the determinants of ``nelec`` carriers in ``m`` orbitals (symmetric)."""
+    na, nb = (cistring.num_strings(m, n) for n in nelec)
+    unit = np.eye(na * nb).reshape(na * nb, na, nb)
+    matrix = np.stack([fci.spin_op.contract_ss(c, m, nelec).ravel() for c in unit])
+    matrix.setflags(write=False)
+    return matrix
 
 
 def _band_strings(m: int, n_alpha: int, n_band: int) -> np.ndarray:

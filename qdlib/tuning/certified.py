@@ -8,9 +8,14 @@ every targeted bond (and ``U`` on every dot, with a ``U`` target) lies within a 
 :attr:`Certifier.band` of its target is certified, and its :class:`~qdlib.tuning.loss.
 Evaluation` then carries the effective ``t``, ``U`` and ``J``; the others keep their
 single-particle values. So every trial the study can count as on target is certified (the
-band is wider than any tolerance), the Newton steps near the targets
-(:mod:`qdlib.tuning.refine`) differentiate the certified values, and a trial far away costs
-no CI. Everything is a function of the trial's point: a resumed study evaluates the same way.
+band is wider than any tolerance), and a trial far away costs no CI. Everything is a
+function of the trial's point: a resumed study evaluates the same way.
+
+Newton steps (:mod:`qdlib.tuning.refine`) take the certified residual of their base trial
+and the Jacobian of the uncertified probe: the card's Jacobian. The residuals are logarithms
+(``ln(t/t~)``), and ``ln t_eff - ln t_card`` varies slowly with the gates, so the card's
+log-Jacobian is the effective one's to that variation and the steps converge as before, at the
+cost of one CI a step instead of one a probe (an array's CI costs seconds).
 
 A certified trial where no one-band model holds (an orbital excitation among the spin levels
 or below the charge gap, :func:`qdlib.hubbard.effective.one_band_verdict`) is not accepted:

@@ -325,8 +325,7 @@ def tune_study(
     return _run_and_describe(
         TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise,
                         certifier=certifier),
-        TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise,
-                        certifier=certifier),
+        TwoDotObjective(dots=dots.deterministic(), svm=inputs.model, equalise_tol_meV=equalise),
         plan,
         bo.store(context.storage, context.on_mismatch),
         electrostatics=inputs.electrostatics(context.hubbard),
@@ -561,8 +560,7 @@ def tune_lattice(
     return _run_and_describe(
         LatticeObjective(dots=dots, bonds=bonds, equalise_tol_meV=equalise,
                          certifier=certifier),
-        LatticeObjective(dots=dots.deterministic(), bonds=bonds, equalise_tol_meV=equalise,
-                         certifier=certifier),
+        LatticeObjective(dots=dots.deterministic(), bonds=bonds, equalise_tol_meV=equalise),
         plan,
         bo.store(context.storage, context.on_mismatch),
         electrostatics=device_electrostatics(inputs.design, context.hubbard.well_width_nm),
