@@ -200,20 +200,21 @@ def test_two_site_hubbard_model_gives_the_closed_form_exchange(t: float, U: floa
     assert levels.spin[0] == 0
 
 
-def test_the_fit_recovers_t_U_V_X_from_a_models_own_levels() -> None:
+def test_the_fit_recovers_t_U_V_from_a_models_own_levels() -> None:
     e = np.array([0.3, -0.1])
     t = np.array([[0, -0.8], [-0.8, 0]])
     V = np.array([[0, 2.5], [2.5, 0]])
     X = np.array([[0, 0.05], [0.05, 0]])
     U = np.array([8.0, 8.5])
     truth = extended_hubbard(np.diag(e) + t, U, V, X)
-    start = extended_hubbard(np.diag(e) + 0.9 * t, 1.1 * U, 0.8 * V, 0.7 * X)
+    # Detuned, with unequal U: four levels fix t, U_0, U_1 and V (X is the start's).
+    start = extended_hubbard(np.diag(e) + 0.9 * t, [1.1 * U[0], 0.95 * U[1]], 0.8 * V, X)
     fit = fit_effective(truth.levels(2), start)
     assert fit.residual_meV < 1e-9
     assert fit.model.t_meV[0, 1] == pytest.approx(-0.8, rel=1e-8)
     assert fit.model.U_meV == pytest.approx(U, rel=1e-8)
     assert fit.model.V_meV[0, 1] == pytest.approx(2.5, rel=1e-8)
-    assert fit.model.X_meV[0, 1] == pytest.approx(0.05, rel=1e-6)
+    assert fit.model.X_meV[0, 1] == pytest.approx(0.05, rel=1e-12)
 
 
 def test_a_hubbard_model_fed_to_the_fit_keeps_its_t_and_U() -> None:
@@ -249,3 +250,22 @@ def test_the_spin_gap_of_two_carriers_is_signed() -> None:
     assert spin_gap_meV(ferro) == pytest.approx(-0.2)
     assert charge_gap_meV(antiferro, 2) == pytest.approx(5.0)
     assert np.isnan(charge_gap_meV(antiferro, 4))
+
+
+def test_the_fit_recovers_a_plaquettes_t_U_V_from_its_lowest_levels() -> None:
+    ring = [(0, 1), (1, 3), (3, 2), (2, 0)]
+    t, V = np.zeros((4, 4)), np.zeros((4, 4))
+    for i, j in ring:
+        t[i, j] = t[j, i] = -0.3
+        V[i, j] = V[j, i] = 1.6
+    truth = extended_hubbard(t, [7.0] * 4, V)
+    device = truth.levels(4, 10)  # the six spin multiplets and the first charge levels
+    fit = fit_effective(device, extended_hubbard(1.2 * t, [8.0] * 4, 0.9 * V))
+    assert one_band_verdict(device, 4).holds
+    assert fit.residual_meV < 1e-8
+    np.testing.assert_allclose(fit.model.t_meV, t, atol=1e-8)
+    # The lowest charge levels of a symmetric plaquette fix the mean U; its differences
+    # between dots only through the splitting of those levels (weakly): 1e-5 there.
+    assert np.mean(fit.model.U_meV) == pytest.approx(7.0, rel=1e-8)
+    np.testing.assert_allclose(fit.model.U_meV, 7.0, rtol=1e-5)
+    np.testing.assert_allclose(fit.model.V_meV, V, atol=1e-8)

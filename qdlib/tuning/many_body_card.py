@@ -70,9 +70,8 @@ def many_body_card(cert: Certificate, bonds: np.ndarray) -> dict[str, Any]:
         [ext.assisted_hopping_meV[i, j], ext.assisted_hopping_meV[j, i]], axis=-1)
     block["effective"].update(_bond_values(cert.effective.model, bonds))
     block["effective"]["residual_meV"] = cert.effective.residual_meV
-    block["effective"]["corrections"] = dict(zip(("t", "U", "V", "X"),
-                                                 cert.effective.corrections.tolist(),
-                                                 strict=True))
+    p = cert.effective.corrections
+    block["effective"]["corrections"] = {"t": p[0], "U": p[1:-1], "V": p[-1]}
     return io.jsonable(block)
 
 
