@@ -200,21 +200,32 @@ def test_two_site_hubbard_model_gives_the_closed_form_exchange(t: float, U: floa
     assert levels.spin[0] == 0
 
 
-def test_the_fit_recovers_t_U_V_from_a_models_own_levels() -> None:
-    e = np.array([0.3, -0.1])
+def test_the_fit_recovers_t_U_V_X_from_a_symmetric_models_own_levels() -> None:
     t = np.array([[0, -0.8], [-0.8, 0]])
     V = np.array([[0, 2.5], [2.5, 0]])
     X = np.array([[0, 0.05], [0.05, 0]])
+    truth = extended_hubbard(t, [8.0, 8.0], V, X)
+    start = extended_hubbard(0.9 * t, [8.8, 8.8], 0.8 * V, 0.7 * X)
+    fit = fit_effective(truth.levels(2), start)
+    assert fit.residual_meV < 1e-9
+    assert fit.model.t_meV[0, 1] == pytest.approx(-0.8, rel=1e-8)
+    assert fit.model.U_meV == pytest.approx([8.0, 8.0], rel=1e-8)
+    assert fit.model.V_meV[0, 1] == pytest.approx(2.5, rel=1e-8)
+    assert fit.model.X_meV[0, 1] == pytest.approx(0.05, rel=1e-6)
+
+
+def test_the_fit_recovers_a_detuned_pairs_parameters() -> None:
+    e = np.array([0.3, -0.1])
+    t = np.array([[0, -0.8], [-0.8, 0]])
     U = np.array([8.0, 8.5])
-    truth = extended_hubbard(np.diag(e) + t, U, V, X)
-    # Detuned, with unequal U: four levels fix t, U_0, U_1 and V (X is the start's).
-    start = extended_hubbard(np.diag(e) + 0.9 * t, [1.1 * U[0], 0.95 * U[1]], 0.8 * V, X)
+    truth = extended_hubbard(np.diag(e) + t, U, [[0, 2.5], [2.5, 0]], [[0, 0.05], [0.05, 0]])
+    start = extended_hubbard(np.diag(e) + 0.9 * t, 1.1 * U, [[0, 2.0], [2.0, 0]],
+                             [[0, 0.04], [0.04, 0]])
     fit = fit_effective(truth.levels(2), start)
     assert fit.residual_meV < 1e-9
     assert fit.model.t_meV[0, 1] == pytest.approx(-0.8, rel=1e-8)
     assert fit.model.U_meV == pytest.approx(U, rel=1e-8)
     assert fit.model.V_meV[0, 1] == pytest.approx(2.5, rel=1e-8)
-    assert fit.model.X_meV[0, 1] == pytest.approx(0.05, rel=1e-12)
 
 
 def test_a_hubbard_model_fed_to_the_fit_keeps_its_t_and_U() -> None:
@@ -264,8 +275,5 @@ def test_the_fit_recovers_a_plaquettes_t_U_V_from_its_lowest_levels() -> None:
     assert one_band_verdict(device, 4).holds
     assert fit.residual_meV < 1e-8
     np.testing.assert_allclose(fit.model.t_meV, t, atol=1e-8)
-    # The lowest charge levels of a symmetric plaquette fix the mean U; its differences
-    # between dots only through the splitting of those levels (weakly): 1e-5 there.
-    assert np.mean(fit.model.U_meV) == pytest.approx(7.0, rel=1e-8)
-    np.testing.assert_allclose(fit.model.U_meV, 7.0, rtol=1e-5)
+    np.testing.assert_allclose(fit.model.U_meV, 7.0, rtol=1e-8)
     np.testing.assert_allclose(fit.model.V_meV, V, atol=1e-8)

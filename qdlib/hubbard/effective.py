@@ -7,17 +7,18 @@ one-band model (the extended model of :func:`qdlib.hubbard.lattice_model.wannier
 
 .. math::
 
-    h = \\mathrm{diag}(e) + (1 + a)\\, t, \\quad U_i (1 + b_i), \\quad V_{ij} (1 + c), \\quad
-    X_{ij} \\quad (P_{ij} = X_{ij}),
+    h = \\mathrm{diag}(e) + (1 + a)\\, t, \\quad U_i (1 + b), \\quad V_{ij} (1 + c), \\quad
+    X_{ij} (1 + d) \\quad (P_{ij} = X_{ij}),
 
 ``e``, ``t``, ``U``, ``V``, ``X`` of the start, to the device's one-band levels (absolute
 energies, so ``V`` is fixed by the ``(1,1)`` levels and each ``U_i`` by the doubly occupied
-ones): for two dots four corrections for four levels (the triplet, the ``(1,1)`` singlet,
-``(2,0)`` and ``(0,2)``), so the fit is exact where a one-band model holds; for larger arrays
-the fit is over-determined and its residual says how far a one-band model holds. The direct
-exchange ``X`` (a small, pure Coulomb integral) keeps the extended model's value: with ``U``
-and ``V`` free, no further level separates it from ``t``. Density-assisted hopping is absorbed
-into ``t`` (the effective ``t`` at filling ``N``) and correlation into ``U``.
+ones): for two dots four corrections for four levels (the triplet, the ``(1,1)`` singlet and
+the two doubly occupied singlets), so the fit of a symmetric pair is exact where a one-band
+model holds (the exchange ``X`` splits the singlets as the device does); a detuned pair whose
+dots lose different fractions of their ``U`` to correlation leaves a residual, and so does an
+array, whose fit is over-determined: the residual says how far the one-band model holds.
+Density-assisted hopping is absorbed into ``t`` (the effective ``t`` at filling ``N``) and
+correlation into ``U`` and ``X``.
 
 Levels are matched within each spin sector, in order: the device's levels whose one-band
 weight is at least ``min_weight`` against the model's lowest of the same spin.
@@ -124,8 +125,8 @@ class Effective:
     model
         The effective one-band model (``e``, ``t``, ``U``, ``V``, ``X``).
     corrections
-        ``(a, b_0 ... b_{N-1}, c)``: the relative corrections of ``t``, each ``U_i`` and
-        ``V`` to the start.
+        ``(a, b, c, d)``: the relative corrections of ``t``, ``U``, ``V`` and ``X`` to the
+        start.
     residual_meV
         Root-mean-square difference of the matched levels after the fit (meV).
     device_index, model_index
@@ -140,18 +141,16 @@ class Effective:
 
 
 def _corrected(start: LatticeModel, p: np.ndarray) -> LatticeModel:
-    n = start.n_sites
-    a, b, c = p[0], p[1 : 1 + n], p[1 + n]
+    a, b, c, d = p
     h = np.diag(start.e_meV) + (1 + a) * start.t_meV
-    return extended_hubbard(h, (1 + b) * start.U_meV, (1 + c) * start.V_meV, start.X_meV)
+    return extended_hubbard(h, (1 + b) * start.U_meV, (1 + c) * start.V_meV,
+                            (1 + d) * start.X_meV)
 
 
 def fit_effective(device: Levels, start: LatticeModel,
                   min_weight: float = DEFAULT_MIN_WEIGHT) -> Effective:
     """Fit the effective model (module docstring) to ``device``'s one-band levels.
 
-    Corrections that no matched level fixes (fewer matched levels than corrections) stay
-    near zero, where the trust-region fit starts.
 
     Raises
     ------
@@ -170,7 +169,7 @@ def fit_effective(device: Levels, start: LatticeModel,
         d, m = match_levels(device, levels, min_weight)
         return levels.energies_meV[m] - device.energies_meV[d]
 
-    fit = optimize.least_squares(residual, np.zeros(start.n_sites + 2), method="trf",
+    fit = optimize.least_squares(residual, np.zeros(4), method="trf",
                                  x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
                                  gtol=1e-12)
     model = _corrected(start, fit.x)

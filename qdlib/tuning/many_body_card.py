@@ -71,7 +71,7 @@ def many_body_card(cert: Certificate, bonds: np.ndarray) -> dict[str, Any]:
     block["effective"].update(_bond_values(cert.effective.model, bonds))
     block["effective"]["residual_meV"] = cert.effective.residual_meV
     p = cert.effective.corrections
-    block["effective"]["corrections"] = {"t": p[0], "U": p[1:-1], "V": p[-1]}
+    block["effective"]["corrections"] = dict(zip("tUVX", p.tolist(), strict=True))
     return io.jsonable(block)
 
 
