@@ -52,6 +52,9 @@ __all__ = [
 DEFAULT_MIN_WEIGHT = 0.5
 """Least one-band weight of a device level that a one-band model must hold."""
 
+# Excitation energies below this (meV) count as degenerate in the fit's weights.
+_TINY_MEV = 1e-12
+
 
 @dataclass(frozen=True)
 class OneBand:
@@ -151,6 +154,10 @@ def fit_effective(device: Levels, start: LatticeModel,
                   min_weight: float = DEFAULT_MIN_WEIGHT) -> Effective:
     """Fit the effective model (module docstring) to ``device``'s one-band levels.
 
+    Each matched level enters relative to its own excitation energy (the ground level relative
+    to the largest one): an exchange splitting of a microelectronvolt weighs as much as the
+    charge gap, so ``t`` is fixed by ``J`` even where ``J`` is tiny. ``residual_meV`` is the
+    plain root-mean-square difference of the matched levels.
 
     Raises
     ------
@@ -161,20 +168,28 @@ def fit_effective(device: Levels, start: LatticeModel,
     dev_k, _ = match_levels(device, start.levels(n_e), min_weight)
     if dev_k.size == 0:
         raise ValueError("no device level is a one-band level: nothing to fit")
+    excitation = device.energies_meV[dev_k] - device.energies_meV[0]
+    scale = np.where(dev_k == 0, max(float(excitation.max()), _TINY_MEV),
+                     np.maximum(excitation, _TINY_MEV))
 
-    def residual(p: np.ndarray) -> np.ndarray:
+    def difference(p: np.ndarray) -> np.ndarray:
         # Matched anew at each p: within a spin sector the sorted levels are continuous in p
-        # and the device's matched set is the same, so the residual is too.
+        # and the device's matched set is the same, so the difference is too.
         levels = _corrected(start, p).levels(n_e)
         d, m = match_levels(device, levels, min_weight)
         return levels.energies_meV[m] - device.energies_meV[d]
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        diff = difference(p)
+        ground = diff[dev_k == 0].sum()  # 0 when the ground level is no one-band level
+        return np.where(dev_k == 0, diff, diff - ground) / scale
 
     fit = optimize.least_squares(residual, np.zeros(4), method="trf",
                                  x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
                                  gtol=1e-12)
     model = _corrected(start, fit.x)
     dev_k, mod_k = match_levels(device, model.levels(n_e), min_weight)
-    diff = residual(fit.x)
+    diff = difference(fit.x)
     return Effective(
         model=model,
         corrections=fit.x,
