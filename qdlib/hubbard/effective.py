@@ -52,8 +52,9 @@ __all__ = [
 DEFAULT_MIN_WEIGHT = 0.5
 """Least one-band weight of a device level that a one-band model must hold."""
 
-# Excitation energies below this (meV) count as degenerate in the fit's weights.
-_TINY_MEV = 1e-12
+# Excitation energies below this (meV) weigh as much as it in the fit: far above the CI's
+# precision (~1e-9 meV), below any exchange a simulator would use.
+_FLOOR_MEV = 1e-6
 
 
 @dataclass(frozen=True)
@@ -155,8 +156,9 @@ def fit_effective(device: Levels, start: LatticeModel,
     """Fit the effective model (module docstring) to ``device``'s one-band levels.
 
     Each matched level enters relative to its own excitation energy (the ground level relative
-    to the largest one): an exchange splitting of a microelectronvolt weighs as much as the
-    charge gap, so ``t`` is fixed by ``J`` even where ``J`` is tiny. ``residual_meV`` is the
+    to the largest one, excitations below 1e-6 meV as that): an exchange splitting of a
+    microelectronvolt weighs as much as the charge gap, so ``t`` is fixed by ``J`` even where
+    ``J`` is small. ``residual_meV`` is the
     plain root-mean-square difference of the matched levels.
 
     Raises
@@ -169,8 +171,8 @@ def fit_effective(device: Levels, start: LatticeModel,
     if dev_k.size == 0:
         raise ValueError("no device level is a one-band level: nothing to fit")
     excitation = device.energies_meV[dev_k] - device.energies_meV[0]
-    scale = np.where(dev_k == 0, max(float(excitation.max()), _TINY_MEV),
-                     np.maximum(excitation, _TINY_MEV))
+    scale = np.where(dev_k == 0, max(float(excitation.max()), _FLOOR_MEV),
+                     np.maximum(excitation, _FLOOR_MEV))
 
     def difference(p: np.ndarray) -> np.ndarray:
         # Matched anew at each p: within a spin sector the sorted levels are continuous in p
