@@ -55,6 +55,9 @@ DEFAULT_MIN_WEIGHT = 0.5
 # Excitation energies below this (meV) weigh as much as it in the fit: far above the CI's
 # precision (~1e-9 meV), below any exchange a simulator would use.
 _FLOOR_MEV = 1e-6
+# Starting corrections (t, U, V, X) of the fit, tried in turn until one fits this well (meV).
+_STARTS = ((0.0, 0.0, 0.0, 0.0), (0.0, -0.1, 0.0, 0.0), (0.0, -0.2, 0.0, 0.0))
+_GOOD_FIT_MEV = 1e-4
 
 
 @dataclass(frozen=True)
@@ -186,9 +189,17 @@ def fit_effective(device: Levels, start: LatticeModel,
         ground = diff[dev_k == 0].sum()  # 0 when the ground level is no one-band level
         return np.where(dev_k == 0, diff, diff - ground) / scale
 
-    fit = optimize.least_squares(residual, np.zeros(4), method="trf",
-                                 x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
-                                 gtol=1e-12)
+    fit = None
+    for guess in _STARTS:
+        # From the extended model first; correlation lowers U by 5-20 %, and a fit that
+        # stalls on the way (near-degenerate levels change order) gets a second start there.
+        trial = optimize.least_squares(residual, np.asarray(guess, dtype=float), method="trf",
+                                       x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
+                                       gtol=1e-12)
+        if fit is None or trial.cost < fit.cost:
+            fit = trial
+        if np.max(np.abs(difference(fit.x))) < _GOOD_FIT_MEV:
+            break
     model = _corrected(start, fit.x)
     dev_k, mod_k = match_levels(device, model.levels(n_e), min_weight)
     diff = difference(fit.x)
