@@ -70,6 +70,7 @@ manybody:                     # many-body certificate on every card of up to 4 d
   max_determinants: 15000     # fewer orbitals where the CI would be larger (the plaquette: 16)
   n_levels: 8                 # device levels reported
   min_one_band_weight: 0.5    # a level below it is an orbital excitation
+  max_residual_meV: 0.01      # the effective model's largest rms miss of the device's levels
 
 designs:                      # each name becomes results/{name}/
   model:                      # the paper's model gates: 2 plunger discs, 3 barrier bars
@@ -133,22 +134,27 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
   storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
   studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
     # Targets on the whole model: |t| within tolerance (bo.tolerance unless given), U within
-    # U_tolerance, on-site energies within detuning_tolerance_meV of each other. U~ = 9 meV:
-    # the middle of the 7.9-9.7 meV that |t| = 0.8 meV spans at a = 105 nm (docs/design.md).
-    model: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
-            detuning_tolerance_meV: 0.05, modes: [penalty, constraint],
-            seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
-    modelTPE: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
-               detuning_tolerance_meV: 0.05, sampler: tpe, baseline: true,
-               seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}   # baselines: `make baselines` only
-    modelRandom: {design: model, t_target_meV: 0.8, U_target_meV: 9.0, U_tolerance: 0.02,
-                  detuning_tolerance_meV: 0.05, sampler: random, baseline: true,
-                  seeds: [0, 1, 2, 3, 4]}
+    # U_tolerance, on-site energies within detuning_tolerance_meV of each other. The two-dot
+    # studies aim at the effective one-band model of the device's many-body levels
+    # (target_model: effective). U~ = 7.6 meV: the effective U where the card's U is 9 meV
+    # at |t| = 0.8 meV and a = 105 nm (results/model/manybody_vs_barrier.nc: 7.65 meV there,
+    # 7.1-8.2 meV at |t| ~ 0.8 meV over a = 95-115 nm; docs/design.md).
+    model: {design: model, t_target_meV: 0.8, U_target_meV: 7.6, U_tolerance: 0.02,
+            detuning_tolerance_meV: 0.05, target_model: effective,
+            modes: [penalty, constraint], seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
+    modelTPE: {design: model, t_target_meV: 0.8, U_target_meV: 7.6, U_tolerance: 0.02,
+               detuning_tolerance_meV: 0.05, target_model: effective, sampler: tpe,
+               baseline: true, seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}   # `make baselines` only
+    modelRandom: {design: model, t_target_meV: 0.8, U_target_meV: 7.6, U_tolerance: 0.02,
+                  detuning_tolerance_meV: 0.05, target_model: effective, sampler: random,
+                  baseline: true, seeds: [0, 1, 2, 3, 4]}
     experimental: {design: experimental, t_target_meV: 0.2, tolerance: 0.02,
-                   detuning_tolerance_meV: 0.02, modes: [penalty, constraint],
-                   seeds: [0, 1, 2, 3, 4], n_trials: 400}
+                   detuning_tolerance_meV: 0.02, target_model: effective,
+                   modes: [penalty, constraint], seeds: [0, 1, 2, 3, 4], n_trials: 400}
     # The plaquette on its lattice: |t| within 5 % on all four bonds, detuning <= 0.1 t~,
     # U within 5 %: U/|t| in [170, 208]. U~ = 9.4 meV: the table's U where |t| ~ 0.05 meV.
+    # On the card's model: the effective fit of a plaquette at M = 16 misses its levels by
+    # ~0.05 meV (above manybody.max_residual_meV), so its certificate reports, not targets.
     plaquette: {design: plaquette, t_target_meV: 0.05, tolerance: 0.05, U_target_meV: 9.4,
                 U_tolerance: 0.05, detuning_tolerance_meV: 0.005, modes: [constraint],
                 seeds: [0, 1, 2, 3, 4], n_trials: 100}

@@ -713,6 +713,13 @@ properties:
         description: >
           Least weight of a level in the determinants of the N lowest orbitals for a one-band
           model to hold it; a level below it is an orbital excitation.
+      max_residual_meV:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.01
+        description: >
+          Largest rms miss (meV) of the effective model's fit to the device's one-band levels;
+          beyond it the certificate says no one-band model holds.
       convergence_orbitals:
         type: array
         items: {type: integer, minimum: 2}

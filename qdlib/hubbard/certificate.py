@@ -69,12 +69,17 @@ class ManyBodySettings:
         more, so the verdict sees the first charge excitation).
     min_one_band_weight
         Least one-band weight of a level a one-band model must hold.
+    max_residual_meV
+        Largest root-mean-square miss of the effective model's fit to the device's one-band
+        levels (meV) for the effective model to stand for the device; beyond it the
+        certificate says no one-band model holds.
     """
 
     n_orbitals: int = 20
     max_determinants: int = 15000
     n_levels: int = 8
     min_one_band_weight: float = DEFAULT_MIN_WEIGHT
+    max_residual_meV: float = 0.01
 
     def __post_init__(self) -> None:
         for key in ("n_orbitals", "n_levels", "max_determinants"):
@@ -83,6 +88,9 @@ class ManyBodySettings:
                 raise ValueError(f"manybody.{key} must be an integer >= 1, got {value!r}")
         if self.n_levels < 8:
             raise ValueError(f"manybody.n_levels must be >= 8, got {self.n_levels!r}")
+        if not self.max_residual_meV > 0:
+            raise ValueError("manybody.max_residual_meV must be > 0, got "
+                             f"{self.max_residual_meV!r}")
         if not 0 < self.min_one_band_weight < 1:
             raise ValueError("manybody.min_one_band_weight must be in (0, 1), got "
                              f"{self.min_one_band_weight!r}")
@@ -197,6 +205,11 @@ def certify(
     weight = float(settings.min_one_band_weight)
     effective = fit_effective(device, extended_model, weight)
     one_band = one_band_verdict(device, n, weight)
+    if one_band.holds and effective.residual_meV > settings.max_residual_meV:
+        one_band = OneBand(False, one_band.n_spin, -1,
+                           f"the effective one-band model misses the device's one-band levels "
+                           f"by {effective.residual_meV:.3g} meV (rms; at most "
+                           f"{settings.max_residual_meV:g} allowed)")
     if overlap.min() < MIN_OVERLAP:
         one_band = OneBand(False, one_band.n_spin, -1,
                            f"the card's orbitals have only {overlap.min():.3f} of their "
