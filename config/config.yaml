@@ -71,6 +71,7 @@ manybody:                     # many-body certificate on every card of up to 4 d
   n_levels: 8                 # device levels reported
   min_one_band_weight: 0.5    # a level below it is an orbital excitation
   max_residual_meV: 0.01      # the effective model's largest rms miss of the device's levels
+  max_spin_miss: 0.1          # ... and of its spin levels, relative to their band
 
 designs:                      # each name becomes results/{name}/
   model:                      # the paper's model gates: 2 plunger discs, 3 barrier bars
@@ -152,12 +153,12 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
                    detuning_tolerance_meV: 0.02, target_model: effective,
                    modes: [penalty, constraint], seeds: [0, 1, 2, 3, 4], n_trials: 400}
     # The plaquette on its lattice: |t| within 5 % on all four bonds, detuning <= 0.1 t~,
-    # U within 5 %: U/|t| in [170, 208]. U~ = 9.4 meV: the table's U where |t| ~ 0.05 meV.
-    # On the card's model: the effective fit of a plaquette at M = 16 misses its levels by
-    # ~0.05 meV (above manybody.max_residual_meV), so its certificate reports, not targets.
-    plaquette: {design: plaquette, t_target_meV: 0.05, tolerance: 0.05, U_target_meV: 9.4,
-                U_tolerance: 0.05, detuning_tolerance_meV: 0.005, modes: [constraint],
-                seeds: [0, 1, 2, 3, 4], n_trials: 100}
+    # U within 5 %, on the effective model. U~ = 8.6 meV: the effective U where its |t| ~ 0.05
+    # meV (certificates of the lattice table's rows at 0.45 and 0.5 V: |t| 0.038 and 0.103
+    # meV, U 8.82 and 8.03 meV; the card's U there is 9.49 and 9.00 meV).
+    plaquette: {design: plaquette, t_target_meV: 0.05, tolerance: 0.05, U_target_meV: 8.6,
+                U_tolerance: 0.05, detuning_tolerance_meV: 0.005, target_model: effective,
+                modes: [constraint], seeds: [0, 1, 2, 3, 4], n_trials: 100}
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.05,

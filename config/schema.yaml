@@ -720,6 +720,13 @@ properties:
         description: >
           Largest rms miss (meV) of the effective model's fit to the device's one-band levels;
           beyond it the certificate says no one-band model holds.
+      max_spin_miss:
+        type: number
+        exclusiveMinimum: 0
+        default: 0.1
+        description: >
+          Largest rms miss of the effective model's spin levels relative to the device's spin
+          band (at least 1e-4 meV wide); beyond it no one-band model holds.
       convergence_orbitals:
         type: array
         items: {type: integer, minimum: 2}

@@ -35,6 +35,7 @@ from qdlib.hubbard.effective import (
     fit_effective,
     match_levels,
     one_band_verdict,
+    spin_miss,
 )
 from qdlib.hubbard.lattice_model import LatticeModel, hubbard_model, wannier_model
 from qdlib.hubbard.manybody import Levels, ci_levels, orbital_basis
@@ -73,6 +74,9 @@ class ManyBodySettings:
         Largest root-mean-square miss of the effective model's fit to the device's one-band
         levels (meV) for the effective model to stand for the device; beyond it the
         certificate says no one-band model holds.
+    max_spin_miss
+        Largest root-mean-square miss of its spin levels, relative to the device's spin band
+        (:func:`qdlib.hubbard.effective.spin_miss`); beyond it, likewise.
     """
 
     n_orbitals: int = 20
@@ -80,6 +84,7 @@ class ManyBodySettings:
     n_levels: int = 8
     min_one_band_weight: float = DEFAULT_MIN_WEIGHT
     max_residual_meV: float = 0.01
+    max_spin_miss: float = 0.1
 
     def __post_init__(self) -> None:
         for key in ("n_orbitals", "n_levels", "max_determinants"):
@@ -88,6 +93,8 @@ class ManyBodySettings:
                 raise ValueError(f"manybody.{key} must be an integer >= 1, got {value!r}")
         if self.n_levels < 8:
             raise ValueError(f"manybody.n_levels must be >= 8, got {self.n_levels!r}")
+        if not self.max_spin_miss > 0:
+            raise ValueError(f"manybody.max_spin_miss must be > 0, got {self.max_spin_miss!r}")
         if not self.max_residual_meV > 0:
             raise ValueError("manybody.max_residual_meV must be > 0, got "
                              f"{self.max_residual_meV!r}")
@@ -205,6 +212,13 @@ def certify(
     weight = float(settings.min_one_band_weight)
     effective = fit_effective(device, extended_model, weight)
     one_band = one_band_verdict(device, n, weight)
+    effective_levels = effective.model.levels(n)
+    miss = spin_miss(device, effective, effective_levels, one_band.n_spin)
+    if one_band.holds and miss > settings.max_spin_miss:
+        one_band = OneBand(False, one_band.n_spin, -1,
+                           f"the effective one-band model misses the device's spin levels by "
+                           f"{100 * miss:.0f} % of their band (rms; at most "
+                           f"{100 * settings.max_spin_miss:g} % allowed)")
     if one_band.holds and effective.residual_meV > settings.max_residual_meV:
         one_band = OneBand(False, one_band.n_spin, -1,
                            f"the effective one-band model misses the device's one-band levels "
@@ -218,7 +232,7 @@ def certify(
         device=device,
         card=card.levels(n),
         extended=extended_model.levels(n),
-        effective_levels=effective.model.levels(n),
+        effective_levels=effective_levels,
         extended_model=extended_model,
         effective=effective,
         one_band=one_band,

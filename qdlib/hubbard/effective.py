@@ -42,19 +42,22 @@ from qdlib.hubbard.manybody import Levels
 
 __all__ = [
     "DEFAULT_MIN_WEIGHT",
+    "SPIN_BAND_FLOOR_MEV",
     "Effective",
     "OneBand",
     "fit_effective",
     "match_levels",
     "one_band_verdict",
+    "spin_miss",
 ]
 
 DEFAULT_MIN_WEIGHT = 0.5
 """Least one-band weight of a device level that a one-band model must hold."""
 
-# Excitation energies below this (meV) weigh as much as it in the fit: far above the CI's
-# precision (~1e-9 meV), below any exchange a simulator would use.
-_FLOOR_MEV = 1e-6
+SPIN_BAND_FLOOR_MEV = 1e-4
+"""Spin bands narrower than this (meV) are judged as this wide by :func:`spin_miss`: no
+experiment resolves a smaller exchange, and the fit fixes ``t`` only loosely there."""
+
 # Starting corrections (t, U, V, X) of the fit, tried in turn until one fits this well (meV).
 _STARTS = ((0.0, 0.0, 0.0, 0.0), (0.0, -0.1, 0.0, 0.0), (0.0, -0.2, 0.0, 0.0))
 _GOOD_FIT_MEV = 1e-4
@@ -158,11 +161,11 @@ def fit_effective(device: Levels, start: LatticeModel,
                   min_weight: float = DEFAULT_MIN_WEIGHT) -> Effective:
     """Fit the effective model (module docstring) to ``device``'s one-band levels.
 
-    Each matched level enters relative to its own excitation energy (the ground level relative
-    to the largest one, excitations below 1e-6 meV as that): an exchange splitting of a
-    microelectronvolt weighs as much as the charge gap, so ``t`` is fixed by ``J`` even where
-    ``J`` is small. ``residual_meV`` is the
-    plain root-mean-square difference of the matched levels.
+    The spin levels (the ``C(N, N // 2)`` lowest) enter as excitation energies relative to
+    the device's spin band (at least :data:`SPIN_BAND_FLOOR_MEV`), every other level in meV:
+    in meV alone the exchange splittings of a weakly coupled array would not count against
+    the charge gap. ``residual_meV`` is the plain root-mean-square difference of the matched
+    levels.
 
     Raises
     ------
@@ -173,9 +176,6 @@ def fit_effective(device: Levels, start: LatticeModel,
     dev_k, _ = match_levels(device, start.levels(n_e), min_weight)
     if dev_k.size == 0:
         raise ValueError("no device level is a one-band level: nothing to fit")
-    excitation = device.energies_meV[dev_k] - device.energies_meV[0]
-    scale = np.where(dev_k == 0, max(float(excitation.max()), _FLOOR_MEV),
-                     np.maximum(excitation, _FLOOR_MEV))
 
     def difference(p: np.ndarray) -> np.ndarray:
         # Matched anew at each p: within a spin sector the sorted levels are continuous in p
@@ -184,10 +184,17 @@ def fit_effective(device: Levels, start: LatticeModel,
         d, m = match_levels(device, levels, min_weight)
         return levels.energies_meV[m] - device.energies_meV[d]
 
+    n_spin = comb(start.n_sites, start.n_sites // 2)
+    E = device.energies_meV
+    band = max(float(E[min(n_spin, len(E)) - 1] - E[0]), SPIN_BAND_FLOOR_MEV)
+    spin = (dev_k > 0) & (dev_k < n_spin)
+
     def residual(p: np.ndarray) -> np.ndarray:
+        # The spin levels as excitations relative to their band, every other level in meV:
+        # J weighs as much as the charge gap, whatever their ratio.
         diff = difference(p)
         ground = diff[dev_k == 0].sum()  # 0 when the ground level is no one-band level
-        return np.where(dev_k == 0, diff, diff - ground) / scale
+        return np.where(spin, (diff - ground) / band, diff)
 
     fit = None
     for guess in _STARTS:
@@ -210,3 +217,21 @@ def fit_effective(device: Levels, start: LatticeModel,
         device_index=dev_k,
         model_index=mod_k,
     )
+
+
+def spin_miss(device: Levels, fit: Effective, model_levels: Levels, n_spin: int) -> float:
+    """Root-mean-square error of the effective model's spin levels (the ``n_spin`` lowest:
+    excitation energies above each spectrum's ground state), relative to the device's spin
+    band (its level ``n_spin - 1`` above the ground state, at least
+    :data:`SPIN_BAND_FLOOR_MEV`). The fit weighs every level in meV, so an array's fit can
+    miss its spin levels, the simulator's low-energy physics, by their whole size while its
+    rms stays small against the charge gap: this says so."""
+    d, m = fit.device_index, fit.model_index
+    spin = d < n_spin
+    if not spin.any():
+        return float("nan")
+    dev = device.energies_meV[d[spin]] - device.energies_meV[0]
+    mod = model_levels.energies_meV[m[spin]] - model_levels.energies_meV[0]
+    band = max(float(device.energies_meV[n_spin - 1] - device.energies_meV[0]),
+               SPIN_BAND_FLOOR_MEV)
+    return float(np.sqrt(np.mean((mod - dev) ** 2)) / band)
