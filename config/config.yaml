@@ -153,12 +153,12 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
                    detuning_tolerance_meV: 0.02, target_model: effective,
                    modes: [penalty, constraint], seeds: [0, 1, 2, 3, 4], n_trials: 400}
     # The plaquette on its lattice: |t| within 5 % on all four bonds, detuning <= 0.1 t~,
-    # U within 5 %, on the effective model. U~ = 8.6 meV: the effective U where its |t| ~ 0.05
-    # meV (certificates of the lattice table's rows at 0.45 and 0.5 V: |t| 0.038 and 0.103
-    # meV, U 8.82 and 8.03 meV; the card's U there is 9.49 and 9.00 meV).
-    plaquette: {design: plaquette, t_target_meV: 0.05, tolerance: 0.05, U_target_meV: 8.6,
-                U_tolerance: 0.05, detuning_tolerance_meV: 0.005, target_model: effective,
-                modes: [constraint], seeds: [0, 1, 2, 3, 4], n_trials: 100}
+    # U within 5 %: U/|t| in [170, 208]. U~ = 9.4 meV: the table's U where |t| ~ 0.05 meV.
+    # On the card's model: a plaquette's effective |t| is not yet fixed to 5 % (its spin
+    # levels need more than a one-band t; docs/design.md), so its certificate reports only.
+    plaquette: {design: plaquette, t_target_meV: 0.05, tolerance: 0.05, U_target_meV: 9.4,
+                U_tolerance: 0.05, detuning_tolerance_meV: 0.005, modes: [constraint],
+                seeds: [0, 1, 2, 3, 4], n_trials: 100}
 
 chains:                       # iterative BO of model chains (paper Fig. 7): results/{name}/
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.1, tolerance: 0.05,

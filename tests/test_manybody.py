@@ -273,7 +273,12 @@ def test_the_fit_recovers_a_plaquettes_t_U_V_from_its_lowest_levels() -> None:
     device = truth.levels(4, 10)  # the six spin multiplets and the first charge levels
     fit = fit_effective(device, extended_hubbard(1.2 * t, [8.0] * 4, 0.9 * V))
     assert one_band_verdict(device, 4).holds
-    assert fit.residual_meV < 1e-8
-    np.testing.assert_allclose(fit.model.t_meV, t, atol=1e-8)
-    np.testing.assert_allclose(fit.model.U_meV, 7.0, rtol=1e-8)
-    np.testing.assert_allclose(fit.model.V_meV, V, atol=1e-8)
+    assert fit.residual_meV < 1e-7
+    # One t correction a bond: the C4-symmetric levels fix their mean to first order, their
+    # differences only to second (an alternating change of the bonds moves no level to first
+    # order), so those are recovered to the square root of the fit's precision.
+    bonds = np.array([fit.model.t_meV[i, j] for i, j in ring])
+    assert bonds.mean() == pytest.approx(-0.3, rel=1e-6)
+    np.testing.assert_allclose(bonds, -0.3, rtol=1e-3)
+    np.testing.assert_allclose(fit.model.U_meV, 7.0, rtol=1e-6)
+    np.testing.assert_allclose(fit.model.V_meV, V, atol=1e-6)

@@ -7,10 +7,11 @@ one-band model (the extended model of :func:`qdlib.hubbard.lattice_model.wannier
 
 .. math::
 
-    h = \\mathrm{diag}(e) + (1 + a)\\, t, \\quad U_i (1 + b), \\quad V_{ij} (1 + c), \\quad
-    X_{ij} (1 + d) \\quad (P_{ij} = X_{ij}),
+    h_{ij} = e_i \\delta_{ij} + (1 + a_{g(ij)})\\, t_{ij}, \\quad U_i (1 + b), \\quad
+    V_{ij} (1 + c), \\quad X_{ij} (1 + d) \\quad (P_{ij} = X_{ij}),
 
-``e``, ``t``, ``U``, ``V``, ``X`` of the start, to the device's one-band levels (absolute
+``e``, ``t``, ``U``, ``V``, ``X`` of the start, with one ``t`` correction ``a_g`` a bond and
+one for the weak pairs together (:func:`hopping_groups`), to the device's one-band levels (absolute
 energies, so ``V`` is fixed by the ``(1,1)`` levels and each ``U_i`` by the doubly occupied
 ones): for two dots four corrections for four levels (the triplet, the ``(1,1)`` singlet and
 the two doubly occupied singlets), so the fit of a symmetric pair is exact where a one-band
@@ -46,6 +47,7 @@ __all__ = [
     "Effective",
     "OneBand",
     "fit_effective",
+    "hopping_groups",
     "match_levels",
     "one_band_verdict",
     "spin_miss",
@@ -58,9 +60,13 @@ SPIN_BAND_FLOOR_MEV = 1e-4
 """Spin bands narrower than this (meV) are judged as this wide by :func:`spin_miss`: no
 experiment resolves a smaller exchange, and the fit fixes ``t`` only loosely there."""
 
-# Starting corrections (t, U, V, X) of the fit, tried in turn until one fits this well (meV).
-_STARTS = ((0.0, 0.0, 0.0, 0.0), (0.0, -0.1, 0.0, 0.0), (0.0, -0.2, 0.0, 0.0))
+# Starting corrections (U, V, X; those of t start at 0) of the fit, tried in turn until one
+# fits this well (meV).
+_STARTS = ((0.0, 0.0, 0.0), (-0.1, 0.0, 0.0), (-0.2, 0.0, 0.0))
 _GOOD_FIT_MEV = 1e-4
+# Weight of the rows holding the bonds' t corrections to their mean (per unit correction,
+# against level residuals of order 1 in the spin band's units).
+_HOLD = 1e-2
 
 
 @dataclass(frozen=True)
@@ -135,8 +141,8 @@ class Effective:
     model
         The effective one-band model (``e``, ``t``, ``U``, ``V``, ``X``).
     corrections
-        ``(a, b, c, d)``: the relative corrections of ``t``, ``U``, ``V`` and ``X`` to the
-        start.
+        ``(a_0 ... a_{G-1}, b, c, d)``: the relative corrections of each ``t`` group
+        (:func:`hopping_groups`), ``U``, ``V`` and ``X`` to the start.
     residual_meV
         Root-mean-square difference of the matched levels after the fit (meV).
     device_index, model_index
@@ -150,9 +156,27 @@ class Effective:
     model_index: np.ndarray
 
 
-def _corrected(start: LatticeModel, p: np.ndarray) -> LatticeModel:
-    a, b, c, d = p
-    h = np.diag(start.e_meV) + (1 + a) * start.t_meV
+def hopping_groups(t_meV: np.ndarray) -> np.ndarray:
+    """``(N, N)`` index of each pair's ``t`` correction: every bond (``|t|`` at least a tenth
+    of the largest) its own, the weaker pairs (an array's diagonals) one together, -1 where
+    ``t = 0``."""
+    a = np.abs(np.triu(np.asarray(t_meV, dtype=float), 1))
+    groups = -np.ones(a.shape, dtype=int)
+    if not a.any():
+        return groups
+    strong = a >= 0.1 * a.max()
+    groups[strong] = np.arange(int(strong.sum()))
+    groups[(a > 0) & ~strong] = int(strong.sum())
+    upper = np.triu(np.ones(a.shape, dtype=bool), 1)
+    groups.T[upper] = groups[upper]
+    return groups
+
+
+def _corrected(start: LatticeModel, p: np.ndarray, groups: np.ndarray) -> LatticeModel:
+    n_t = int(groups.max()) + 1
+    scale = np.where(groups >= 0, 1 + p[np.maximum(groups, 0)], 1.0) if n_t else 1.0
+    b, c, d = p[n_t:]
+    h = np.diag(start.e_meV) + scale * start.t_meV
     return extended_hubbard(h, (1 + b) * start.U_meV, (1 + c) * start.V_meV,
                             (1 + d) * start.X_meV)
 
@@ -180,7 +204,7 @@ def fit_effective(device: Levels, start: LatticeModel,
     def difference(p: np.ndarray) -> np.ndarray:
         # Matched anew at each p: within a spin sector the sorted levels are continuous in p
         # and the device's matched set is the same, so the difference is too.
-        levels = _corrected(start, p).levels(n_e)
+        levels = _corrected(start, p, groups).levels(n_e)
         d, m = match_levels(device, levels, min_weight)
         return levels.energies_meV[m] - device.energies_meV[d]
 
@@ -191,23 +215,31 @@ def fit_effective(device: Levels, start: LatticeModel,
 
     def residual(p: np.ndarray) -> np.ndarray:
         # The spin levels as excitations relative to their band, every other level in meV:
-        # J weighs as much as the charge gap, whatever their ratio.
+        # J weighs as much as the charge gap, whatever their ratio. The bonds' corrections
+        # are held weakly to their mean: a symmetric array's levels fix their differences
+        # only to second order, and unheld they drift apart within the fit's precision.
         diff = difference(p)
         ground = diff[dev_k == 0].sum()  # 0 when the ground level is no one-band level
-        return np.where(spin, (diff - ground) / band, diff)
+        bonds = p[:n_bonds]
+        return np.r_[np.where(spin, (diff - ground) / band, diff),
+                     _HOLD * (bonds - bonds.mean())]
 
     fit = None
+    groups = hopping_groups(start.t_meV)
+    n_t = int(groups.max()) + 1
+    n_bonds = int(np.sum(np.triu(groups >= 0, 1) & np.triu(np.abs(start.t_meV) >= 0.1 * np.abs(
+        start.t_meV).max(), 1))) if n_t else 0
     for guess in _STARTS:
         # From the extended model first; correlation lowers U by 5-20 %, and a fit that
         # stalls on the way (near-degenerate levels change order) gets a second start there.
-        trial = optimize.least_squares(residual, np.asarray(guess, dtype=float), method="trf",
+        trial = optimize.least_squares(residual, np.r_[np.zeros(n_t), guess], method="trf",
                                        x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
                                        gtol=1e-12)
         if fit is None or trial.cost < fit.cost:
             fit = trial
         if np.max(np.abs(difference(fit.x))) < _GOOD_FIT_MEV:
             break
-    model = _corrected(start, fit.x)
+    model = _corrected(start, fit.x, groups)
     dev_k, mod_k = match_levels(device, model.levels(n_e), min_weight)
     diff = difference(fit.x)
     return Effective(

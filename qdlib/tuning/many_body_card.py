@@ -71,7 +71,7 @@ def many_body_card(cert: Certificate, bonds: np.ndarray) -> dict[str, Any]:
     block["effective"].update(_bond_values(cert.effective.model, bonds))
     block["effective"]["residual_meV"] = cert.effective.residual_meV
     p = cert.effective.corrections
-    block["effective"]["corrections"] = dict(zip("tUVX", p.tolist(), strict=True))
+    block["effective"]["corrections"] = {"t": p[:-3], "U": p[-3], "V": p[-2], "X": p[-1]}
     return io.jsonable(block)
 
 
