@@ -297,3 +297,23 @@ def test_config_names_are_relative_to_the_project(tmp_path):
     names = run_files.config_names([PROJECT_ROOT / "config" / "test.yaml", tmp_path / "x.yaml"],
                             {"seed": 3})
     assert names == ["config/test.yaml", str(tmp_path / "x.yaml"), "--config seed=3"]
+
+
+def test_many_body_table_lists_the_certified_picks_only():
+    from qdlib.report.results_page import many_body_table
+
+    block = {
+        "n_electrons": 2, "n_orbitals": 20, "J_meV": 0.285, "charge_gap_meV": 5.167,
+        "one_band_holds": False, "one_band_reason": "level 2 is an orbital excitation",
+        "card": {"J_meV": 0.283, "charge_gap_meV": 9.282},
+        "effective": {"t_meV": [-0.799], "U_meV": [7.65, 7.65], "V_meV": [2.76],
+                      "residual_meV": 1e-13},
+    }
+    table = many_body_table([("model-constraint-s0", "model",
+                              {"targets_on": "effective", "many_body": block}),
+                             ("chain3", "chain3", None),
+                             ("old", "model", {"many_body": None})])
+    lines = table.strip().splitlines()
+    assert len(lines) == 3  # header, rule, one pick
+    assert "effective" in lines[2] and "2 in 20" in lines[2] and "| 5.17 | 9.28 |" in lines[2]
+    assert "no: level 2 is an orbital excitation" in lines[2]

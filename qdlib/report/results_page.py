@@ -382,6 +382,37 @@ def job_times_table(times: Mapping[str, tuple[int, float, float]]) -> str:
 # The page ---------------------------------------------------------------------------------------
 
 
+def many_body_table(cards: Sequence[tuple[str, str, Mapping[str, Any] | None]]) -> str:
+    """The many-body certificate of each pick (the card's ``many_body`` block).
+
+    One line per pick with a certificate: the model its targets were on, carriers and CI
+    orbitals, ``J`` and the charge gap of the device against the card's model (meV), the
+    effective model's ``t``, ``U``, ``V`` (meV), the fit's rms miss, and whether a one-band
+    model holds (else why not).
+    """
+    cells = []
+    for pick, design, card in cards:
+        block = None if card is None else card.get("many_body")
+        if block is None:
+            continue
+        eff = block["effective"]
+        cells.append([
+            pick, design, str(card.get("targets_on", "card")),
+            f"{block['n_electrons']} in {block['n_orbitals']}",
+            fmt(block["J_meV"], 4), fmt(block["card"]["J_meV"], 4),
+            fmt(block["charge_gap_meV"], 3), fmt(block["card"]["charge_gap_meV"], 3),
+            values_text(eff["t_meV"]), values_text(eff["U_meV"]), values_text(eff["V_meV"]),
+            fmt(eff["residual_meV"], 2),
+            "yes" if block["one_band_holds"] else f"no: {block['one_band_reason']}",
+        ])
+    return markdown_table(
+        ["pick", "design", "targets on", "carriers in orbitals", "J device", "J card",
+         "charge gap device", "charge gap card", "t effective", "U effective",
+         "V effective", "fit rms (meV)", "one-band model"],
+        cells,
+    )
+
+
 def results_page(
     results_dir: str | Path,
     benchmarks_dir: str | Path,
@@ -442,6 +473,15 @@ def results_page(
             "## Picks (simulator cards)\n\nThe `card` of each study seed's and chain's JSON:"
             " the model recomputed at the pick; t and J per bond, U per dot.\n\n"
             + card_table(cards)
+        )
+    certified = many_body_table(cards)
+    if any(card and card.get("many_body") for _, _, card in cards):
+        sections.append(
+            "## Many-body certificates\n\nFull CI of each pick's carriers (`many_body` of its"
+            " card): the device's exchange J and first charge excitation against the card's"
+            " Hubbard model's (meV), the effective one-band model fitted to the device's"
+            " levels, and whether a one-band model holds. A study whose targets are on the"
+            " effective model counts only certified trials on target.\n\n" + certified
         )
     metrics = {d: json.loads(p.read_text())
                for d, p in per_design(results_dir, "svm_metrics.json", names).items()}
