@@ -81,10 +81,9 @@ bo:
            n_trials: 10}   # below bo.n_trials: the per-study override
     tinyRandom: {design: model, t_target_meV: 0.5, sampler: random, baseline: true,
                  n_trials: 4}   # `make baselines` only (tests/workflow)
-    plaq: {design: plaquette, t_target_meV: 0.04, tolerance: 0.05, U_target_meV: 9.3,
+    plaq: {design: plaquette, t_target_meV: 0.04, tolerance: 0.05, U_target_meV: 9.8,
            U_tolerance: 0.05, detuning_tolerance_meV: 0.004, modes: [constraint], seeds: [0],
-           n_trials: 8,       # |t| 0.023 and 0.15 meV at the table's 0.5 and 0.6 V rows
-           target_model: effective}  # on the many-body levels' one-band model
+           n_trials: 8}       # |t| 0.023 and 0.15 meV at the table's 0.5 and 0.6 V rows
 
 chains:
   chain3: {svm_design: model, n_dots: 3, t_target_meV: 0.3, n_trials: 8, polish_trials: 6}

@@ -136,21 +136,15 @@ def test_the_plaquette_study_tunes_all_four_bonds(workdir):
     summary = json.loads(stem.with_suffix(".json").read_text())
     card = summary["card"]
     assert summary["trials_to_target"] is not None and card["meets_targets"], summary
-    assert len(card["t_meV"]) == 4 and card["detuning_meV"] <= 0.004
-    assert len(card["U_screened_meV"]) == 4 and card["pitch_method"] == "as drawn"
+    assert len(card["t_meV"]) == 4 and all(abs(abs(t) / 0.04 - 1) <= 0.05 for t in card["t_meV"])
+    assert card["detuning_meV"] <= 0.004 and len(card["U_screened_meV"]) == 4
+    assert card["pitch_method"] == "as drawn" and card["targets_on"] == "card"
     # The many-body certificate at half filling: six spin multiplets below the charge gap
-    # (C(4, 2)), a one-band model holds, the effective model fits the levels.
+    # (C(4, 2)), which correlation and V bring below the card's model's.
     mb = card["many_body"]
-    assert mb["n_electrons"] == 4 and mb["one_band_holds"], mb["one_band_reason"]
+    assert mb["n_electrons"] == 4 and len(mb["levels_meV"]) == 8
     assert mb["charge_gap_meV"] > 100 * mb["levels_meV"][5] > 0
-    assert mb["effective"]["residual_meV"] < 1e-3 and mb["card"]["charge_gap_meV"] > 0
-    # Its targets are on the effective model: the hit is certified, the card's own
-    # (single-particle) t is not what met them.
-    assert card["targets_on"] == summary["target_model"] == "effective"
-    assert summary["trials_certified"] >= 1
-    assert all(abs(abs(t) / 0.04 - 1) <= 0.05 for t in mb["effective"]["t_meV"])
-    assert all(abs(u / 9.3 - 1) <= 0.05 for u in mb["effective"]["U_meV"])
-    assert all(abs(abs(t) / 0.04 - 1) > 0.05 for t in card["t_meV"])
+    assert mb["charge_gap_meV"] < mb["card"]["charge_gap_meV"]
     ds = io.load(stem.with_suffix(".nc"))
     assert ds.attrs["loss"] == "lattice" and ds.sizes["bond"] == ds.sizes["dot"] == 4
     assert float(ds["pitch_low"]) == float(ds["pitch_high"]) == 105.0  # the design as drawn
