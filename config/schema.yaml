@@ -688,7 +688,7 @@ properties:
     properties:
       n_orbitals:
         type: integer
-        minimum: 1
+        minimum: 4
         default: 20
         description: >
           Grid orbitals M of the CI (the converged default: docs/design.md, "Many-body
@@ -729,7 +729,7 @@ properties:
           band (at least 1e-4 meV wide); beyond it no one-band model holds.
       convergence_orbitals:
         type: array
-        items: {type: integer, minimum: 2}
+        items: {type: integer, minimum: 4}
         minItems: 1
         default: [10, 14, 20, 26, 32]
         description: >

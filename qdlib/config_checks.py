@@ -614,6 +614,17 @@ def _check_lattice_study(
     design = study["design"]
     spec = config["designs"][design]
     table = spec.get("lattice_table")
+    if study["target_model"] == "effective":
+        # Imported here: the certificate loads pyscf, which other configs' checks need not.
+        from qdlib.hubbard.certificate import MAX_SITES
+
+        n_dots = int(np.prod(spec["shape"]))
+        if n_dots > MAX_SITES:
+            issues.append(
+                Issue(f"{base}.target_model", f"design {design!r} has {n_dots} dots; the "
+                      f"many-body certificate covers arrays of up to {MAX_SITES}",
+                      "use target_model: card")
+            )
     if not table:
         issues.append(
             Issue(f"{base}.design", f"design {design!r} is a 2D array (or a column), tuned on "

@@ -69,6 +69,11 @@ def test_the_card_judges_effective_targets_on_the_certificate(pick) -> None:
     card, _ = simulator_card(dots, v, PITCH, targets=_targets(t_eff, U_eff), manybody=SETTINGS)
     assert card["targets_on"] == "effective" and card["meets_targets"]
     assert card["t_rel_error"][0] == pytest.approx(0, abs=1e-6)
+    # 3 % off the effective t: missed (tolerance 1 %), with that error.
+    off, _ = simulator_card(dots, v, PITCH, targets=_targets(1.03 * t_eff, U_eff),
+                            manybody=SETTINGS)
+    assert not off["meets_targets"]
+    assert off["t_rel_error"][0] == pytest.approx(1 - 1 / 1.03, rel=1e-6)  # |t/t~ - 1|
     # The same targets on the card's model miss: its U is the uncorrelated one.
     on_card = Targets(t_meV=t_eff, U_meV=U_eff, U_tolerance=0.01)
     assert not simulator_card(dots, v, PITCH, targets=on_card)[0]["meets_targets"]
@@ -79,8 +84,44 @@ def test_the_card_judges_effective_targets_on_the_certificate(pick) -> None:
 def test_effective_targets_without_the_manybody_block_are_refused_up_front() -> None:
     from qdlib.config import PROJECT_ROOT, ConfigError, effective, overlay, read
 
-    user = overlay(read(PROJECT_ROOT / "config" / "test.yaml"), {"manybody": None})
+    user = read(PROJECT_ROOT / "config" / "test.yaml")
+    user["bo"]["studies"]["tiny"]["target_model"] = "effective"
+    user = overlay(user, {"manybody": None})
     with pytest.raises(ConfigError) as err:
         effective(user)
     assert str(err.value).count("config error") == 1
-    assert "'bo.studies.plaq.target_model'" in str(err.value) and "manybody" in str(err.value)
+    assert "'bo.studies.tiny.target_model'" in str(err.value) and "manybody" in str(err.value)
+
+
+def test_effective_targets_on_an_array_beyond_four_dots_are_refused() -> None:
+    from qdlib.config import PROJECT_ROOT, ConfigError, effective, read
+
+    user = read(PROJECT_ROOT / "config" / "test.yaml")
+    user["designs"]["plaquette"]["shape"] = [2, 3]
+    user["bo"]["studies"]["plaq"]["target_model"] = "effective"
+    with pytest.raises(ConfigError, match=r"'bo\.studies\.plaq\.target_model'.*6 dots"):
+        effective(user)
+
+
+def test_arrays_get_the_two_site_exchange_of_their_effective_bonds() -> None:
+    """J of a certified array bond: the singlet-triplet gap of the bond's two-site effective
+    model with V and X, against the closed form of a symmetric pair."""
+    from types import SimpleNamespace
+
+    from qdlib.hubbard.lattice_model import extended_hubbard
+    from qdlib.tuning.certified import _exchange
+
+    t, U, V, X = -0.3, 8.0, 2.0, 0.01
+    h = np.zeros((3, 3))
+    h[0, 1] = h[1, 0] = h[1, 2] = h[2, 1] = t
+    Vm, Xm = np.zeros((3, 3)), np.zeros((3, 3))
+    for i, j in ((0, 1), (1, 2)):
+        Vm[i, j] = Vm[j, i] = V
+        Xm[i, j] = Xm[j, i] = X
+    model = extended_hubbard(h, [U] * 3, Vm, Xm)
+    cert = SimpleNamespace(n_sites=3, effective=SimpleNamespace(model=model))
+    J = _exchange(cert, (np.array([0, 1]), np.array([1, 2])))
+    # Two sites: T at V - X; singlets S11 (V + X) and S(20)+S(02) (U + X) mixed by 2t.
+    d = U - V
+    closed = (V - X) - (V + X + d / 2 - np.sqrt(d * d / 4 + 4 * t * t))
+    np.testing.assert_allclose(J, closed, rtol=1e-10)

@@ -282,3 +282,15 @@ def test_the_fit_recovers_a_plaquettes_t_U_V_from_its_lowest_levels() -> None:
     np.testing.assert_allclose(bonds, -0.3, rtol=1e-3)
     np.testing.assert_allclose(fit.model.U_meV, 7.0, rtol=1e-6)
     np.testing.assert_allclose(fit.model.V_meV, V, atol=1e-6)
+
+
+def test_one_U_correction_cannot_follow_dots_that_lose_different_fractions_of_U() -> None:
+    """The documented limit: a detuned pair whose U_0 and U_1 move by different factors
+    leaves a residual (and the certificate's limit on it flags the pick)."""
+    e = np.array([0.3, -0.1])
+    t = np.array([[0, -0.8], [-0.8, 0]])
+    V, X = [[0, 2.5], [2.5, 0]], [[0, 0.05], [0.05, 0]]
+    truth = extended_hubbard(np.diag(e) + t, [8.0, 8.5], V, X)
+    start = extended_hubbard(np.diag(e) + t, [9.0, 9.0], V, X)  # 12.5 % and 5.9 % above
+    fit = fit_effective(truth.levels(2), start)
+    assert fit.residual_meV > 0.01

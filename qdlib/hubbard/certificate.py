@@ -38,7 +38,7 @@ from qdlib.hubbard.effective import (
     spin_miss,
 )
 from qdlib.hubbard.lattice_model import LatticeModel, hubbard_model, wannier_model
-from qdlib.hubbard.manybody import Levels, ci_levels, orbital_basis
+from qdlib.hubbard.manybody import CIError, Levels, ci_levels, orbital_basis
 from qdlib.hubbard.model import HubbardParameters
 from qdlib.material import Material
 
@@ -66,7 +66,7 @@ class ManyBodySettings:
         carriers: ``C(M, 2)^2``), the certificate takes the largest ``M`` that fits, and
         says so (its ``n_orbitals``).
     n_levels
-        ``K``: device levels reported, >= 8 (raised to ``C(N, N // 2) + 2`` where that is
+        ``K``: device levels reported, >= 8 (raised to ``C(N, N // 2) + 4`` where that is
         more, so the verdict sees the first charge excitation).
     min_one_band_weight
         Least one-band weight of a level a one-band model must hold.
@@ -87,6 +87,9 @@ class ManyBodySettings:
     max_spin_miss: float = 0.1
 
     def __post_init__(self) -> None:
+        if isinstance(self.n_orbitals, int) and self.n_orbitals < 4:
+            raise ValueError(f"manybody.n_orbitals must be >= 4 (two dots' 8 levels), got "
+                             f"{self.n_orbitals!r}")
         for key in ("n_orbitals", "n_levels", "max_determinants"):
             value = getattr(self, key)
             if isinstance(value, bool) or int(value) != value or value < 1:
@@ -120,7 +123,7 @@ class ManyBodySettings:
 
     def levels_for(self, n_sites: int) -> int:
         """``K`` for ``n_sites`` carriers on as many dots."""
-        return max(int(self.n_levels), comb(n_sites, n_sites // 2) + 2)
+        return max(int(self.n_levels), comb(n_sites, n_sites // 2) + 4)
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,6 +145,9 @@ class Certificate:
         Singular values of the card's orbitals in the ``N`` lowest grid states.
     n_orbitals
         ``M``.
+    spin_miss
+        The effective model's miss of the spin levels, relative to their band
+        (:func:`qdlib.hubbard.effective.spin_miss`).
     min_weight
         The one-band weight floor of the matching and the verdict.
     """
@@ -155,6 +161,7 @@ class Certificate:
     one_band: OneBand
     overlap: np.ndarray
     n_orbitals: int
+    spin_miss: float = float("nan")
     min_weight: float = DEFAULT_MIN_WEIGHT
 
     @property
@@ -162,17 +169,20 @@ class Certificate:
         """``N``."""
         return self.extended_model.n_sites
 
+    def levels_of(self, which: str) -> Levels:
+        """The levels of ``which``: ``device``, ``card``, ``extended`` or ``effective``."""
+        return self.effective_levels if which == "effective" else getattr(self, which)
+
     def excitations_meV(self, which: str) -> np.ndarray:
-        """Levels of ``which`` (``device``, ``card``, ``extended``, ``effective``) above its
-        own ground state (meV)."""
-        levels = self.effective_levels if which == "effective" else getattr(self, which)
+        """Levels of ``which`` (:meth:`levels_of`) above its own ground state (meV)."""
+        levels = self.levels_of(which)
         return levels.energies_meV - levels.energies_meV[0]
 
     def errors_meV(self, which: str) -> np.ndarray:
         """``(K,)`` excitation energy of ``which``'s level matched to each device level minus
         the device's (meV); NaN where the device level is not a one-band level or the model
         has no level of that spin left."""
-        levels = self.effective_levels if which == "effective" else getattr(self, which)
+        levels = self.levels_of(which)
         d, m = match_levels(self.device, levels, self.min_weight)
         out = np.full(len(self.device.energies_meV), np.nan)
         out[d] = (levels.energies_meV[m] - levels.energies_meV[0]) - self.excitations_meV(
@@ -198,7 +208,9 @@ def certify(
     ValueError
         More than :data:`MAX_SITES` dots.
     qdlib.hubbard.manybody.CIError
-        A CI did not converge.
+        A CI did not converge or missed a level.
+    qdlib.hubbard.effective.FitError
+        The effective model's fit did not converge.
     """
     n = len(params.e_meV)
     if n > MAX_SITES:
@@ -207,14 +219,21 @@ def certify(
                           well_width_nm=params.well_width_nm, fd_order=fd_order)
     device = ci_levels(np.diag(basis.energies_meV), basis.eri_meV, n, settings.levels_for(n),
                        n_band=n)
+    _check_spin_content(device, n, settings.min_one_band_weight)
     extended_model, overlap = wannier_model(basis, params.orbitals)
     card = hubbard_model(params.e_meV, params.t_meV, params.U_meV)
     weight = float(settings.min_one_band_weight)
-    effective = fit_effective(device, extended_model, weight)
     one_band = one_band_verdict(device, n, weight)
+    if not np.any(device.one_band_weight >= weight):
+        # No one-band level at all: nothing to fit; the effective model is the extended one.
+        effective = Effective(model=extended_model, corrections=np.full(4, np.nan),
+                              residual_meV=float("nan"), device_index=np.zeros(0, int),
+                              model_index=np.zeros(0, int))
+    else:
+        effective = fit_effective(device, extended_model, weight)
     effective_levels = effective.model.levels(n)
     miss = spin_miss(device, effective, effective_levels, one_band.n_spin)
-    if one_band.holds and miss > settings.max_spin_miss:
+    if one_band.holds and not miss <= settings.max_spin_miss:  # NaN: nothing matched
         one_band = OneBand(False, one_band.n_spin, -1,
                            f"the effective one-band model misses the device's spin levels by "
                            f"{100 * miss:.0f} % of their band (rms; at most "
@@ -238,5 +257,25 @@ def certify(
         one_band=one_band,
         overlap=overlap,
         n_orbitals=basis.n_orbitals,
+        spin_miss=miss,
         min_weight=weight,
     )
+
+
+# Spin multiplets of N singly occupied sites (their S and how many), the spin-1/2 sums.
+_SPIN_CONTENT = {1: {0.5: 1}, 2: {0.0: 1, 1.0: 1}, 3: {0.5: 2, 1.5: 1},
+                 4: {0.0: 2, 1.0: 3, 2.0: 1}}
+
+
+def _check_spin_content(device: Levels, n: int, min_weight: float) -> None:
+    """Where the ``C(N, N // 2)`` lowest levels are one-band levels they are the spin
+    multiplets of ``N`` spins 1/2; another spin content means the eigensolver missed a level
+    (a degenerate partner), which no residual shows."""
+    n_spin = comb(n, n // 2)
+    if not np.all(device.one_band_weight[:n_spin] >= min_weight):
+        return  # an orbital excitation among them: the verdict says so
+    spins, counts = np.unique(device.spin[:n_spin], return_counts=True)
+    found = dict(zip(spins.tolist(), counts.tolist(), strict=True))
+    if found != _SPIN_CONTENT[n]:
+        raise CIError(f"the {n_spin} lowest levels have spins {found}, not the {n}-spin "
+                      f"multiplets {_SPIN_CONTENT[n]}: the eigensolver missed a level")

@@ -11,15 +11,16 @@ one-band model (the extended model of :func:`qdlib.hubbard.lattice_model.wannier
     V_{ij} (1 + c), \\quad X_{ij} (1 + d) \\quad (P_{ij} = X_{ij}),
 
 ``e``, ``t``, ``U``, ``V``, ``X`` of the start, with one ``t`` correction ``a_g`` a bond and
-one for the weak pairs together (:func:`hopping_groups`), to the device's one-band levels (absolute
-energies, so ``V`` is fixed by the ``(1,1)`` levels and each ``U_i`` by the doubly occupied
-ones): for two dots four corrections for four levels (the triplet, the ``(1,1)`` singlet and
-the two doubly occupied singlets), so the fit of a symmetric pair is exact where a one-band
-model holds (the exchange ``X`` splits the singlets as the device does); a detuned pair whose
-dots lose different fractions of their ``U`` to correlation leaves a residual, and so does an
-array, whose fit is over-determined: the residual says how far the one-band model holds.
-Density-assisted hopping is absorbed into ``t`` (the effective ``t`` at filling ``N``) and
-correlation into ``U`` and ``X``.
+one for the weak pairs together (:func:`hopping_groups`), to the device's one-band levels
+(absolute energies, so ``V`` is fixed by the ``(1,1)`` levels and ``U`` by the doubly
+occupied ones). For two dots that is four corrections for four levels (the triplet, the
+``(1,1)`` singlet and the two doubly occupied singlets): the fit of a symmetric pair is exact
+where a one-band model holds (the exchange ``X`` splits the singlets as the device does); a
+detuned pair whose dots lose different fractions of their ``U`` to correlation leaves a
+residual. A plaquette has eight corrections for its ten levels, so its residual says little,
+and the miss of its spin levels (:func:`spin_miss`) is judged besides. Density-assisted
+hopping is absorbed into ``t`` (the effective ``t`` at filling ``N``) and correlation into
+``U`` and ``X``.
 
 Levels are matched within each spin sector, in order: the device's levels whose one-band
 weight is at least ``min_weight`` against the model's lowest of the same spin.
@@ -45,6 +46,7 @@ __all__ = [
     "DEFAULT_MIN_WEIGHT",
     "SPIN_BAND_FLOOR_MEV",
     "Effective",
+    "FitError",
     "OneBand",
     "fit_effective",
     "hopping_groups",
@@ -67,6 +69,10 @@ _GOOD_FIT_MEV = 1e-4
 # Weight of the rows holding the bonds' t corrections to their mean (per unit correction,
 # against level residuals of order 1 in the spin band's units).
 _HOLD = 1e-2
+
+
+class FitError(RuntimeError):
+    """The effective model's fit did not converge (a numerical failure, not a verdict)."""
 
 
 @dataclass(frozen=True)
@@ -156,20 +162,21 @@ class Effective:
     model_index: np.ndarray
 
 
-def hopping_groups(t_meV: np.ndarray) -> np.ndarray:
-    """``(N, N)`` index of each pair's ``t`` correction: every bond (``|t|`` at least a tenth
-    of the largest) its own, the weaker pairs (an array's diagonals) one together, -1 where
-    ``t = 0``."""
+def hopping_groups(t_meV: np.ndarray) -> tuple[np.ndarray, int]:
+    """``(N, N)`` index of each pair's ``t`` correction and the number of bonds: every bond
+    (``|t|`` at least a tenth of the largest) its own correction, numbered first, the weaker
+    pairs (an array's diagonals) one together; -1 where ``t = 0``."""
     a = np.abs(np.triu(np.asarray(t_meV, dtype=float), 1))
     groups = -np.ones(a.shape, dtype=int)
     if not a.any():
-        return groups
+        return groups, 0
     strong = a >= 0.1 * a.max()
-    groups[strong] = np.arange(int(strong.sum()))
-    groups[(a > 0) & ~strong] = int(strong.sum())
+    n_bonds = int(strong.sum())
+    groups[strong] = np.arange(n_bonds)
+    groups[(a > 0) & ~strong] = n_bonds
     upper = np.triu(np.ones(a.shape, dtype=bool), 1)
     groups.T[upper] = groups[upper]
-    return groups
+    return groups, n_bonds
 
 
 def _corrected(start: LatticeModel, p: np.ndarray, groups: np.ndarray) -> LatticeModel:
@@ -195,6 +202,8 @@ def fit_effective(device: Levels, start: LatticeModel,
     ------
     ValueError
         If no device level is a one-band level of the start model's spin sectors.
+    FitError
+        If the fit converges from none of its starts.
     """
     n_e = device.n_electrons
     dev_k, _ = match_levels(device, start.levels(n_e), min_weight)
@@ -225,20 +234,22 @@ def fit_effective(device: Levels, start: LatticeModel,
                      _HOLD * (bonds - bonds.mean())]
 
     fit = None
-    groups = hopping_groups(start.t_meV)
+    groups, n_bonds = hopping_groups(start.t_meV)
     n_t = int(groups.max()) + 1
-    n_bonds = int(np.sum(np.triu(groups >= 0, 1) & np.triu(np.abs(start.t_meV) >= 0.1 * np.abs(
-        start.t_meV).max(), 1))) if n_t else 0
     for guess in _STARTS:
         # From the extended model first; correlation lowers U by 5-20 %, and a fit that
         # stalls on the way (near-degenerate levels change order) gets a second start there.
         trial = optimize.least_squares(residual, np.r_[np.zeros(n_t), guess], method="trf",
                                        x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
                                        gtol=1e-12)
+        if trial.status <= 0:  # no convergence: the next start, or an error below
+            continue
         if fit is None or trial.cost < fit.cost:
             fit = trial
         if np.max(np.abs(difference(fit.x))) < _GOOD_FIT_MEV:
             break
+    if fit is None:
+        raise FitError("the effective model's fit converged from none of its starts")
     model = _corrected(start, fit.x, groups)
     dev_k, mod_k = match_levels(device, model.levels(n_e), min_weight)
     diff = difference(fit.x)
@@ -255,11 +266,12 @@ def spin_miss(device: Levels, fit: Effective, model_levels: Levels, n_spin: int)
     """Root-mean-square error of the effective model's spin levels (the ``n_spin`` lowest:
     excitation energies above each spectrum's ground state), relative to the device's spin
     band (its level ``n_spin - 1`` above the ground state, at least
-    :data:`SPIN_BAND_FLOOR_MEV`). The fit weighs every level in meV, so an array's fit can
-    miss its spin levels, the simulator's low-energy physics, by their whole size while its
-    rms stays small against the charge gap: this says so."""
+    :data:`SPIN_BAND_FLOOR_MEV`); the ground level, 0 in both, is left out. The fit's rms in
+    meV is dominated by the charge levels, so it can stay small while the spin levels, the
+    simulator's low-energy physics, are missed: this says so. NaN without a matched excited
+    spin level."""
     d, m = fit.device_index, fit.model_index
-    spin = d < n_spin
+    spin = (d > 0) & (d < n_spin)
     if not spin.any():
         return float("nan")
     dev = device.energies_meV[d[spin]] - device.energies_meV[0]

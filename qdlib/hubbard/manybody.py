@@ -57,8 +57,14 @@ _DENSE_UP_TO = 1500
 # ARPACK's relative tolerance: levels of ~100 meV to ~1e-10 meV, far below the smallest
 # exchange splittings a card holds (1e-4 meV).
 _LANCZOS_TOL = 1e-12
-# Levels closer than this (meV) are one degenerate cluster, whose spin is sorted out.
-_DEGENERATE_MEV = 1e-7
+# Levels closer than this (meV) are one degenerate cluster, whose spin is sorted out: at
+# least the largest residual Lanczos may leave, so that no mixed pair escapes.
+_DEGENERATE_MEV = 1e-6
+# Largest |<S^2> - S(S + 1)| of a level, after the clusters are sorted out.
+_SPIN_TOL = 1e-6
+# Levels computed beyond those asked for, so that a degenerate partner of the last one is
+# never cut off (its spin would be mixed).
+_EXTRA_LEVELS = 2
 # Largest residual ||H c - E c|| (meV) accepted from Lanczos.
 _MAX_RESIDUAL_MEV = 1e-6
 
@@ -199,7 +205,8 @@ def ci_levels(
     Raises
     ------
     CIError
-        If Lanczos does not converge every level to a residual of 1e-6 meV.
+        If Lanczos does not converge every level to a residual of 1e-6 meV, or a level is no
+        spin eigenstate (a degenerate cluster the solver mixed).
 
     Notes
     -----
@@ -220,9 +227,11 @@ def ci_levels(
     k = int(n_levels)
     if not 1 <= k <= size:
         raise ValueError(f"n_levels must be in [1, {size}] for {n} carriers in {m} orbitals")
-    energies, vectors = _lowest(h1, np.asarray(eri_meV, dtype=float), m, nelec, k)
+    k_all = min(k + _EXTRA_LEVELS, size)
+    energies, vectors = _lowest(h1, np.asarray(eri_meV, dtype=float), m, nelec, k_all)
     vectors, spin = _spin_adapted(
-        energies, vectors.reshape(k, cistring.num_strings(m, nelec[0]), -1), m, nelec)
+        energies, vectors.reshape(k_all, cistring.num_strings(m, nelec[0]), -1), m, nelec)
+    energies, vectors, spin = energies[:k], vectors[:k], spin[:k]
     weight = _band_weight(vectors, m, nelec, m if n_band is None else int(n_band))
     order = np.argsort(energies, kind="stable")
     return Levels(
@@ -284,8 +293,16 @@ def _spin_adapted(energies: np.ndarray, vectors: np.ndarray, m: int, nelec: tupl
             out[start:stop] = np.tensordot(rot.T, out[start:stop], axes=1)
         start = stop
     s2 = np.einsum("kab,kab->k", out, _apply_s_squared(out, m, nelec))
-    s = np.sqrt(np.maximum(s2, 0.0) + 0.25) - 0.5
-    return out, np.round(2 * s) / 2
+    s = np.round(2 * (np.sqrt(np.maximum(s2, 0.0) + 0.25) - 0.5)) / 2
+    # The last levels may be cut from a degenerate cluster (they are computed beyond the ones
+    # returned); every other one must be a pure spin state.
+    kept = len(s) - _EXTRA_LEVELS if len(s) > _EXTRA_LEVELS else len(s)
+    impure = np.abs(s2 - s * (s + 1))[:kept] > _SPIN_TOL
+    if np.any(impure):
+        raise CIError(f"levels {np.flatnonzero(impure).tolist()} are no spin eigenstates "
+                      f"(<S^2> = {s2[:kept][impure].round(6).tolist()}): mixed degenerate "
+                      "levels the solver did not resolve")
+    return out, s
 
 
 def _s_squared(vectors: np.ndarray, m: int, nelec: tuple[int, int]) -> np.ndarray:

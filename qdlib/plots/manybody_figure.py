@@ -47,12 +47,13 @@ def level_diagram(ax: Axes, block: Mapping[str, Any] | None, title: str) -> None
     linear = max(float(block["levels_meV"][comb(n, n // 2) - 1]), _LINEAR_AT_LEAST_MEV)
     top = 1.6 * float(np.nanmax(block["levels_meV"]))
     weights = np.asarray(block["one_band_weight"], dtype=float)
+    floor = float(block.get("min_one_band_weight", 0.5))
     for col, (key, _) in enumerate(_COLUMNS):
         levels, spin = _spectrum(block, key)
         for k, (e, s) in enumerate(zip(levels, spin, strict=True)):
             if e > top:
                 break
-            orbital = key == "device" and weights[k] < 0.5
+            orbital = key == "device" and weights[k] < floor
             ax.hlines(e, col - 0.35, col + 0.35, colors=_SPIN_COLOURS.get(float(s), "k"),
                       linestyles="--" if orbital else "-", linewidth=1.6)
     ax.set_yscale("symlog", linthresh=linear)

@@ -86,7 +86,8 @@ def effective_vs_barrier(
 ) -> xr.Dataset:
     """The card's and the effective model of two dots over a barrier sweep (module
     docstring); ``U`` by the deterministic Fourier quadrature. Points without a valid
-    two-site model keep ``valid = 0`` and NaN."""
+    two-site model keep ``valid = 0`` and NaN; where no one-band model holds (``one_band = 0``)
+the effective model's values are NaN."""
     names = gate_names(unit)
     if barrier_gate not in names:
         raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
@@ -115,6 +116,9 @@ def effective_vs_barrier(
             cert = certify(moved.potential, hp, material=material, fd_order=settings.fd_order,
                            settings=manybody)
             row = {"abs_t_card": abs(hp.t_meV[0, 1]), "U_card": hp.U_meV, **_row(cert)}
+            if not cert.one_band.holds:  # the effective model then stands for nothing
+                for key in ("abs_t_effective", "U_effective", "V_effective"):
+                    row[key] = np.nan
             for key, value in row.items():
                 data[key][i, p] = value
             data["valid"][i, p] = 1

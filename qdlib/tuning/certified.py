@@ -22,8 +22,8 @@ or below the charge gap, :func:`qdlib.hubbard.effective.one_band_verdict`) is no
 its ``invalid_reason`` names the level, and no such trial is ever a hit.
 
 ``J`` of a certified trial: for two dots the device's own singlet-triplet splitting; for
-larger arrays each bond's two-site exchange of the effective ``e``, ``t`` and ``U - V``
-(:func:`qdlib.hubbard.exchange.exchange_meV`: the charge gap of a pair is ``U - V``).
+larger arrays the singlet-triplet splitting of each bond's two-site effective model (its
+``e``, ``t``, ``U``, ``V`` and ``X``).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import numpy as np
 import xarray as xr
 
 from qdlib.hubbard.certificate import Certificate, ManyBodySettings, certify
-from qdlib.hubbard.exchange import exchange_meV
+from qdlib.hubbard.lattice_model import extended_hubbard
 from qdlib.hubbard.manybody import spin_gap_meV
 from qdlib.hubbard.model import HubbardParameters
 from qdlib.material import Material
@@ -117,6 +117,10 @@ def _exchange(cert: Certificate, bonds: tuple[np.ndarray, np.ndarray]) -> np.nda
     if cert.n_sites == 2:
         return np.array([spin_gap_meV(cert.device)])
     model = cert.effective.model
-    i, j = bonds
-    e, U, V = model.e_meV, model.U_meV, model.V_meV[i, j]
-    return exchange_meV(e[i], e[j], model.t_meV[i, j], U[i] - V, U[j] - V)
+    J = []
+    for i, j in zip(*bonds, strict=True):
+        pair = np.ix_([i, j], [i, j])
+        two = extended_hubbard(model.h_meV[pair], model.U_meV[[i, j]], model.V_meV[pair],
+                               model.X_meV[pair])
+        J.append(spin_gap_meV(two.levels(2)))
+    return np.array(J)

@@ -17,7 +17,7 @@ import xarray as xr
 from qdlib import io
 from qdlib.hubbard.certificate import Certificate
 from qdlib.hubbard.lattice_model import LatticeModel
-from qdlib.hubbard.manybody import Levels, charge_gap_meV, spin_gap_meV
+from qdlib.hubbard.manybody import charge_gap_meV, spin_gap_meV
 from qdlib.io import Variable
 
 __all__ = ["many_body_card", "many_body_dataset"]
@@ -29,10 +29,6 @@ def _bond_values(model: LatticeModel, bonds: np.ndarray) -> dict[str, np.ndarray
     i, j = bonds.T
     return {"t_meV": model.t_meV[i, j], "U_meV": model.U_meV, "V_meV": model.V_meV[i, j],
             "X_meV": model.X_meV[i, j]}
-
-
-def _levels_of(cert: Certificate, which: str) -> Levels:
-    return cert.effective_levels if which == "effective" else getattr(cert, which)
 
 
 def many_body_card(cert: Certificate, bonds: np.ndarray) -> dict[str, Any]:
@@ -53,10 +49,12 @@ def many_body_card(cert: Certificate, bonds: np.ndarray) -> dict[str, Any]:
         "charge_gap_meV": charge_gap_meV(cert.device, n_spin),
         "one_band_holds": cert.one_band.holds,
         "one_band_reason": cert.one_band.reason,
+        "min_one_band_weight": cert.min_weight,
+        "spin_miss": cert.spin_miss,
         "orbital_overlap": cert.overlap,
     }
     for which in _MODELS:
-        levels = _levels_of(cert, which)
+        levels = cert.levels_of(which)
         block[which] = {
             "levels_meV": cert.excitations_meV(which),
             "spin": levels.spin,
