@@ -142,7 +142,7 @@ def test_the_plaquette_study_tunes_all_four_bonds(workdir):
     # The many-body certificate at half filling: six spin multiplets below the charge gap
     # (C(4, 2)), which correlation and V bring below the card's model's.
     mb = card["many_body"]
-    assert mb["n_electrons"] == 4 and len(mb["levels_meV"]) == 8
+    assert mb["n_electrons"] == 4 and len(mb["levels_meV"]) == 10  # C(4, 2) + 4
     assert mb["charge_gap_meV"] > 100 * mb["levels_meV"][5] > 0
     assert mb["charge_gap_meV"] < mb["card"]["charge_gap_meV"]
     ds = io.load(stem.with_suffix(".nc"))
