@@ -135,7 +135,7 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
   storage: null               # null: SQLite per study in results/{design}/bo/; or an RDB URL
   studies:                    # each runs per mode and seed: results/{design}/bo/{name}-{mode}-s{seed}
     # Targets on the whole model: |t| within tolerance (bo.tolerance unless given), U within
-    # U_tolerance, on-site energies within detuning_tolerance_meV of each other. The two-dot
+    # U_tolerance, on-site energies within detuning_tolerance_meV of each other. The model
     # studies aim at the effective one-band model of the device's many-body levels
     # (target_model: effective). U~ = 7.6 meV: the effective U where the card's U is 9 meV
     # at |t| = 0.8 meV and a = 105 nm (results/model/manybody_vs_barrier.nc: 7.65 meV there,
@@ -149,9 +149,12 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
     modelRandom: {design: model, t_target_meV: 0.8, U_target_meV: 7.6, U_tolerance: 0.02,
                   detuning_tolerance_meV: 0.05, target_model: effective, sampler: random,
                   baseline: true, seeds: [0, 1, 2, 3, 4]}
+    # On the card's model: its two dots differ, and one U correction for both leaves the
+    # effective |t| of such a pair uncertain by more than the 2 % tolerance (docs/design.md,
+    # "The many-body certificate": 1 of 4 seeds hit on effective targets, 2026-12-25).
     experimental: {design: experimental, t_target_meV: 0.2, tolerance: 0.02,
-                   detuning_tolerance_meV: 0.02, target_model: effective,
-                   modes: [penalty, constraint], seeds: [0, 1, 2, 3, 4], n_trials: 400}
+                   detuning_tolerance_meV: 0.02, modes: [penalty, constraint],
+                   seeds: [0, 1, 2, 3, 4], n_trials: 400}
     # The plaquette on its lattice: |t| within 5 % on all four bonds, detuning <= 0.1 t~,
     # U within 5 %: U/|t| in [170, 208]. U~ = 9.4 meV: the table's U where |t| ~ 0.05 meV.
     # On the card's model: a plaquette's effective |t| is not yet fixed to 5 % (its spin
