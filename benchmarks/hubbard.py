@@ -21,13 +21,14 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+import xarray as xr
 from threadpoolctl import threadpool_limits
 
 from qdlib.electrostatics.pitch import PitchStack
 from qdlib.electrostatics.poisson import PoissonProblem
 from qdlib.electrostatics.unit_potentials import unit_potentials
 from qdlib.hubbard.model import hubbard_parameters
-from qdlib.layouts.gates import LateralGrid
+from qdlib.layouts.gates import GateDesign, LateralGrid
 from qdlib.layouts.heterostructure import Heterostructure, Layer
 from qdlib.layouts.shapes import model_design
 from qdlib.material import Material
@@ -51,13 +52,8 @@ def seconds_per_call(call: Callable[[], object], repeat: int) -> tuple[float, fl
     return float(np.median(times)), float(np.min(times))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=20, help="timed calls per case")
-    args = parser.parse_args()
-
-    material = Material()
-    start = time.perf_counter()
+def model_unit_potentials() -> tuple[GateDesign, xr.Dataset]:
+    """The default model design (module docstring) and its unit potentials."""
     grid = LateralGrid.from_size(5.0, (600.0, 400.0))
     design = model_design(grid, pitch_nm=105.0)
     stack = Heterostructure(
@@ -65,7 +61,17 @@ def main() -> None:
          Layer("well", 130, 16)),
         "gates", 70.0,
     ).grid(2.0)
-    unit = unit_potentials(PoissonProblem(design, stack))
+    return design, unit_potentials(PoissonProblem(design, stack))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=20, help="timed calls per case")
+    args = parser.parse_args()
+
+    material = Material()
+    start = time.perf_counter()
+    design, unit = model_unit_potentials()
     print(f"unit potentials: {time.perf_counter() - start:.1f} s")
 
     with threadpool_limits(limits=1):

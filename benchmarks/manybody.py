@@ -18,15 +18,14 @@ import argparse
 
 import numpy as np
 import xarray as xr
-from hubbard import VOLTAGES, seconds_per_call  # benchmarks/hubbard.py, beside this file
+from hubbard import (  # benchmarks/hubbard.py, beside this file
+    VOLTAGES,
+    model_unit_potentials,
+    seconds_per_call,
+)
 
-from qdlib.electrostatics.poisson import PoissonProblem
-from qdlib.electrostatics.unit_potentials import unit_potentials
 from qdlib.hubbard.certificate import ManyBodySettings, certify
 from qdlib.hubbard.model import hubbard_parameters
-from qdlib.layouts.gates import LateralGrid
-from qdlib.layouts.heterostructure import Heterostructure, Layer
-from qdlib.layouts.shapes import model_design
 from qdlib.material import Material
 from qdlib.states.sites import HubbardSettings
 from qdlib.states.window import potential_at_pitch
@@ -37,14 +36,7 @@ SETTINGS = HubbardSettings(coulomb="fourier")
 
 
 def two_dot_window(material: Material) -> tuple[xr.DataArray, np.ndarray]:
-    grid = LateralGrid.from_size(5.0, (600.0, 400.0))
-    design = model_design(grid, pitch_nm=105.0)
-    stack = Heterostructure(
-        (Layer("vacuum", 30, 1), Layer("gates", 10, 10), Layer("spacer", 30, 10),
-         Layer("well", 130, 16)),
-        "gates", 70.0,
-    ).grid(2.0)
-    unit = unit_potentials(PoissonProblem(design, stack))
+    design, unit = model_unit_potentials()
     window = potential_at_pitch(unit, VOLTAGES, centres_nm=design.dot_centres_nm,
                                 material=material)
     return window.potential, window.centres_nm
