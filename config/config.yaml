@@ -151,7 +151,7 @@ bo:                           # Bayesian optimisation (Optuna GPSampler), paper 
                   baseline: true, seeds: [0, 1, 2, 3, 4]}
     # On the card's model: its two dots differ, and one U correction for both leaves the
     # effective |t| of such a pair uncertain by more than the 2 % tolerance (docs/design.md,
-    # "The many-body certificate": 1 of 4 seeds hit on effective targets, 2026-12-25).
+    # "The many-body certificate": 3 of 6 studies met effective targets, 2026-12-25).
     experimental: {design: experimental, t_target_meV: 0.2, tolerance: 0.02,
                    detuning_tolerance_meV: 0.02, modes: [penalty, constraint],
                    seeds: [0, 1, 2, 3, 4], n_trials: 400}
