@@ -21,8 +21,8 @@ import xarray as xr
 from numpy.typing import ArrayLike
 from scipy import interpolate
 
-from qdlib.electrostatics.pitch import Units, gate_names
-from qdlib.electrostatics.potential import Voltages, grid_spacing_nm, voltage_vector
+from qdlib.electrostatics.pitch import Units
+from qdlib.electrostatics.potential import Voltages, grid_spacing_nm
 from qdlib.hubbard.certificate import Certificate, ManyBodySettings, certify
 from qdlib.hubbard.manybody import charge_gap_meV, spin_gap_meV
 from qdlib.hubbard.model import hubbard_parameters
@@ -31,7 +31,7 @@ from qdlib.material import Material
 from qdlib.states.lcho import WellError
 from qdlib.states.sites import HubbardSettings
 from qdlib.states.window import potential_at_pitch
-from qdlib.tables.sweeps import positive_1d, table_settings
+from qdlib.tables.sweeps import barrier_sweep, table_settings
 
 __all__ = ["certificate_convergence", "effective_vs_barrier"]
 
@@ -88,12 +88,8 @@ def effective_vs_barrier(
     docstring); ``U`` by the deterministic Fourier quadrature. Points without a valid
     two-site model keep ``valid = 0`` and NaN; where no one-band model holds (``one_band = 0``)
 the effective model's values are NaN."""
-    names = gate_names(unit)
-    if barrier_gate not in names:
-        raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
-    base = voltage_vector(names, base_voltages)
-    values = np.asarray(barrier_values_V, dtype=float)
-    pitches = positive_1d(pitches_nm, "pitches_nm")
+    names, base, values, pitches, g = barrier_sweep(unit, base_voltages, barrier_gate,
+                                                   barrier_values_V, pitches_nm)
     settings = replace(settings, coulomb="fourier")
     shape = (values.size, pitches.size)
     data: dict[str, np.ndarray] = {
@@ -101,7 +97,6 @@ the effective model's values are NaN."""
         for k, v in _EFFECTIVE_VARIABLES.items() if v.dims in (_P, _PD)
     }
     data["valid"] = np.zeros(shape)
-    g = names.index(barrier_gate)
     for i, v in enumerate(values):
         z = base.copy()
         z[g] = v

@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # only the tables' optional argument; importing it would load
     from qdlib.hubbard.screening import DeviceElectrostatics
 
 __all__ = [
+    "barrier_sweep",
     "table_vs_barrier",
     "table_vs_pitch",
 ]
@@ -234,20 +235,13 @@ def table_vs_barrier(
         ``e``, ``valid``.
     """
     margin_nm = settings.margin_nm
-    names = gate_names(unit)
-    if barrier_gate not in names:
-        raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
-    base = voltage_vector(names, base_voltages)
-    values = np.asarray(barrier_values_V, dtype=float)
-    if values.ndim != 1 or values.size < 1 or not np.all(np.isfinite(values)):
-        raise ValueError(f"barrier_values_V must be a finite 1D array, got {values!r}")
-    pitches = positive_1d(pitches_nm, "pitches_nm")
+    names, base, values, pitches, g = barrier_sweep(unit, base_voltages, barrier_gate,
+                                                   barrier_values_V, pitches_nm)
     n = np.asarray(centres_nm, dtype=float).shape[0]
     t = np.full((values.size, pitches.size, n - 1), np.nan)
     e = np.full((values.size, pitches.size, n), np.nan)
     valid = np.zeros((values.size, pitches.size), dtype=bool)
     failures = []
-    g = names.index(barrier_gate)
     for i, v in enumerate(values):
         z = base.copy()
         z[g] = v
@@ -288,6 +282,26 @@ def table_vs_barrier(
         "failures": "; ".join(failures),
     }
     return build_dataset(table, data, attrs=attrs)
+
+
+def barrier_sweep(
+    unit: Units,
+    base_voltages: Voltages,
+    barrier_gate: str,
+    barrier_values_V: ArrayLike,
+    pitches_nm: ArrayLike,
+) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, int]:
+    """A barrier sweep's inputs, checked: the gate names, the base voltage vector, the
+    barrier's values, the pitches and the barrier's index among the gates."""
+    names = gate_names(unit)
+    if barrier_gate not in names:
+        raise KeyError(f"no gate named {barrier_gate!r}; gates are {names}")
+    base = voltage_vector(names, base_voltages)
+    values = np.asarray(barrier_values_V, dtype=float)
+    if values.ndim != 1 or values.size < 1 or not np.all(np.isfinite(values)):
+        raise ValueError(f"barrier_values_V must be a finite 1D array, got {values!r}")
+    pitches = positive_1d(pitches_nm, "pitches_nm")
+    return names, base, values, pitches, names.index(barrier_gate)
 
 
 def bond_elements(matrix: np.ndarray) -> np.ndarray:
