@@ -72,7 +72,7 @@ _HOLD = 1e-2
 
 
 class FitError(RuntimeError):
-    """The effective model's fit did not converge (a numerical failure, not a verdict)."""
+    """The effective model's fit failed (a numerical failure, not a verdict)."""
 
 
 @dataclass(frozen=True)
@@ -203,7 +203,7 @@ def fit_effective(device: Levels, start: LatticeModel,
     ValueError
         If no device level is a one-band level of the start model's spin sectors.
     FitError
-        If the fit converges from none of its starts.
+        If the least-squares solver fails from every start.
     """
     n_e = device.n_electrons
     dev_k, _ = match_levels(device, start.levels(n_e), min_weight)
@@ -242,14 +242,16 @@ def fit_effective(device: Levels, start: LatticeModel,
         trial = optimize.least_squares(residual, np.r_[np.zeros(n_t), guess], method="trf",
                                        x_scale=0.1, diff_step=1e-6, xtol=1e-12, ftol=1e-12,
                                        gtol=1e-12)
-        if trial.status <= 0:  # no convergence: the next start, or an error below
+        # status -1: the solver failed; 0: its evaluations ran out, a fit still, whose miss
+        # the certificate judges (a flat direction, such as t where J is tiny, runs it out).
+        if trial.status < 0:
             continue
         if fit is None or trial.cost < fit.cost:
             fit = trial
         if np.max(np.abs(difference(fit.x))) < _GOOD_FIT_MEV:
             break
     if fit is None:
-        raise FitError("the effective model's fit converged from none of its starts")
+        raise FitError("the effective model's least-squares fit failed from every start")
     model = _corrected(start, fit.x, groups)
     dev_k, mod_k = match_levels(device, model.levels(n_e), min_weight)
     diff = difference(fit.x)
