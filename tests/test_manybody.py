@@ -294,3 +294,13 @@ def test_one_U_correction_cannot_follow_dots_that_lose_different_fractions_of_U(
     start = extended_hubbard(np.diag(e) + t, [9.0, 9.0], V, X)  # 12.5 % and 5.9 % above
     fit = fit_effective(truth.levels(2), start)
     assert fit.residual_meV > 0.01
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])
+def test_spin_multiplets_fill_the_spin_space_of_n_spins(n: int) -> None:
+    from qdlib.hubbard.manybody import spin_multiplets
+
+    multiplets = spin_multiplets(n)
+    # Every multiplet has 2S + 1 states: together the 2^N states of N spins 1/2.
+    assert sum((2 * s + 1) * k for s, k in multiplets.items()) == 2**n
+    assert all(k > 0 for k in multiplets.values())

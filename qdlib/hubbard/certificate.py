@@ -38,7 +38,14 @@ from qdlib.hubbard.effective import (
     spin_miss,
 )
 from qdlib.hubbard.lattice_model import LatticeModel, hubbard_model, wannier_model
-from qdlib.hubbard.manybody import CIError, Levels, ci_levels, orbital_basis
+from qdlib.hubbard.manybody import (
+    CIError,
+    Levels,
+    ci_levels,
+    determinant_count,
+    orbital_basis,
+    spin_multiplets,
+)
 from qdlib.hubbard.model import HubbardParameters
 from qdlib.material import Material
 
@@ -115,9 +122,8 @@ class ManyBodySettings:
     def orbitals_for(self, n_sites: int) -> int:
         """``M`` for ``n_sites`` carriers: ``n_orbitals``, fewer where the space would exceed
         ``max_determinants``, never fewer than the sites."""
-        n_alpha, n_beta = (n_sites + 1) // 2, n_sites // 2
         m = int(self.n_orbitals)
-        while m > n_sites and comb(m, n_alpha) * comb(m, n_beta) > self.max_determinants:
+        while m > n_sites and determinant_count(m, n_sites) > self.max_determinants:
             m -= 1
         return max(m, n_sites)
 
@@ -262,11 +268,6 @@ def certify(
     )
 
 
-# Spin multiplets of N singly occupied sites (their S and how many), the spin-1/2 sums.
-_SPIN_CONTENT = {1: {0.5: 1}, 2: {0.0: 1, 1.0: 1}, 3: {0.5: 2, 1.5: 1},
-                 4: {0.0: 2, 1.0: 3, 2.0: 1}}
-
-
 def _check_spin_content(device: Levels, n: int, min_weight: float) -> None:
     """Where the ``C(N, N // 2)`` lowest levels are one-band levels they are the spin
     multiplets of ``N`` spins 1/2; another spin content means the eigensolver missed a level
@@ -276,6 +277,7 @@ def _check_spin_content(device: Levels, n: int, min_weight: float) -> None:
         return  # an orbital excitation among them: the verdict says so
     spins, counts = np.unique(device.spin[:n_spin], return_counts=True)
     found = dict(zip(spins.tolist(), counts.tolist(), strict=True))
-    if found != _SPIN_CONTENT[n]:
+    expected = spin_multiplets(n)
+    if found != expected:
         raise CIError(f"the {n_spin} lowest levels have spins {found}, not the {n}-spin "
-                      f"multiplets {_SPIN_CONTENT[n]}: the eigensolver missed a level")
+                      f"multiplets {expected}: the eigensolver missed a level")

@@ -21,14 +21,13 @@ Hamiltonian onto the Wannier orbitals of its ``N`` lowest grid states, every int
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import comb
 
 import numpy as np
 from numpy.typing import ArrayLike
 from pyscf import ao2mo
 
 from qdlib._util import read_only as _frozen
-from qdlib.hubbard.manybody import Levels, OrbitalBasis, ci_levels
+from qdlib.hubbard.manybody import Levels, OrbitalBasis, ci_levels, determinant_count
 
 __all__ = ["LatticeModel", "extended_hubbard", "hubbard_model", "wannier_model"]
 
@@ -87,10 +86,8 @@ class LatticeModel:
 
     def levels(self, n_electrons: int, n_levels: int | None = None) -> Levels:
         """The lowest ``n_levels`` (default all) levels of ``n_electrons`` carriers."""
-        n = self.n_sites
         if n_levels is None:
-            na, nb = (n_electrons + 1) // 2, n_electrons // 2
-            n_levels = comb(n, na) * comb(n, nb)
+            n_levels = determinant_count(self.n_sites, n_electrons)
         return ci_levels(self.h_meV, self.eri_meV, n_electrons, n_levels)
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from math import comb
 
 import numpy as np
 import xarray as xr
@@ -48,8 +49,10 @@ __all__ = [
     "OrbitalBasis",
     "charge_gap_meV",
     "ci_levels",
+    "determinant_count",
     "orbital_basis",
     "spin_gap_meV",
+    "spin_multiplets",
 ]
 
 # Determinant spaces up to this size are diagonalised densely, larger ones by Lanczos.
@@ -179,6 +182,23 @@ def _spin_sector(n_electrons: int) -> tuple[int, int]:
     return (n + 1) // 2, n // 2
 
 
+def determinant_count(n_orbitals: int, n_electrons: int) -> int:
+    """Size of the ``S_z = (N mod 2)/2`` determinant space of ``N`` carriers in ``M``
+    orbitals, ``C(M, ceil(N/2)) C(M, floor(N/2))``: what :func:`ci_levels` diagonalises."""
+    na, nb = _spin_sector(n_electrons)
+    return comb(int(n_orbitals), na) * comb(int(n_orbitals), nb)
+
+
+def spin_multiplets(n_spins: int) -> dict[float, int]:
+    """``{S: count}`` of the multiplets of ``N`` spins 1/2: ``C(N, N/2 - S) - C(N, N/2 - S - 1)``
+    for ``S = N/2, N/2 - 1, ...`` down to 0 or 1/2 (their count is ``C(N, N // 2)``)."""
+    n = int(n_spins)
+    out = {}
+    for k in range(n // 2 + 1):  # k = N/2 - S
+        out[n / 2 - k] = comb(n, k) - (comb(n, k - 1) if k else 0)
+    return out
+
+
 def ci_levels(
     h1_meV: ArrayLike,
     eri_meV: ArrayLike,
@@ -223,7 +243,7 @@ def ci_levels(
     if not 1 <= n <= 2 * m:
         raise ValueError(f"n_electrons must be in [1, {2 * m}], got {n_electrons!r}")
     nelec = _spin_sector(n)
-    size = cistring.num_strings(m, nelec[0]) * cistring.num_strings(m, nelec[1])
+    size = determinant_count(m, n)
     k = int(n_levels)
     if not 1 <= k <= size:
         raise ValueError(f"n_levels must be in [1, {size}] for {n} carriers in {m} orbitals")
