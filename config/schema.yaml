@@ -418,7 +418,8 @@ properties:
         default: ""
         description: >
           Name of the run: its files go to results/{name}/ and logs/{name}/, so that runs of
-          different configs never share caches. Empty (the default run) writes results/.
+          different configs never share caches. Empty: the default config writes results/,
+          any other config is named after its file (qdlib.config.derived_run_name).
       baselines:
         type: boolean
         default: false

@@ -1,4 +1,5 @@
 # Tiny run for the workflow test (tests/workflow): coarse grids, same pipeline.
+run: {name: test}             # results/test/: never the default run's results/
 seed: 1
 
 heterostructure:

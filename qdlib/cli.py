@@ -1,16 +1,18 @@
 """``qdlib`` command line: validate a config, or run one study outside Snakemake.
 
-    qdlib validate config/config.yaml [--print]
+    qdlib validate config/config.yaml [--print] [--connect]
     qdlib tune config/config.yaml --study model --mode penalty --seed 0
 
 ``tune`` reads the unit potentials, design and SVM that the workflow wrote under
 ``--results`` (the hint names the ``snakemake`` command that makes them), shows a progress
 bar, resumes from the study's SQLite file if it exists, and prints the summary. It refuses,
-with one line on stderr and exit code 2, before it writes anything: a ``bo.storage`` that
-cannot be opened; results (``{study}-{mode}-s{seed}.nc``) whose provenance shows another
+with one line on stderr and exit code 2, before it writes anything: inputs whose provenance
+shows another config (:mod:`qdlib.tuning.input_provenance`); a ``bo.storage`` server that
+cannot be reached; results (``{study}-{mode}-s{seed}.nc``) whose provenance shows another
 config or other inputs; a study database made with other settings or inputs (the workflow's
 rules set such a database aside instead, see :mod:`qdlib.tuning.engine`). Trial counts and
-the tolerances may differ: ``--n-trials`` extends a study.
+the tolerances may differ: ``--n-trials`` extends a study; a count at or below the trials
+done changes nothing, and says so.
 """
 
 from __future__ import annotations
@@ -30,7 +32,13 @@ MAX_SEED = 2**32 - 1  # NumPy's and Optuna's samplers take 32-bit seeds
 
 
 def _validate(args: argparse.Namespace) -> int:
+    from qdlib.electrostatics.memory import memory_warnings
+
     config = load(args.config)
+    if args.connect:
+        _check_storage(config["bo"]["storage"])
+    for line in memory_warnings(config):
+        print(f"qdlib: warning: {line}", file=sys.stderr)
     if args.print:
         import yaml
 
@@ -139,18 +147,40 @@ class Refusal(Exception):
 
 
 def _check_storage(url: str | None) -> None:
-    from qdlib.tuning.storage import StorageError, open_storage
+    """Refuse a server ``bo.storage`` that cannot be reached (connecting writes nothing; the
+    config check has judged the URL itself)."""
+    from qdlib.tuning.storage import connect_storage
 
-    if not url:
-        return
-    try:
-        open_storage(url)
-    except StorageError as err:
+    problem = url and connect_storage(url)
+    if problem:
+        raise Refusal(f"bo.storage: {problem}; fix: start the server, or change bo.storage "
+                      "(null: one SQLite file per study)")
+
+
+def _check_inputs(
+    files: Mapping[str, Path], config: Mapping[str, Any], study: str, results: str | Path,
+    configfile: str | Path,
+) -> None:
+    """Refuse input files whose provenance shows another config (another grid, layer stack,
+    voltage box, ...: :func:`qdlib.tuning.input_provenance.first_difference`)."""
+    from qdlib import io
+    from qdlib.tuning.input_provenance import first_difference
+
+    found = first_difference(files, config, config["bo"]["studies"][study]["design"])
+    if found is not None:
+        path, key, values = found
         raise Refusal(
-            f"cannot open bo.storage {err.url}: {err.reason}; fix bo.storage: an RDB URL "
-            "Optuna can open (its driver installed, its server running), or null for one "
-            "SQLite file per study"
-        ) from None
+            f"{path} was made by another config ({io.describe_differences({key: values})}): "
+            f"{_make_hint(config, study, results, configfile)}"
+        )
+
+
+def _trials_done(stem: Path) -> int | None:
+    """The trials of the study's results ``stem.nc`` (None: none written yet)."""
+    from qdlib import io
+
+    nc = stem.with_suffix(".nc")
+    return io.load(nc).sizes["trial"] if nc.is_file() else None
 
 
 def _check_results(stem: Path, provenance: str, *, local_db: bool) -> None:
@@ -190,10 +220,11 @@ def _tune(args: argparse.Namespace) -> int:
     )
 
     config = load(args.config)
-    _check_storage(config["bo"]["storage"])
     if args.results is None:
         args.results = run_dir(config)
     files = study_files(config, args.study, args.results, configfile=args.config)
+    _check_inputs(files, config, args.study, args.results, args.config)
+    _check_storage(config["bo"]["storage"])
     study = config["bo"]["studies"][args.study]
     if args.n_trials is not None:
         study["n_trials"] = args.n_trials
@@ -213,6 +244,13 @@ def _tune(args: argparse.Namespace) -> int:
     _check_results(
         stem, study_provenance(record, **settings), local_db=not config["bo"]["storage"]
     )
+    spec, bo = StudySpec.from_config(args.study, study), BOSettings.from_config(config["bo"])
+    done, wanted = _trials_done(stem), spec.trials(bo)
+    if done is not None and done >= wanted:
+        print(f"qdlib: {stem.with_suffix('.nc')} holds {done} trials, at least the {wanted} "
+              f"asked: nothing to do (give --n-trials above {done} to extend it)",
+              file=sys.stderr)
+        return 0
     context = StudyContext(
         bounds_V=settings["bounds_V"],
         hubbard=hubbard,
@@ -224,8 +262,8 @@ def _tune(args: argparse.Namespace) -> int:
     )
     _, dataset, summary = tune(
         read_inputs(files),
-        spec=StudySpec.from_config(args.study, study),
-        bo=BOSettings.from_config(config["bo"]),
+        spec=spec,
+        bo=bo,
         context=context,
         mode=args.mode,
         seed=args.seed,
@@ -264,6 +302,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--print", action="store_true",
         help="print the effective config (the file over config/config.yaml, defaults filled in)",
+    )
+    p.add_argument(
+        "--connect", action="store_true",
+        help="also connect to a server bo.storage (nothing is written)",
     )
     p.set_defaults(func=_validate)
     p = sub.add_parser("tune", help="run (or resume) one BO study of a config")

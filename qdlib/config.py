@@ -15,12 +15,19 @@ A user config is read as "the default run, changed here" (:func:`overlay`): it i
 ``config/config.yaml``, nested settings merging key by key, while the named maps
 :data:`REPLACED_MAPS` (``designs``, ``bo.studies``, ``chains``) that a user config gives replace
 the default ones whole.
+
+Only the default run writes ``results/``: a config that changes anything but ``run`` and names
+no ``run.name`` is given one (:func:`derived_run_name`), so that it can never overwrite the
+default run's files.
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator
+import hashlib
+import json
+import re
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -134,8 +141,9 @@ def validate(config: dict, schema: dict | None = None) -> dict:
     if not messages:
         # Imported here: config_checks builds designs, whose image lookup uses this module.
         from qdlib.config_checks import check
+        from qdlib.run_checks import check_run
 
-        messages = [str(issue) for issue in check(config)]
+        messages = [str(issue) for issue in [*check(config), *check_run(config)]]
     if messages:
         raise ConfigError("\n".join(messages))
     return config
@@ -195,9 +203,63 @@ def read(path: str | Path) -> dict:
     return config
 
 
-def effective(user: dict) -> dict:
-    """The validated config of a run: ``user`` over the default config (:func:`overlay`)."""
-    return validate(overlay(read(DEFAULT_CONFIG_PATH), user))
+def effective(user: dict, *, sources: Sequence[str | Path] = ()) -> dict:
+    """The validated config of a run: ``user`` over the default config (:func:`overlay`),
+    with its run's name (:func:`derived_run_name` of ``user`` read from the files ``sources``
+    when it names none)."""
+    default = read(DEFAULT_CONFIG_PATH)
+    merged = overlay(default, user)
+    run = merged.get("run", {})
+    if isinstance(run, dict) and not run.get("name"):  # else the schema reports it
+        if name := derived_run_name(merged, default, sources):
+            merged["run"] = {**run, "name": name}
+    return validate(merged)
+
+
+def derived_run_name(merged: dict, default: dict, sources: Sequence[str | Path] = ()) -> str:
+    """The name of a run whose config names none: ``""`` (the default run, writing
+    ``results/``) when ``merged`` is the ``default`` config once the schema's defaults are
+    filled in (``run`` aside: ``run.baselines`` adds studies to the default run); else the stem
+    of the first file of ``sources`` that sets more than ``run`` (its characters outside
+    ``[A-Za-z0-9_-]`` as ``-``, and ``-run`` added if the default run has a folder of that
+    name, :func:`default_run_folders`); else ``custom-`` and 8 hex digits of the settings (a
+    config given by ``--config`` values alone)."""
+    if _without_run(_filled(merged)) == _without_run(_filled(default)):
+        return ""
+    for source in sources:
+        try:
+            keys = set(read(source))
+        except ConfigError:
+            continue  # reported when it is read for the run
+        stem = re.sub(r"[^A-Za-z0-9_-]", "-", Path(source).stem).lstrip("-_")
+        if keys - {"run"} and stem:
+            return f"{stem}-run" if stem in default_run_folders(default) else stem
+    text = json.dumps(_without_run(merged), sort_keys=True, default=str)
+    return f"custom-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+
+
+RESERVED_FOLDERS: tuple[str, ...] = ("figures",)
+"""Folders of ``results/`` (or ``results/{run.name}/``) that no design, chain or run may take."""
+
+
+def default_run_folders(default: dict) -> set[str]:
+    """The folders the ``default`` config's run writes in ``results/``: its designs' and
+    chains', and :data:`RESERVED_FOLDERS`; a named run (``results/{run.name}/``) must not
+    take one."""
+    return {*default.get("designs", {}), *default.get("chains", {}), *RESERVED_FOLDERS}
+
+
+def _filled(config: dict) -> dict:
+    """A copy of ``config`` with the schema's defaults filled in (errors are left for
+    :func:`validate` to report)."""
+    filled = copy.deepcopy(config)
+    for _ in _DefaultsValidator(load_schema()).iter_errors(filled):
+        pass
+    return filled
+
+
+def _without_run(config: dict) -> dict:
+    return {key: value for key, value in config.items() if key != "run"}
 
 
 def load(*paths: str | Path) -> dict:
@@ -207,7 +269,7 @@ def load(*paths: str | Path) -> dict:
     for path in paths:
         user = overlay(user, read(path))
     try:
-        return effective(user)
+        return effective(user, sources=paths)
     except ConfigError as err:
         where = ", ".join(str(p) for p in paths) or str(DEFAULT_CONFIG_PATH)
         raise ConfigError(f"{where}:\n{err}") from None

@@ -303,8 +303,9 @@ def test_a_study_of_a_2d_array_needs_its_lattice_table_and_every_bond_in_the_los
 def test_snakemake_solves_a_plaquette_without_the_window_pipeline(tmp_path):
     run = run_snakemake(_with_plaquette(), tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
-    assert "results/plaq/unit_potentials.nc" in run.stdout
-    assert "results/plaq/trainset" not in run.stdout and "results/plaq/svm" not in run.stdout
+    assert "results/test/plaq/unit_potentials.nc" in run.stdout
+    assert "results/test/plaq/trainset" not in run.stdout
+    assert "results/test/plaq/svm" not in run.stdout
 
 
 # ------------------------------------------------------------------ Hubbard model on the lattice

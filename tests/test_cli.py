@@ -21,19 +21,20 @@ def test_validate(capsys, tmp_path):
 
 
 def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
-    config = str(PROJECT_ROOT / "config" / "test.yaml")
-    assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path / "results")]) == 2
+    config = str(PROJECT_ROOT / "config" / "test.yaml")  # run.name: test
+    results = tmp_path / "results" / "test"
+    assert main(["tune", config, "--study", "tiny", "--results", str(results)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"qdlib: missing {tmp_path}/results/model/unit_potentials.nc, ")
-    assert ("snakemake results/model/svm.joblib results/model/unit_potentials_vs_pitch.nc "
-            "--cores 2 ") in err
-    assert f"{tmp_path}/results/model/unit_potentials_vs_pitch.nc" in err  # the pitch stack
+    assert err.startswith(f"qdlib: missing {results}/model/unit_potentials.nc, ")
+    assert ("snakemake results/test/model/svm.joblib "
+            "results/test/model/unit_potentials_vs_pitch.nc --cores 2 ") in err
+    assert f"{results}/model/unit_potentials_vs_pitch.nc" in err  # the pitch stack
     assert f"--directory {tmp_path} --configfile {config}`, then rerun\n" in err
     # a results folder the workflow cannot write: make it where it can, then point there
     assert main(["tune", config, "--study", "tiny", "--results", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert f"--directory {tmp_path / 'out'} " in err
-    assert f"then rerun with --results {tmp_path / 'out' / 'results'}\n" in err
+    assert f"then rerun with --results {tmp_path / 'out' / 'results' / 'test'}\n" in err
     assert not any(tmp_path.iterdir())
     assert main(["tune", config, "--study", "nope", "--results", str(tmp_path)]) == 2
     assert "no study 'nope'" in capsys.readouterr().err
@@ -42,16 +43,16 @@ def test_tune_needs_the_workflow_outputs(tmp_path, capsys):
 def test_tune_of_an_array_study_needs_the_lattice_table_not_an_svm(tmp_path, capsys):
     config = str(PROJECT_ROOT / "config" / "test.yaml")
     assert main(["tune", config, "--study", "plaq", "--mode", "constraint",
-                 "--results", str(tmp_path / "results")]) == 2
+                 "--results", str(tmp_path / "results" / "test")]) == 2
     err = capsys.readouterr().err
-    assert f"{tmp_path}/results/plaquette/hubbard_lattice.nc" in err and "svm" not in err
-    assert "snakemake results/plaquette/hubbard_lattice.nc --cores 2 " in err
+    assert f"{tmp_path}/results/test/plaquette/hubbard_lattice.nc" in err and "svm" not in err
+    assert "snakemake results/test/plaquette/hubbard_lattice.nc --cores 2 " in err
 
 
 def test_tune_of_a_named_run_reads_its_own_folder(tmp_path, capsys, monkeypatch):
     named = tmp_path / "named.yaml"
-    named.write_text((PROJECT_ROOT / "config" / "test.yaml").read_text()
-                     + "\nrun: {name: trial1}\n")
+    config = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
+    named.write_text(yaml.safe_dump({**config, "run": {"name": "trial1"}}))
     monkeypatch.chdir(tmp_path)
     assert main(["tune", str(named), "--study", "tiny"]) == 2
     err = capsys.readouterr().err
@@ -93,6 +94,21 @@ def tiny_config(tmp_path, **bo) -> str:
     return str(path)
 
 
+def write_inputs(results: Path, config: str) -> dict[str, Path]:
+    """The tiny synthetic inputs of a study of ``config``'s model design, under ``results``,
+    with the provenance the workflow's rules would write under ``config``."""
+    from qdlib.config import load
+    from qdlib.tuning.input_provenance import made_with
+
+    files = write_tiny_inputs(results / "model")
+    for key, items in made_with(load(config), "model").items():
+        ds = io.load(files[key])
+        ds.attrs["provenance"] = io.provenance(**items)
+        files[key].unlink()
+        ds.to_netcdf(files[key])
+    return files
+
+
 def mtimes(folder):
     return {p: p.stat().st_mtime_ns for p in sorted(folder.rglob("*")) if p.is_file()}
 
@@ -115,29 +131,54 @@ def test_tune_refuses_bad_counts_and_seeds(args, message, tmp_path, capsys):
     assert not any(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize(
-    ("url", "shown"),
-    [
-        ("foo://bar", "foo://bar: Can't load plugin: sqlalchemy.dialects:foo"),
-        ("postgresql://nobody:pw@127.0.0.1:1/x", "postgresql://nobody:***@127.0.0.1:1/x: "),
-    ],
-)
-def test_tune_refuses_a_storage_it_cannot_open(url, shown, tmp_path, capsys):
+def test_tune_refuses_a_storage_it_cannot_open(tmp_path, capsys):
+    url = "postgresql+psycopg://nobody:pw@127.0.0.1:1/x"  # valid, but no server there
     config = tiny_config(tmp_path, storage=url)
     results = tmp_path / "results"
-    write_tiny_inputs(results / "model")
+    write_inputs(results, config)
     before = mtimes(tmp_path)
     assert main(["tune", config, "--study", "tiny", "--results", str(results)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"qdlib: cannot open bo.storage {shown}") and err.count("\n") == 1
+    shown = "postgresql+psycopg://nobody:***@127.0.0.1:1/x: "
+    assert err.startswith(f"qdlib: bo.storage: cannot connect to {shown}")
+    assert err.count("\n") == 1
+    assert main(["validate", config]) == 0  # the URL is fine; only --connect tries the server
+    capsys.readouterr()
+    assert main(["validate", config, "--connect"]) == 2
+    assert capsys.readouterr().err.startswith(f"qdlib: bo.storage: cannot connect to {shown}")
     assert "pw" not in err and "Traceback" not in err
     assert mtimes(tmp_path) == before
 
 
+@pytest.mark.parametrize(
+    ("url", "problem"),
+    [
+        ("foo://bar", "SQLAlchemy has no database dialect 'foo'"),
+        ("not a url", "'not a url' is neither a URL nor journal:PATH"),
+        ("mysql://x", "the driver of mysql is not installed"),
+        ("sqlite://", "an in-memory SQLite storage is not shared between jobs"),
+        ("sqlite:////nonexistent/dir/x.db",
+         "the SQLite file's folder /nonexistent/dir does not exist"),
+        ("journal:/nonexistent/dir/j.log",
+         "the journal file's folder /nonexistent/dir does not exist"),
+    ],
+)
+def test_a_bad_storage_is_a_config_error_and_nothing_is_written(url, problem, tmp_path,
+                                                                capsys, monkeypatch):
+    config = tiny_config(tmp_path, storage=url)
+    monkeypatch.chdir(tmp_path)
+    before = mtimes(tmp_path)
+    assert main(["validate", config]) == 2
+    assert f"config error at 'bo.storage': {problem}" in capsys.readouterr().err
+    assert main(["tune", config, "--study", "tiny"]) == 2
+    assert f"config error at 'bo.storage': {problem}" in capsys.readouterr().err
+    assert mtimes(tmp_path) == before and not Path("/nonexistent").exists()
+
+
 def test_tune_refuses_results_of_another_config(tmp_path, capsys):
     results = tmp_path / "results"
-    inputs = write_tiny_inputs(results / "model")
     config = tiny_config(tmp_path)
+    inputs = write_inputs(results, config)
     tune = ["tune", config, "--study", "tiny", "--results", str(results)]
     assert main(tune) == 0
     stem = results / "model" / "bo" / "tiny-penalty-s0"
@@ -176,3 +217,46 @@ def test_tune_refuses_results_of_another_config(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "inputs.files.unit: " in err and err.count("\n") == 1
     assert mtimes(results) == before
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "shown"),
+    [
+        (("grid", "spacing_nm"), 5.0, "design.nc was made by another config (grid.spacing_nm: "
+                                      "10.0 -> 5.0)"),
+        (("trainset", "bounds_V"), [-2.0, 2.0], "trainset.nc was made by another config "
+                                                "(trainset.bounds_V: [-1.0, 2.0] -> [-2.0, 2.0])"),
+        (("poisson", "lateral_refine"), 1, "design.nc was made by another config "
+                                           "(poisson_refine: 2 -> 1)"),
+    ],
+)
+def test_tune_refuses_inputs_made_by_another_config(key, value, shown, tmp_path, capsys):
+    results = tmp_path / "results"
+    write_inputs(results, tiny_config(tmp_path))
+    other = yaml.safe_load((tmp_path / "tiny.yaml").read_text())
+    other.setdefault(key[0], {})[key[1]] = value
+    path = tmp_path / "other.yaml"
+    path.write_text(yaml.safe_dump(other))
+    before = mtimes(tmp_path)
+    assert main(["tune", str(path), "--study", "tiny", "--results", str(results)]) == 2
+    err = capsys.readouterr().err
+    assert f"qdlib: {results / 'model' / shown}" in err and err.count("\n") == 1
+    assert f"--configfile {path}`" in err  # the command that remakes them
+    assert mtimes(tmp_path) == before
+
+
+def test_tune_to_no_more_trials_than_done_changes_nothing_and_says_so(tmp_path, capsys):
+    results = tmp_path / "results"
+    config = tiny_config(tmp_path)
+    write_inputs(results, config)
+    tune = ["tune", config, "--study", "tiny", "--results", str(results)]
+    assert main(tune) == 0
+    capsys.readouterr()
+    before = mtimes(tmp_path)
+    stem = results / "model" / "bo" / "tiny-penalty-s0"
+    for extra in ([], ["--n-trials", "3"], ["--n-trials", "2"]):
+        assert main([*tune, *extra]) == 0
+        err = capsys.readouterr().err
+        assert f"qdlib: {stem}.nc holds 3 trials, at least the " in err
+        assert "nothing to do (give --n-trials above 3 to extend it)" in err
+    assert mtimes(tmp_path) == before

@@ -389,12 +389,14 @@ def test_a_config_giving_designs_and_studies_inherits_none_of_the_defaults():
 
 
 @pytest.mark.workflow
-def test_snakemake_plans_the_default_run_for_a_partial_config(tmp_path):
-    run = run_snakemake({"seed": 3}, tmp_path)
+def test_snakemake_plans_the_default_run_for_a_partial_config_in_its_own_folder(tmp_path):
+    run = run_snakemake({"seed": 3}, tmp_path)  # config.yaml: the run is named "config"
     assert run.returncode == 0, run.stderr[-3000:]
-    for target in ("results/model/bo/model-penalty-s9.nc", "results/chain3/chain_bo.nc",
-                   "results/figures/fig8.png"):
+    for target in ("results/config/model/bo/model-penalty-s9.nc",
+                   "results/config/chain3/chain_bo.nc", "results/config/figures/fig8.png"):
         assert target in run.stdout, target
+    outputs = {f for line in re.findall(r"output: (.+)", run.stdout) for f in line.split(", ")}
+    assert all(f.startswith("results/config/") for f in outputs), sorted(outputs)[:5]
     assert "modelTPE" not in run.stdout and "modelRandom" not in run.stdout  # baselines
     assert "poisson_convergence" not in run.stdout
 

@@ -333,14 +333,14 @@ def test_missing_files_name_their_key():
 def test_snakemake_plans_a_gds_design_with_its_files(tmp_path):
     run = run_snakemake(_config(tmp_path), tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
-    block = run.stdout[run.stdout.index("output: results/g/design.nc") - 400 :]
+    block = run.stdout[run.stdout.index("output: results/test/g/design.nc") - 400 :]
     assert "config/designs/model.gds" in block and "config/designs/model_gds.yaml" in block
 
 
 @pytest.mark.workflow
 def test_the_workflow_solves_the_gds_design_as_the_model(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(_config(tmp_path)))
-    targets = [f"results/{d}/unit_potentials.nc" for d in ("g", "model")]
+    targets = [f"results/test/{d}/unit_potentials.nc" for d in ("g", "model")]
     run = subprocess.run(
         [sys.executable, "-m", "snakemake", *targets, "--cores", "1", "--snakefile",
          str(PROJECT_ROOT / "Snakefile"), "--directory", str(tmp_path), "--configfile",
@@ -353,7 +353,7 @@ def test_the_workflow_solves_the_gds_design_as_the_model(tmp_path):
     rtol = TEST.get("poisson", {}).get("rtol", RTOL)
     diff = np.abs(layout["phi"].values - model["phi"].values).max()
     assert diff <= 10 * rtol * np.abs(model["phi"].values).max()
-    designs = [io.load(tmp_path / f"results/{d}/design.nc") for d in ("g", "model")]
+    designs = [io.load(tmp_path / f"results/test/{d}/design.nc") for d in ("g", "model")]
     assert float(designs[0]["nominal_pitch"]) == pytest.approx(105.0)
     assert np.abs(designs[0]["coverage"].values - designs[1]["coverage"].values).max() <= 1e-3
 

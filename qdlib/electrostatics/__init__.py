@@ -8,5 +8,6 @@
   a potential map's grid;
 - :mod:`~qdlib.electrostatics.pitch`: a pitch realised by re-placed gates, moved gates or
   translation;
-- :mod:`~qdlib.electrostatics.translation`: the nominal potential translated to another pitch.
+- :mod:`~qdlib.electrostatics.translation`: the nominal potential translated to another pitch;
+- :mod:`~qdlib.electrostatics.memory`: the peak memory of a Poisson job, from its grids.
 """

@@ -54,6 +54,7 @@ __all__ = [
     "potential_window",
     "sample_voltages",
     "shard_rows",
+    "trainset_slices",
 ]
 
 _DEFAULT_MATERIAL = Material()  # frozen, so one shared default instance is safe
@@ -576,6 +577,23 @@ def _window_attrs(
         "effective_mass": material.effective_mass,
         "eps_r": material.eps_r,
         "carrier": material.carrier,
+    }
+
+
+MODEL_CHECK_KEYS = ("method", "n_shell", "fd_order", "margin_nm", "min_projection_weight")
+"""The ``hubbard`` keys the training set's model label reads
+(:func:`qdlib.states.labels.check_model`): the settings of ``U`` do not relabel it."""
+
+
+def trainset_slices(config: Mapping[str, Any]) -> dict[str, Any]:
+    """What a training set is made of in ``config``, as its provenance records it: the
+    ``trainset`` block, the label criteria (the choice of SVM label aside: every label is
+    stored), the model check's ``hubbard`` keys (:data:`MODEL_CHECK_KEYS`) and the seed."""
+    return {
+        "trainset": config["trainset"],
+        "labels": {k: v for k, v in config["labels"].items() if k != "label"},
+        "hubbard": {k: config["hubbard"][k] for k in MODEL_CHECK_KEYS},
+        "seed": config["seed"],
     }
 
 

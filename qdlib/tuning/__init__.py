@@ -8,7 +8,8 @@ Modules, from the inside out:
   it lives (:class:`~qdlib.tuning.plan.StudyStore`);
 - :mod:`~qdlib.tuning.settings`: the ``bo`` block and one study's entry of it, built once;
 - :mod:`~qdlib.tuning.refine`: Newton steps on the virtual gates;
-- :mod:`~qdlib.tuning.storage`: opening, sharing and setting aside a study's storage;
+- :mod:`~qdlib.tuning.storage`: checking, opening, sharing and setting aside a study's storage;
+- :mod:`~qdlib.tuning.input_provenance`: whether a study's input files were made by this config;
 - :mod:`~qdlib.tuning.engine`: running and resuming an Optuna study;
 - :mod:`~qdlib.tuning.results`: trial tables, the pick, Datasets, summaries, pooled seeds;
 - :mod:`~qdlib.tuning.chain`, :mod:`~qdlib.tuning.chain_results`: an ``N``-dot chain, one bond

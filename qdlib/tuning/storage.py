@@ -28,6 +28,8 @@ _log = logging.getLogger(__name__)
 
 __all__ = [
     "StorageError",
+    "check_storage",
+    "connect_storage",
     "open_storage",
 ]
 
@@ -109,6 +111,72 @@ def open_storage(
                 reason = f"its driver is not installed ({_first_line(err.__cause__)})"
             raise StorageError(_hide_password(url), reason) from err
     raise AssertionError("unreachable: the last attempt returns or raises")
+
+
+def check_storage(storage: str) -> tuple[str, str] | None:
+    """What is wrong with ``bo.storage`` = ``storage``, as ``(problem, fix)``, or ``None``;
+    nothing is opened or written.
+
+    A storage is ``journal:PATH`` or an RDB URL whose dialect and driver are installed;
+    a file storage's folder (the journal's, SQLite's) must exist and be writable. A bare path
+    is refused: :func:`open_storage` would take it for a SQLite file in the working folder.
+    """
+    rdb_fix = ("give a server URL (postgresql+psycopg://user@host:port/db), "
+               "journal:PATH, or null (one SQLite file a study)")
+    if storage.startswith(JOURNAL_PREFIX):
+        return _folder_problem(Path(storage[len(JOURNAL_PREFIX):]), "journal")
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    try:
+        url = make_url(storage)
+    except ArgumentError:
+        return f"{storage!r} is neither a URL nor journal:PATH", rdb_fix
+    try:
+        url.get_dialect().import_dbapi()
+    except NoSuchModuleError:
+        return f"SQLAlchemy has no database dialect {url.drivername!r}", rdb_fix
+    except ImportError as err:
+        return (f"the driver of {url.drivername} is not installed ({_first_line(err)})",
+                "use postgresql+psycopg:// with the postgres extra (pip install -e "
+                "'.[postgres]'), or install that driver")
+    if url.get_backend_name() == "sqlite":
+        if url.database in (None, "", ":memory:"):
+            return "an in-memory SQLite storage is not shared between jobs", rdb_fix
+        return _folder_problem(Path(url.database), "SQLite")
+    return None
+
+
+def _folder_problem(path: Path, what: str) -> tuple[str, str] | None:
+    folder = path.absolute().parent
+    if not folder.is_dir():
+        return (f"the {what} file's folder {folder} does not exist",
+                f"create it first (mkdir -p {folder}) or name a file in an existing folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"the {what} file's folder {folder} is not writable", "name a writable folder"
+    return None
+
+
+def connect_storage(storage: str, *, timeout_s: float = 10.0) -> str | None:
+    """Why the server of an RDB URL ``storage`` cannot be reached (connect, then disconnect:
+    no table is made), or ``None``; file storages (journal, SQLite) are not opened."""
+    if storage.startswith(JOURNAL_PREFIX):
+        return None
+    import sqlalchemy
+    from sqlalchemy.engine import make_url
+
+    url = make_url(storage)
+    if url.get_backend_name() == "sqlite":
+        return None
+    args = {"connect_timeout": int(timeout_s)} if url.get_backend_name() != "mssql" else {}
+    engine = sqlalchemy.create_engine(url, connect_args=args)
+    try:
+        with engine.connect():
+            return None
+    except Exception as err:  # SQLAlchemy and driver errors have no common base class
+        return f"cannot connect to {_hide_password(storage)}: {_first_line(err)}"
+    finally:
+        engine.dispose()
 
 
 _CREATE_ATTEMPTS = 5

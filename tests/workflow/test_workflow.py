@@ -20,6 +20,8 @@ from qdlib.config import PROJECT_ROOT
 
 pytestmark = pytest.mark.workflow
 TEST_CONFIG = PROJECT_ROOT / "config" / "test.yaml"
+# Where config/test.yaml writes (its run.name).
+RESULTS, LOGS = "results/test", "logs/test"
 
 
 def snakemake_cmd(workdir: Path, configfile: Path, *targets: str, cores: int = 2) -> list[str]:
@@ -56,8 +58,8 @@ def workdir(tmp_path_factory) -> Path:
 
 @pytest.mark.parametrize("design", ["model", "experimental"])
 def test_design_and_unit_potentials(workdir, design):
-    ds = io.load(workdir / "results" / design / "design.nc")
-    unit = io.load(workdir / "results" / design / "unit_potentials.nc")
+    ds = io.load(workdir / RESULTS / design / "design.nc")
+    unit = io.load(workdir / RESULTS / design / "unit_potentials.nc")
     assert unit["phi"].dims == ("gate", "y", "x")
     assert list(unit["gate"].values) == list(ds["gate"].values)
     for d in (ds, unit):
@@ -115,7 +117,7 @@ def _check_patch_richardson(name: str, unit) -> None:
 
 
 def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
-    folder = workdir / "results" / "plaquette"
+    folder = workdir / RESULTS / "plaquette"
     table = io.load(folder / "hubbard_lattice.nc")
     assert table["valid"].values.all(), table.attrs["failures"]
     t = table["abs_t"].values
@@ -125,14 +127,14 @@ def test_the_plaquette_is_solved_and_tabled_on_its_lattice(workdir):
     assert table.attrs["barrier_gates"] == list(table["bond_barrier"].values)  # the default
     # Not in the two-dot window pipeline: no training set, SVM or Fig. 1 panel.
     assert not (folder / "trainset.nc").exists() and not (folder / "svm.joblib").exists()
-    figure = workdir / "results" / "figures" / "lattice_plaquette.png"
+    figure = workdir / RESULTS / "figures" / "lattice_plaquette.png"
     assert figure.stat().st_size > 20_000
 
 
 def test_the_plaquette_study_tunes_all_four_bonds(workdir):
     import json
 
-    stem = workdir / "results" / "plaquette" / "bo" / "plaq-constraint-s0"
+    stem = workdir / RESULTS / "plaquette" / "bo" / "plaq-constraint-s0"
     summary = json.loads(stem.with_suffix(".json").read_text())
     card = summary["card"]
     assert summary["trials_to_target"] is not None and card["meets_targets"], summary
@@ -148,7 +150,7 @@ def test_the_plaquette_study_tunes_all_four_bonds(workdir):
     ds = io.load(stem.with_suffix(".nc"))
     assert ds.attrs["loss"] == "lattice" and ds.sizes["bond"] == ds.sizes["dot"] == 4
     assert float(ds["pitch_low"]) == float(ds["pitch_high"]) == 105.0  # the design as drawn
-    log = (workdir / "logs" / "figures" / "lattice_plaquette.log").read_text()
+    log = (workdir / LOGS / "figures" / "lattice_plaquette.log").read_text()
     assert "showing the study's pick, tuned (plaq-constraint-s0)" in log
 
 
@@ -159,7 +161,7 @@ def test_rerun_does_nothing(workdir):
 
 
 def test_the_baselines_add_their_studies_to_the_run(workdir):
-    bo = workdir / "results" / "model" / "bo"
+    bo = workdir / RESULTS / "model" / "bo"
     assert not list(bo.glob("tinyRandom*"))  # marked baseline: not in the default run
     run = snakemake_cmd(workdir, TEST_CONFIG, "--dry-run")
     at = run.index("--configfile") + 2
@@ -172,7 +174,24 @@ def test_the_baselines_add_their_studies_to_the_run(workdir):
     assert jobs == {"all": "1", "bo_study": "1", "bo_table": "1", "fig_samplers": "1",
                     "poisson_convergence": "1", "results_page": "1", "total": "6"}, plan.stdout
     assert "tinyRandom-penalty-s0.nc" in plan.stdout
-    assert "results/model/poisson_convergence.nc" in plan.stdout
+    assert f"{RESULTS}/model/poisson_convergence.nc" in plan.stdout
+
+
+def test_a_storage_server_that_cannot_be_reached_stops_the_run_before_any_job(workdir,
+                                                                               tmp_path):
+    """A changed bo.storage reruns the studies; a server that is not there must fail the run
+    before Snakemake deletes their finished outputs."""
+    config = yaml.safe_load(TEST_CONFIG.read_text())
+    config["bo"]["storage"] = "postgresql+psycopg://qdlib@127.0.0.1:1/nowhere"
+    path = tmp_path / "unreachable.yaml"
+    path.write_text(yaml.safe_dump(config))
+    stem = workdir / RESULTS / "model" / "bo" / "tiny-penalty-s0"
+    before = {p: p.stat().st_mtime_ns for p in (stem.with_suffix(".nc"), stem.with_suffix(".json"))}
+    run = snakemake(workdir, path, f"{RESULTS}/model/bo/tiny-penalty-s0.nc", cores=1)
+    assert run.returncode != 0
+    assert "bo.storage: cannot connect to postgresql+psycopg://qdlib@127.0.0.1:1/nowhere" in (
+        run.stderr)
+    assert {p: p.stat().st_mtime_ns for p in before} == before
 
 
 def test_bad_config_fails_before_any_job_naming_the_key(tmp_path):
@@ -187,15 +206,15 @@ def test_bad_config_fails_before_any_job_naming_the_key(tmp_path):
 
 
 def test_hubbard_tables(workdir):
-    pitch = io.load(workdir / "results" / "model" / "hubbard_vs_pitch.nc")
+    pitch = io.load(workdir / RESULTS / "model" / "hubbard_vs_pitch.nc")
     assert pitch["t"].dims == ("variant", "pitch", "bond")
     assert list(pitch["variant"].values) == ["nominal", "plunger_diameter_nm=60"]
     # The nominal geometry has its gates re-placed at every pitch; a variant is one solve.
     assert list(pitch["variant_pitch_method"].values) == ["replaced", "translation"]
-    stack = io.load(workdir / "results" / "model" / "unit_potentials_vs_pitch.nc")
+    stack = io.load(workdir / RESULTS / "model" / "unit_potentials_vs_pitch.nc")
     assert list(stack["pitch"].values) == [95.0, 105.0, 115.0]  # bo.pitch_bounds_nm, 10 apart
     for a, name in ((95.0, "model-p0"), (105.0, "model"), (115.0, "model-p2")):
-        solve = io.load(workdir / "results" / name / "unit_potentials.nc")
+        solve = io.load(workdir / RESULTS / name / "unit_potentials.nc")
         assert np.array_equal(stack["phi"].sel(pitch=a).values, solve["phi"].values)
     # The knots are the Richardson patch's (the default), and the stack says so.
     assert stack.attrs["richardson_margin_nm"] == 80.0 and stack.attrs["poisson_spacing_nm"] == 5.0
@@ -212,10 +231,10 @@ def test_hubbard_tables(workdir):
     assert np.all(np.diff(t, axis=1)[np.isfinite(np.diff(t, axis=1))] < 0)
     assert np.all(pitch["U"].values[valid] > 0)
     assert np.all(np.isfinite(pitch["U_over_t"].values[valid]))
-    barrier = io.load(workdir / "results" / "model" / "hubbard_vs_barrier.nc")
+    barrier = io.load(workdir / RESULTS / "model" / "hubbard_vs_barrier.nc")
     # A more positive middle barrier lowers it for electrons: |t| grows with its voltage.
     assert np.all(np.diff(barrier["abs_t"].values[..., 0], axis=0) > 0)
-    validation = io.load(workdir / "results" / "model" / "hubbard_validation.nc")
+    validation = io.load(workdir / RESULTS / "model" / "hubbard_validation.nc")
     assert set(validation["pitch"].values) == {100.0, 108.7}  # between the stack's pitches
     assert list(validation["compared"].values) == ["translation", "moved", "interpolated"]
     assert validation["t_rel_error"].dims == ("compared", "pitch", "bond")
@@ -224,8 +243,8 @@ def test_hubbard_tables(workdir):
     assert "pitch_method" not in pitch.attrs  # per variant, above
     # The SVM at the solved pitches: relabelled at the nominal one, its samples keep the
     # training set's labels (the same geometry); the scores are those of the labels.
-    check = io.load(workdir / "results" / "model" / "svm_vs_pitch.nc")
-    trainset = io.load(workdir / "results" / "model" / "trainset.nc")
+    check = io.load(workdir / RESULTS / "model" / "svm_vs_pitch.nc")
+    trainset = io.load(workdir / RESULTS / "model" / "trainset.nc")
     assert list(check["pitch"].values) == [95.0, 105.0, 115.0]
     rows = [int(np.flatnonzero((trainset["voltage"].values == v).all(axis=1))[0])
             for v in check["voltage"].values]
@@ -235,8 +254,8 @@ def test_hubbard_tables(workdir):
     y, yhat = check["label"].values.astype(bool), check["predicted"].values.astype(bool)
     np.testing.assert_allclose(check["accuracy"], (y == yhat).mean(axis=1))
     np.testing.assert_allclose(check["recall"], (y & yhat).sum(axis=1) / y.sum(axis=1))
-    assert (workdir / "results" / "experimental" / "hubbard_vs_pitch.nc").is_file()
-    conv = io.load(workdir / "results" / "model" / "t_convergence.nc")
+    assert (workdir / RESULTS / "experimental" / "hubbard_vs_pitch.nc").is_file()
+    conv = io.load(workdir / RESULTS / "model" / "t_convergence.nc")
     assert conv["t_rel_error"].dims == ("case", "basis", "spacing")
     assert list(conv["barrier_voltage"].values) == [0.72]
     # the O(h^2) law: both Richardson references agree
@@ -250,7 +269,7 @@ def test_trainset_and_svm(workdir, design):
     from qdlib.states import svm
 
     cfg = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())
-    ts = io.load(workdir / "results" / design / "trainset.nc")
+    ts = io.load(workdir / RESULTS / design / "trainset.nc")
     assert ts.sizes["sample"] == cfg["trainset"]["n_samples"]
     assert list(ts["gate"].values) == ["B0", "P0", "B1", "P1", "B2"]
     assert {"levels", "p_j", "min_V", "label_strict", "label_paper", "label_model",
@@ -263,17 +282,17 @@ def test_trainset_and_svm(workdir, design):
     # The model label adds the N-site model, checked on exactly the strict-accepted samples.
     assert np.array_equal(ts["model_checked"].values, ts["label_strict"].values)
     assert np.all(ts["label_strict"].values >= ts["label_model"].values)
-    metrics = json.loads((workdir / "results" / design / "svm_metrics.json").read_text())
+    metrics = json.loads((workdir / RESULTS / design / "svm_metrics.json").read_text())
     (tn, fp), (fn, tp) = metrics["confusion_matrix"]
     assert tn + fp + fn + tp == metrics["n_test"]
     assert metrics["accuracy"] == pytest.approx((tp + tn) / metrics["n_test"])
     assert metrics["label"] == "model"  # the default labels.label
     # the stratified test split (test_fraction 0.2) holds its share of the model label's 1s
     assert abs(tp + fn - 0.2 * int(ts["label_model"].sum())) <= 1
-    model = svm.load_model(workdir / "results" / design / "svm.joblib")
+    model = svm.load_model(workdir / RESULTS / design / "svm.joblib")
     with pytest.raises(ValueError, match="gate"):
         model.predict(v[:3], gates=["P0", "B0", "B1", "P1", "B2"])
-    curve = io.load(workdir / "results" / design / "learning_curve.nc")
+    curve = io.load(workdir / RESULTS / design / "learning_curve.nc")
     assert list(curve["train_size"].values) == cfg["svm"]["learning_curve_sizes"]
 
 
@@ -284,7 +303,7 @@ def test_bo_studies_and_resume(workdir):
     n_trials = cfg["bo"]["studies"]["tiny"]["n_trials"]
     assert n_trials < cfg["bo"]["n_trials"]  # the study's own cap wins
     for mode in ("penalty", "constraint"):
-        stem = workdir / "results" / "model" / "bo" / f"tiny-{mode}-s0"
+        stem = workdir / RESULTS / "model" / "bo" / f"tiny-{mode}-s0"
         ds = io.load(stem.with_suffix(".nc"))
         assert ds["voltage"].dims == ("trial", "gate")
         assert list(ds["gate"].values) == ["B0", "P0", "B1", "P1", "B2"]
@@ -305,16 +324,16 @@ def test_bo_studies_and_resume(workdir):
             assert all(0.7 < s / u < 1.3 for s, u in zip(card["U_screened_meV"],
                                                           card["U_meV"], strict=True))
             assert all(m < 0 for m in parts["metal"])  # grounded metal lowers U
-    rows = json.loads((workdir / "results" / "bo_summary.json").read_text())
+    rows = json.loads((workdir / RESULTS / "bo_summary.json").read_text())
     assert [(r["study"], r["mode"]) for r in rows] == [
         ("tiny", "penalty"), ("tiny", "constraint"), ("plaq", "constraint")]
     for row in rows[:2]:
         summary = json.loads(
-            (workdir / "results" / "model" / "bo" / f"tiny-{row['mode']}-s0.json").read_text()
+            (workdir / RESULTS / "model" / "bo" / f"tiny-{row['mode']}-s0.json").read_text()
         )
         assert row["trials"] == [summary["trials_to_target"]] and row["seeds"] == [0]
     # Rerunning the rule resumes the study from its database: no trial is added or repeated.
-    stem = workdir / "results" / "model" / "bo" / "tiny-penalty-s0"
+    stem = workdir / RESULTS / "model" / "bo" / "tiny-penalty-s0"
     before = io.load(stem.with_suffix(".nc"))
     run = snakemake(
         workdir,
@@ -332,7 +351,7 @@ def test_bo_studies_and_resume(workdir):
 def test_chain(workdir):
     import json
 
-    summary = json.loads((workdir / "results" / "chain3" / "chain_bo.json").read_text())
+    summary = json.loads((workdir / RESULTS / "chain3" / "chain_bo.json").read_text())
     assert summary["n_dots"] == 3
     assert summary["gates"] == ["B0", "P0", "B1", "P1", "B2", "P2", "B3"]
     # uniform_barriers (default): step 0 sets B2 = B1; the last step tunes the end barrier.
@@ -350,7 +369,7 @@ def test_chain(workdir):
         assert steps[2]["free_gates"] == ["B0", "B1", "B2", "P2", "B3"]
         assert steps[2]["study_name"] == "chain3.polish"
         assert steps[2]["within_tolerance"] or steps[2]["trials_used"] == 6
-    ds = io.load(workdir / "results" / "chain3" / "chain_bo.nc")
+    ds = io.load(workdir / RESULTS / "chain3" / "chain_bo.nc")
     assert {"step", "trial", "gate"} <= set(ds.dims)
     # No stack gives a chain a pitch a bond: under bo.pitch_method replaced it keeps its own.
     assert np.all(ds["pitch_low"].values == 105.0) and np.all(ds["pitch_high"].values == 105.0)
@@ -364,11 +383,11 @@ def test_cli_tune_resumes_a_workflow_study(workdir):
     def tune(*extra):
         return subprocess.run(
             [sys.executable, "-m", "qdlib.cli", "tune", str(PROJECT_ROOT / "config" / "test.yaml"),
-             "--study", "tiny", "--results", str(workdir / "results"), *extra],
+             "--study", "tiny", "--results", str(workdir / RESULTS), *extra],
             capture_output=True, text=True, timeout=300,
         )
 
-    path = workdir / "results" / "model" / "bo" / "tiny-penalty-s0.nc"
+    path = workdir / RESULTS / "model" / "bo" / "tiny-penalty-s0.nc"
     n_trials = yaml.safe_load((PROJECT_ROOT / "config" / "test.yaml").read_text())["bo"][
         "studies"]["tiny"]["n_trials"]
     # The seeded tiny study never hits its target, so it holds all its n_trials trials:
@@ -386,11 +405,11 @@ def test_cli_tune_resumes_a_plaquette_study(workdir):
     """`qdlib tune` on a study of an array: the lattice inputs, the study already on target."""
     import json
 
-    stem = workdir / "results" / "plaquette" / "bo" / "plaq-constraint-s0"
+    stem = workdir / RESULTS / "plaquette" / "bo" / "plaq-constraint-s0"
     before = io.load(stem.with_suffix(".nc"))
     run = subprocess.run(
         [sys.executable, "-m", "qdlib.cli", "tune", str(TEST_CONFIG), "--study", "plaq",
-         "--mode", "constraint", "--results", str(workdir / "results")],
+         "--mode", "constraint", "--results", str(workdir / RESULTS)],
         capture_output=True, text=True, timeout=300,
     )
     assert run.returncode == 0, run.stderr[-3000:]
@@ -419,7 +438,7 @@ def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_pa
     shared.write_text(yaml.safe_dump(config))
     seed = "7"  # not a seed of the workflow's studies: a study of its own
     cmd = [sys.executable, "-m", "qdlib.cli", "tune", str(shared), "--study", "tiny",
-           "--seed", seed, "--results", str(workdir / "results")]
+           "--seed", seed, "--results", str(workdir / RESULTS)]
     logs = [tmp_path / f"worker{i}.log" for i in range(2)]  # files: progress bars fill pipes
     workers = []
     for log in logs:
@@ -437,7 +456,7 @@ def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_pa
     assert len(set(points)) == len(points)
     workers_seen = {t.user_attrs["worker"] for t in complete}
     assert workers_seen == {f"{socket.gethostname()}:{w.pid}" for w in workers}, workers_seen
-    stem = workdir / "results" / "model" / "bo" / f"tiny-penalty-s{seed}"
+    stem = workdir / RESULTS / "model" / "bo" / f"tiny-penalty-s{seed}"
     assert io.load(stem.with_suffix(".nc")).sizes["trial"] == n_trials
     assert not stem.with_suffix(".db").exists()  # the trials live on the server
 
@@ -448,7 +467,7 @@ def test_two_qdlib_tune_workers_share_a_postgres_study(workdir, postgres, tmp_pa
 def test_figures_are_non_trivial_pngs(workdir, name):
     from PIL import Image
 
-    path = workdir / "results" / "figures" / f"{name}.png"
+    path = workdir / RESULTS / "figures" / f"{name}.png"
     assert path.stat().st_size > 20_000
     with Image.open(path) as img:
         pixels = np.asarray(img.convert("L"), dtype=float)
@@ -467,17 +486,17 @@ def test_results_page_summary_is_written_from_the_run(workdir):
 
     from qdlib.report.format import fmt
 
-    page = (workdir / "results" / "summary.md").read_text()
+    page = (workdir / RESULTS / "summary.md").read_text()
     assert page.startswith("# Results of the run")
     assert "- date: " in page and "- code: git commit " in page
     assert "- config: `config/test.yaml`" in page
     lines = page.splitlines()
     # The study table's trials used and the card's t are those of the study's JSON file.
-    stem = workdir / "results" / "model" / "bo" / "tiny-constraint-s0"
+    stem = workdir / RESULTS / "model" / "bo" / "tiny-constraint-s0"
     summary = json.loads(stem.with_suffix(".json").read_text())
     study = next(line for line in lines if line.startswith("| tiny | model | gp | constraint |"))
     assert study.split(" | ")[7] == str(summary["trials_used"])
-    plaq = json.loads((workdir / "results" / "plaquette" / "bo" / "plaq-constraint-s0.json")
+    plaq = json.loads((workdir / RESULTS / "plaquette" / "bo" / "plaq-constraint-s0.json")
                       .read_text())["card"]
     pick = next(line for line in lines if line.startswith("| plaq-constraint-s0 |"))
     assert pick.split(" | ")[3] == ", ".join(fmt(t) for t in plaq["t_meV"])
@@ -486,26 +505,26 @@ def test_results_page_summary_is_written_from_the_run(workdir):
 
 def test_failed_job_log_holds_the_traceback(tmp_path):
     # A corrupt input: the unit_potentials script fails inside its job, reading it.
-    design = tmp_path / "results" / "model" / "design.nc"
+    design = tmp_path / RESULTS / "model" / "design.nc"
     design.parent.mkdir(parents=True)
     design.write_text("not a netCDF file\n")
-    run = snakemake(tmp_path, TEST_CONFIG, "results/model/unit_potentials.nc")
+    run = snakemake(tmp_path, TEST_CONFIG, f"{RESULTS}/model/unit_potentials.nc")
     assert run.returncode != 0
     assert "Error in rule unit_potentials" in run.stdout + run.stderr
-    log = (tmp_path / "logs" / "model" / "unit_potentials.log").read_text()
+    log = (tmp_path / LOGS / "model" / "unit_potentials.log").read_text()
     assert "CRITICAL" in log and "Traceback (most recent call last)" in log
     assert "design_ds = io.load(sm.input.design)" in log  # the script's failing line
     assert "design.nc" in log.rstrip().splitlines()[-1]  # the exception itself, last
 
 
-SHARD = "results/model/trainset/shard_0.nc"
+SHARD = f"{RESULTS}/model/trainset/shard_0.nc"
 
 
 @pytest.fixture(scope="module")
 def upstream(tmp_path_factory) -> Path:
     """A work folder holding the model design's unit potentials, the input of SHARD."""
     work = tmp_path_factory.mktemp("upstream")
-    run = snakemake(work, TEST_CONFIG, "results/model/unit_potentials.nc")
+    run = snakemake(work, TEST_CONFIG, f"{RESULTS}/model/unit_potentials.nc")
     assert run.returncode == 0, run.stderr[-3000:]
     return work
 
@@ -525,7 +544,7 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
     configfile = tmp_path / "long_shard.yaml"
     configfile.write_text(yaml.safe_dump(config))
     cmd = snakemake_cmd(work, configfile, SHARD, cores=1)
-    job_log = work / "logs" / "model" / "trainset_shard_0.log"
+    job_log = work / LOGS / "model" / "trainset_shard_0.log"
     # stdout is a pipe the job inherits: reading it to the end waits for the job too.
     # SIGINT as a terminal's Ctrl-C finds it: a shell's background job (CI scripts run so)
     # inherits SIGINT ignored, and Python then never raises KeyboardInterrupt.
@@ -575,9 +594,9 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
     cfg["poisson"] = {**cfg.get("poisson", {}), "richardson": True, "richardson_margin_nm": None}
     path = tmp_path / "richardson.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    run = snakemake(tmp_path, path, "results/model/unit_potentials.nc",
-                    "results/experimental/unit_potentials.nc",
-                    "results/model/poisson_convergence.nc")
+    run = snakemake(tmp_path, path, f"{RESULTS}/model/unit_potentials.nc",
+                    f"{RESULTS}/experimental/unit_potentials.nc",
+                    f"{RESULTS}/model/poisson_convergence.nc")
     assert run.returncode == 0, run.stderr[-3000:]
     full = effective(read(path))
     het = Heterostructure.from_config(full["heterostructure"])
@@ -591,17 +610,17 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
                                     het.grid(dz).refined(split), nodes, workers=2)
                  for r, split in ((refine, 1), (2 * refine, 1), (refine, 2))]
         expected = extrapolated(*solve)
-        got = io.load(tmp_path / "results" / name / "unit_potentials.nc")
+        got = io.load(tmp_path / RESULTS / name / "unit_potentials.nc")
         assert "richardson" in got.attrs
         np.testing.assert_allclose(got["phi"].values, expected["phi"].values, atol=1e-8)
         assert np.abs(got["phi"].values - solve[0]["phi"].values).max() > 1e-4
     # The convergence study's t_richardson is the t of the workflow's own unit potentials.
-    study = io.load(tmp_path / "results" / "model" / "poisson_convergence.nc")
+    study = io.load(tmp_path / RESULTS / "model" / "poisson_convergence.nc")
     assert study.attrs["workflow_potentials"] == "richardson"
     assert "t_patch" not in study
     tables = full["designs"]["model"]["tables"]
-    design = io.load(tmp_path / "results" / "model" / "design.nc")
-    unit = io.load(tmp_path / "results" / "model" / "unit_potentials.nc")
+    design = io.load(tmp_path / RESULTS / "model" / "design.nc")
+    unit = io.load(tmp_path / RESULTS / "model" / "unit_potentials.nc")
     settings = HubbardSettings.from_config({**full["hubbard"], "coulomb": "fourier"})
     material = Material.from_config(full["material"])
     for case, b in enumerate(tables["convergence_barrier_V"]):

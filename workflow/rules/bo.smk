@@ -36,7 +36,7 @@ rule bo_study:
         hubbard=config["hubbard"],
         manybody=config["manybody"],
         material=config["material"],
-        database=lambda wc: f"{study_stem('results', wc.design, wc.study, wc.mode, wc.seed)}.db",
+        database=lambda wc: f"{study_stem(RESULTS, wc.design, wc.study, wc.mode, wc.seed)}.db",
         version=QDLIB_VERSION,
     script:
         "../scripts/bo_study.py"
@@ -75,7 +75,7 @@ rule lattice_study:
         hubbard=lambda wc: design_hubbard(config, wc.design),
         manybody=config["manybody"],
         material=config["material"],
-        database=lambda wc: f"{study_stem('results', wc.design, wc.study, wc.mode, wc.seed)}.db",
+        database=lambda wc: f"{study_stem(RESULTS, wc.design, wc.study, wc.mode, wc.seed)}.db",
         version=QDLIB_VERSION,
     script:
         "../scripts/bo_study.py"

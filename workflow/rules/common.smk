@@ -4,6 +4,7 @@ from qdlib.config import ConfigError, design_hubbard, resolve_path, run_dir, run
 from qdlib.config import effective as effective_config
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
+from qdlib.electrostatics.memory import design_job_mb
 from qdlib.layouts.design import (
     all_designs,
     geometry_spec,
@@ -13,6 +14,8 @@ from qdlib.layouts.design import (
     validation_designs,
     variant_designs,
 )
+from qdlib.states.trainset import trainset_slices
+from qdlib.tuning.storage import connect_storage
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
 
@@ -20,12 +23,12 @@ try:
     # Each --configfile read again by qdlib's reader, as `qdlib validate` reads it: Snakemake's
     # YAML 1.1 loader takes 1e-6 for a string and lets repeated keys pass. Later files and
     # --config values lay over earlier ones; the whole is "the default run, changed here"
-    # (qdlib.config.overlay).
+    # (qdlib.config.overlay), named after its first file unless it is the default run.
     _user = {}
     for _path in workflow.overwrite_configfiles:
         _user = overlay_config(_user, read_config(_path))
     _user = overlay_config(_user, dict(workflow.config_settings.config))
-    _effective = effective_config(_user)
+    _effective = effective_config(_user, sources=workflow.overwrite_configfiles)
 except ConfigError as err:
     raise WorkflowError(f"invalid configuration:\n{err}") from None
 config.clear()
@@ -37,6 +40,21 @@ config["bo"]["studies"] = run_studies(config)
 RESULTS = run_dir(config, "results")
 LOGS = run_dir(config, "logs")
 BENCHMARKS = run_dir(config, "benchmarks/out")
+
+
+def check_storage_server():
+    """A server ``bo.storage`` reached before any job runs (the ``onstart`` handler), since a
+    job failing on it would have its finished outputs deleted by Snakemake."""
+    url = config["bo"]["storage"]
+    problem = url and connect_storage(url)
+    if problem:
+        raise WorkflowError(
+            f"bo.storage: {problem}; fix: start the server or change bo.storage"
+        )
+
+
+onstart:
+    check_storage_server()
 
 
 def result(path):
@@ -70,25 +88,27 @@ BO_SETTINGS = {k: v for k, v in config["bo"].items() if k != "studies"}
 SVM_LABEL = config["labels"]["label"]
 # What fitting the SVM reads of the svm block: the pitch check's sample count does not refit.
 SVM_FIT = {k: v for k, v in config["svm"].items() if k != "pitch_check_samples"}
-# The label criteria without the choice of SVM label: every label is stored in the training
-# set, so choosing another one retrains the SVM but does not relabel the samples.
-LABEL_CRITERIA = {k: v for k, v in config["labels"].items() if k != "label"}
-# What the training set's model label reads of the hubbard block (qdlib.states.labels.check_model):
-# the settings of U (coulomb, neval, well_width_nm) do not relabel the training set.
-MODEL_CHECK = {
-    k: config["hubbard"][k]
-    for k in ("method", "n_shell", "fd_order", "margin_nm", "min_projection_weight")
-}
+# What the training set reads of the config (qdlib.states.trainset.trainset_slices): the label
+# criteria without the choice of SVM label (every label is stored, so choosing another one
+# retrains the SVM but does not relabel), and the hubbard keys of the model label.
+LABEL_CRITERIA = trainset_slices(config)["labels"]
+MODEL_CHECK = trainset_slices(config)["hubbard"]
 
 
-def richardson_memory_factor(poisson):
-    """Peak memory of a unit-potentials job under ``poisson.richardson`` over the plain one's,
-    as measured (docs/design.md, "The Richardson patch")."""
-    if not poisson["richardson"]:
-        return 1
-    margin = poisson["richardson_margin_nm"]
-    # A wider patch than the default's grows towards the whole box's bound.
-    return 1.25 if margin is not None and margin <= 80 else 4
+_POISSON_MB = {}
+
+
+def poisson_job_request_mb(design, whole_box=False):
+    """``mem_mb`` of a design's unit-potentials job (``whole_box``: solved again at h/2 and
+    dz/2 over the whole box, as the Poisson convergence study does): its estimated peak
+    (qdlib.electrostatics.memory.design_job_mb) and 20 % headroom."""
+    if (design, whole_box) not in _POISSON_MB:
+        poisson = config["poisson"]
+        if whole_box:
+            poisson = {**poisson, "richardson": True, "richardson_margin_nm": None}
+        need = design_job_mb(config, design, poisson=poisson)
+        _POISSON_MB[design, whole_box] = int(1.2 * need)
+    return _POISSON_MB[design, whole_box]
 
 
 def one_of(names):

@@ -125,9 +125,7 @@ rule poisson_convergence:
         "../envs/qdlib.yaml"
     threads: lambda wc: config["poisson"]["workers"]
     resources:
-        # the h/2 solve has four times the unit potentials' nodes (measured 15 GB at
-        # lateral_refine 2 for the model design's five gates)
-        mem_mb=4 * 3000 * config["poisson"]["lateral_refine"] ** 2,
+        mem_mb=lambda wc: poisson_job_request_mb(wc.design, whole_box=True),
         runtime=60,
     params:
         spec=lambda wc: geometry_spec(DESIGN_SPECS[wc.design]),

@@ -16,13 +16,7 @@ rule unit_potentials:
         "../envs/qdlib.yaml"
     threads: lambda wc: config["poisson"]["workers"]
     resources:
-        # Measured peak 4.8 GB at lateral_refine 2 on the default grid, 5.9 GB with the
-        # Richardson patch; unknowns grow as its square (4x for a whole-box h/2 solve).
-        mem_mb=int(
-            3000
-            * config["poisson"]["lateral_refine"] ** 2
-            * richardson_memory_factor(config["poisson"])
-        ),
+        mem_mb=lambda wc: poisson_job_request_mb(wc.design),
         runtime=60,
     params:
         poisson=config["poisson"],
