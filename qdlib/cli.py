@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from qdlib.config import PROJECT_ROOT, ConfigError, design_hubbard, load, run_dir
+from qdlib.io import CorruptFileError
 
 MAX_SEED = 2**32 - 1  # NumPy's and Optuna's samplers take 32-bit seeds
 
@@ -328,7 +329,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, FileNotFoundError, ValueError, KeyError, Refusal) as err:
+    except KeyboardInterrupt:
+        print("qdlib: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    except (ConfigError, FileNotFoundError, ValueError, KeyError, Refusal,
+            CorruptFileError) as err:
         text = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"qdlib: {text}", file=sys.stderr)
         return 2

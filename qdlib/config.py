@@ -66,7 +66,16 @@ def _with_defaults(validator_class: type) -> type:
     return jsonschema.validators.extend(validator_class, {"properties": set_defaults})
 
 
-_DefaultsValidator = _with_defaults(Draft202012Validator)
+def _strict_integers(validator_class: type) -> type:
+    """Validator whose ``integer`` is an int: JSON Schema counts 1500.0 (``1.5e3``) as one,
+    which then reaches code that needs a count."""
+    checker = validator_class.TYPE_CHECKER.redefine(
+        "integer", lambda _, value: isinstance(value, int) and not isinstance(value, bool)
+    )
+    return jsonschema.validators.extend(validator_class, type_checker=checker)
+
+
+_DefaultsValidator = _with_defaults(_strict_integers(Draft202012Validator))
 
 
 def load_schema(path: str | Path = SCHEMA_PATH) -> dict:
@@ -85,12 +94,27 @@ def _describe(error: jsonschema.ValidationError) -> str:
         msg += f"; allowed keys here: {allowed}" if allowed else ""
         return f"config error at '{where}': {msg}; fix: remove or rename the key (typo?)"
     hint = error.schema.get("description", "") if isinstance(error.schema, dict) else ""
-    hint = f" ({' '.join(hint.split())})" if hint else ""
+    hint = f" ({_first_sentence(hint)})" if hint else ""
     return f"config error at '{where}': {msg}{hint}; fix: {_fix(error)}"
 
 
+def _first_sentence(text: str, limit: int = 160) -> str:
+    """A key's description in an error: its first sentence, at most ``limit`` characters."""
+    text = " ".join(text.split())
+    end = text.find(". ")
+    text = text if end < 0 else text[: end + 1]
+    return text if len(text) <= limit else text[: limit - 3].rstrip() + "..."
+
+
 def _fix(error: jsonschema.ValidationError) -> str:
-    """What to write instead, with a hint for numbers that were read as strings."""
+    """What to write instead, with a hint for numbers that were read as strings and for
+    whole numbers written with a decimal point or an exponent."""
+    expected = error.validator_value if error.validator == "type" else None
+    if (isinstance(error.instance, float) and expected is not None
+            and "integer" in ([expected] if isinstance(expected, str) else expected)):
+        whole = int(error.instance) if error.instance.is_integer() else None
+        example = f" ({whole}, not {error.instance!r})" if whole is not None else ""
+        return f"write a whole number without a decimal point or exponent{example}"
     if error.validator == "type" and isinstance(error.instance, str):
         try:
             float(error.instance)

@@ -165,21 +165,50 @@ def save(ds: xr.Dataset, path: str | os.PathLike, *, provenance_json: str | None
     return path
 
 
+class CorruptFileError(OSError):
+    """A NetCDF file that exists but cannot be read: the message names the file to delete."""
+
+
 def load(path: str | os.PathLike) -> xr.Dataset:
-    """Read a NetCDF file written by :func:`save` fully into memory (the file is closed)."""
+    """Read a NetCDF file written by :func:`save` fully into memory (the file is closed).
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    CorruptFileError
+        The file is not a readable NetCDF file (overwritten, cut short).
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such dataset: {path}")
-    return xr.load_dataset(path, engine=ENGINE)
+    with _readable(path):
+        return xr.load_dataset(path, engine=ENGINE)
 
 
 def read_attrs(path: str | os.PathLike) -> dict[str, Any]:
-    """The global attributes of a NetCDF file, without loading its data."""
+    """The global attributes of a NetCDF file, without loading its data (errors as
+    :func:`load`'s)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such dataset: {path}")
-    with xr.open_dataset(path, engine=ENGINE) as ds:
+    with _readable(path), xr.open_dataset(path, engine=ENGINE) as ds:
         return dict(ds.attrs)
+
+
+@contextmanager
+def _readable(path: Path) -> Iterator[None]:
+    """Turn the NetCDF library's error on an unreadable file into a :class:`CorruptFileError`
+    that says what to do: delete the file and rerun, which remakes it."""
+    try:
+        yield
+    except OSError as err:
+        if isinstance(err, FileNotFoundError | PermissionError):
+            raise
+        raise CorruptFileError(
+            f"{path} cannot be read ({err.strerror or err}): it is corrupt or not a NetCDF "
+            f"file; fix: delete it (rm '{path}') and rerun the same command, which remakes it"
+        ) from err
 
 
 def jsonable(obj: Any) -> Any:
@@ -278,6 +307,8 @@ def read_yaml(path: str | os.PathLike) -> Any:
         raise FileNotFoundError(f"cannot read YAML file {path}: {err.strerror}") from err
     except (yaml.YAMLError, TypeError) as err:  # TypeError: an unhashable key
         raise ValueError(f"{path} is not valid YAML: {err}") from err
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a text file (YAML is UTF-8 text)") from None
     if data is None:
         raise ValueError(f"{path} is empty: it needs at least one 'key: value' line")
     return data

@@ -14,7 +14,8 @@ def setup(log_file: str | Path | None = None, *, name: str = "qdlib") -> logging
     log captures through this handler's stream as well.
 
     An uncaught exception is logged with its traceback (``sys.excepthook``), so a failed
-    rule's log file says why it failed; Python then exits non-zero as usual. Snakemake runs
+    rule's log file says why it failed; Python then exits non-zero as usual. An interrupt
+    (Ctrl-C) is one line. Snakemake runs
     every ``script:`` in its own Python process, so the hook covers exactly one rule script.
     """
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
@@ -31,6 +32,9 @@ def setup(log_file: str | Path | None = None, *, name: str = "qdlib") -> logging
 
     def log_uncaught(exc_type, exc, tb) -> None:
         # Replaces the default hook: the stderr handler prints the same traceback.
+        if issubclass(exc_type, KeyboardInterrupt):  # Ctrl-C: one line, not a traceback
+            logger.error("interrupted (Ctrl-C); rerun the same command to resume")
+            return
         logger.critical("failed with %s", exc_type.__name__, exc_info=(exc_type, exc, tb))
 
     sys.excepthook = log_uncaught

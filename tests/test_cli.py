@@ -260,3 +260,46 @@ def test_tune_to_no_more_trials_than_done_changes_nothing_and_says_so(tmp_path, 
         assert f"qdlib: {stem}.nc holds 3 trials, at least the " in err
         assert "nothing to do (give --n-trials above 3 to extend it)" in err
     assert mtimes(tmp_path) == before
+
+
+def test_ctrl_c_of_tune_is_one_line_and_the_same_command_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    results = tmp_path / "results"
+    config = tiny_config(tmp_path)
+    other = yaml.safe_load(Path(config).read_text())
+    other["bo"]["studies"]["tiny"]["n_trials"] = 400  # long enough to be interrupted
+    other["bo"]["n_trials"] = 400
+    Path(config).write_text(yaml.safe_dump(other))
+    write_inputs(results, config)
+    cmd = [sys.executable, "-m", "qdlib.cli", "tune", config, "--study", "tiny",
+           "--results", str(results)]
+    db = results / "model" / "bo" / "tiny-penalty-s0.db"
+    tune = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.monotonic() + 120
+    while not db.exists():
+        assert tune.poll() is None and time.monotonic() < deadline, tune.communicate()
+        time.sleep(0.1)
+    time.sleep(2.0)  # some trials in
+    tune.send_signal(signal.SIGINT)
+    _, err = tune.communicate(timeout=120)
+    assert tune.returncode == 130, err[-2000:]
+    assert "Traceback" not in err
+    assert err.rstrip().splitlines()[-1] == ("qdlib: interrupted; rerun the same command to "
+                                             "resume")
+    import optuna
+    from optuna.trial import TrialState
+
+    storage = f"sqlite:///{db}"
+    done = len(optuna.load_study(study_name="tiny-penalty-s0", storage=storage)
+               .get_trials(states=(TrialState.COMPLETE,)))
+    assert done >= 1
+    resumed = subprocess.run([*cmd, "--n-trials", str(done + 1)], capture_output=True,
+                             text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert io.load(db.with_suffix(".nc")).sizes["trial"] == done + 1

@@ -71,3 +71,34 @@ def test_resolve_path_prefers_workdir_then_project(tmp_path):
     assert resolve_path("mine.png", workdir=tmp_path) == (tmp_path / "mine.png").resolve()
     with pytest.raises(FileNotFoundError, match=r"'nope\.png'"):
         resolve_path("nope.png", workdir=tmp_path)
+
+
+@pytest.mark.parametrize(("text", "key", "fix"), [
+    ("trainset:\n  n_samples: 1.5e3\n", "trainset.n_samples",
+     "write a whole number without a decimal point or exponent (1500, not 1500.0)"),
+    ("bo:\n  n_trials: 2.5\n", "bo.n_trials",
+     "write a whole number without a decimal point or exponent"),
+])
+def test_a_whole_number_written_as_a_float_is_named_at_its_own_key(text, key, fix, tmp_path):
+    path = tmp_path / "x.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load(path)
+    (line,) = [ln for ln in str(err.value).splitlines() if ln.startswith("config error")]
+    assert line.startswith(f"config error at '{key}': ") and line.endswith(f"fix: {fix}")
+
+
+def test_a_binary_file_is_named(tmp_path):
+    path = tmp_path / "x.yaml"
+    path.write_bytes(b"\x7fELF\x02\x01\x01\x00\xd0\xe8\xff" * 20)
+    with pytest.raises(ConfigError, match=rf"{path} is not a text file"):
+        load(path)
+
+
+def test_schema_errors_quote_one_sentence_of_the_key_description(tmp_path):
+    path = tmp_path / "x.yaml"
+    path.write_text("bo:\n  refine: 3\n  pitch_method: sideways\n  storage: 4\n")
+    with pytest.raises(ConfigError) as err:
+        load(path)
+    lines = [ln for ln in str(err.value).splitlines() if ln.startswith("config error")]
+    assert lines and all(len(ln) <= 400 for ln in lines), [len(ln) for ln in lines]

@@ -136,3 +136,13 @@ def test_build_dataset_round_trip(tmp_path):
     back = io.load(io.save(ds, tmp_path / "t.nc"))
     xr.testing.assert_identical(back.drop_attrs(deep=False), ds.drop_attrs(deep=False))
     assert back.attrs["seed"] == 3
+
+
+@pytest.mark.parametrize("content", [b"not a netCDF file\n", b"\x89HDF\r\n\x1a\n" + b"\0" * 64])
+def test_an_unreadable_dataset_names_the_file_to_delete(tmp_path, content):
+    path = tmp_path / "shard_0.nc"
+    path.write_bytes(content)
+    for read in (io.load, io.read_attrs):
+        with pytest.raises(io.CorruptFileError, match=rf"{path} cannot be read .*fix: delete "
+                                                     rf"it \(rm '{path}'\) and rerun"):
+            read(path)

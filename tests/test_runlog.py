@@ -48,3 +48,10 @@ def test_successful_script_logs_no_failure(tmp_path):
     run, log = run_script(tmp_path, "log.info('done')\n")
     assert run.returncode == 0, run.stderr
     assert "done" in log and "CRITICAL" not in log
+
+
+def test_an_interrupt_is_one_line_not_a_traceback(tmp_path):
+    run, log = run_script(tmp_path, "raise KeyboardInterrupt\n")
+    assert run.returncode != 0
+    assert "interrupted (Ctrl-C); rerun the same command to resume" in log
+    assert "Traceback" not in log + run.stderr

@@ -151,6 +151,16 @@ SELECTION_ATTR = "qdlib.bo.selection"
 _log = logging.getLogger(__name__)
 
 
+def _not_an_interrupt(record: logging.LogRecord) -> bool:
+    """Drop Optuna's report, with traceback, of a trial stopped by Ctrl-C: the trial is marked
+    FAIL, and the interrupt ends the study with one line of its own."""
+    exc = record.exc_info[0] if record.exc_info else None
+    return not (exc is not None and issubclass(exc, KeyboardInterrupt))
+
+
+logging.getLogger("optuna.study._optimize").addFilter(_not_an_interrupt)
+
+
 def make_sampler(
     name: SamplerName, *, seed: int, n_startup_trials: int = DEFAULT_N_STARTUP_TRIALS
 ) -> optuna.samplers.BaseSampler:

@@ -514,7 +514,8 @@ def test_failed_job_log_holds_the_traceback(tmp_path):
     log = (tmp_path / LOGS / "model" / "unit_potentials.log").read_text()
     assert "CRITICAL" in log and "Traceback (most recent call last)" in log
     assert "design_ds = io.load(sm.input.design)" in log  # the script's failing line
-    assert "design.nc" in log.rstrip().splitlines()[-1]  # the exception itself, last
+    last = log.rstrip().splitlines()[-1]  # the exception itself, last
+    assert "design.nc cannot be read" in last and "fix: delete it (rm '" in last
 
 
 SHARD = f"{RESULTS}/model/trainset/shard_0.nc"
