@@ -562,8 +562,10 @@ def test_interrupted_run_resumes_with_the_same_command(upstream, tmp_path, how):
         os.killpg(first.pid, signal.SIGINT)
     else:
         os.kill(first.pid, signal.SIGINT if how == "sigint" else signal.SIGKILL)
-    first.communicate(timeout=120)
+    out, _ = first.communicate(timeout=120)
     assert first.returncode != 0
+    if how == "ctrl-c":  # the interrupted job says so in one line, without a traceback
+        assert "Traceback" not in out, out[-3000:]
     assert (work / SHARD).exists() == (how != "ctrl-c")
     if how == "sigkill":
         # A killed Snakemake leaves its lock: the rerun says to run --unlock once.
