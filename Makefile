@@ -48,8 +48,10 @@ baselines: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) $(BASELINE_ARGS)
 	$(BIN)/snakemake --report report.html $(BASELINE_ARGS)
 
+# The test files on $(CORES) workers (tests/conftest.py: the longest first); a file's tests
+# stay on one worker. `.venv/bin/python -m pytest tests/FILE.py` runs one file serially.
 test: $(EXTRAS_STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(CORES) --dist loadfile
 
 lint: $(DOCS_STAMP)
 	$(BIN)/ruff check .

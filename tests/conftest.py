@@ -3,8 +3,14 @@
 BLAS threads are pinned to one: the solvers here make many small LAPACK/ARPACK calls, for
 which OpenBLAS threading costs more than it gives on a 2-core machine (measured 5-10x slower
 test files), and a fixed thread count keeps results bit-reproducible.
+
+`make test` runs the files on parallel workers (pytest-xdist, ``--dist loadfile``: a file's
+tests, and its module fixtures, stay on one worker). The longest files are collected first
+(:data:`FIRST`), so that no worker is left alone with one at the end; a PostgreSQL server is
+one per worker (its own port).
 """
 
+import fcntl
 import os
 import subprocess
 import tempfile
@@ -15,6 +21,17 @@ from threadpoolctl import threadpool_limits
 
 from qdlib.config import PROJECT_ROOT
 from qdlib.layouts.heterostructure import Layer
+
+FIRST = ("tests/workflow/test_workflow.py", "tests/test_slurm.py")
+"""The files that take longest (minutes each): scheduled before the others."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    def rank(item: pytest.Item) -> int:
+        path = item.path.relative_to(PROJECT_ROOT).as_posix()
+        return FIRST.index(path) if path in FIRST else len(FIRST)
+
+    items.sort(key=rank)  # stable: the order within each file is kept
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -50,9 +67,15 @@ def postgres() -> Iterator[str]:
     """
     server = PROJECT_ROOT / "tools" / "postgres_server.sh"
     # Not under pytest's temp folder: as root the server runs as `postgres`, who cannot
-    # enter root's 0700 /tmp/pytest-of-root.
-    env = {**os.environ, "PG_DIR": tempfile.mkdtemp(prefix="qdlib-postgres-")}
-    started = subprocess.run([str(server), "start"], env=env, capture_output=True, text=True)
+    # enter root's 0700 /tmp/pytest-of-root. One port per xdist worker (gw0, gw1, ...).
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
+    env = {**os.environ, "PG_DIR": tempfile.mkdtemp(prefix="qdlib-postgres-"),
+           "PG_PORT": str(55432 + int(worker or 0))}
+    # One worker at a time: the first may apt-get install the server (dpkg takes one).
+    with open(os.path.join(tempfile.gettempdir(), "qdlib-postgres.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        started = subprocess.run([str(server), "start"], env=env, capture_output=True,
+                                 text=True)
     if started.returncode != 0:
         reason = f"no PostgreSQL server: {started.stderr.strip()}"
         if os.environ.get("CI") == "true":

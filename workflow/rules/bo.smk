@@ -101,6 +101,9 @@ rule chain:
         benchfile("{chain}/chain_bo.tsv")
     wildcard_constraints:
         chain=one_of(config["chains"]),
+    # The longest jobs after the SVM (the 4-dot chain: about 20 min): started before the
+    # studies that become ready with them, so that none runs alone at the end of the run.
+    priority: 5
     conda:
         "../envs/qdlib.yaml"
     threads: 1
