@@ -431,8 +431,9 @@ properties:
   seed:
     type: integer
     minimum: 0
+    maximum: 4294967295
     default: 0
-    description: Base seed of every random step of the workflow.
+    description: Base seed of every random step of the workflow (NumPy, Optuna and scikit-learn take 32-bit seeds).
 
   material:
     type: object
@@ -912,7 +913,7 @@ properties:
               description: penalty (the paper's loss) and/or constraint (SVM as Optuna constraint).
             seeds:
               type: array
-              items: {type: integer, minimum: 0}
+              items: {type: integer, minimum: 0, maximum: 4294967295}
               minItems: 1
               uniqueItems: true
               default: [0]
@@ -963,7 +964,7 @@ properties:
             target; null: no detuning target.
         n_trials: {type: integer, minimum: 1, default: 300, description: Trials per step at most.}
         mode: {enum: [penalty, constraint], default: penalty}
-        seed: {type: integer, minimum: 0, default: 0}
+        seed: {type: integer, minimum: 0, maximum: 4294967295, default: 0}
         uniform_barriers:
           type: boolean
           default: true

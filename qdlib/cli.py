@@ -176,6 +176,20 @@ def _check_inputs(
         )
 
 
+def _check_named_after(config: Mapping[str, Any], configfile: str, results: str | Path) -> None:
+    """Refuse a run named after ``configfile`` whose folder holds another file's run of the
+    same name (:func:`qdlib.run_checks.check_claim`)."""
+    from qdlib.config import naming_source, read
+    from qdlib.run_checks import check_claim
+
+    if not config["run"]["name"] or (read(configfile).get("run") or {}).get("name"):
+        return
+    source = naming_source([configfile])
+    problem = source and check_claim(results, source)
+    if problem:
+        raise Refusal(f"run.name: {problem}")
+
+
 def _trials_done(stem: Path) -> int | None:
     """The trials of the study's results ``stem.nc`` (None: none written yet)."""
     from qdlib import io
@@ -213,8 +227,8 @@ def _tune(args: argparse.Namespace) -> int:
         LATTICE_LABEL,
         StudyContext,
         file_digests,
-        inputs_digest,
         read_inputs,
+        study_inputs,
         study_provenance,
         study_stem,
         tune,
@@ -223,6 +237,7 @@ def _tune(args: argparse.Namespace) -> int:
     config = load(args.config)
     if args.results is None:
         args.results = run_dir(config)
+    _check_named_after(config, args.config, args.results)
     files = study_files(config, args.study, args.results, configfile=args.config)
     _check_inputs(files, config, args.study, args.results, args.config)
     _check_storage(config["bo"]["storage"])
@@ -240,27 +255,26 @@ def _tune(args: argparse.Namespace) -> int:
         "seed": args.seed,
     }
     hubbard = HubbardSettings.from_config(design_hubbard(config, study["design"]))
-    material = Material.from_config(config["material"])
-    record = inputs_digest(file_digests(files), hubbard=hubbard, material=material)
+    context = StudyContext(
+        bounds_V=settings["bounds_V"],
+        hubbard=hubbard,
+        material=Material.from_config(config["material"]),
+        storage=stem.with_suffix(".db"),
+        label=settings["label"],
+        progress=True,
+        manybody=ManyBodySettings.from_config(config["manybody"]),
+    )
+    spec, bo = StudySpec.from_config(args.study, study), BOSettings.from_config(config["bo"])
+    record = study_inputs(file_digests(files), spec, context)
     _check_results(
         stem, study_provenance(record, **settings), local_db=not config["bo"]["storage"]
     )
-    spec, bo = StudySpec.from_config(args.study, study), BOSettings.from_config(config["bo"])
     done, wanted = _trials_done(stem), spec.trials(bo)
     if done is not None and done >= wanted:
         print(f"qdlib: {stem.with_suffix('.nc')} holds {done} trials, at least the {wanted} "
               f"asked: nothing to do (give --n-trials above {done} to extend it)",
               file=sys.stderr)
         return 0
-    context = StudyContext(
-        bounds_V=settings["bounds_V"],
-        hubbard=hubbard,
-        material=material,
-        storage=stem.with_suffix(".db"),
-        label=settings["label"],
-        progress=True,
-        manybody=ManyBodySettings.from_config(config["manybody"]),
-    )
     _, dataset, summary = tune(
         read_inputs(files),
         spec=spec,
@@ -330,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        print("qdlib: interrupted; rerun the same command to resume", file=sys.stderr)
+        again = "; rerun the same command to resume" if args.command == "tune" else ""
+        print(f"qdlib: interrupted{again}", file=sys.stderr)
         return 130
     except (ConfigError, FileNotFoundError, ValueError, KeyError, Refusal,
             CorruptFileError) as err:

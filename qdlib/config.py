@@ -243,23 +243,53 @@ def effective(user: dict, *, sources: Sequence[str | Path] = ()) -> dict:
 def derived_run_name(merged: dict, default: dict, sources: Sequence[str | Path] = ()) -> str:
     """The name of a run whose config names none: ``""`` (the default run, writing
     ``results/``) when ``merged`` is the ``default`` config once the schema's defaults are
-    filled in (``run`` aside: ``run.baselines`` adds studies to the default run); else the stem
-    of the first file of ``sources`` that sets more than ``run`` (its characters outside
-    ``[A-Za-z0-9_-]`` as ``-``, and ``-run`` added if the default run has a folder of that
-    name, :func:`default_run_folders`); else ``custom-`` and 8 hex digits of the settings (a
-    config given by ``--config`` values alone)."""
-    if _without_run(_filled(merged)) == _without_run(_filled(default)):
+    filled in (``run`` and :data:`EXECUTION_KEYS` aside: ``run.baselines`` adds studies to the
+    default run, and those keys change how it runs, not what it computes); else the stem of
+    :func:`naming_source` (its characters outside ``[A-Za-z0-9_-]`` as ``-``, and ``-run``
+    added if the default run has a folder of that name, :func:`default_run_folders`); else
+    ``custom-`` and 8 hex digits of the settings (a config given by ``--config`` values
+    alone)."""
+    if _what_it_computes(_filled(merged)) == _what_it_computes(_filled(default)):
         return ""
+    source = naming_source(sources)
+    if source is not None:
+        stem = re.sub(r"[^A-Za-z0-9_-]", "-", source.stem).lstrip("-_")
+        taken = {name.lower() for name in default_run_folders(default)}
+        return f"{stem}-run" if stem.lower() in taken else stem
+    text = json.dumps(_what_it_computes(merged), sort_keys=True, default=str)
+    return f"custom-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+
+
+def naming_source(sources: Sequence[str | Path]) -> Path | None:
+    """The config file a run without ``run.name`` is named after: the first of ``sources``
+    that is not the default config, sets more than ``run`` and has a usable stem (None:
+    none)."""
     for source in sources:
+        path = Path(source)
+        if path.resolve() == DEFAULT_CONFIG_PATH.resolve():
+            continue
         try:
-            keys = set(read(source))
+            keys = set(read(path))
         except ConfigError:
             continue  # reported when it is read for the run
-        stem = re.sub(r"[^A-Za-z0-9_-]", "-", Path(source).stem).lstrip("-_")
-        if keys - {"run"} and stem:
-            return f"{stem}-run" if stem in default_run_folders(default) else stem
-    text = json.dumps(_without_run(merged), sort_keys=True, default=str)
-    return f"custom-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+        if keys - {"run"} and re.sub(r"[^A-Za-z0-9_-]", "-", path.stem).lstrip("-_"):
+            return path
+    return None
+
+
+EXECUTION_KEYS: tuple[tuple[str, str], ...] = (
+    ("bo", "storage"), ("bo", "heartbeat_s"), ("poisson", "workers"),
+)
+"""Settings that change how a run executes (where its studies live, threads), not its
+results: a config that changes only these is still the default run."""
+
+
+def _what_it_computes(config: dict) -> dict:
+    out = {key: value for key, value in config.items() if key != "run"}
+    for block, key in EXECUTION_KEYS:
+        if isinstance(out.get(block), dict):
+            out[block] = {k: v for k, v in out[block].items() if k != key}
+    return out
 
 
 RESERVED_FOLDERS: tuple[str, ...] = ("figures",)
@@ -267,10 +297,16 @@ RESERVED_FOLDERS: tuple[str, ...] = ("figures",)
 
 
 def default_run_folders(default: dict) -> set[str]:
-    """The folders the ``default`` config's run writes in ``results/``: its designs' and
-    chains', and :data:`RESERVED_FOLDERS`; a named run (``results/{run.name}/``) must not
-    take one."""
-    return {*default.get("designs", {}), *default.get("chains", {}), *RESERVED_FOLDERS}
+    """The folders the ``default`` config's run writes in ``results/``: its designs' (those
+    derived for its tables included) and chains', and :data:`RESERVED_FOLDERS`; a named run
+    (``results/{run.name}/``) must not take one."""
+    from qdlib.layouts.design import all_designs
+
+    try:
+        designs = set(all_designs(_filled(default)))
+    except (ValueError, KeyError, TypeError):  # a broken default config: its named designs
+        designs = set(default.get("designs", {}))
+    return {*designs, *default.get("chains", {}), *RESERVED_FOLDERS}
 
 
 def _filled(config: dict) -> dict:
@@ -280,10 +316,6 @@ def _filled(config: dict) -> dict:
     for _ in _DefaultsValidator(load_schema()).iter_errors(filled):
         pass
     return filled
-
-
-def _without_run(config: dict) -> dict:
-    return {key: value for key, value in config.items() if key != "run"}
 
 
 def load(*paths: str | Path) -> dict:

@@ -207,7 +207,8 @@ def _readable(path: Path) -> Iterator[None]:
             raise
         raise CorruptFileError(
             f"{path} cannot be read ({err.strerror or err}): it is corrupt or not a NetCDF "
-            f"file; fix: delete it (rm '{path}') and rerun the same command, which remakes it"
+            f"file; fix: delete it (rm '{path}') and rerun the workflow's command, which "
+            "remakes it"
         ) from err
 
 

@@ -1,5 +1,6 @@
 """The qdlib command line."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -102,6 +103,12 @@ def write_inputs(results: Path, config: str) -> dict[str, Path]:
 
     files = write_tiny_inputs(results / "model")
     for key, items in made_with(load(config), "model").items():
+        if key not in files:
+            continue
+        if key == "svm_model":  # the svm rule's record, in the metrics beside the model
+            metrics = files[key].with_name("svm_metrics.json")
+            metrics.write_text(json.dumps({"provenance": json.loads(io.provenance(**items))}))
+            continue
         ds = io.load(files[key])
         ds.attrs["provenance"] = io.provenance(**items)
         files[key].unlink()
@@ -228,6 +235,10 @@ def test_tune_refuses_results_of_another_config(tmp_path, capsys):
                                                 "(trainset.bounds_V: [-1.0, 2.0] -> [-2.0, 2.0])"),
         (("poisson", "lateral_refine"), 1, "design.nc was made by another config "
                                            "(poisson_refine: 2 -> 1)"),
+        (("svm", "C_grid"), [1.0], "svm_metrics.json was made by another config "
+                                   "(svm.C_grid: [100.0, 10000.0] -> [1.0])"),
+        (("labels", "label"), "paper", "svm_metrics.json was made by another config "
+                                       "(label: \"strict\" -> \"paper\")"),
     ],
 )
 def test_tune_refuses_inputs_made_by_another_config(key, value, shown, tmp_path, capsys):
@@ -281,25 +292,66 @@ def test_ctrl_c_of_tune_is_one_line_and_the_same_command_resumes(tmp_path):
     db = results / "model" / "bo" / "tiny-penalty-s0.db"
     tune = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    deadline = time.monotonic() + 120
-    while not db.exists():
+    import optuna
+    from optuna.trial import TrialState
+
+    def done() -> int:
+        if not db.exists():
+            return 0
+        try:
+            study = optuna.load_study(study_name="tiny-penalty-s0", storage=f"sqlite:///{db}")
+        except KeyError:  # the tables are there, the study not yet
+            return 0
+        return len(study.get_trials(states=(TrialState.COMPLETE,)))
+
+    deadline = time.monotonic() + 300
+    while done() < 2:  # some trials in, whatever the machine's load
         assert tune.poll() is None and time.monotonic() < deadline, tune.communicate()
-        time.sleep(0.1)
-    time.sleep(2.0)  # some trials in
+        time.sleep(0.2)
     tune.send_signal(signal.SIGINT)
     _, err = tune.communicate(timeout=120)
     assert tune.returncode == 130, err[-2000:]
     assert "Traceback" not in err
     assert err.rstrip().splitlines()[-1] == ("qdlib: interrupted; rerun the same command to "
                                              "resume")
-    import optuna
-    from optuna.trial import TrialState
-
-    storage = f"sqlite:///{db}"
-    done = len(optuna.load_study(study_name="tiny-penalty-s0", storage=storage)
-               .get_trials(states=(TrialState.COMPLETE,)))
-    assert done >= 1
-    resumed = subprocess.run([*cmd, "--n-trials", str(done + 1)], capture_output=True,
+    kept = done()
+    assert kept >= 2
+    resumed = subprocess.run([*cmd, "--n-trials", str(kept + 1)], capture_output=True,
                              text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
-    assert io.load(db.with_suffix(".nc")).sizes["trial"] == done + 1
+    assert io.load(db.with_suffix(".nc")).sizes["trial"] == kept + 1
+
+
+@pytest.mark.parametrize(
+    ("url", "shown"),
+    [
+        ("postgresql+psycopg//u:S3CRETpw@localhost/db", "'postgresql+psycopg//u:***@localhost/db'"),
+        ("journal:", "the journal file '.' is a folder"),
+        ("sqlite:////tmp", "the SQLite file '/tmp' is a folder"),
+        ("sqlite:////etc/passwd", "/etc/passwd is not an SQLite database"),
+    ],
+)
+def test_storage_problems_hide_the_password_and_name_unusable_files(url, shown, tmp_path,
+                                                                   capsys):
+    config = tiny_config(tmp_path, storage=url)
+    assert main(["validate", config]) == 2
+    err = capsys.readouterr().err
+    assert shown in err and "S3CRET" not in err
+
+
+@pytest.mark.parametrize("url", ["postgresql+psycopg://u:S3CRET@pw@127.0.0.1:1/db",
+                                 "postgresql+psycopg://u@127.0.0.1:1/db?password=S3CRET"])
+def test_a_password_is_hidden_when_the_server_is_not_there(url, tmp_path, capsys):
+    assert main(["validate", tiny_config(tmp_path, storage=url), "--connect"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot connect to" in err and "S3CRET" not in err
+
+
+def test_where_a_study_lives_is_not_in_its_provenance():
+    from qdlib.tuning.studies import study_provenance
+
+    bo = {"n_trials": 3, "storage": "postgresql+psycopg://u:S3CRET@h/db", "heartbeat_s": 60,
+          "studies": {}}
+    text = study_provenance({}, study={}, bo=bo, bounds_V=[0, 1], label="strict",
+                            mode="penalty", seed=0)
+    assert "S3CRET" not in text and "heartbeat_s" not in text and '"n_trials": 3' in text

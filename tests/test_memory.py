@@ -18,9 +18,10 @@ from qdlib.electrostatics.memory import (
 )
 from qdlib.layouts.design import build_design
 
-# One batched solve of k gates of the model design, in a fresh process: its peak RSS (MB).
+# One batched solve of k gates of the model design, in a fresh process: its peak RSS (MB),
+# VmHWM (getrusage's ru_maxrss keeps the parent's peak across exec: a big pytest worker's).
 PEAK = """
-import resource, sys
+import sys
 import numpy as np
 from qdlib.config import load
 from qdlib.electrostatics.poisson import PoissonProblem
@@ -33,7 +34,9 @@ design = build_design(cfg["designs"]["model"], {**cfg["grid"], "spacing_nm": spa
 stack = Heterostructure.from_config(cfg["heterostructure"]).grid(5.0)
 PoissonProblem(design, stack).solve_many(np.eye(5)[:k], rtol=1e-8, max_iter=200, threads=1)
 n = design.grid.shape[0] * design.grid.shape[1] * stack.nz
-print(n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3 * 1.024)
+hwm_kb = next(int(line.split()[1]) for line in open("/proc/self/status")
+              if line.startswith("VmHWM:"))
+print(n, hwm_kb * 1.024e-3)
 """
 
 

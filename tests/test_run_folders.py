@@ -116,3 +116,63 @@ def test_two_named_runs_and_the_test_run_never_share_a_file(tmp_path):
         assert all(f.startswith(roots) for f in files[name]), sorted(files[name])[:5]
     assert not files["a"] & files["b"] and not files["a"] & files["test"]
     assert not files["b"] & files["test"]
+
+
+def test_the_default_config_file_and_execution_settings_do_not_name_a_run(tmp_path):
+    seed3 = write(tmp_path, "seed3.yaml", {"seed": 3})
+    default = PROJECT_ROOT / "config" / "config.yaml"
+    assert load(default, seed3)["run"]["name"] == "seed3"  # not "config"
+    # where the studies live and how many threads solve: still the default run
+    scale = write(tmp_path, "scale.yaml", {"bo": {"storage": f"journal:{tmp_path}/j.log",
+                                                  "heartbeat_s": 30},
+                                           "poisson": {"workers": 1}})
+    assert load(scale)["run"]["name"] == ""
+
+
+@pytest.mark.parametrize("name", ["model-p0", "model-a1", "Model", "FIGURES"])
+def test_derived_design_folders_and_case_folds_are_taken_too(name, tmp_path):
+    with pytest.raises(ConfigError, match=r"config error at 'run\.name'"):
+        load(write(tmp_path, "x.yaml", {"run": {"name": name}}))
+    assert load(write(tmp_path, f"{name}.yaml", {"seed": 9}))["run"]["name"] == f"{name}-run"
+
+
+def test_a_folder_named_after_one_file_refuses_another_file_of_that_name(tmp_path, capsys):
+    from qdlib.cli import main
+    from qdlib.run_checks import check_claim, claim_folder
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a, b = (write(tmp_path / d, "seed3.yaml", {"seed": 3}) for d in "ab")
+    folder = tmp_path / "results" / "seed3"
+    assert check_claim(folder, a) is None  # a new folder
+    claim_folder(folder, a)
+    assert check_claim(folder, a) is None  # its own
+    problem = check_claim(folder, b)
+    assert problem.startswith(f"{folder} holds the run of {a}") and f"give {b} its own" in problem
+    assert main(["tune", str(b), "--study", "model", "--results", str(folder)]) == 2
+    assert capsys.readouterr().err.startswith(f"qdlib: run.name: {folder} holds the run of {a}")
+
+
+@pytest.mark.workflow
+def test_snakemake_refuses_another_files_run_in_a_named_folder(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    config = yaml.safe_load(TEST_CONFIG.read_text())
+    del config["run"]  # named after its file: seed3
+    a, b = (write(tmp_path / d, "seed3.yaml", config) for d in "ab")
+    work = tmp_path / "work"
+
+    def snakemake(configfile: Path, *flags: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "snakemake", "results/seed3/model/design.nc", "--cores", "1",
+             "--snakefile", str(PROJECT_ROOT / "Snakefile"), "--directory", str(work), *flags,
+             "--configfile", str(configfile)],
+            capture_output=True, text=True, timeout=600, check=False)
+
+    first = snakemake(a)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert (work / "results" / "seed3" / ".named-after").read_text().strip() == str(a)
+    other = snakemake(b, "-n")
+    assert other.returncode != 0
+    assert f"results/seed3/ holds the run of {a}" in other.stdout + other.stderr
+    assert snakemake(a, "-n").returncode == 0

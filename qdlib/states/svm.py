@@ -566,6 +566,17 @@ def _ratio(numerator: int, denominator: int) -> float:
     return numerator / denominator if denominator else float("nan")
 
 
+def svm_slices(config: Mapping[str, Any]) -> dict[str, Any]:
+    """What fitting the SVM reads of ``config``, as ``svm_metrics.json`` records it: the
+    ``svm`` block (its pitch check's sample count aside: it does not refit), the label it is
+    trained on, and the seed."""
+    return {
+        "svm": {k: v for k, v in config["svm"].items() if k != "pitch_check_samples"},
+        "label": config["labels"]["label"],
+        "seed": config["seed"],
+    }
+
+
 def filter_params(cfg: Mapping[str, Any]) -> dict[str, Any]:
     """:class:`VoltageFilter` search settings and the test split from the ``svm`` config block."""
     return {

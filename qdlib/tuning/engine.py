@@ -357,7 +357,8 @@ def run_study(
         callbacks.append(refiner)
     gp = sampling.sampler == "gp" and threads is not None
     pin = _torch_threads(int(threads)) if gp else nullcontext()
-    with pin, _progress(progress, total=n_trials, initial=len(complete)) as bar:
+    with pin, _progress(progress, total=n_trials, initial=len(complete)) as bar, \
+            _interrupt_stays_an_interrupt():
         if bar is not None:
             callbacks.append(_count_complete(bar))
         if several:
@@ -365,6 +366,24 @@ def run_study(
         else:
             study.optimize(objective, n_trials=remaining, callbacks=callbacks, catch=())
     return study
+
+
+@contextmanager
+def _interrupt_stays_an_interrupt() -> Iterator[None]:
+    """A Ctrl-C that lands while Optuna records a finished trial surfaces from its
+    ``finally`` or from SQLAlchemy's half-done transaction as another error
+    (``AssertionError: Should not reach.``, an ``UnboundLocalError``, ...) raised while the
+    interrupt was handled: raise the interrupt instead (the trial, left RUNNING, is failed
+    on resume: :func:`~qdlib.tuning.storage.fail_dead_local`)."""
+    try:
+        yield
+    except Exception as err:
+        cause: BaseException | None = err.__context__
+        while cause is not None and not isinstance(cause, KeyboardInterrupt):
+            cause = cause.__context__
+        if cause is not None:
+            raise KeyboardInterrupt from None
+        raise
 
 
 def stored_plan(plan: StudyPlan) -> dict[str, Any]:

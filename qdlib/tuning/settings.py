@@ -30,6 +30,18 @@ def _frozen(cfg: Mapping[str, Any]) -> Mapping[str, Any]:
     return MappingProxyType(dict(cfg))
 
 
+LOCATION_KEYS: tuple[str, ...] = ("storage", "heartbeat_s")
+"""Keys of ``bo`` that say where a study lives and how its workers beat, not what it
+computes: left out of its provenance (a server URL may hold a password) and of what reruns
+it in the workflow."""
+
+
+def what_a_study_computes(bo: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``bo`` block without its ``studies`` (each study reads its own entry) and without
+    :data:`LOCATION_KEYS`: what a study's provenance records."""
+    return {k: v for k, v in bo.items() if k != "studies" and k not in LOCATION_KEYS}
+
+
 @dataclass(frozen=True)
 class BOSettings:
     """The ``bo`` config block (``config/schema.yaml`` documents every key).
@@ -54,8 +66,8 @@ class BOSettings:
     storage, heartbeat_s
         A storage shared by every study (``None``: one SQLite file a study) and its heartbeat.
     config
-        The effective block (defaults filled in), without ``studies``: what a study's
-        provenance records.
+        The effective block (defaults filled in), as a study's provenance records it
+        (:func:`what_a_study_computes`).
     """
 
     n_trials: int = 200
@@ -81,8 +93,15 @@ class BOSettings:
             **{k: bo[k] for k in known if k in bo},
             pitch=PitchPlan.from_config(bo),
             refine=None if bo["refine"] is None else Refinement(**bo["refine"]),
-            config=_frozen({k: v for k, v in bo.items() if k != "studies"}),
+            config=_frozen(what_a_study_computes(bo)),
         )
+
+    @classmethod
+    def located(cls, computes: Mapping[str, Any], bo: Mapping[str, Any]) -> BOSettings:
+        """From what a study computes (a rule's ``bo`` param) and the :data:`LOCATION_KEYS`
+        of the effective ``bo`` block (the workflow's config): where the study lives does
+        not rerun it."""
+        return cls.from_config({**computes, **{k: bo[k] for k in LOCATION_KEYS}})
 
     def sampling(self, *, mode: Mode, sampler: SamplerName, seed: int) -> Sampling:
         """The :class:`~qdlib.tuning.plan.Sampling` of a study in ``mode`` with ``sampler``."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import socket
 import time
 import warnings
@@ -131,7 +132,7 @@ def check_storage(storage: str) -> tuple[str, str] | None:
     try:
         url = make_url(storage)
     except ArgumentError:
-        return f"{storage!r} is neither a URL nor journal:PATH", rdb_fix
+        return f"{_hide_password(storage)!r} is neither a URL nor journal:PATH", rdb_fix
     try:
         url.get_dialect().import_dbapi()
     except NoSuchModuleError:
@@ -148,6 +149,14 @@ def check_storage(storage: str) -> tuple[str, str] | None:
 
 
 def _folder_problem(path: Path, what: str) -> tuple[str, str] | None:
+    if not str(path) or path.is_dir():
+        return (f"the {what} file {str(path) or '(none)'!r} is a folder",
+                "name a file (journal:PATH/study.log, sqlite:///PATH/studies.db)")
+    if what == "SQLite" and path.is_file() and path.stat().st_size:
+        with path.open("rb") as fh:
+            if fh.read(16) != b"SQLite format 3\x00":
+                return (f"{path} is not an SQLite database",
+                        "name a new file or an SQLite database")
     folder = path.absolute().parent
     if not folder.is_dir():
         return (f"the {what} file's folder {folder} does not exist",
@@ -260,14 +269,11 @@ def _first_line(err: BaseException) -> str:
 
 
 def _hide_password(url: str) -> str:
-    """``url`` with its password, if any, shown as ``***``."""
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
-
-    try:
-        return make_url(url).render_as_string(hide_password=True)
-    except ArgumentError:
-        return url
+    """``url`` with its password, if any, shown as ``***``: in the user part (``u:pw@``,
+    also where the URL does not parse or the password holds an ``@``) and as a query
+    parameter (``?password=pw``)."""
+    text = re.sub(r"([A-Za-z0-9+._%-]*:)[^/]*@", r"\1***@", url)
+    return re.sub(r"([?&](?:password|passwd|pwd)=)[^&]*", r"\1***", text, flags=re.IGNORECASE)
 
 
 def _sqlite_file(storage: str | os.PathLike | optuna.storages.BaseStorage | None) -> Path | None:

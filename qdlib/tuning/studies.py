@@ -55,7 +55,7 @@ from qdlib.tuning.loss import Evaluator, Targets
 from qdlib.tuning.physics import ChainPhysics, DotArray, LatticeObjective, TwoDotObjective
 from qdlib.tuning.plan import MismatchPolicy, Storage, StudyPlan, StudyStore
 from qdlib.tuning.results import select_trial, study_dataset, study_summary
-from qdlib.tuning.settings import BOSettings, StudySpec
+from qdlib.tuning.settings import BOSettings, StudySpec, what_a_study_computes
 from qdlib.tuning.space import SearchSpace
 from qdlib.tuning.warm_start import (
     chain_warm_start,
@@ -74,6 +74,7 @@ __all__ = [
     "inputs_digest",
     "provenance_differences",
     "read_inputs",
+    "study_inputs",
     "study_provenance",
     "study_stem",
     "tune",
@@ -218,10 +219,11 @@ def study_provenance(
     seed: int,
 ) -> str:
     """Provenance JSON of a two-dot study's dataset: the config slices its rule reads (``bo``
-    without ``studies``), its mode and seed, and the ``inputs`` (:func:`inputs_digest`)."""
+    as :func:`~qdlib.tuning.settings.what_a_study_computes` gives it), its mode and seed,
+    and the ``inputs`` (:func:`inputs_digest`)."""
     return io.provenance(
         study=dict(study),
-        bo={k: v for k, v in bo.items() if k != "studies"},
+        bo=what_a_study_computes(bo),
         bounds_V=list(bounds_V),
         label=label,
         mode=mode,
@@ -320,7 +322,7 @@ def tune_study(
         bo, mode=mode, seed=seed,
         space=SearchSpace.box(window, voltage_bounds_V=(low, high), pitch_bounds_nm=pitch_bounds),
         initial_points=initial,
-        inputs=_digest(inputs.file_digests, context, certifier),
+        inputs=study_inputs(inputs.file_digests, spec, context),
     )
     return _run_and_describe(
         TwoDotObjective(dots=dots, svm=inputs.model, equalise_tol_meV=equalise,
@@ -348,10 +350,14 @@ def _certifier(targets: Targets, context: StudyContext) -> Certifier | None:
     return Certifier(settings=context.manybody, targets=targets)
 
 
-def _digest(digests: Mapping[str, str], context: StudyContext,
-            certifier: Certifier | None) -> dict[str, Any]:
+def study_inputs(
+    digests: Mapping[str, str], spec: StudySpec, context: StudyContext
+) -> dict[str, Any]:
+    """The inputs record (:func:`inputs_digest`) a study of ``spec`` stores and checks: the
+    many-body settings join it when its targets are on the effective model."""
+    manybody = context.manybody if spec.target_model == "effective" else None
     return inputs_digest(digests, hubbard=context.hubbard, material=context.material,
-                         manybody=None if certifier is None else certifier.settings)
+                         manybody=manybody)
 
 
 def _run_and_describe(
@@ -554,7 +560,7 @@ def tune_lattice(
         space=SearchSpace.box(tuned, voltage_bounds_V=(low, high),
                               pitch_bounds_nm=(pitch, pitch)),
         initial_points=initial,
-        inputs=_digest(inputs.file_digests, context, certifier),
+        inputs=study_inputs(inputs.file_digests, spec, context),
         n_bonds=len(bonds), loss="lattice", n_dots=len(dots.centres_nm),
     )
     return _run_and_describe(

@@ -634,3 +634,21 @@ def test_richardson_unit_potentials_are_the_extrapolation_of_three_solves(tmp_pa
         hp = hubbard_parameters(w.potential, centres_nm=w.centres_nm, material=material,
                                 settings=settings)
         assert float(study.t_richardson[case]) == hp.t_meV[0, 1]
+
+
+@pytest.mark.parametrize("study", ["tiny", "plaq"])
+def test_qdlib_tune_knows_the_provenance_the_rules_write(workdir, study):
+    """Every input file of a study, as the workflow wrote it, matches the slices of its
+    config that `qdlib tune` compares (qdlib.tuning.input_provenance): a rule and that
+    module drifting apart fails here, before it refuses a good run."""
+    from qdlib.cli import study_files
+    from qdlib.config import load
+    from qdlib.tuning.input_provenance import first_difference
+
+    config = load(TEST_CONFIG)
+    files = study_files(config, study, workdir / RESULTS)
+    design = config["bo"]["studies"][study]["design"]
+    assert first_difference(files, config, design) is None
+    # and one changed slice is found
+    config["poisson"]["rtol"] = 1e-9
+    assert first_difference(files, config, design)[1] == "poisson.rtol"

@@ -2,6 +2,7 @@
 import qdlib
 from qdlib.config import ConfigError, design_hubbard, resolve_path, run_dir, run_studies
 from qdlib.config import effective as effective_config
+from qdlib.config import naming_source
 from qdlib.config import overlay as overlay_config
 from qdlib.config import read as read_config
 from qdlib.electrostatics.memory import design_job_mb
@@ -14,7 +15,10 @@ from qdlib.layouts.design import (
     validation_designs,
     variant_designs,
 )
+from qdlib.run_checks import check_claim, claim_folder
+from qdlib.states.svm import svm_slices
 from qdlib.states.trainset import trainset_slices
+from qdlib.tuning.settings import what_a_study_computes
 from qdlib.tuning.storage import connect_storage
 from qdlib.tuning.studies import study_stem
 from snakemake.exceptions import WorkflowError
@@ -38,6 +42,12 @@ config.update(_effective)
 config["bo"]["studies"] = run_studies(config)
 # Where this run writes: results/, logs/, benchmarks/out/ (in {run.name}/ for a named run).
 RESULTS = run_dir(config, "results")
+# A run named after its config file: that file's folder, not another file's of that name.
+NAMED_AFTER = None
+if config["run"]["name"] and not (_user.get("run") or {}).get("name"):
+    NAMED_AFTER = naming_source(workflow.overwrite_configfiles)
+if NAMED_AFTER and (_claimed := check_claim(RESULTS, NAMED_AFTER)):
+    raise WorkflowError(f"run.name: {_claimed}")
 LOGS = run_dir(config, "logs")
 BENCHMARKS = run_dir(config, "benchmarks/out")
 
@@ -55,6 +65,8 @@ def check_storage_server():
 
 onstart:
     check_storage_server()
+    if NAMED_AFTER:
+        claim_folder(RESULTS, NAMED_AFTER)
 
 
 def result(path):
@@ -83,11 +95,12 @@ LATTICE_DESIGNS = [d for d in DESIGNS if on_lattice(config["designs"][d])]
 DESIGN_SPECS = all_designs(config)
 QDLIB_VERSION = qdlib.__version__
 # What every study and chain reads of the bo block: all but the studies themselves, so that
-# changing one study does not rerun the others.
-BO_SETTINGS = {k: v for k, v in config["bo"].items() if k != "studies"}
+# changing one study does not rerun the others, and where the studies live (storage,
+# heartbeat: the scripts read those from the config), so that moving them reruns nothing.
+BO_SETTINGS = what_a_study_computes(config["bo"])
 SVM_LABEL = config["labels"]["label"]
 # What fitting the SVM reads of the svm block: the pitch check's sample count does not refit.
-SVM_FIT = {k: v for k, v in config["svm"].items() if k != "pitch_check_samples"}
+SVM_FIT = svm_slices(config)["svm"]
 # What the training set reads of the config (qdlib.states.trainset.trainset_slices): the label
 # criteria without the choice of SVM label (every label is stored, so choosing another one
 # retrains the SVM but does not relabel), and the hubbard keys of the model label.

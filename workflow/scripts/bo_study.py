@@ -28,7 +28,7 @@ context = StudyContext(
 _, dataset, summary = tune(
     read_inputs(dict(sm.input.items())),
     spec=StudySpec.from_config(sm.wildcards.study, sm.params.study),
-    bo=BOSettings.from_config(sm.params.bo),
+    bo=BOSettings.located(sm.params.bo, sm.config["bo"]),
     context=context,
     mode=sm.wildcards.mode,
     seed=int(sm.wildcards.seed),

@@ -18,7 +18,7 @@ _, dataset, summary = tune_chain(
     StudyInputs.read(**sm.input),
     name=sm.wildcards.chain,
     chain=cfg,
-    bo=BOSettings.from_config(sm.params.bo),
+    bo=BOSettings.located(sm.params.bo, sm.config["bo"]),
     context=StudyContext(
         bounds_V=sm.params.bounds,
         hubbard=HubbardSettings.from_config(sm.params.hubbard),

@@ -1,5 +1,7 @@
 """Rule `svm`: trainset.nc -> svm.joblib + svm_metrics.json."""
 
+import json
+
 from qdlib import io, runlog
 from qdlib.states import svm
 
@@ -21,4 +23,6 @@ log.info(
     metrics["precision"],
 )
 svm.save_model(model, sm.output.model)
-io.save_json(metrics, sm.output.metrics)
+# Its provenance beside the scores: `qdlib tune` checks the SVM against its config.
+record = io.provenance(svm=cfg, label=sm.params.label, seed=sm.params.seed)
+io.save_json({**metrics, "provenance": json.loads(record)}, sm.output.metrics)
