@@ -290,8 +290,11 @@ def test_ctrl_c_of_tune_is_one_line_and_the_same_command_resumes(tmp_path):
     cmd = [sys.executable, "-m", "qdlib.cli", "tune", config, "--study", "tiny",
            "--results", str(results)]
     db = results / "model" / "bo" / "tiny-penalty-s0.db"
+    # SIGINT as a terminal's Ctrl-C finds it: a background job (CI scripts run so) inherits
+    # it ignored, and Python then never raises KeyboardInterrupt.
     tune = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     import optuna
     from optuna.trial import TrialState
 
