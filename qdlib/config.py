@@ -253,7 +253,7 @@ def derived_run_name(merged: dict, default: dict, sources: Sequence[str | Path] 
         return ""
     source = naming_source(sources)
     if source is not None:
-        stem = re.sub(r"[^A-Za-z0-9_-]", "-", source.stem).lstrip("-_")
+        stem = _name_of(source)
         taken = {name.lower() for name in default_run_folders(default)}
         return f"{stem}-run" if stem.lower() in taken else stem
     text = json.dumps(_what_it_computes(merged), sort_keys=True, default=str)
@@ -272,9 +272,15 @@ def naming_source(sources: Sequence[str | Path]) -> Path | None:
             keys = set(read(path))
         except ConfigError:
             continue  # reported when it is read for the run
-        if keys - {"run"} and re.sub(r"[^A-Za-z0-9_-]", "-", path.stem).lstrip("-_"):
+        if keys - {"run"} and _name_of(path):
             return path
     return None
+
+
+def _name_of(path: Path) -> str:
+    """A run name from a file's stem: characters outside ``[A-Za-z0-9_-]`` as ``-``, none
+    leading with ``-`` or ``_`` (empty: none usable)."""
+    return re.sub(r"[^A-Za-z0-9_-]", "-", path.stem).lstrip("-_")
 
 
 EXECUTION_KEYS: tuple[tuple[str, str], ...] = (
